@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Installs what agv's tests need beyond the Rust toolchain, on Debian (as root, or with sudo):
+#   - python3 with venv (for the rerun command-line tool),
+#   - rerun-sdk 0.36.3 from PyPI in a virtual environment, which ships the `rerun` CLI that the
+#     tests use to verify and compare every recording they write.
+# Idempotent: a second run only checks. The venv lives in $AGV_VENV (default /var/tmp/agv-venv).
+set -euo pipefail
+
+RERUN_VERSION=0.36.3
+VENV=${AGV_VENV:-/var/tmp/agv-venv}
+
+as_root() {
+    if [ "$(id -u)" -eq 0 ]; then "$@"; elif command -v sudo >/dev/null; then sudo "$@"; else
+        echo "setup: need root (or sudo) to run: $*" >&2; exit 1
+    fi
+}
+
+apt_install() {
+    local missing=()
+    for p in "$@"; do
+        dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+    done
+    if [ ${#missing[@]} -gt 0 ]; then
+        echo "setup: installing ${missing[*]}"
+        as_root apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive as_root apt-get install -y -qq --no-install-recommends "${missing[@]}"
+    fi
+}
+
+if ! command -v python3 >/dev/null || ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
+    apt_install python3 python3-venv python3-pip
+fi
+
+if ! "$VENV/bin/rerun" --version 2>/dev/null | grep -q "rerun-cli $RERUN_VERSION"; then
+    echo "setup: installing rerun-sdk $RERUN_VERSION into $VENV"
+    python3 -m venv "$VENV"
+    "$VENV/bin/pip" install -q --disable-pip-version-check "rerun-sdk==$RERUN_VERSION"
+fi
+"$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
+echo "setup: $("$VENV/bin/rerun" --version | cut -d' ' -f1-2) at $VENV/bin/rerun"

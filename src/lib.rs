@@ -1,0 +1,22 @@
+//! agv: a navigation stack for a simulated automated guided vehicle.
+//!
+//! Stages, one module each (see `docs/ARCHITECTURE.md`): [`world`] and [`robot`] load the inputs,
+//! [`sim`] is the physics and holds the truth, [`sensors`] turn the simulation into measurements,
+//! the [`stack`] ([`localise`] + [`nav`]) turns measurements into wheel commands, [`run`] closes
+//! the loop and scores it, [`record`] writes rerun recordings.
+//! The vision stages of Brady & Wang (`perception`) are the next to come; they will depend on
+//! nothing but plain image buffers.
+
+pub mod error;
+pub mod localise;
+pub mod math;
+pub mod nav;
+pub mod record;
+pub mod robot;
+pub mod run;
+pub mod sensors;
+pub mod sim;
+pub mod stack;
+pub mod world;
+
+pub use error::FileError;

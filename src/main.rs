@@ -1,0 +1,223 @@
+//! The `agv` command line: run a world in closed loop, check world files, run every scenario.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use clap::{Parser, Subcommand};
+
+use agv::robot::RobotModel;
+use agv::run::{RunOptions, RunReport, run};
+use agv::world::World;
+
+#[derive(Parser)]
+#[command(name = "agv", version, about = "A navigation stack for a simulated AGV")]
+struct Cli {
+    /// The robot's TOML side file (its URDF is named inside it).
+    #[arg(long, global = true, value_name = "FILE")]
+    robot: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one world in closed loop and print a summary.
+    Run {
+        /// The world file (default: worlds/aisle_loop.toml).
+        world: Option<PathBuf>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write a rerun recording here.
+        #[arg(long, value_name = "FILE.rrd")]
+        record: Option<PathBuf>,
+        /// Write one CSV row per control tick: t,x_true,y_true,yaw_true,x_est,y_est,yaw_est.
+        #[arg(long, value_name = "FILE.csv")]
+        trajectory: Option<PathBuf>,
+        /// Stop after this many sim seconds.
+        #[arg(long, value_name = "S")]
+        max_time: Option<f64>,
+    },
+    /// Validate world files; print one line per file.
+    Check {
+        #[arg(required = true)]
+        worlds: Vec<PathBuf>,
+    },
+    /// Run every world in a folder and print a table of verdicts; fails if any fails.
+    Scenarios {
+        /// Folder of world files (default: worlds/).
+        dir: Option<PathBuf>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+fn default_worlds_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("worlds")
+}
+
+fn load_robot(path: Option<&Path>) -> Result<RobotModel, String> {
+    let p = path.map_or_else(RobotModel::default_path, Path::to_path_buf);
+    RobotModel::load(&p).map_err(|e| e.to_string())
+}
+
+fn print_report(r: &RunReport) {
+    let m = &r.metrics;
+    println!("world      {} (seed {})", r.world, r.seed);
+    println!(
+        "outcome    {}{}",
+        m.status.name(),
+        match &m.status {
+            agv::nav::NavStatus::Unreachable(why) => format!(" ({why})"),
+            _ => m.end_time.map_or(String::new(), |t| format!(" at {t:.1} s")),
+        }
+    );
+    println!("path       {:.1} m travelled, {} plan(s)", m.path_length, m.plans);
+    println!(
+        "safety     {} collision(s), minimum clearance {:.3} m",
+        m.collisions.len(),
+        m.min_clearance
+    );
+    println!(
+        "localiser  position RMS {:.1} mm (max {:.1} mm), heading RMS {:.3} deg (max {:.3} deg), {} bearings used, {} gated",
+        m.position_rms * 1e3,
+        m.position_max * 1e3,
+        m.heading_rms.to_degrees(),
+        m.heading_max.to_degrees(),
+        m.bearings_accepted,
+        m.bearings_rejected
+    );
+    println!(
+        "speed      {:.1} s simulated in {:.2} s wall: real-time factor {:.1}",
+        m.sim_time, m.wall_time, m.real_time_factor
+    );
+    println!("verdict    {}", r.verdict);
+    if let Some(e) = &r.recording_error {
+        eprintln!("warning: {e}");
+    }
+}
+
+fn world_files(dir: &Path) -> Result<Vec<PathBuf>, String> {
+    let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: cannot list worlds: {e}", dir.display()))?;
+    let mut files: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(format!("{}: no .toml world files in this folder", dir.display()));
+    }
+    Ok(files)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match real_main(cli) {
+        Ok(code) => code,
+        Err(msg) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn real_main(cli: Cli) -> Result<ExitCode, String> {
+    match cli.command {
+        Command::Run { world, seed, record, trajectory, max_time } => {
+            let robot = load_robot(cli.robot.as_deref())?;
+            let path = world.unwrap_or_else(|| default_worlds_dir().join("aisle_loop.toml"));
+            let world = World::load(&path).map_err(|e| e.to_string())?;
+            let interrupt = Arc::new(AtomicBool::new(false));
+            let flag = interrupt.clone();
+            // A second Ctrl-C after the first is ignored here; the run ends at its next tick.
+            let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+            let opts = RunOptions {
+                seed,
+                max_time,
+                record: record.clone(),
+                trajectory,
+                progress: true,
+                interrupt: Some(interrupt),
+            };
+            let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
+            print_report(&report);
+            if let Some(r) = &record {
+                if report.recording_error.is_none() {
+                    println!("recording  {} (open with: rerun {})", r.display(), r.display());
+                }
+            }
+            Ok(if report.interrupted {
+                ExitCode::from(130)
+            } else if report.verdict.pass {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
+        Command::Check { worlds } => {
+            let mut bad = 0;
+            for p in &worlds {
+                match World::load(p) {
+                    Ok(w) => println!(
+                        "ok    {}: {} ({} factory solids, {} targets, {} unexpected, {} movers)",
+                        p.display(),
+                        w.name,
+                        w.factory.solids.len(),
+                        w.factory.targets.len(),
+                        w.unexpected.len(),
+                        w.movers.len()
+                    ),
+                    Err(e) => {
+                        bad += 1;
+                        eprintln!("error {e}");
+                    }
+                }
+            }
+            Ok(if bad == 0 { ExitCode::SUCCESS } else { ExitCode::from(2) })
+        }
+        Command::Scenarios { dir, seed } => {
+            let robot = load_robot(cli.robot.as_deref())?;
+            let dir = dir.unwrap_or_else(default_worlds_dir);
+            let files = world_files(&dir)?;
+            println!("{:<24} {:>12} {:>8} {:>6} {:>10} {:>9} {:>6}  verdict", "world", "outcome", "time s", "coll", "clear m", "pos mm", "RTF");
+            let mut failed = 0;
+            for f in &files {
+                let world = match World::load(f) {
+                    Ok(w) => w,
+                    Err(e) => {
+                        failed += 1;
+                        println!("{:<24} error: {e}", f.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default());
+                        continue;
+                    }
+                };
+                let opts = RunOptions { seed, ..RunOptions::default() };
+                match run(&world, &robot, &opts) {
+                    Ok(r) => {
+                        let m = &r.metrics;
+                        if !r.verdict.pass {
+                            failed += 1;
+                        }
+                        println!(
+                            "{:<24} {:>12} {:>8.1} {:>6} {:>10.3} {:>9.1} {:>6.1}  {}",
+                            world.name,
+                            m.status.name(),
+                            m.end_time.unwrap_or(m.sim_time),
+                            m.collisions.len(),
+                            m.min_clearance,
+                            m.position_max * 1e3,
+                            m.real_time_factor,
+                            r.verdict
+                        );
+                    }
+                    Err(e) => {
+                        failed += 1;
+                        println!("{:<24} error: {e}", world.name);
+                    }
+                }
+            }
+            println!("{} passed, {} failed", files.len() - failed, failed);
+            Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        }
+    }
+}

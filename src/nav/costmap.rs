@@ -1,0 +1,283 @@
+//! The occupancy grid the planner searches: a static layer rasterised from the factory model, an
+//! obstacle layer that perception writes into (empty until the vision stages feed it), and their
+//! union inflated by the robot's footprint into a cost per cell.
+
+use crate::world::{FactoryModel, Solid};
+
+/// Cost of a cell the robot's centre may not enter.
+pub const LETHAL: u16 = u16::MAX;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridSpec {
+    /// World position of the centre of cell (0, 0).
+    pub origin: [f64; 2],
+    pub resolution: f64,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl GridSpec {
+    pub fn cell_of(&self, p: [f64; 2]) -> Option<(usize, usize)> {
+        let i = ((p[0] - self.origin[0]) / self.resolution).round();
+        let j = ((p[1] - self.origin[1]) / self.resolution).round();
+        if i < 0.0 || j < 0.0 || i >= self.width as f64 || j >= self.height as f64 {
+            None
+        } else {
+            Some((i as usize, j as usize))
+        }
+    }
+
+    pub fn center(&self, i: usize, j: usize) -> [f64; 2] {
+        [
+            self.origin[0] + i as f64 * self.resolution,
+            self.origin[1] + j as f64 * self.resolution,
+        ]
+    }
+
+    pub fn index(&self, i: usize, j: usize) -> usize {
+        j * self.width + i
+    }
+}
+
+/// How the footprint turns occupancy into cost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inflation {
+    /// Centres closer than this to an occupied cell are lethal (inscribed radius + margin).
+    pub lethal_radius: f64,
+    /// Beyond the lethal radius, cost decays to nothing at this distance.
+    pub cost_radius: f64,
+    /// Cost added at the lethal boundary (a free cell costs 1 per metre... scaled below).
+    pub cost_scale: f64,
+}
+
+/// An obstacle layer: cells marked occupied by perception, with a per-cell evidence count.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObstacleLayer {
+    pub evidence: Vec<i16>,
+    /// Evidence at or above which a cell counts as occupied.
+    pub threshold: i16,
+}
+
+impl ObstacleLayer {
+    fn new(n: usize) -> Self {
+        Self { evidence: vec![0; n], threshold: 3 }
+    }
+
+    pub fn occupied(&self, idx: usize) -> bool {
+        self.evidence[idx] >= self.threshold
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Costmap {
+    pub spec: GridSpec,
+    pub inflation: Inflation,
+    /// Occupied by the factory model.
+    pub static_layer: Vec<bool>,
+    pub obstacles: ObstacleLayer,
+    /// Distance from each cell centre to the nearest occupied cell, metres.
+    distance: Vec<f32>,
+    pub cost: Vec<u16>,
+    revision: u64,
+}
+
+impl Costmap {
+    /// Rasterise the factory model at `resolution` metres per cell.
+    pub fn from_factory(model: &FactoryModel, resolution: f64, inflation: Inflation) -> Costmap {
+        let f = &model.floor;
+        let width = ((f.max[0] - f.min[0]) / resolution).ceil() as usize + 1;
+        let height = ((f.max[1] - f.min[1]) / resolution).ceil() as usize + 1;
+        let spec = GridSpec {
+            origin: f.min,
+            resolution,
+            width,
+            height,
+        };
+        let n = width * height;
+        let mut static_layer = vec![false; n];
+        // The floor's edge is a wall too: the robot may not leave the factory.
+        for i in 0..width {
+            static_layer[spec.index(i, 0)] = true;
+            static_layer[spec.index(i, height - 1)] = true;
+        }
+        for j in 0..height {
+            static_layer[spec.index(0, j)] = true;
+            static_layer[spec.index(width - 1, j)] = true;
+        }
+        for s in &model.solids {
+            rasterise(&spec, s, &mut static_layer);
+        }
+        let mut map = Costmap {
+            obstacles: ObstacleLayer::new(n),
+            distance: vec![0.0; n],
+            cost: vec![0; n],
+            spec,
+            inflation,
+            static_layer,
+            revision: 0,
+        };
+        map.rebuild();
+        map
+    }
+
+    /// Changes whenever the cost changes; planners compare it to know when to re-plan.
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    pub fn occupied(&self, idx: usize) -> bool {
+        self.static_layer[idx] || self.obstacles.occupied(idx)
+    }
+
+    /// Recompute distances and costs from both layers.
+    pub fn rebuild(&mut self) {
+        let occ: Vec<bool> = (0..self.static_layer.len()).map(|i| self.occupied(i)).collect();
+        self.distance = distance_transform(&self.spec, &occ);
+        let inf = self.inflation;
+        for (c, d) in self.cost.iter_mut().zip(&self.distance) {
+            let d = *d as f64;
+            *c = if d < inf.lethal_radius {
+                LETHAL
+            } else if d < inf.cost_radius {
+                let f = (inf.cost_radius - d) / (inf.cost_radius - inf.lethal_radius);
+                1 + (inf.cost_scale * f * f) as u16
+            } else {
+                1
+            };
+        }
+        self.revision += 1;
+    }
+
+    pub fn cost_at(&self, p: [f64; 2]) -> u16 {
+        self.spec
+            .cell_of(p)
+            .map_or(LETHAL, |(i, j)| self.cost[self.spec.index(i, j)])
+    }
+
+    /// Distance (metres) from `p` to the nearest occupied cell.
+    pub fn distance_at(&self, p: [f64; 2]) -> f64 {
+        self.spec
+            .cell_of(p)
+            .map_or(0.0, |(i, j)| self.distance[self.spec.index(i, j)] as f64)
+    }
+}
+
+/// Mark every cell whose centre lies inside the solid's footprint (grown by half a cell so thin
+/// walls never fall between centres).
+fn rasterise(spec: &GridSpec, s: &Solid, occ: &mut [bool]) {
+    let grown = Solid {
+        half: [
+            s.half[0] + spec.resolution * 0.5,
+            s.half[1] + spec.resolution * 0.5,
+            s.half[2],
+        ],
+        ..s.clone()
+    };
+    let fp = grown.footprint();
+    let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for p in fp {
+        xmin = xmin.min(p[0]);
+        xmax = xmax.max(p[0]);
+        ymin = ymin.min(p[1]);
+        ymax = ymax.max(p[1]);
+    }
+    let r = spec.resolution;
+    let i0 = ((xmin - spec.origin[0]) / r).floor().max(0.0) as usize;
+    let i1 = (((xmax - spec.origin[0]) / r).ceil() as usize).min(spec.width - 1);
+    let j0 = ((ymin - spec.origin[1]) / r).floor().max(0.0) as usize;
+    let j1 = (((ymax - spec.origin[1]) / r).ceil() as usize).min(spec.height - 1);
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            if grown.contains_xy(spec.center(i, j)) {
+                occ[spec.index(i, j)] = true;
+            }
+        }
+    }
+}
+
+/// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher), in metres.
+fn distance_transform(spec: &GridSpec, occ: &[bool]) -> Vec<f32> {
+    let (w, h) = (spec.width, spec.height);
+    let inf = 1e20f64;
+    let mut f: Vec<f64> = occ.iter().map(|&o| if o { 0.0 } else { inf }).collect();
+    let mut buf = vec![0.0; w.max(h)];
+    let mut out = vec![0.0; w.max(h)];
+    let mut v = vec![0usize; w.max(h)];
+    let mut z = vec![0.0f64; w.max(h) + 1];
+    // Columns then rows.
+    for i in 0..w {
+        for j in 0..h {
+            buf[j] = f[j * w + i];
+        }
+        dt_1d(&buf[..h], &mut out[..h], &mut v, &mut z);
+        for j in 0..h {
+            f[j * w + i] = out[j];
+        }
+    }
+    for j in 0..h {
+        buf[..w].copy_from_slice(&f[j * w..(j + 1) * w]);
+        dt_1d(&buf[..w], &mut out[..w], &mut v, &mut z);
+        f[j * w..(j + 1) * w].copy_from_slice(&out[..w]);
+    }
+    f.iter().map(|d| (d.sqrt() * spec.resolution) as f32).collect()
+}
+
+fn dt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
+    let n = f.len();
+    let parabola = |q: usize, p: usize| {
+        ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64))
+    };
+    let mut k = 0usize;
+    v[0] = 0;
+    z[0] = f64::NEG_INFINITY;
+    z[1] = f64::INFINITY;
+    for q in 1..n {
+        let mut s = parabola(q, v[k]);
+        while s <= z[k] {
+            k -= 1;
+            s = parabola(q, v[k]);
+        }
+        k += 1;
+        v[k] = q;
+        z[k] = s;
+        z[k + 1] = f64::INFINITY;
+    }
+    k = 0;
+    for (q, dq) in d.iter_mut().enumerate().take(n) {
+        while z[k + 1] < q as f64 {
+            k += 1;
+        }
+        let p = v[k];
+        let dx = q as f64 - p as f64;
+        *dq = dx * dx + f[p];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distance_transform_matches_brute_force() {
+        let spec = GridSpec { origin: [0.0, 0.0], resolution: 0.1, width: 23, height: 17 };
+        let mut occ = vec![false; 23 * 17];
+        for &(i, j) in &[(3usize, 4usize), (15, 2), (20, 16), (7, 12)] {
+            occ[spec.index(i, j)] = true;
+        }
+        let d = distance_transform(&spec, &occ);
+        for j in 0..17 {
+            for i in 0..23 {
+                let mut best = f64::MAX;
+                for jj in 0..17 {
+                    for ii in 0..23 {
+                        if occ[spec.index(ii, jj)] {
+                            let dd = ((i as f64 - ii as f64).powi(2) + (j as f64 - jj as f64).powi(2)).sqrt();
+                            best = best.min(dd);
+                        }
+                    }
+                }
+                assert!((d[spec.index(i, j)] as f64 - best * 0.1).abs() < 1e-4, "({i},{j})");
+            }
+        }
+    }
+}

@@ -1,0 +1,134 @@
+//! Path following: regulated pure pursuit (Macenski et al. 2023) for a differential drive.
+//! Speed is cut on tight curvature, near obstacles and on the approach to the goal; a large
+//! heading error is first turned out on the spot. Output respects the speed and acceleration
+//! limits of the robot model.
+
+use super::costmap::Costmap;
+use crate::math::Pose2;
+use crate::robot::Control;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FollowerParams {
+    pub min_lookahead: f64,
+    pub max_lookahead: f64,
+    /// Lookahead grows with speed: seconds of travel.
+    pub lookahead_time: f64,
+    /// Turn on the spot when the lookahead point is further off the heading than this (radians).
+    pub rotate_threshold: f64,
+    /// Below this turning radius the speed is scaled down in proportion.
+    pub regulated_radius: f64,
+    /// Closer than this to an obstacle (metres from the robot centre), slow down.
+    pub slow_distance: f64,
+    pub min_approach_speed: f64,
+    pub limits: Control,
+}
+
+impl FollowerParams {
+    pub fn new(limits: &Control) -> Self {
+        Self {
+            min_lookahead: 0.6,
+            max_lookahead: 1.4,
+            lookahead_time: 1.2,
+            rotate_threshold: 0.8,
+            regulated_radius: 1.2,
+            slow_distance: 0.9,
+            min_approach_speed: 0.08,
+            limits: limits.clone(),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Follower {
+    pub params: FollowerParams,
+    /// Last commanded body velocities.
+    pub v: f64,
+    pub w: f64,
+    closest: usize,
+}
+
+impl Follower {
+    pub fn new(params: FollowerParams) -> Self {
+        Self { params, v: 0.0, w: 0.0, closest: 0 }
+    }
+
+    /// A new path: restart the search for the closest point.
+    pub fn reset_path(&mut self) {
+        self.closest = 0;
+    }
+
+    /// Distance from the robot to the path near where it is being followed.
+    pub fn path_deviation(&self, pose: &Pose2, path: &[[f64; 2]]) -> f64 {
+        path.get(self.closest).map_or(f64::INFINITY, |p| pose.distance_to(*p))
+    }
+
+    /// Decelerate to a stop within the limits.
+    pub fn stop(&mut self, dt: f64) -> (f64, f64) {
+        self.ramp(0.0, 0.0, dt)
+    }
+
+    fn ramp(&mut self, v: f64, w: f64, dt: f64) -> (f64, f64) {
+        let l = &self.params.limits;
+        let dv = (v - self.v).clamp(-l.max_accel * dt, l.max_accel * dt);
+        let dw = (w - self.w).clamp(-l.max_yaw_accel * dt, l.max_yaw_accel * dt);
+        self.v += dv;
+        self.w += dw;
+        (self.v, self.w)
+    }
+
+    /// Body velocity command (m/s, rad/s) to follow `path` from `pose`.
+    pub fn command(&mut self, pose: &Pose2, path: &[[f64; 2]], map: &Costmap, dt: f64) -> (f64, f64) {
+        if path.len() < 2 {
+            return self.stop(dt);
+        }
+        let p = &self.params;
+        // Closest point, searched forward from the last one over a window.
+        let end = (self.closest + 40).min(path.len());
+        let mut best = (f64::INFINITY, self.closest);
+        for (k, q) in path.iter().enumerate().take(end).skip(self.closest) {
+            let d = pose.distance_to(*q);
+            if d < best.0 {
+                best = (d, k);
+            }
+        }
+        self.closest = best.1;
+        let lookahead = (self.v.abs() * p.lookahead_time).clamp(p.min_lookahead, p.max_lookahead);
+        let target = path[self.closest..]
+            .iter()
+            .find(|q| pose.distance_to(**q) >= lookahead)
+            .copied()
+            .unwrap_or(path[path.len() - 1]);
+        let local = pose.inverse_transform_point(target);
+        let alpha = local[1].atan2(local[0]);
+        let remaining: f64 = pose.distance_to(path[self.closest])
+            + super::planner::length(&path[self.closest..]);
+        let l = &p.limits;
+        if alpha.abs() > p.rotate_threshold {
+            let w = alpha.signum() * (1.5 * alpha.abs()).min(l.max_yaw_rate);
+            // Stop moving forward first, then turn.
+            let w = if self.v.abs() > 0.05 { 0.0 } else { w };
+            return self.ramp(0.0, w, dt);
+        }
+        let d2 = local[0] * local[0] + local[1] * local[1];
+        let curvature = 2.0 * local[1] / d2.max(1e-6);
+        let mut v = l.max_speed;
+        if curvature.abs() > 1e-6 {
+            let radius = 1.0 / curvature.abs();
+            if radius < p.regulated_radius {
+                v *= (radius / p.regulated_radius).max(0.25);
+            }
+        }
+        let clearance = map.distance_at([pose.x, pose.y]);
+        if clearance < p.slow_distance {
+            v *= (clearance / p.slow_distance).clamp(0.35, 1.0);
+        }
+        // Brake so as to stop at the end of the path.
+        v = v.min((2.0 * l.max_accel * 0.8 * remaining).sqrt().max(p.min_approach_speed));
+        let mut w = v * curvature;
+        if w.abs() > l.max_yaw_rate {
+            v *= l.max_yaw_rate / w.abs();
+            w = w.signum() * l.max_yaw_rate;
+        }
+        self.ramp(v, w, dt)
+    }
+}

@@ -1,0 +1,169 @@
+//! Navigation on the factory model: the costmap (static layer from the model, obstacle layer for
+//! perception), global planning, path following, and the mission state machine that re-plans
+//! when the map or the robot's position calls for it and stops safely when no path exists.
+
+pub mod costmap;
+pub mod follow;
+pub mod planner;
+
+use costmap::{Costmap, Inflation};
+use follow::{Follower, FollowerParams};
+use planner::{PlanError, Planner};
+
+use crate::math::Pose2;
+use crate::robot::RobotModel;
+use crate::world::{FactoryModel, Mission};
+
+/// Where the mission stands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NavStatus {
+    /// Waiting for the localiser to converge before moving.
+    Localising,
+    Driving,
+    /// Within the goal tolerance, stopped.
+    Reached,
+    /// No path to the goal: stopped, with the reason.
+    Unreachable(String),
+}
+
+impl NavStatus {
+    pub fn is_final(&self) -> bool {
+        matches!(self, NavStatus::Reached | NavStatus::Unreachable(_))
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            NavStatus::Localising => "localising",
+            NavStatus::Driving => "driving",
+            NavStatus::Reached => "reached",
+            NavStatus::Unreachable(_) => "unreachable",
+        }
+    }
+}
+
+/// An intermediate waypoint counts as passed within this distance, metres.
+pub const WAYPOINT_RADIUS: f64 = 0.5;
+
+/// Grid resolution of the costmap, metres.
+pub const RESOLUTION: f64 = 0.05;
+
+pub struct Navigator {
+    pub map: Costmap,
+    planner: Planner,
+    pub follower: Follower,
+    mission: Mission,
+    waypoint: usize,
+    pub path: Vec<[f64; 2]>,
+    planned_revision: u64,
+    pub status: NavStatus,
+    /// Number of plans made (the first included).
+    pub plans: u32,
+    /// True for the tick on which a new path was made (for the recorder).
+    pub replanned: bool,
+    wheel_radius: f64,
+    track: f64,
+    max_wheel_speed: f64,
+}
+
+impl Navigator {
+    pub fn new(model: &FactoryModel, robot: &RobotModel, mission: &Mission) -> Navigator {
+        let inflation = Inflation {
+            lethal_radius: robot.inscribed_radius() + 0.1,
+            cost_radius: robot.circumscribed_radius() + 0.6,
+            cost_scale: 30.0,
+        };
+        Navigator {
+            map: Costmap::from_factory(model, RESOLUTION, inflation),
+            planner: Planner::default(),
+            follower: Follower::new(FollowerParams::new(&robot.control)),
+            mission: mission.clone(),
+            waypoint: 0,
+            path: Vec::new(),
+            planned_revision: u64::MAX,
+            status: NavStatus::Localising,
+            plans: 0,
+            replanned: false,
+            wheel_radius: robot.wheel_radius(),
+            track: robot.track(),
+            max_wheel_speed: robot.drive.max_wheel_speed,
+        }
+    }
+
+    fn plan(&mut self, pose: &Pose2) -> Result<(), PlanError> {
+        let mut path = Vec::new();
+        let mut from = [pose.x, pose.y];
+        for (k, wp) in self.mission.waypoints[self.waypoint..].iter().enumerate() {
+            let last = self.waypoint + k + 1 == self.mission.waypoints.len();
+            let tol = if last { self.mission.goal_tolerance } else { WAYPOINT_RADIUS };
+            let seg = self.planner.plan(&self.map, from, *wp, tol)?;
+            from = *seg.last().unwrap_or(wp);
+            if !path.is_empty() {
+                path.pop();
+            }
+            path.extend(seg);
+        }
+        self.path = path;
+        self.planned_revision = self.map.revision();
+        self.follower.reset_path();
+        self.plans += 1;
+        self.replanned = true;
+        Ok(())
+    }
+
+    fn path_blocked(&self) -> bool {
+        self.path
+            .iter()
+            .skip(1)
+            .any(|p| self.map.cost_at(*p) == costmap::LETHAL)
+    }
+
+    /// One control tick: returns wheel speeds (left, right), rad/s.
+    pub fn tick(&mut self, pose: &Pose2, localised: bool, dt: f64) -> (f64, f64) {
+        self.replanned = false;
+        let (v, w) = self.body_command(pose, localised, dt);
+        let half = 0.5 * self.track;
+        let mut wl = (v - w * half) / self.wheel_radius;
+        let mut wr = (v + w * half) / self.wheel_radius;
+        let m = wl.abs().max(wr.abs());
+        if m > self.max_wheel_speed {
+            wl *= self.max_wheel_speed / m;
+            wr *= self.max_wheel_speed / m;
+        }
+        (wl, wr)
+    }
+
+    fn body_command(&mut self, pose: &Pose2, localised: bool, dt: f64) -> (f64, f64) {
+        if self.status.is_final() {
+            return self.follower.stop(dt);
+        }
+        if !localised {
+            self.status = NavStatus::Localising;
+            return self.follower.stop(dt);
+        }
+        self.status = NavStatus::Driving;
+        let last = self.mission.waypoints.len() - 1;
+        if self.waypoint < last && pose.distance_to(self.mission.waypoints[self.waypoint]) < WAYPOINT_RADIUS {
+            self.waypoint += 1;
+            self.path.clear();
+        }
+        if self.waypoint == last && pose.distance_to(self.mission.goal()) <= self.mission.goal_tolerance {
+            self.status = NavStatus::Reached;
+            return self.follower.stop(dt);
+        }
+        let need_plan = self.path.is_empty()
+            || (self.map.revision() != self.planned_revision && self.path_blocked())
+            || self.follower.path_deviation(pose, &self.path) > 1.0;
+        if need_plan {
+            if let Err(e) = self.plan(pose) {
+                self.path.clear();
+                self.status = NavStatus::Unreachable(match e {
+                    PlanError::StartOutside => "the robot is outside the map".into(),
+                    PlanError::GoalBlocked => "the goal lies inside an obstacle".into(),
+                    PlanError::NoPath => "no free path to the goal".into(),
+                });
+                return self.follower.stop(dt);
+            }
+        }
+        self.follower.command(pose, &self.path, &self.map, dt)
+    }
+}

@@ -1,0 +1,263 @@
+//! Rerun recordings of a run, on the `sim_time` timeline.
+//!
+//! Layout: `world/factory/*` (static, what the robot knows), `world/unexpected/*` and
+//! `world/movers` (only in the world), `world/robot/truth` and `world/robot/estimate`
+//! (transforms, with the body drawn under each), `world/robot/estimate/bearings`,
+//! `world/plan/*`, `metrics/*` (scalars) and `log` (events).
+//!
+//! The stream is created with a recording id derived from world and seed, without the wall-clock
+//! `log_time` timeline and with time-independent batching, so two runs of the same seed hold the
+//! same data (`rerun rrd compare --unordered` accepts them).
+
+use std::path::{Path, PathBuf};
+
+use re_sdk::{RecordingStream, RecordingStreamBuilder, log::ChunkBatcherConfig};
+use re_sdk_types::archetypes::{
+    Boxes3D, LineStrips3D, Points3D, Scalars, TextLog, Transform3D, ViewCoordinates,
+};
+use re_sdk_types::components::{FillMode, TextLogLevel};
+use re_sdk_types::datatypes::Quaternion;
+
+use crate::error::FileError;
+use crate::math::Pose2;
+use crate::robot::RobotModel;
+use crate::sim::{Origin, Thing};
+use crate::world::{BoxKind, Solid, SolidKind, World};
+
+pub struct Recorder {
+    rec: RecordingStream,
+    path: PathBuf,
+    failed: Option<String>,
+}
+
+fn color_of(kind: SolidKind) -> [u8; 4] {
+    match kind {
+        SolidKind::Wall => [170, 170, 160, 255],
+        SolidKind::Box(BoxKind::Rack) => [60, 110, 200, 255],
+        SolidKind::Box(BoxKind::Pallet) => [190, 140, 80, 255],
+        SolidKind::Box(BoxKind::Crate) => [200, 170, 110, 255],
+        SolidKind::Box(BoxKind::Column) => [130, 130, 130, 255],
+        SolidKind::Box(BoxKind::Trolley) => [90, 160, 90, 255],
+        SolidKind::Box(BoxKind::Bench) => [120, 100, 160, 255],
+    }
+}
+
+fn quat_z(yaw: f64) -> Quaternion {
+    let h = 0.5 * yaw as f32;
+    Quaternion::from_xyzw([0.0, 0.0, h.sin(), h.cos()])
+}
+
+fn boxes(solids: &[&Solid], labels: Vec<String>, tint: Option<[u8; 4]>) -> Boxes3D {
+    Boxes3D::from_centers_and_half_sizes(
+        solids
+            .iter()
+            .map(|s| [s.center[0] as f32, s.center[1] as f32, s.center[2] as f32]),
+        solids
+            .iter()
+            .map(|s| [s.half[0] as f32, s.half[1] as f32, s.half[2] as f32]),
+    )
+    .with_quaternions(solids.iter().map(|s| quat_z(s.yaw)))
+    .with_colors(solids.iter().map(|s| tint.unwrap_or_else(|| color_of(s.kind))))
+    .with_labels(labels)
+    .with_fill_mode(FillMode::Solid)
+}
+
+fn pose_transform(p: &Pose2) -> Transform3D {
+    Transform3D::from_translation_rotation([p.x as f32, p.y as f32, 0.0], quat_z(p.yaw))
+}
+
+/// What the recorder logs at one control tick; built by the run loop.
+pub struct TickRecord<'a> {
+    pub time: f64,
+    pub truth: Pose2,
+    pub estimate: Pose2,
+    pub sigma_pos: f64,
+    pub sigma_yaw: f64,
+    /// Bearings read this tick, radians in the robot frame, with the target each names.
+    pub bearings: Vec<(f64, [f64; 3])>,
+    pub path: Option<&'a [[f64; 2]]>,
+    pub movers: Vec<(Solid, Pose2)>,
+    pub speed: f64,
+    pub clearance: f64,
+    pub events: Vec<(TextLogLevel, String)>,
+}
+
+impl Recorder {
+    pub fn create(path: &Path, world: &World, seed: u64) -> Result<Recorder, FileError> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| {
+                FileError::new(path, format!("cannot create the folder for the recording: {e}"))
+            })?;
+        }
+        let rec = RecordingStreamBuilder::new("agv")
+            .recording_id(format!("agv-{}-seed-{seed}", world.name))
+            .recording_name(format!("{} (seed {seed})", world.name))
+            .enabled(true)
+            .batcher_config(ChunkBatcherConfig {
+                flush_tick: std::time::Duration::MAX,
+                ..ChunkBatcherConfig::DEFAULT
+            })
+            .save(path)
+            .map_err(|e| FileError::new(path, format!("cannot write the recording: {e}")))?;
+        rec.set_log_time_enabled(false);
+        Ok(Recorder {
+            rec,
+            path: path.to_path_buf(),
+            failed: None,
+        })
+    }
+
+    fn note(&mut self, r: re_sdk::RecordingStreamResult<()>) {
+        if let Err(e) = r {
+            self.failed.get_or_insert_with(|| e.to_string());
+        }
+    }
+
+    /// The static scene: factory model, unexpected obstacles, robot body, mission.
+    pub fn world(&mut self, world: &World, robot: &RobotModel, things: &[Thing]) {
+        let rec = self.rec.clone();
+        let mut r = Vec::new();
+        r.push(rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP()));
+        for (origin, entity) in [
+            (Origin::Factory, "world/factory/solids"),
+            (Origin::Unexpected, "world/unexpected/solids"),
+        ] {
+            let sel: Vec<&Thing> = things.iter().filter(|t| t.origin == origin).collect();
+            if sel.is_empty() {
+                continue;
+            }
+            let solids: Vec<&Solid> = sel.iter().map(|t| &t.solid).collect();
+            let tint = (origin == Origin::Unexpected).then_some([220, 60, 40, 255]);
+            r.push(rec.log_static(entity, &boxes(&solids, sel.iter().map(|t| t.label.clone()).collect(), tint)));
+        }
+        let fl = &world.factory.floor;
+        r.push(rec.log_static(
+            "world/factory/floor",
+            &Boxes3D::from_mins_and_sizes(
+                [[fl.min[0] as f32, fl.min[1] as f32, -0.01]],
+                [[(fl.max[0] - fl.min[0]) as f32, (fl.max[1] - fl.min[1]) as f32, 0.01]],
+            )
+            .with_colors([[200u8, 200, 195, 255]])
+            .with_fill_mode(FillMode::Solid),
+        ));
+        let targets = &world.factory.targets;
+        if !targets.is_empty() {
+            r.push(rec.log_static(
+                "world/factory/targets",
+                &Points3D::new(targets.iter().map(|t| [t.position[0] as f32, t.position[1] as f32, t.height as f32]))
+                    .with_radii([0.06_f32])
+                    .with_colors([[255u8, 220, 0, 255]])
+                    .with_labels(targets.iter().map(|t| format!("#{}", t.id))),
+            ));
+        }
+        r.push(rec.log_static(
+            "world/plan/waypoints",
+            &Points3D::new(world.mission.waypoints.iter().map(|p| [p[0] as f32, p[1] as f32, 0.05]))
+                .with_radii([0.12_f32])
+                .with_colors([[40u8, 200, 90, 255]]),
+        ));
+        let mut body: Vec<(nalgebra::Vector3<f64>, nalgebra::Vector3<f64>)> =
+            vec![(robot.chassis.center, robot.chassis.half)];
+        body.extend(robot.body.iter().map(|b| (b.center, b.half)));
+        for (entity, color) in [
+            ("world/robot/truth/body", [40u8, 40, 40, 255]),
+            ("world/robot/estimate/body", [0u8, 180, 255, 255]),
+        ] {
+            let fill = if entity.contains("truth") { FillMode::Solid } else { FillMode::MajorWireframe };
+            r.push(rec.log_static(
+                entity,
+                &Boxes3D::from_centers_and_half_sizes(
+                    body.iter().map(|(c, _)| [c.x as f32, c.y as f32, c.z as f32]),
+                    body.iter().map(|(_, h)| [h.x as f32, h.y as f32, h.z as f32]),
+                )
+                .with_colors([color])
+                .with_fill_mode(fill),
+            ));
+        }
+        for x in r {
+            self.note(x);
+        }
+    }
+
+    pub fn tick(&mut self, t: &TickRecord, scanner: [f64; 3]) {
+        let rec = self.rec.clone();
+        rec.set_duration_secs("sim_time", t.time);
+        let mut r = vec![
+            rec.log("world/robot/truth", &pose_transform(&t.truth)),
+            rec.log("world/robot/estimate", &pose_transform(&t.estimate)),
+            rec.log("metrics/position_error_m", &Scalars::single(t.truth.distance_to([t.estimate.x, t.estimate.y]))),
+            rec.log(
+                "metrics/heading_error_deg",
+                &Scalars::single(crate::math::wrap_angle(t.estimate.yaw - t.truth.yaw).to_degrees()),
+            ),
+            rec.log("metrics/sigma_position_m", &Scalars::single(t.sigma_pos)),
+            rec.log("metrics/sigma_heading_deg", &Scalars::single(t.sigma_yaw.to_degrees())),
+            rec.log("metrics/speed_mps", &Scalars::single(t.speed)),
+            rec.log("metrics/clearance_m", &Scalars::single(t.clearance)),
+        ];
+        // Each bearing drawn from the scanner along the measured direction, as far as the target
+        // it names lies from the estimated pose: what the stack believes it saw.
+        let strips: Vec<Vec<[f32; 3]>> = t
+            .bearings
+            .iter()
+            .map(|(b, target)| {
+                let local = t.estimate.inverse_transform_point([target[0], target[1]]);
+                let range = (local[0] - scanner[0]).hypot(local[1] - scanner[1]);
+                let z = scanner[2] as f32;
+                vec![
+                    [scanner[0] as f32, scanner[1] as f32, z],
+                    [(scanner[0] + range * b.cos()) as f32, (scanner[1] + range * b.sin()) as f32, target[2] as f32],
+                ]
+            })
+            .collect();
+        r.push(rec.log(
+            "world/robot/estimate/bearings",
+            &LineStrips3D::new(strips).with_colors([[255u8, 120, 0, 255]]).with_radii([0.01_f32]),
+        ));
+        if let Some(path) = t.path {
+            r.push(rec.log(
+                "world/plan/path",
+                &LineStrips3D::new([path.iter().map(|p| [p[0] as f32, p[1] as f32, 0.03]).collect::<Vec<_>>()])
+                    .with_colors([[40u8, 200, 90, 255]])
+                    .with_radii([0.03_f32]),
+            ));
+        }
+        if !t.movers.is_empty() {
+            let solids: Vec<Solid> = t
+                .movers
+                .iter()
+                .map(|(s, p)| Solid { center: [p.x, p.y, s.center[2]], yaw: p.yaw, ..s.clone() })
+                .collect();
+            let refs: Vec<&Solid> = solids.iter().collect();
+            let labels = (0..refs.len()).map(|i| format!("mover#{i}")).collect();
+            r.push(rec.log("world/movers", &boxes(&refs, labels, Some([230, 120, 30, 255]))));
+        }
+        for (level, text) in &t.events {
+            r.push(rec.log("log", &TextLog::new(text.as_str()).with_level(level.clone())));
+        }
+        for x in r {
+            self.note(x);
+        }
+    }
+
+    /// Log final scalar results and close the file (footer written).
+    pub fn finish(mut self, summary: &[(String, f64)], verdict_text: &str) -> Result<PathBuf, FileError> {
+        let rec = self.rec.clone();
+        let mut r = Vec::new();
+        for (name, v) in summary {
+            r.push(rec.log_static(format!("summary/{name}"), &Scalars::single(*v)));
+        }
+        r.push(rec.log("log", &TextLog::new(verdict_text).with_level(TextLogLevel::INFO)));
+        for x in r {
+            self.note(x);
+        }
+        let flushed = rec.flush_blocking();
+        rec.disconnect();
+        drop(rec);
+        if let Some(e) = self.failed.take() {
+            return Err(FileError::new(&self.path, format!("logging failed: {e}")));
+        }
+        flushed.map_err(|e| FileError::new(&self.path, format!("could not finish the recording: {e}")))?;
+        Ok(self.path.clone())
+    }
+}

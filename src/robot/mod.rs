@@ -1,0 +1,565 @@
+//! The AGV as one typed model, loaded from its URDF (geometry, masses, joints, sensor mounts) and
+//! its TOML side file (sensor models, motor limits, rates). Everything the simulation and the
+//! stack need is validated here, so later stages never meet a default they did not ask for.
+
+pub mod spec;
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use toml::Spanned;
+
+use crate::error::{FileError, from_toml, line_col};
+
+/// A wheel on a continuous joint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Wheel {
+    pub joint: String,
+    pub link: String,
+    /// Centre of the wheel in the robot (base_link) frame.
+    pub position: Vector3<f64>,
+    pub radius: f64,
+    pub width: f64,
+    pub mass: f64,
+}
+
+/// A rigid box of the robot's body (chassis, mast), in the robot frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyBox {
+    pub link: String,
+    pub center: Vector3<f64>,
+    pub half: Vector3<f64>,
+    pub mass: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Caster {
+    pub link: String,
+    pub center: Vector3<f64>,
+    pub radius: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Drive {
+    pub max_wheel_speed: f64,
+    pub max_wheel_torque: f64,
+    pub wheel_friction: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Control {
+    pub rate_hz: f64,
+    pub max_speed: f64,
+    pub max_yaw_rate: f64,
+    pub max_accel: f64,
+    pub max_yaw_accel: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Odometry {
+    pub ticks_per_rev: u32,
+    pub slip_sigma: f64,
+}
+
+/// The rotating IR bar-code scanner.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Localiser {
+    /// Scanner head centre in the robot frame.
+    pub position: Vector3<f64>,
+    pub rotation_hz: f64,
+    pub min_range: f64,
+    pub max_range: f64,
+    /// Half of the vertical acceptance angle, radians.
+    pub half_vertical_fov: f64,
+    pub bearing_sigma: f64,
+    pub dropout: f64,
+}
+
+/// Pinhole intrinsics in pixels (pixel centres at integer coordinates).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+/// The stereo pair: optical frames (x right, y down, z forward) in the robot frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StereoRig {
+    pub intrinsics: Intrinsics,
+    pub robot_from_left: Isometry3<f64>,
+    pub robot_from_right: Isometry3<f64>,
+    pub baseline: f64,
+    pub rate_hz: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotModel {
+    pub name: String,
+    pub urdf_path: PathBuf,
+    pub chassis: BodyBox,
+    /// Further rigid boxes fixed to the chassis (the mast).
+    pub body: Vec<BodyBox>,
+    pub left_wheel: Wheel,
+    pub right_wheel: Wheel,
+    pub casters: Vec<Caster>,
+    pub drive: Drive,
+    pub control: Control,
+    pub odometry: Odometry,
+    pub localiser: Localiser,
+    pub cameras: StereoRig,
+}
+
+impl RobotModel {
+    /// Distance between the wheel contact points.
+    pub fn track(&self) -> f64 {
+        (self.left_wheel.position.y - self.right_wheel.position.y).abs()
+    }
+
+    /// Nominal wheel radius (the mean of both).
+    pub fn wheel_radius(&self) -> f64 {
+        0.5 * (self.left_wheel.radius + self.right_wheel.radius)
+    }
+
+    /// Footprint of the chassis in the robot frame: (min x, max x, half width).
+    pub fn footprint(&self) -> (f64, f64, f64) {
+        let c = &self.chassis;
+        (c.center.x - c.half.x, c.center.x + c.half.x, c.half.y)
+    }
+
+    /// Radius of the largest circle about the robot origin inside the footprint.
+    pub fn inscribed_radius(&self) -> f64 {
+        let (xmin, xmax, hy) = self.footprint();
+        hy.min(xmax).min(-xmin)
+    }
+
+    /// Radius of the smallest circle about the robot origin containing the footprint.
+    pub fn circumscribed_radius(&self) -> f64 {
+        let (xmin, xmax, hy) = self.footprint();
+        xmax.abs().max(xmin.abs()).hypot(hy)
+    }
+
+    /// The default robot shipped in `robot/`.
+    pub fn default_path() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("robot/agv.toml")
+    }
+
+    pub fn load(toml_path: &Path) -> Result<RobotModel, FileError> {
+        let text = std::fs::read_to_string(toml_path).map_err(|e| {
+            FileError::new(
+                toml_path,
+                format!("cannot read the robot file: {e} (check the path)"),
+            )
+        })?;
+        let file: spec::RobotFile =
+            toml::from_str(&text).map_err(|e| from_toml(toml_path, &text, &e))?;
+        let urdf_path = toml_path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(file.urdf.get_ref());
+        let urdf_text = std::fs::read_to_string(&urdf_path).map_err(|e| {
+            FileError::new(
+                toml_path,
+                format!(
+                    "cannot read the URDF {}: {e}",
+                    urdf_path.display()
+                ),
+            )
+            .at(Some(line_col(&text, file.urdf.span().start)))
+            .field("urdf")
+        })?;
+        build(toml_path, &text, &file, &urdf_path, &urdf_text)
+    }
+}
+
+/// The line of the first occurrence of `needle` in `text`, for pointing at URDF elements.
+fn find_line(text: &str, needle: &str) -> Option<(usize, usize)> {
+    text.find(needle).map(|o| line_col(text, o))
+}
+
+fn iso_from_urdf(p: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [r, pi, y] = p.rpy.0;
+    Isometry3::from_parts(
+        Translation3::new(p.xyz[0], p.xyz[1], p.xyz[2]),
+        UnitQuaternion::from_euler_angles(r, pi, y),
+    )
+}
+
+struct Ctx<'a> {
+    toml_path: &'a Path,
+    toml_text: &'a str,
+    urdf_path: &'a Path,
+    urdf_text: &'a str,
+    robot: urdf_rs::Robot,
+}
+
+impl Ctx<'_> {
+    fn toml_err<T>(&self, s: &Spanned<T>, field: &str, msg: impl Into<String>) -> FileError {
+        FileError::new(self.toml_path, msg)
+            .at(Some(line_col(self.toml_text, s.span().start)))
+            .field(field)
+    }
+
+    fn urdf_err(&self, needle: &str, msg: impl Into<String>) -> FileError {
+        FileError::new(self.urdf_path, msg).at(find_line(self.urdf_text, needle))
+    }
+
+    fn link(&self, name: &str) -> Option<&urdf_rs::Link> {
+        self.robot.links.iter().find(|l| l.name == name)
+    }
+
+    fn joint(&self, name: &str) -> Option<&urdf_rs::Joint> {
+        self.robot.joints.iter().find(|j| j.name == name)
+    }
+
+    /// `root_from_link` by walking the joint chain up to the root link.
+    fn root_from(&self, link: &str) -> Result<Isometry3<f64>, FileError> {
+        let mut iso = Isometry3::identity();
+        let mut cur = link.to_string();
+        for _ in 0..=self.robot.joints.len() {
+            match self.robot.joints.iter().find(|j| j.child.link == cur) {
+                Some(j) => {
+                    iso = iso_from_urdf(&j.origin) * iso;
+                    cur = j.parent.link.clone();
+                }
+                None => return Ok(iso),
+            }
+        }
+        Err(self.urdf_err(
+            &format!("\"{link}\""),
+            format!("the joints above link `{link}` form a loop; a URDF must be a tree"),
+        ))
+    }
+
+    fn mass(&self, link: &urdf_rs::Link) -> Result<f64, FileError> {
+        let m = link.inertial.mass.value;
+        if !(m.is_finite() && m > 0.0) {
+            return Err(self.urdf_err(
+                &format!("name=\"{}\"", link.name),
+                format!(
+                    "link `{}` needs an <inertial> with a positive <mass> (got {m}); the simulation needs its mass",
+                    link.name
+                ),
+            ));
+        }
+        Ok(m)
+    }
+
+    fn box_of(&self, link_name: &str) -> Result<BodyBox, FileError> {
+        let link = self.link(link_name).ok_or_else(|| {
+            self.urdf_err("<robot", format!("there is no link `{link_name}`"))
+        })?;
+        let geom = link.collision.first().map(|c| (&c.geometry, &c.origin));
+        let Some((urdf_rs::Geometry::Box { size }, origin)) = geom else {
+            return Err(self.urdf_err(
+                &format!("name=\"{link_name}\""),
+                format!("link `{link_name}` needs a <collision> with a <box> geometry"),
+            ));
+        };
+        if size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(self.urdf_err(
+                &format!("name=\"{link_name}\""),
+                format!("link `{link_name}`: box sizes must be positive, got {:?}", size.0),
+            ));
+        }
+        let root_from_link = self.root_from(link_name)?;
+        let center = root_from_link * iso_from_urdf(origin);
+        Ok(BodyBox {
+            link: link_name.to_string(),
+            center: center.translation.vector,
+            half: Vector3::new(size[0], size[1], size[2]) * 0.5,
+            mass: self.mass(link)?,
+        })
+    }
+
+    fn wheel(&self, joint_name: &str, field: &Spanned<spec::DriveSpec>, key: &str) -> Result<Wheel, FileError> {
+        let joint = self.joint(joint_name).ok_or_else(|| {
+            self.toml_err(
+                field,
+                &format!("drive.{key}"),
+                format!("the URDF {} has no joint `{joint_name}`", self.urdf_path.display()),
+            )
+        })?;
+        let needle = format!("name=\"{joint_name}\"");
+        if joint.joint_type != urdf_rs::JointType::Continuous {
+            return Err(self.urdf_err(&needle, format!("wheel joint `{joint_name}` must be type=\"continuous\"")));
+        }
+        let axis = Vector3::new(joint.axis.xyz[0], joint.axis.xyz[1], joint.axis.xyz[2]);
+        let root_from_joint = self.root_from(&joint.child.link)?;
+        let axis_root = root_from_joint.rotation * axis;
+        if axis_root.norm() < 1e-9 || (axis_root.normalize().y.abs() - 1.0).abs() > 1e-3 {
+            return Err(self.urdf_err(
+                &needle,
+                format!("wheel joint `{joint_name}` must turn about the robot's y axis (<axis xyz=\"0 1 0\"/>), got {:?}", joint.axis.xyz.0),
+            ));
+        }
+        let link = self.link(&joint.child.link).ok_or_else(|| {
+            self.urdf_err(&needle, format!("joint `{joint_name}` names a missing child link `{}`", joint.child.link))
+        })?;
+        let Some(urdf_rs::Geometry::Cylinder { radius, length }) = link.collision.first().map(|c| &c.geometry) else {
+            return Err(self.urdf_err(
+                &format!("name=\"{}\"", link.name),
+                format!("wheel link `{}` needs a <collision> with a <cylinder>", link.name),
+            ));
+        };
+        if !(radius.is_finite() && *radius > 0.01 && length.is_finite() && *length > 0.0) {
+            return Err(self.urdf_err(
+                &format!("name=\"{}\"", link.name),
+                format!("wheel link `{}`: cylinder radius must exceed 1 cm and length be positive", link.name),
+            ));
+        }
+        Ok(Wheel {
+            joint: joint_name.to_string(),
+            link: link.name.clone(),
+            position: root_from_joint.translation.vector,
+            radius: *radius,
+            width: *length,
+            mass: self.mass(link)?,
+        })
+    }
+
+    fn mount(&self, link: &str, s: &Spanned<impl Sized>, field: &str) -> Result<Isometry3<f64>, FileError> {
+        if self.link(link).is_none() {
+            return Err(self.toml_err(
+                s,
+                field,
+                format!("the URDF {} has no link `{link}`", self.urdf_path.display()),
+            ));
+        }
+        self.root_from(link)
+    }
+}
+
+fn positive<T>(ctx: &Ctx, s: &Spanned<T>, field: &str, v: f64) -> Result<f64, FileError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(ctx.toml_err(s, field, format!("must be a positive number, got {v}")))
+    }
+}
+
+fn build(
+    toml_path: &Path,
+    toml_text: &str,
+    f: &spec::RobotFile,
+    urdf_path: &Path,
+    urdf_text: &str,
+) -> Result<RobotModel, FileError> {
+    let robot = urdf_rs::read_from_string(urdf_text).map_err(|e| {
+        FileError::new(urdf_path, format!("not a valid URDF: {e}"))
+    })?;
+    let ctx = Ctx {
+        toml_path,
+        toml_text,
+        urdf_path,
+        urdf_text,
+        robot,
+    };
+    for j in &ctx.robot.joints {
+        for l in [&j.parent.link, &j.child.link] {
+            if ctx.link(l).is_none() {
+                return Err(ctx.urdf_err(
+                    &format!("name=\"{}\"", j.name),
+                    format!("joint `{}` names link `{l}`, which does not exist", j.name),
+                ));
+            }
+        }
+    }
+    let roots: Vec<&str> = ctx
+        .robot
+        .links
+        .iter()
+        .filter(|l| !ctx.robot.joints.iter().any(|j| j.child.link == l.name))
+        .map(|l| l.name.as_str())
+        .collect();
+    if roots.len() != 1 {
+        return Err(ctx.urdf_err(
+            "<robot",
+            format!("the URDF must have exactly one root link (base_link); found {roots:?}"),
+        ));
+    }
+    let chassis = ctx.box_of(roots[0])?;
+    if chassis.half.x < 0.2 || chassis.half.y < 0.15 {
+        return Err(ctx.urdf_err(&format!("name=\"{}\"", roots[0]), "the chassis box must be at least 0.4 x 0.3 m"));
+    }
+
+    let d = f.drive.get_ref();
+    let left_wheel = ctx.wheel(&d.left_wheel_joint, &f.drive, "left_wheel_joint")?;
+    let right_wheel = ctx.wheel(&d.right_wheel_joint, &f.drive, "right_wheel_joint")?;
+    if left_wheel.position.y <= right_wheel.position.y + 0.05 {
+        return Err(ctx.toml_err(
+            &f.drive,
+            "drive",
+            format!(
+                "the left wheel (y = {:.3}) must be left of the right wheel (y = {:.3}) by more than 5 cm: are the joints swapped?",
+                left_wheel.position.y, right_wheel.position.y
+            ),
+        ));
+    }
+    let drive = Drive {
+        max_wheel_speed: positive(&ctx, &f.drive, "drive.max_wheel_speed", d.max_wheel_speed)?,
+        max_wheel_torque: positive(&ctx, &f.drive, "drive.max_wheel_torque", d.max_wheel_torque)?,
+        wheel_friction: positive(&ctx, &f.drive, "drive.wheel_friction", d.wheel_friction)?,
+    };
+
+    let mut casters = Vec::new();
+    let mut body = Vec::new();
+    for j in &ctx.robot.joints {
+        if j.joint_type != urdf_rs::JointType::Fixed {
+            continue;
+        }
+        let Some(link) = ctx.link(&j.child.link) else { continue };
+        match link.collision.first().map(|c| &c.geometry) {
+            Some(urdf_rs::Geometry::Sphere { radius }) => {
+                let root_from = ctx.root_from(&link.name)?;
+                casters.push(Caster {
+                    link: link.name.clone(),
+                    center: root_from.translation.vector,
+                    radius: *radius,
+                });
+            }
+            Some(urdf_rs::Geometry::Box { .. }) => body.push(ctx.box_of(&link.name)?),
+            _ => {}
+        }
+    }
+
+    let c = f.control.get_ref();
+    let control = Control {
+        rate_hz: positive(&ctx, &f.control, "control.rate_hz", c.rate_hz)?,
+        max_speed: positive(&ctx, &f.control, "control.max_speed", c.max_speed)?,
+        max_yaw_rate: positive(&ctx, &f.control, "control.max_yaw_rate", c.max_yaw_rate)?,
+        max_accel: positive(&ctx, &f.control, "control.max_accel", c.max_accel)?,
+        max_yaw_accel: positive(&ctx, &f.control, "control.max_yaw_accel", c.max_yaw_accel)?,
+    };
+    let wheel_r = 0.5 * (left_wheel.radius + right_wheel.radius);
+    if control.max_speed > drive.max_wheel_speed * wheel_r {
+        return Err(ctx.toml_err(
+            &f.control,
+            "control.max_speed",
+            format!(
+                "{} m/s is faster than the wheels can go ({:.2} m/s = max_wheel_speed x wheel radius)",
+                control.max_speed,
+                drive.max_wheel_speed * wheel_r
+            ),
+        ));
+    }
+
+    let o = f.odometry.get_ref();
+    if o.ticks_per_rev < 16 {
+        return Err(ctx.toml_err(&f.odometry, "odometry.ticks_per_rev", "must be at least 16"));
+    }
+    if !(o.slip_sigma.is_finite() && (0.0..0.2).contains(&o.slip_sigma)) {
+        return Err(ctx.toml_err(&f.odometry, "odometry.slip_sigma", "must be in [0, 0.2)"));
+    }
+    let odometry = Odometry {
+        ticks_per_rev: o.ticks_per_rev,
+        slip_sigma: o.slip_sigma,
+    };
+
+    let l = f.localiser.get_ref();
+    let scanner = ctx.mount(&l.link, &f.localiser, "localiser.link")?;
+    let min_range = positive(&ctx, &f.localiser, "localiser.min_range", l.min_range)?;
+    let max_range = positive(&ctx, &f.localiser, "localiser.max_range", l.max_range)?;
+    if max_range <= min_range {
+        return Err(ctx.toml_err(&f.localiser, "localiser.max_range", "must exceed min_range"));
+    }
+    let vfov = positive(&ctx, &f.localiser, "localiser.vertical_fov_deg", l.vertical_fov_deg)?;
+    if vfov >= 180.0 {
+        return Err(ctx.toml_err(&f.localiser, "localiser.vertical_fov_deg", "must be below 180 degrees"));
+    }
+    if !(l.bearing_sigma_deg.is_finite() && l.bearing_sigma_deg >= 0.0 && l.bearing_sigma_deg < 5.0) {
+        return Err(ctx.toml_err(&f.localiser, "localiser.bearing_sigma_deg", "must be in [0, 5) degrees"));
+    }
+    if !(l.dropout.is_finite() && (0.0..1.0).contains(&l.dropout)) {
+        return Err(ctx.toml_err(&f.localiser, "localiser.dropout", "must be a probability in [0, 1)"));
+    }
+    let localiser = Localiser {
+        position: scanner.translation.vector,
+        rotation_hz: positive(&ctx, &f.localiser, "localiser.rotation_hz", l.rotation_hz)?,
+        min_range,
+        max_range,
+        half_vertical_fov: (vfov / 2.0).to_radians(),
+        bearing_sigma: l.bearing_sigma_deg.to_radians(),
+        dropout: l.dropout,
+    };
+
+    let cs = f.cameras.get_ref();
+    if cs.width < 16 || cs.height < 16 || cs.width > 8192 || cs.height > 8192 {
+        return Err(ctx.toml_err(&f.cameras, "cameras.width", "image sizes must be in 16..=8192 pixels"));
+    }
+    let intrinsics = Intrinsics {
+        width: cs.width,
+        height: cs.height,
+        fx: positive(&ctx, &f.cameras, "cameras.fx", cs.fx)?,
+        fy: positive(&ctx, &f.cameras, "cameras.fy", cs.fy)?,
+        cx: cs.cx,
+        cy: cs.cy,
+    };
+    if !(cs.cx >= 0.0 && cs.cx < cs.width as f64 && cs.cy >= 0.0 && cs.cy < cs.height as f64) {
+        return Err(ctx.toml_err(&f.cameras, "cameras.cx", "the principal point must lie inside the image"));
+    }
+    // Link frame (x forward, y left, z up) from optical frame (x right, y down, z forward).
+    let link_from_optical = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0),
+    ));
+    let optical = Isometry3::from_parts(Translation3::identity(), link_from_optical);
+    let robot_from_left = ctx.mount(&cs.left_link, &f.cameras, "cameras.left_link")? * optical;
+    let robot_from_right = ctx.mount(&cs.right_link, &f.cameras, "cameras.right_link")? * optical;
+    // Rectified like the seed's fig. 6: the right camera sits on the left camera's x axis.
+    let left_from_right = robot_from_left.inverse() * robot_from_right;
+    let t = left_from_right.translation.vector;
+    if t.x <= 0.0 || t.y.abs() > 1e-6 || t.z.abs() > 1e-6 || left_from_right.rotation.angle() > 1e-6 {
+        return Err(ctx.toml_err(
+            &f.cameras,
+            "cameras",
+            format!(
+                "the camera links must form a rectified pair (right camera on the left camera's +x axis, same orientation); left_from_right translation is {:?}",
+                [t.x, t.y, t.z]
+            ),
+        ));
+    }
+    let cameras = StereoRig {
+        intrinsics,
+        robot_from_left,
+        robot_from_right,
+        baseline: t.x,
+        rate_hz: positive(&ctx, &f.cameras, "cameras.rate_hz", cs.rate_hz)?,
+    };
+
+    Ok(RobotModel {
+        name: ctx.robot.name.clone(),
+        urdf_path: urdf_path.to_path_buf(),
+        chassis,
+        body,
+        left_wheel,
+        right_wheel,
+        casters,
+        drive,
+        control,
+        odometry,
+        localiser,
+        cameras,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_robot_loads() {
+        let r = RobotModel::load(&RobotModel::default_path()).expect("default robot");
+        assert!((r.track() - 0.58).abs() < 1e-9);
+        assert!((r.wheel_radius() - 0.1).abs() < 1e-9);
+        assert!((r.cameras.baseline - 0.3).abs() < 1e-9);
+        assert_eq!(r.casters.len(), 2);
+        assert_eq!(r.body.len(), 1);
+        // Optical axis of the left camera looks forward and slightly down.
+        let z = r.cameras.robot_from_left.rotation * Vector3::z();
+        assert!(z.x > 0.95 && z.z < -0.1, "{z:?}");
+        assert!((r.localiser.position.z - 1.47).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,267 @@
+//! The closed loop: a fixed physics step, sensors every step, the stack at the control rate,
+//! sim -> sensors -> stack -> command -> sim. Truth flows only into [`metrics`] and the recorder.
+
+pub mod metrics;
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use re_sdk_types::components::TextLogLevel;
+
+use crate::error::FileError;
+use crate::math::Pose2;
+use crate::nav::NavStatus;
+use crate::record::{Recorder, TickRecord};
+use crate::robot::RobotModel;
+use crate::sensors::noise::{Noise, stream};
+use crate::sensors::{BarcodeScanner, Encoders, Observation};
+use crate::sim::Sim;
+use crate::stack::Stack;
+use crate::world::World;
+pub use metrics::{Metrics, Verdict};
+
+/// How to run one world.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    pub seed: u64,
+    /// Stop after this many sim seconds (default: the scenario's deadline plus 5 s).
+    pub max_time: Option<f64>,
+    pub record: Option<PathBuf>,
+    pub trajectory: Option<PathBuf>,
+    /// Show a progress bar on stderr (for runs longer than a second).
+    pub progress: bool,
+    /// Set from outside (Ctrl-C) to end the run early; the recording is still finished.
+    pub interrupt: Option<Arc<AtomicBool>>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("{0}")]
+    File(#[from] FileError),
+    #[error("{0}")]
+    Config(String),
+}
+
+/// One row of the trajectory, per control tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryRow {
+    pub t: f64,
+    pub truth: Pose2,
+    pub estimate: Pose2,
+}
+
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    pub world: String,
+    pub seed: u64,
+    pub metrics: Metrics,
+    pub verdict: Verdict,
+    pub trajectory: Vec<TrajectoryRow>,
+    pub interrupted: bool,
+    /// Set when the recording could not be finished; the run's results still stand.
+    pub recording_error: Option<String>,
+}
+
+/// Ticks of the physics step per period of a rate, if it divides evenly.
+fn steps_per(step_hz: f64, rate_hz: f64) -> Option<u64> {
+    let n = step_hz / rate_hz;
+    let r = n.round();
+    ((n - r).abs() < 1e-9 && r >= 1.0).then_some(r as u64)
+}
+
+/// Run a world in closed loop.
+pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunReport, RunError> {
+    let control_every = steps_per(world.step_hz, robot.control.rate_hz).ok_or_else(|| {
+        RunError::Config(format!(
+            "the control rate {} Hz of {} does not divide the physics rate {} Hz of {}: choose rates whose ratio is a whole number",
+            robot.control.rate_hz,
+            robot.urdf_path.display(),
+            world.step_hz,
+            world.path.display()
+        ))
+    })?;
+    let limit = opts.max_time.unwrap_or(world.expect.within_s + 5.0);
+    if !(limit.is_finite() && limit > 0.0) {
+        return Err(RunError::Config(format!("--max-time must be a positive number of seconds, got {limit}")));
+    }
+
+    // Open the outputs first, so a bad path fails before any work is done.
+    let mut traj_out = match &opts.trajectory {
+        Some(p) => {
+            let f = std::fs::File::create(p)
+                .map_err(|e| FileError::new(p, format!("cannot write the trajectory: {e}")))?;
+            let mut w = std::io::BufWriter::new(f);
+            writeln!(w, "t,x_true,y_true,yaw_true,x_est,y_est,yaw_est")
+                .map_err(|e| FileError::new(p, format!("cannot write the trajectory: {e}")))?;
+            Some((p.clone(), w))
+        }
+        None => None,
+    };
+    let mut recorder = match &opts.record {
+        Some(p) => Some(Recorder::create(p, world, opts.seed)?),
+        None => None,
+    };
+
+    let mut sim = Sim::new(world, robot);
+    let mut encoders = Encoders::new(robot, opts.seed);
+    let mut scanner = BarcodeScanner::new(robot, &world.factory.targets, opts.seed);
+    // The operator's guess of the start pose: the truth blurred by the world's guess sigma. It is
+    // the only thing about the start the stack is told.
+    let mut guess_noise = Noise::new(opts.seed, stream::START_GUESS);
+    let guess = Pose2::new(
+        world.start.x + world.guess_sigma[0] * guess_noise.gaussian(),
+        world.start.y + world.guess_sigma[0] * guess_noise.gaussian(),
+        world.start.yaw + world.guess_sigma[1] * guess_noise.gaussian(),
+    );
+    let mut stack = Stack::new(&world.factory, robot, &world.mission, guess, world.guess_sigma, world.step_hz);
+    if let Some(r) = recorder.as_mut() {
+        r.world(world, robot, &sim.things);
+    }
+
+    let mut metrics = metrics::Tracker::new(world);
+    let mut obs = Observation::default();
+    let mut trajectory = Vec::new();
+    let wall = Instant::now();
+    let total_steps = (limit / sim.dt).ceil() as u64;
+    let mut bar: Option<indicatif::ProgressBar> = None;
+    let mut final_since: Option<f64> = None;
+    let mut interrupted = false;
+    let mut last_status = stack.status().clone();
+    let mut collisions_seen = 0usize;
+    let scanner_pos = [robot.localiser.position.x, robot.localiser.position.y, robot.localiser.position.z];
+    let mut traj_error: Option<FileError> = None;
+
+    while sim.step_index() < total_steps {
+        sim.step();
+        obs.odometry.push(encoders.read(&sim));
+        scanner.scan(&sim, &mut obs.bearings);
+        if sim.step_index() % control_every != 0 {
+            continue;
+        }
+        obs.time = sim.time();
+        let cmd = stack.tick(&obs);
+        sim.set_wheel_speeds(cmd.left, cmd.right);
+
+        // --- evaluation and recording only below: truth is read here and nowhere upstream ---
+        let truth = sim.truth();
+        let estimate = stack.estimate();
+        let (clearance, _) = sim.clearance();
+        metrics.tick(&truth, &estimate, stack.localised, clearance, stack.status());
+        let row = TrajectoryRow { t: obs.time, truth: truth.pose, estimate };
+        if let Some((p, w)) = traj_out.as_mut() {
+            let r = writeln!(
+                w,
+                "{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
+                row.t, row.truth.x, row.truth.y, row.truth.yaw, row.estimate.x, row.estimate.y, row.estimate.yaw
+            );
+            if let Err(e) = r {
+                traj_error.get_or_insert_with(|| FileError::new(p, format!("cannot write the trajectory: {e}")));
+            }
+        }
+        trajectory.push(row);
+        if let Some(r) = recorder.as_mut() {
+            let mut events = Vec::new();
+            if *stack.status() != last_status {
+                let text = match stack.status() {
+                    NavStatus::Unreachable(why) => format!("goal unreachable: {why}"),
+                    s => format!("status: {}", s.name()),
+                };
+                events.push((TextLogLevel::INFO.into(), text));
+            }
+            for c in &sim.collisions()[collisions_seen..] {
+                events.push((TextLogLevel::WARN.into(), format!("collision with {} at {:.2} s", c.with, c.time)));
+            }
+            if stack.nav.replanned {
+                events.push((TextLogLevel::DEBUG.into(), format!("plan #{}: {:.1} m", stack.nav.plans, crate::nav::planner::length(&stack.nav.path))));
+            }
+            let targets = &world.factory.targets;
+            let (sp, sy) = stack.ekf.sigmas();
+            let tick = TickRecord {
+                time: obs.time,
+                truth: truth.pose,
+                estimate,
+                sigma_pos: sp,
+                sigma_yaw: sy,
+                bearings: obs
+                    .bearings
+                    .iter()
+                    .filter_map(|b| {
+                        targets.iter().find(|t| t.id == b.id).map(|t| (b.bearing, [t.position[0], t.position[1], t.height]))
+                    })
+                    .collect(),
+                path: stack.nav.replanned.then_some(stack.nav.path.as_slice()),
+                movers: sim
+                    .mover_poses()
+                    .into_iter()
+                    .map(|(i, p)| (sim.things[i].solid.clone(), p))
+                    .collect(),
+                speed: truth.linvel.xy().norm(),
+                clearance,
+                events,
+            };
+            r.tick(&tick, scanner_pos);
+        }
+        collisions_seen = sim.collisions().len();
+        last_status = stack.status().clone();
+        obs.odometry.clear();
+        obs.bearings.clear();
+
+        if opts.progress && bar.is_none() && wall.elapsed().as_secs_f64() > 1.0 {
+            let b = indicatif::ProgressBar::new(total_steps);
+            b.set_style(
+                indicatif::ProgressStyle::with_template("{spinner} sim {msg} [{bar:30}] {percent}% ({elapsed})")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            bar = Some(b);
+        }
+        if let Some(b) = &bar {
+            b.set_position(sim.step_index());
+            b.set_message(format!("{:.1} s {}", sim.time(), stack.status().name()));
+        }
+        // Once the mission has ended, watch one more second to see the robot at rest.
+        if stack.status().is_final() {
+            let since = *final_since.get_or_insert(sim.time());
+            if sim.time() - since >= 1.0 {
+                break;
+            }
+        }
+        if opts.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst)) {
+            interrupted = true;
+            break;
+        }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let wall_s = wall.elapsed().as_secs_f64();
+    let truth = sim.truth();
+    let m = metrics.finish(&truth, sim.collisions(), sim.time(), wall_s, stack.nav.plans, stack.ekf.accepted, stack.ekf.rejected);
+    let verdict = metrics::verdict(world, &m, interrupted);
+
+    let mut recording_error = None;
+    if let Some(r) = recorder {
+        if let Err(e) = r.finish(&m.summary(), &verdict.to_string()) {
+            recording_error = Some(e.to_string());
+        }
+    }
+    if let Some((p, mut w)) = traj_out {
+        if let Err(e) = w.flush() {
+            traj_error.get_or_insert_with(|| FileError::new(&p, format!("cannot write the trajectory: {e}")));
+        }
+    }
+    if let Some(e) = traj_error {
+        return Err(e.into());
+    }
+    Ok(RunReport {
+        world: world.name.clone(),
+        seed: opts.seed,
+        metrics: m,
+        verdict,
+        trajectory,
+        interrupted,
+        recording_error,
+    })
+}

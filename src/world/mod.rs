@@ -1,0 +1,553 @@
+//! Worlds: the factory the robot knows, what exists only in the world, the mission and what the
+//! scenario expects. One TOML file per world in `worlds/` (format: README, `spec.rs`).
+//!
+//! The split between the two is a type boundary: [`FactoryModel`] is all the stack may be given;
+//! [`World::unexpected`] and [`World::movers`] go only to the simulator.
+
+pub mod spec;
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{FileError, from_toml, line_col};
+use crate::math::Pose2;
+pub use spec::{BoxKind, ExpectedOutcome, MoverMode};
+use toml::Spanned;
+
+/// Material names a world may use; each maps to a texture in `assets/`.
+pub const MATERIALS: &[&str] = &[
+    "floor_concrete",
+    "floor_epoxy",
+    "wall_paint",
+    "wall_brick",
+    "racking",
+    "pallet_wood",
+    "cardboard",
+    "concrete",
+    "metal",
+    "plastic_crate",
+    "barcode",
+];
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolidKind {
+    Wall,
+    Box(BoxKind),
+}
+
+impl SolidKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SolidKind::Wall => "wall",
+            SolidKind::Box(k) => k.name(),
+        }
+    }
+}
+
+/// An oriented box standing on (or above) the floor: every wall, rack, pallet and crate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solid {
+    pub kind: SolidKind,
+    /// Centre of the box in the world frame, metres.
+    pub center: [f64; 3],
+    /// Half extents along the box's own axes.
+    pub half: [f64; 3],
+    /// Rotation about +z, radians.
+    pub yaw: f64,
+    pub material: String,
+}
+
+impl Solid {
+    /// The four footprint corners on the floor, counter-clockwise.
+    pub fn footprint(&self) -> [[f64; 2]; 4] {
+        let p = Pose2::new(self.center[0], self.center[1], self.yaw);
+        let [hx, hy, _] = self.half;
+        [
+            p.transform_point([hx, hy]),
+            p.transform_point([-hx, hy]),
+            p.transform_point([-hx, -hy]),
+            p.transform_point([hx, -hy]),
+        ]
+    }
+
+    /// Does the footprint contain the floor point `q`?
+    pub fn contains_xy(&self, q: [f64; 2]) -> bool {
+        let p = Pose2::new(self.center[0], self.center[1], self.yaw);
+        let l = p.inverse_transform_point(q);
+        l[0].abs() <= self.half[0] && l[1].abs() <= self.half[1]
+    }
+}
+
+/// A bar-coded retroreflective target at a surveyed position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Target {
+    pub id: u32,
+    pub position: [f64; 2],
+    pub height: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Floor {
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+    pub material: String,
+}
+
+impl Floor {
+    pub fn contains(&self, p: [f64; 2]) -> bool {
+        p[0] >= self.min[0] && p[0] <= self.max[0] && p[1] >= self.min[1] && p[1] <= self.max[1]
+    }
+}
+
+/// The factory layout the robot's software holds: what the stack is allowed to know.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FactoryModel {
+    pub floor: Floor,
+    pub solids: Vec<Solid>,
+    pub targets: Vec<Target>,
+}
+
+/// A scripted obstacle moving along a polyline at constant speed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mover {
+    /// The body (its centre's x, y are taken from the path; z and yaw from motion).
+    pub solid: Solid,
+    pub path: Vec<[f64; 2]>,
+    pub speed: f64,
+    pub mode: MoverMode,
+    pub start_delay: f64,
+}
+
+impl Mover {
+    fn path_length(&self) -> f64 {
+        self.path
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum()
+    }
+
+    /// Where the mover is at sim time `t`: `(x, y, yaw)`; yaw follows the current segment.
+    pub fn pose_at(&self, t: f64) -> Pose2 {
+        let mut pts = self.path.clone();
+        if self.mode == MoverMode::Loop {
+            pts.push(self.path[0]);
+        }
+        let len: f64 = pts
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum();
+        let travelled = (t - self.start_delay).max(0.0) * self.speed;
+        let (mut s, reverse) = match self.mode {
+            MoverMode::Once => (travelled.min(len), false),
+            MoverMode::Loop => (travelled % len, false),
+            MoverMode::PingPong => {
+                let m = travelled % (2.0 * len);
+                if m <= len { (m, false) } else { (2.0 * len - m, true) }
+            }
+        };
+        let n = pts.len();
+        for (k, w) in pts.windows(2).enumerate() {
+            let seg = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+            if s <= seg || k + 2 == n {
+                let f = if seg > 0.0 { (s / seg).clamp(0.0, 1.0) } else { 0.0 };
+                let mut yaw = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
+                if reverse {
+                    yaw = crate::math::wrap_angle(yaw + std::f64::consts::PI);
+                }
+                return Pose2::new(
+                    w[0][0] + f * (w[1][0] - w[0][0]),
+                    w[0][1] + f * (w[1][1] - w[0][1]),
+                    yaw,
+                );
+            }
+            s -= seg;
+        }
+        Pose2::new(self.path[0][0], self.path[0][1], 0.0)
+    }
+}
+
+/// The mission handed to the stack.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mission {
+    pub waypoints: Vec<[f64; 2]>,
+    pub goal_tolerance: f64,
+}
+
+impl Mission {
+    pub fn goal(&self) -> [f64; 2] {
+        // Validation guarantees at least one waypoint.
+        self.waypoints.last().copied().unwrap_or([0.0, 0.0])
+    }
+}
+
+/// What the scenario must achieve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Expectations {
+    pub outcome: ExpectedOutcome,
+    pub within_s: f64,
+    pub max_collisions: u32,
+    pub min_clearance: f64,
+    pub max_position_error: f64,
+    pub max_heading_error: f64,
+}
+
+/// A whole world as loaded from a file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct World {
+    pub name: String,
+    pub description: String,
+    pub path: PathBuf,
+    pub step_hz: f64,
+    pub factory: FactoryModel,
+    /// Static obstacles that are not in the factory model.
+    pub unexpected: Vec<Solid>,
+    pub movers: Vec<Mover>,
+    /// The AGV's true start pose.
+    pub start: Pose2,
+    /// Standard deviation of the operator's start-pose guess: metres, radians.
+    pub guess_sigma: [f64; 2],
+    pub mission: Mission,
+    pub expect: Expectations,
+}
+
+impl World {
+    pub fn load(path: &Path) -> Result<World, FileError> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            FileError::new(
+                path,
+                format!("cannot read the world file: {e} (check the path)"),
+            )
+        })?;
+        World::from_str(&text, path)
+    }
+
+    /// Parse and validate world text; `path` is only used in messages.
+    pub fn from_str(text: &str, path: &Path) -> Result<World, FileError> {
+        let file: spec::WorldFile = toml::from_str(text).map_err(|e| from_toml(path, text, &e))?;
+        Builder { path, text }.build(file)
+    }
+}
+
+struct Builder<'a> {
+    path: &'a Path,
+    text: &'a str,
+}
+
+impl Builder<'_> {
+    fn err<T>(&self, span: &Spanned<T>, field: String, msg: impl Into<String>) -> FileError {
+        let at = if span.span().is_empty() && span.span().start == 0 {
+            None
+        } else {
+            Some(line_col(self.text, span.span().start))
+        };
+        FileError::new(self.path, msg).at(at).field(field)
+    }
+
+    fn finite<T>(&self, s: &Spanned<T>, field: &str, vals: &[f64]) -> Result<(), FileError> {
+        if vals.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.err(s, field.into(), "every number must be finite"))
+        }
+    }
+
+    fn material<T>(&self, s: &Spanned<T>, field: String, m: &str) -> Result<String, FileError> {
+        if MATERIALS.contains(&m) {
+            Ok(m.to_string())
+        } else {
+            Err(self.err(
+                s,
+                field,
+                format!(
+                    "unknown material `{m}`; use one of: {}",
+                    MATERIALS.join(", ")
+                ),
+            ))
+        }
+    }
+
+    fn solid_from_box(
+        &self,
+        b: &Spanned<spec::BoxSpec>,
+        at: &str,
+        floor: &Floor,
+    ) -> Result<Solid, FileError> {
+        let v = b.get_ref();
+        self.finite(b, at, &[v.center[0], v.center[1], v.yaw_deg, v.base])?;
+        self.finite(b, at, &v.size)?;
+        if v.size.iter().any(|s| *s <= 0.0) {
+            return Err(self.err(
+                b,
+                format!("{at}.size"),
+                format!(
+                    "every extent must be positive (metres), got {:?}",
+                    v.size
+                ),
+            ));
+        }
+        if v.base < 0.0 {
+            return Err(self.err(b, format!("{at}.base"), "must be >= 0 (metres above the floor)"));
+        }
+        if !floor.contains(v.center) {
+            return Err(self.err(
+                b,
+                format!("{at}.center"),
+                format!(
+                    "{:?} lies outside the floor {:?}..{:?}",
+                    v.center, floor.min, floor.max
+                ),
+            ));
+        }
+        let material = match &v.material {
+            Some(m) => self.material(b, format!("{at}.material"), m)?,
+            None => v.kind.default_material().to_string(),
+        };
+        Ok(Solid {
+            kind: SolidKind::Box(v.kind),
+            center: [v.center[0], v.center[1], v.base + v.size[2] / 2.0],
+            half: [v.size[0] / 2.0, v.size[1] / 2.0, v.size[2] / 2.0],
+            yaw: v.yaw_deg.to_radians(),
+            material,
+        })
+    }
+
+    fn build(&self, f: spec::WorldFile) -> Result<World, FileError> {
+        if f.name.trim().is_empty() {
+            return Err(FileError::new(self.path, "the world needs a non-empty name").field("name"));
+        }
+        let step = &f.sim.step_hz;
+        if !step.get_ref().is_finite() || *step.get_ref() < 50.0 || *step.get_ref() > 2000.0 {
+            return Err(self.err(
+                step,
+                "sim.step_hz".into(),
+                format!(
+                    "physics rate must be between 50 and 2000 Hz, got {}",
+                    step.get_ref()
+                ),
+            ));
+        }
+        let fl = f.floor.get_ref();
+        self.finite(&f.floor, "floor", &[fl.min[0], fl.min[1], fl.max[0], fl.max[1]])?;
+        if fl.max[0] <= fl.min[0] || fl.max[1] <= fl.min[1] {
+            return Err(self.err(
+                &f.floor,
+                "floor.max".into(),
+                format!(
+                    "max {:?} must exceed min {:?} in both x and y",
+                    fl.max, fl.min
+                ),
+            ));
+        }
+        let floor = Floor {
+            min: fl.min,
+            max: fl.max,
+            material: self.material(&f.floor, "floor.material".into(), &fl.material)?,
+        };
+
+        let mut solids = Vec::new();
+        for (i, w) in f.factory.walls.iter().enumerate() {
+            let at = format!("factory.walls[{i}]");
+            let v = w.get_ref();
+            self.finite(w, &at, &[v.from[0], v.from[1], v.to[0], v.to[1], v.thickness, v.height])?;
+            let len = (v.to[0] - v.from[0]).hypot(v.to[1] - v.from[1]);
+            if len < 1e-6 {
+                return Err(self.err(w, format!("{at}.to"), "a wall needs `from` and `to` apart"));
+            }
+            if v.thickness <= 0.0 || v.height <= 0.0 {
+                return Err(self.err(
+                    w,
+                    at,
+                    "`thickness` and `height` must be positive (metres)",
+                ));
+            }
+            let material = self.material(w, format!("{at}.material"), &v.material)?;
+            solids.push(Solid {
+                kind: SolidKind::Wall,
+                center: [
+                    (v.from[0] + v.to[0]) / 2.0,
+                    (v.from[1] + v.to[1]) / 2.0,
+                    v.height / 2.0,
+                ],
+                // Walls overlap by half their thickness at the ends, so corners close.
+                half: [len / 2.0 + v.thickness / 2.0, v.thickness / 2.0, v.height / 2.0],
+                yaw: (v.to[1] - v.from[1]).atan2(v.to[0] - v.from[0]),
+                material,
+            });
+        }
+        for (i, b) in f.factory.boxes.iter().enumerate() {
+            solids.push(self.solid_from_box(b, &format!("factory.boxes[{i}]"), &floor)?);
+        }
+
+        let mut targets: Vec<Target> = Vec::new();
+        for (i, t) in f.factory.targets.iter().enumerate() {
+            let at = format!("factory.targets[{i}]");
+            let v = t.get_ref();
+            self.finite(t, &at, &[v.position[0], v.position[1], v.height])?;
+            if targets.iter().any(|o| o.id == v.id) {
+                return Err(self.err(
+                    t,
+                    format!("{at}.id"),
+                    format!("target id {} is used twice; bar codes must be unique", v.id),
+                ));
+            }
+            if v.height <= 0.0 {
+                return Err(self.err(t, format!("{at}.height"), "must be positive (metres)"));
+            }
+            if !floor.contains(v.position) {
+                return Err(self.err(
+                    t,
+                    format!("{at}.position"),
+                    format!("{:?} lies outside the floor", v.position),
+                ));
+            }
+            targets.push(Target {
+                id: v.id,
+                position: v.position,
+                height: v.height,
+            });
+        }
+
+        let mut unexpected = Vec::new();
+        for (i, b) in f.unexpected.boxes.iter().enumerate() {
+            unexpected.push(self.solid_from_box(b, &format!("unexpected.boxes[{i}]"), &floor)?);
+        }
+        let mut movers = Vec::new();
+        for (i, m) in f.unexpected.movers.iter().enumerate() {
+            let at = format!("unexpected.movers[{i}]");
+            let v = m.get_ref();
+            self.finite(m, &at, &v.size)?;
+            self.finite(m, &at, &[v.speed, v.start_delay])?;
+            if v.path.len() < 2 {
+                return Err(self.err(m, format!("{at}.path"), "a mover needs at least two points"));
+            }
+            for p in &v.path {
+                self.finite(m, &format!("{at}.path"), p)?;
+                if !floor.contains(*p) {
+                    return Err(self.err(
+                        m,
+                        format!("{at}.path"),
+                        format!("point {p:?} lies outside the floor"),
+                    ));
+                }
+            }
+            if v.speed <= 0.0 || v.speed > 5.0 {
+                return Err(self.err(
+                    m,
+                    format!("{at}.speed"),
+                    format!("must be in (0, 5] m/s, got {}", v.speed),
+                ));
+            }
+            if v.size.iter().any(|s| *s <= 0.0) {
+                return Err(self.err(m, format!("{at}.size"), "every extent must be positive"));
+            }
+            if v.start_delay < 0.0 {
+                return Err(self.err(m, format!("{at}.start_delay"), "must be >= 0 seconds"));
+            }
+            let material = match &v.material {
+                Some(x) => self.material(m, format!("{at}.material"), x)?,
+                None => v.kind.default_material().to_string(),
+            };
+            let mover = Mover {
+                solid: Solid {
+                    kind: SolidKind::Box(v.kind),
+                    center: [v.path[0][0], v.path[0][1], v.size[2] / 2.0],
+                    half: [v.size[0] / 2.0, v.size[1] / 2.0, v.size[2] / 2.0],
+                    yaw: 0.0,
+                    material,
+                },
+                path: v.path.clone(),
+                speed: v.speed,
+                mode: v.mode,
+                start_delay: v.start_delay,
+            };
+            if mover.path_length() < 1e-6 {
+                return Err(self.err(m, format!("{at}.path"), "the path has zero length"));
+            }
+            movers.push(mover);
+        }
+
+        let st = f.start.get_ref();
+        self.finite(&f.start, "start.pose", &st.pose)?;
+        self.finite(&f.start, "start.guess_sigma", &st.guess_sigma)?;
+        if !floor.contains([st.pose[0], st.pose[1]]) {
+            return Err(self.err(&f.start, "start.pose".into(), "the start lies outside the floor"));
+        }
+        if st.guess_sigma.iter().any(|s| *s < 0.0) || st.guess_sigma[0] > 2.0 {
+            return Err(self.err(
+                &f.start,
+                "start.guess_sigma".into(),
+                "must be [metres >= 0 and <= 2, degrees >= 0]",
+            ));
+        }
+        let start_xy = [st.pose[0], st.pose[1]];
+        if let Some(s) = solids.iter().chain(&unexpected).find(|s| s.contains_xy(start_xy)) {
+            return Err(self.err(
+                &f.start,
+                "start.pose".into(),
+                format!("the start lies inside a {}; move it to free floor", s.kind.name()),
+            ));
+        }
+
+        let mi = f.mission.get_ref();
+        if mi.waypoints.is_empty() {
+            return Err(self.err(&f.mission, "mission.waypoints".into(), "give at least one waypoint (the last is the goal)"));
+        }
+        for p in &mi.waypoints {
+            self.finite(&f.mission, "mission.waypoints", p)?;
+            if !floor.contains(*p) {
+                return Err(self.err(
+                    &f.mission,
+                    "mission.waypoints".into(),
+                    format!("waypoint {p:?} lies outside the floor"),
+                ));
+            }
+        }
+        if !(mi.goal_tolerance.is_finite() && mi.goal_tolerance > 0.0 && mi.goal_tolerance <= 2.0) {
+            return Err(self.err(&f.mission, "mission.goal_tolerance".into(), "must be in (0, 2] metres"));
+        }
+
+        let ex = f.expect.get_ref();
+        self.finite(
+            &f.expect,
+            "expect",
+            &[ex.within_s, ex.min_clearance, ex.max_position_error, ex.max_heading_error_deg],
+        )?;
+        if ex.within_s <= 0.0 || ex.within_s > 3600.0 {
+            return Err(self.err(&f.expect, "expect.within_s".into(), "must be in (0, 3600] seconds"));
+        }
+        if ex.min_clearance < 0.0 || ex.max_position_error <= 0.0 || ex.max_heading_error_deg <= 0.0 {
+            return Err(self.err(
+                &f.expect,
+                "expect".into(),
+                "`min_clearance` must be >= 0, `max_position_error` and `max_heading_error_deg` > 0",
+            ));
+        }
+
+        Ok(World {
+            name: f.name,
+            description: f.description,
+            path: self.path.to_path_buf(),
+            step_hz: *step.get_ref(),
+            factory: FactoryModel {
+                floor,
+                solids,
+                targets,
+            },
+            unexpected,
+            movers,
+            start: Pose2::new(st.pose[0], st.pose[1], st.pose[2].to_radians()),
+            guess_sigma: [st.guess_sigma[0], st.guess_sigma[1].to_radians()],
+            mission: Mission {
+                waypoints: mi.waypoints.clone(),
+                goal_tolerance: mi.goal_tolerance,
+            },
+            expect: Expectations {
+                outcome: ex.outcome,
+                within_s: ex.within_s,
+                max_collisions: ex.max_collisions,
+                min_clearance: ex.min_clearance,
+                max_position_error: ex.max_position_error,
+                max_heading_error: ex.max_heading_error_deg.to_radians(),
+            },
+        })
+    }
+}

@@ -1,0 +1,82 @@
+//! Recordings open in rerun: every file a test writes is checked with the real rerun CLI, two runs
+//! of one seed hold the same data, and a run stopped by Ctrl-C still leaves a finished file.
+
+mod common;
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[test]
+fn cli_run_writes_a_verified_recording_and_trajectory() {
+    let dir = common::scratch("rec");
+    let rrd = dir.join("a.rrd");
+    let csv = dir.join("a.csv");
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["run", "--seed", "4", "--max-time", "12", "--record"])
+        .arg(&rrd)
+        .arg("--trajectory")
+        .arg(&csv)
+        .output()
+        .expect("agv runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    // A 12 s cut-off cannot reach the goal, so the verdict fails (exit 1), but the files stand.
+    assert_eq!(out.status.code(), Some(1), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("real-time factor"), "{stdout}");
+    common::verify_recording(&rrd);
+    let text = std::fs::read_to_string(&csv).expect("trajectory");
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t,x_true,y_true,yaw_true,x_est,y_est,yaw_est"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().expect("number")).collect())
+        .collect();
+    assert_eq!(rows.len(), 240, "one row per 20 Hz control tick over 12 s");
+    assert!(rows.iter().all(|r| r.len() == 7));
+
+    // Same seed again: the same data.
+    let rrd2 = dir.join("b.rrd");
+    let st = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["run", "--seed", "4", "--max-time", "12", "--record"])
+        .arg(&rrd2)
+        .stdout(Stdio::null())
+        .status()
+        .expect("agv runs");
+    assert_eq!(st.code(), Some(1));
+    common::verify_recording(&rrd2);
+    let (same, text) = common::recordings_equal(&rrd, &rrd2);
+    assert!(same, "same seed, different recordings: {text}");
+    // And another seed must differ, or the comparison proves nothing.
+    let rrd3 = dir.join("c.rrd");
+    Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["run", "--seed", "5", "--max-time", "12", "--record"])
+        .arg(&rrd3)
+        .stdout(Stdio::null())
+        .status()
+        .expect("agv runs");
+    let (same, _) = common::recordings_equal(&rrd, &rrd3);
+    assert!(!same, "different seeds gave recordings rerun calls equal");
+}
+
+#[test]
+fn ctrl_c_still_finishes_the_recording() {
+    let dir = common::scratch("sigint");
+    let rrd = dir.join("int.rrd");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["run", "--record"])
+        .arg(&rrd)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("agv starts");
+    // Let it get going, then interrupt as a terminal's Ctrl-C would.
+    let t0 = Instant::now();
+    while !rrd.exists() && t0.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    let pid = child.id().to_string();
+    let killed = Command::new("kill").args(["-INT", &pid]).status().expect("kill");
+    assert!(killed.success());
+    let out = child.wait_with_output().expect("agv exits");
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stdout));
+    common::verify_recording(&rrd);
+}
