@@ -55,15 +55,35 @@ impl fmt::Display for FileError {
 
 impl std::error::Error for FileError {}
 
+/// 1-based (line, column) of the line that sets `key` in the table that starts at byte
+/// `within.start` of `text` (up to the next table header), or of that start if the key is not
+/// written there (a default, or a whole-table problem).
+pub fn key_line_col(text: &str, within: Range<usize>, key: &str) -> (usize, usize) {
+    let start = within.start.min(text.len());
+    let mut pos = start;
+    for (n, line) in text[start..].split_inclusive('\n').enumerate() {
+        let t = line.trim_start();
+        if n > 0 && t.starts_with('[') {
+            break;
+        }
+        if let Some(rest) = t.strip_prefix(key)
+            && rest.trim_start().starts_with('=')
+        {
+            return line_col(text, pos + (line.len() - t.len()));
+        }
+        pos += line.len();
+    }
+    line_col(text, start)
+}
+
 /// 1-based (line, column) of a byte offset in `text`.
 pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let offset = offset.min(text.len());
     let before = &text[..offset];
     let line = before.matches('\n').count() + 1;
-    let col = before
-        .rfind('\n')
-        .map_or(before.chars().count(), |nl| before[nl + 1..].chars().count())
-        + 1;
+    let col = before.rfind('\n').map_or(before.chars().count(), |nl| {
+        before[nl + 1..].chars().count()
+    }) + 1;
     (line, col)
 }
 
@@ -94,10 +114,10 @@ pub fn toml_table_at(text: &str, offset: usize) -> Option<String> {
                 };
                 current = Some(format!("{name}[{idx}]"));
             }
-        } else if let Some(rest) = t.strip_prefix('[') {
-            if let Some(name) = rest.split(']').next() {
-                current = Some(name.trim().to_string());
-            }
+        } else if let Some(rest) = t.strip_prefix('[')
+            && let Some(name) = rest.split(']').next()
+        {
+            current = Some(name.trim().to_string());
         }
     }
     current
@@ -109,17 +129,31 @@ pub fn from_toml(file: &Path, text: &str, err: &toml::de::Error) -> FileError {
     let mut e = FileError::new(file, err.message().trim().to_string());
     if let Some(span) = span {
         e = e.at(Some(line_col(text, span.start)));
+        let is_key = |k: &str| {
+            !k.is_empty()
+                && k.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        };
+        // The span covers a key (unknown field) or a value (wrong type): in the second case the
+        // key is what stands before `=` on the value's line.
         let key = text
             .get(span.clone())
             .map(str::trim)
-            .filter(|k| {
-                !k.is_empty()
-                    && k.chars()
-                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-            })
-            .map(str::to_string);
+            .filter(|k| is_key(k))
+            .map(str::to_string)
+            .or_else(|| {
+                if err.message().contains("missing field") {
+                    return None;
+                }
+                let line_start = text[..span.start].rfind('\n').map_or(0, |i| i + 1);
+                let line = text[line_start..].lines().next().unwrap_or("");
+                let (k, _) = line.split_once('=')?;
+                let k = k.trim();
+                is_key(k).then(|| k.to_string())
+            });
         let table = toml_table_at(text, span.start);
         let field = match (table, key) {
+            (Some(t), Some(k)) if t == k || t.ends_with(&format!(".{k}")) => Some(t),
             (Some(t), Some(k)) => Some(format!("{t}.{k}")),
             (Some(t), None) => Some(t),
             (None, Some(k)) => Some(k),

@@ -12,7 +12,11 @@ use agv::run::{RunOptions, RunReport, run};
 use agv::world::World;
 
 #[derive(Parser)]
-#[command(name = "agv", version, about = "A navigation stack for a simulated AGV")]
+#[command(
+    name = "agv",
+    version,
+    about = "A navigation stack for a simulated AGV"
+)]
 struct Cli {
     /// The robot's TOML side file (its URDF is named inside it).
     #[arg(long, global = true, value_name = "FILE")]
@@ -70,10 +74,15 @@ fn print_report(r: &RunReport) {
         m.status.name(),
         match &m.status {
             agv::nav::NavStatus::Unreachable(why) => format!(" ({why})"),
-            _ => m.end_time.map_or(String::new(), |t| format!(" at {t:.1} s")),
+            _ => m
+                .end_time
+                .map_or(String::new(), |t| format!(" at {t:.1} s")),
         }
     );
-    println!("path       {:.1} m travelled, {} plan(s)", m.path_length, m.plans);
+    println!(
+        "path       {:.1} m travelled, {} plan(s)",
+        m.path_length, m.plans
+    );
     println!(
         "safety     {} collision(s), minimum clearance {:.3} m",
         m.collisions.len(),
@@ -99,14 +108,18 @@ fn print_report(r: &RunReport) {
 }
 
 fn world_files(dir: &Path) -> Result<Vec<PathBuf>, String> {
-    let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: cannot list worlds: {e}", dir.display()))?;
+    let rd = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: cannot list worlds: {e}", dir.display()))?;
     let mut files: Vec<PathBuf> = rd
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
     files.sort();
     if files.is_empty() {
-        return Err(format!("{}: no .toml world files in this folder", dir.display()));
+        return Err(format!(
+            "{}: no .toml world files in this folder",
+            dir.display()
+        ));
     }
     Ok(files)
 }
@@ -124,7 +137,13 @@ fn main() -> ExitCode {
 
 fn real_main(cli: Cli) -> Result<ExitCode, String> {
     match cli.command {
-        Command::Run { world, seed, record, trajectory, max_time } => {
+        Command::Run {
+            world,
+            seed,
+            record,
+            trajectory,
+            max_time,
+        } => {
             let robot = load_robot(cli.robot.as_deref())?;
             let path = world.unwrap_or_else(|| default_worlds_dir().join("aisle_loop.toml"));
             let world = World::load(&path).map_err(|e| e.to_string())?;
@@ -142,10 +161,14 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             };
             let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
             print_report(&report);
-            if let Some(r) = &record {
-                if report.recording_error.is_none() {
-                    println!("recording  {} (open with: rerun {})", r.display(), r.display());
-                }
+            if let Some(r) = &record
+                && report.recording_error.is_none()
+            {
+                println!(
+                    "recording  {} (open with: rerun {})",
+                    r.display(),
+                    r.display()
+                );
             }
             Ok(if report.interrupted {
                 ExitCode::from(130)
@@ -174,24 +197,39 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                     }
                 }
             }
-            Ok(if bad == 0 { ExitCode::SUCCESS } else { ExitCode::from(2) })
+            Ok(if bad == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(2)
+            })
         }
         Command::Scenarios { dir, seed } => {
             let robot = load_robot(cli.robot.as_deref())?;
             let dir = dir.unwrap_or_else(default_worlds_dir);
             let files = world_files(&dir)?;
-            println!("{:<24} {:>12} {:>8} {:>6} {:>10} {:>9} {:>6}  verdict", "world", "outcome", "time s", "coll", "clear m", "pos mm", "RTF");
+            println!(
+                "{:<24} {:>12} {:>8} {:>6} {:>10} {:>9} {:>6}  verdict",
+                "world", "outcome", "time s", "coll", "clear m", "pos mm", "RTF"
+            );
             let mut failed = 0;
             for f in &files {
                 let world = match World::load(f) {
                     Ok(w) => w,
                     Err(e) => {
                         failed += 1;
-                        println!("{:<24} error: {e}", f.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default());
+                        println!(
+                            "{:<24} error: {e}",
+                            f.file_stem()
+                                .map(|s| s.to_string_lossy().to_string())
+                                .unwrap_or_default()
+                        );
                         continue;
                     }
                 };
-                let opts = RunOptions { seed, ..RunOptions::default() };
+                let opts = RunOptions {
+                    seed,
+                    ..RunOptions::default()
+                };
                 match run(&world, &robot, &opts) {
                     Ok(r) => {
                         let m = &r.metrics;
@@ -217,7 +255,11 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                 }
             }
             println!("{} passed, {} failed", files.len() - failed, failed);
-            Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            Ok(if failed == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
         }
     }
 }

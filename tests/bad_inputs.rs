@@ -34,45 +34,181 @@ within_s = 30.0
 "#;
 
 /// (what is wrong, replace this, with this, the error must mention these, line expected)
-const WORLD_CASES: &[(&str, &str, &str, &[&str], Option<usize>)] = &[
-    ("unknown key", "height = 1.5", "height = 1.5\ncolour = \"red\"", &["colour", "factory.targets[0]"], Some(17)),
-    ("misspelt table", "[mission]", "[misison]", &["misison"], Some(20)),
-    ("wrong type", "within_s = 30.0", "within_s = \"soon\"", &["expect.within_s"], Some(24)),
-    ("negative size", "size = [2.0, 1.0, 2.0]", "size = [2.0, -1.0, 2.0]", &["factory.boxes[0].size", "positive"], Some(9)),
-    ("unknown kind", "kind = \"rack\"", "kind = \"shelf\"", &["shelf", "factory.boxes[0].kind"], Some(10)),
-    ("duplicate target id", "[start]", "[[factory.targets]]\nid = 1\nposition = [9.9, 4.0]\nheight = 1.5\n[start]", &["used twice", "factory.targets[1].id"], Some(18)),
-    ("box outside floor", "center = [5.0, 5.0]", "center = [50.0, 5.0]", &["factory.boxes[0].center", "outside the floor"], Some(9)),
-    ("start inside rack", "pose = [2.0, 2.0, 0.0]", "pose = [5.0, 5.0, 0.0]", &["start.pose", "inside a rack"], Some(20)),
-    ("empty waypoints", "waypoints = [[8.0, 2.0]]", "waypoints = []", &["mission.waypoints", "at least one"], Some(22)),
-    ("floor inverted", "max = [10.0, 8.0]", "max = [-10.0, 8.0]", &["floor.max"], Some(2)),
-    ("zero-length wall", "to = [10.0, 0.0]", "to = [0.0, 0.0]", &["factory.walls[0].to"], Some(5)),
-    ("missing expect", "[expect]\noutcome = \"reached\"\nwithin_s = 30.0\n", "", &["expect"], None),
-    ("bad outcome", "outcome = \"reached\"", "outcome = \"maybe\"", &["maybe", "expect.outcome"], Some(24)),
-    ("unknown material", "size = [2.0, 1.0, 2.0]", "size = [2.0, 1.0, 2.0]\nmaterial = \"gold\"", &["gold", "factory.boxes[0].material"], Some(9)),
-    ("not toml", "name = \"t\"", "name = \"t", &["t.toml"], Some(1)),
-    ("physics rate absurd", "[floor]", "[sim]\nstep_hz = 5.0\n[floor]", &["sim.step_hz"], Some(3)),
-    ("deadline negative", "within_s = 30.0", "within_s = -1.0", &["expect.within_s"], Some(23)),
-    ("waypoint off floor", "waypoints = [[8.0, 2.0]]", "waypoints = [[80.0, 2.0]]", &["mission.waypoints", "outside the floor"], Some(22)),
-    ("mover with one point", "[start]", "[[unexpected.movers]]\nkind = \"trolley\"\nsize = [1.0, 1.0, 1.0]\npath = [[3.0, 3.0]]\nspeed = 0.5\n[start]", &["unexpected.movers[0].path", "two points"], Some(18)),
+/// (what is wrong, replace this, with this, the error must mention these, line expected)
+type WorldCase = (
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static [&'static str],
+    Option<usize>,
+);
+
+const WORLD_CASES: &[WorldCase] = &[
+    (
+        "unknown key",
+        "height = 1.5",
+        "height = 1.5\ncolour = \"red\"",
+        &["colour", "factory.targets[0]"],
+        Some(16),
+    ),
+    (
+        "misspelt table",
+        "[mission]",
+        "[misison]",
+        &["misison"],
+        Some(18),
+    ),
+    (
+        "wrong type",
+        "within_s = 30.0",
+        "within_s = \"soon\"",
+        &["expect.within_s"],
+        Some(22),
+    ),
+    (
+        "negative size",
+        "size = [2.0, 1.0, 2.0]",
+        "size = [2.0, -1.0, 2.0]",
+        &["factory.boxes[0].size", "positive"],
+        Some(11),
+    ),
+    (
+        "unknown kind",
+        "kind = \"rack\"",
+        "kind = \"shelf\"",
+        &["shelf", "factory.boxes[0].kind"],
+        Some(9),
+    ),
+    (
+        "duplicate target id",
+        "[start]",
+        "[[factory.targets]]\nid = 1\nposition = [9.9, 4.0]\nheight = 1.5\n[start]",
+        &["used twice", "factory.targets[1].id"],
+        Some(17),
+    ),
+    (
+        "box outside floor",
+        "center = [5.0, 5.0]",
+        "center = [50.0, 5.0]",
+        &["factory.boxes[0].center", "outside the floor"],
+        Some(10),
+    ),
+    (
+        "start inside rack",
+        "pose = [2.0, 2.0, 0.0]",
+        "pose = [5.0, 5.0, 0.0]",
+        &["start.pose", "inside a rack"],
+        Some(17),
+    ),
+    (
+        "empty waypoints",
+        "waypoints = [[8.0, 2.0]]",
+        "waypoints = []",
+        &["mission.waypoints", "at least one"],
+        Some(19),
+    ),
+    (
+        "floor inverted",
+        "max = [10.0, 8.0]",
+        "max = [-10.0, 8.0]",
+        &["floor.max"],
+        Some(4),
+    ),
+    (
+        "zero-length wall",
+        "to = [10.0, 0.0]",
+        "to = [0.0, 0.0]",
+        &["factory.walls[0].to"],
+        Some(7),
+    ),
+    (
+        "missing expect",
+        "[expect]\noutcome = \"reached\"\nwithin_s = 30.0\n",
+        "",
+        &["expect"],
+        None,
+    ),
+    (
+        "bad outcome",
+        "outcome = \"reached\"",
+        "outcome = \"maybe\"",
+        &["maybe", "expect.outcome"],
+        Some(21),
+    ),
+    (
+        "unknown material",
+        "size = [2.0, 1.0, 2.0]",
+        "size = [2.0, 1.0, 2.0]\nmaterial = \"gold\"",
+        &["gold", "factory.boxes[0].material"],
+        Some(12),
+    ),
+    (
+        "not toml",
+        "name = \"t\"",
+        "name = \"t",
+        &["t.toml"],
+        Some(1),
+    ),
+    (
+        "physics rate absurd",
+        "[floor]",
+        "[sim]\nstep_hz = 5.0\n[floor]",
+        &["sim.step_hz"],
+        Some(3),
+    ),
+    (
+        "deadline negative",
+        "within_s = 30.0",
+        "within_s = -1.0",
+        &["expect.within_s"],
+        Some(22),
+    ),
+    (
+        "waypoint off floor",
+        "waypoints = [[8.0, 2.0]]",
+        "waypoints = [[80.0, 2.0]]",
+        &["mission.waypoints", "outside the floor"],
+        Some(19),
+    ),
+    (
+        "mover with one point",
+        "[start]",
+        "[[unexpected.movers]]\nkind = \"trolley\"\nsize = [1.0, 1.0, 1.0]\npath = [[3.0, 3.0]]\nspeed = 0.5\n[start]",
+        &["unexpected.movers[0].path", "two points"],
+        Some(19),
+    ),
 ];
 
 #[test]
 fn malformed_worlds_give_located_errors() {
-    assert!(World::from_str(GOOD_WORLD, Path::new("t.toml")).is_ok(), "the base world must be valid");
+    assert!(
+        World::from_str(GOOD_WORLD, Path::new("t.toml")).is_ok(),
+        "the base world must be valid"
+    );
     for (what, from, to, needles, line) in WORLD_CASES {
-        assert!(GOOD_WORLD.contains(from), "{what}: pattern not in the base world");
+        assert!(
+            GOOD_WORLD.contains(from),
+            "{what}: pattern not in the base world"
+        );
         let text = GOOD_WORLD.replacen(from, to, 1);
         let err = match World::from_str(&text, Path::new("t.toml")) {
             Ok(_) => panic!("{what}: accepted"),
             Err(e) => e,
         };
         let msg = err.to_string();
-        assert!(msg.starts_with("t.toml"), "{what}: the message must start with the file: {msg}");
+        assert!(
+            msg.starts_with("t.toml"),
+            "{what}: the message must start with the file: {msg}"
+        );
         for n in *needles {
             assert!(msg.contains(n), "{what}: `{n}` missing from: {msg}");
         }
         if let Some(l) = line {
-            assert_eq!(err.line.map(|x| x.0), Some(*l), "{what}: wrong line in: {msg}");
+            assert_eq!(
+                err.line.map(|x| x.0),
+                Some(*l),
+                "{what}: wrong line in: {msg}"
+            );
         }
     }
 }
@@ -82,9 +218,20 @@ fn robot_dir(name: &str, toml_edit: (&str, &str), urdf_edit: (&str, &str)) -> st
     let root = common::root().join("robot");
     let toml = std::fs::read_to_string(root.join("agv.toml")).expect("toml");
     let urdf = std::fs::read_to_string(root.join("agv.urdf")).expect("urdf");
-    assert!(toml.contains(toml_edit.0) && urdf.contains(urdf_edit.0), "{name}: pattern missing");
-    std::fs::write(dir.join("agv.toml"), toml.replacen(toml_edit.0, toml_edit.1, 1)).expect("write");
-    std::fs::write(dir.join("agv.urdf"), urdf.replacen(urdf_edit.0, urdf_edit.1, 1)).expect("write");
+    assert!(
+        toml.contains(toml_edit.0) && urdf.contains(urdf_edit.0),
+        "{name}: pattern missing"
+    );
+    std::fs::write(
+        dir.join("agv.toml"),
+        toml.replacen(toml_edit.0, toml_edit.1, 1),
+    )
+    .expect("write");
+    std::fs::write(
+        dir.join("agv.urdf"),
+        urdf.replacen(urdf_edit.0, urdf_edit.1, 1),
+    )
+    .expect("write");
     dir.join("agv.toml")
 }
 
@@ -93,17 +240,87 @@ fn malformed_robots_give_located_errors() {
     let none = ("urdf", "urdf");
     let unone = ("<robot", "<robot");
     // (name, toml edit, urdf edit, file the error names, must mention)
-    let cases: &[(&str, (&str, &str), (&str, &str), &str, &[&str])] = &[
-        ("missing wheel joint", ("left_wheel_joint = \"left_wheel_joint\"", "left_wheel_joint = \"lw\""), unone, "agv.toml", &["drive.left_wheel_joint", "lw"]),
-        ("wheel not continuous", none, ("name=\"left_wheel_joint\" type=\"continuous\"", "name=\"left_wheel_joint\" type=\"fixed\""), "agv.urdf", &["continuous"]),
-        ("no mass", none, ("<mass value=\"150\"/>", "<mass value=\"0\"/>"), "agv.urdf", &["base_link", "mass"]),
-        ("missing camera link", ("left_link = \"left_camera\"", "left_link = \"eye\""), unone, "agv.toml", &["cameras.left_link", "eye"]),
-        ("unknown key", ("rate_hz = 20.0", "rate_hz = 20.0\nturbo = true"), unone, "agv.toml", &["turbo"]),
-        ("speed beyond wheels", ("max_speed = 1.0", "max_speed = 5.0"), unone, "agv.toml", &["control.max_speed"]),
-        ("not xml", none, ("<robot name=\"agv\">", "<robot name=\"agv\""), "agv.urdf", &["URDF"]),
-        ("unrectified cameras", none, ("<origin xyz=\"0.06 -0.15 0.85\" rpy=\"0 0.2 0\"/>", "<origin xyz=\"0.06 -0.15 0.85\" rpy=\"0 0.25 0\"/>"), "agv.toml", &["rectified"]),
-        ("dangling joint", none, ("<child link=\"ir_scanner\"/>", "<child link=\"lidar\"/>"), "agv.urdf", &["lidar"]),
-        ("bad dropout", ("dropout = 0.02", "dropout = 1.5"), unone, "agv.toml", &["localiser.dropout"]),
+    type Edit = (&'static str, &'static str);
+    let cases: &[(&str, Edit, Edit, &str, &[&str])] = &[
+        (
+            "missing wheel joint",
+            (
+                "left_wheel_joint = \"left_wheel_joint\"",
+                "left_wheel_joint = \"lw\"",
+            ),
+            unone,
+            "agv.toml",
+            &["drive.left_wheel_joint", "lw"],
+        ),
+        (
+            "wheel not continuous",
+            none,
+            (
+                "name=\"left_wheel_joint\" type=\"continuous\"",
+                "name=\"left_wheel_joint\" type=\"fixed\"",
+            ),
+            "agv.urdf",
+            &["continuous"],
+        ),
+        (
+            "no mass",
+            none,
+            ("<mass value=\"150\"/>", "<mass value=\"0\"/>"),
+            "agv.urdf",
+            &["base_link", "mass"],
+        ),
+        (
+            "missing camera link",
+            ("left_link = \"left_camera\"", "left_link = \"eye\""),
+            unone,
+            "agv.toml",
+            &["cameras.left_link", "eye"],
+        ),
+        (
+            "unknown key",
+            ("rate_hz = 20.0", "rate_hz = 20.0\nturbo = true"),
+            unone,
+            "agv.toml",
+            &["turbo"],
+        ),
+        (
+            "speed beyond wheels",
+            ("max_speed = 1.0", "max_speed = 5.0"),
+            unone,
+            "agv.toml",
+            &["control.max_speed"],
+        ),
+        (
+            "not xml",
+            none,
+            ("<robot name=\"agv\">", "<robot name=\"agv\""),
+            "agv.urdf",
+            &["URDF"],
+        ),
+        (
+            "unrectified cameras",
+            none,
+            (
+                "<origin xyz=\"0.06 -0.15 0.85\" rpy=\"0 0.2 0\"/>",
+                "<origin xyz=\"0.06 -0.15 0.85\" rpy=\"0 0.25 0\"/>",
+            ),
+            "agv.toml",
+            &["rectified"],
+        ),
+        (
+            "dangling joint",
+            none,
+            ("<child link=\"ir_scanner\"/>", "<child link=\"lidar\"/>"),
+            "agv.urdf",
+            &["lidar"],
+        ),
+        (
+            "bad dropout",
+            ("dropout = 0.02", "dropout = 1.5"),
+            unone,
+            "agv.toml",
+            &["localiser.dropout"],
+        ),
     ];
     for (name, t, u, file, needles) in cases {
         let p = robot_dir(&name.replace(' ', "-"), *t, *u);
@@ -111,7 +328,10 @@ fn malformed_robots_give_located_errors() {
             Ok(_) => panic!("{name}: accepted"),
             Err(e) => e.to_string(),
         };
-        assert!(msg.contains(file), "{name}: the error must name {file}: {msg}");
+        assert!(
+            msg.contains(file),
+            "{name}: the error must name {file}: {msg}"
+        );
         for n in *needles {
             assert!(msg.contains(n), "{name}: `{n}` missing from: {msg}");
         }
@@ -122,18 +342,40 @@ fn malformed_robots_give_located_errors() {
 fn cli_reports_bad_files_and_exits_non_zero() {
     let dir = common::scratch("cli-bad");
     let bad = dir.join("bad.toml");
-    std::fs::write(&bad, GOOD_WORLD.replacen("size = [2.0, 1.0, 2.0]", "size = [2.0, 0.0, 2.0]", 1)).expect("write");
+    std::fs::write(
+        &bad,
+        GOOD_WORLD.replacen("size = [2.0, 1.0, 2.0]", "size = [2.0, 0.0, 2.0]", 1),
+    )
+    .expect("write");
     for args in [vec!["check"], vec!["run"]] {
-        let out = Command::new(env!("CARGO_BIN_EXE_agv")).args(&args).arg(&bad).output().expect("agv runs");
+        let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+            .args(&args)
+            .arg(&bad)
+            .output()
+            .expect("agv runs");
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains("bad.toml:9:1") && err.contains("factory.boxes[0].size"), "{args:?}: {err}");
+        assert!(
+            err.contains("bad.toml:11:1") && err.contains("factory.boxes[0].size"),
+            "{args:?}: {err}"
+        );
         assert!(!err.contains("panicked"), "{err}");
     }
-    let out = Command::new(env!("CARGO_BIN_EXE_agv")).args(["run", "/nonexistent/w.toml"]).output().expect("agv runs");
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["run", "/nonexistent/w.toml"])
+        .output()
+        .expect("agv runs");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/w.toml"));
     // Every shipped world passes `agv check`.
-    let out = Command::new(env!("CARGO_BIN_EXE_agv")).arg("check").args(common::world_files()).output().expect("agv runs");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .arg("check")
+        .args(common::world_files())
+        .output()
+        .expect("agv runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

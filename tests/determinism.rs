@@ -8,9 +8,17 @@ use agv::run::{RunOptions, run};
 fn trajectory_bits(seed: u64) -> Vec<[u64; 7]> {
     let world = common::world("aisle_loop");
     let robot = common::robot();
-    let opts = RunOptions { seed, max_time: Some(25.0), ..RunOptions::default() };
+    let opts = RunOptions {
+        seed,
+        max_time: Some(25.0),
+        ..RunOptions::default()
+    };
     let r = run(&world, &robot, &opts).expect("run");
-    assert!(r.trajectory.len() > 400, "the run must be long enough to drive ({} ticks)", r.trajectory.len());
+    assert!(
+        r.trajectory.len() > 400,
+        "the run must be long enough to drive ({} ticks)",
+        r.trajectory.len()
+    );
     r.trajectory
         .iter()
         .map(|row| {
@@ -35,5 +43,8 @@ fn same_seed_same_trajectory_bit_for_bit() {
     let first_diff = a.iter().zip(&b).position(|(x, y)| x != y);
     assert_eq!(first_diff, None, "runs diverge at tick {first_diff:?}");
     let c = trajectory_bits(8);
-    assert_ne!(a, c, "a different seed gave the identical run: the seed does not reach the noise");
+    assert_ne!(
+        a, c,
+        "a different seed gave the identical run: the seed does not reach the noise"
+    );
 }

@@ -20,14 +20,26 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
         .expect("agv runs");
     let stdout = String::from_utf8_lossy(&out.stdout);
     // A 12 s cut-off cannot reach the goal, so the verdict fails (exit 1), but the files stand.
-    assert_eq!(out.status.code(), Some(1), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(stdout.contains("real-time factor"), "{stdout}");
     common::verify_recording(&rrd);
     let text = std::fs::read_to_string(&csv).expect("trajectory");
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("t,x_true,y_true,yaw_true,x_est,y_est,yaw_est"));
+    assert_eq!(
+        lines.next(),
+        Some("t,x_true,y_true,yaw_true,x_est,y_est,yaw_est")
+    );
     let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse::<f64>().expect("number")).collect())
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse::<f64>().expect("number"))
+                .collect()
+        })
         .collect();
     assert_eq!(rows.len(), 240, "one row per 20 Hz control tick over 12 s");
     assert!(rows.iter().all(|r| r.len() == 7));
@@ -60,8 +72,26 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
 fn ctrl_c_still_finishes_the_recording() {
     let dir = common::scratch("sigint");
     let rrd = dir.join("int.rrd");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_agv"))
-        .args(["run", "--record"])
+    // The default loop takes well under a second of wall time: drive it 30 times round instead,
+    // so there is a run to interrupt.
+    let text =
+        std::fs::read_to_string(common::root().join("worlds/aisle_loop.toml")).expect("world");
+    let lap = "[18.0, 3.75], [18.0, 10.25], [4.0, 10.25], [4.0, 3.75]";
+    let laps = vec![lap; 30].join(", ");
+    let text = text
+        .replacen(
+            &format!("waypoints = [{lap}]"),
+            &format!("waypoints = [{laps}]"),
+            1,
+        )
+        .replacen("within_s = 120.0", "within_s = 3600.0", 1);
+    assert!(text.contains("within_s = 3600.0") && text.matches("[18.0, 3.75]").count() == 30);
+    let world = dir.join("long_loop.toml");
+    std::fs::write(&world, text).expect("write world");
+    let child = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .arg("run")
+        .arg(&world)
+        .arg("--record")
         .arg(&rrd)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -74,9 +104,17 @@ fn ctrl_c_still_finishes_the_recording() {
     }
     std::thread::sleep(Duration::from_millis(1500));
     let pid = child.id().to_string();
-    let killed = Command::new("kill").args(["-INT", &pid]).status().expect("kill");
+    let killed = Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .expect("kill");
     assert!(killed.success());
     let out = child.wait_with_output().expect("agv exits");
-    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     common::verify_recording(&rrd);
 }

@@ -9,7 +9,11 @@ use agv::world::World;
 fn every_world_meets_its_expectations() {
     let robot = common::robot();
     let files = common::world_files();
-    assert!(files.len() >= 4, "expected at least four worlds, found {}", files.len());
+    assert!(
+        files.len() >= 4,
+        "expected at least four worlds, found {}",
+        files.len()
+    );
     let results: Vec<(String, Result<String, String>)> = std::thread::scope(|s| {
         let handles: Vec<_> = files
             .iter()
@@ -39,7 +43,10 @@ fn every_world_meets_its_expectations() {
                 })
             })
             .collect();
-        handles.into_iter().map(|h| h.join().expect("scenario thread")).collect()
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("scenario thread"))
+            .collect()
     });
     let mut failed = Vec::new();
     for (name, r) in &results {

@@ -47,7 +47,13 @@ pub struct Ekf {
 
 impl Ekf {
     /// `step_hz` is the rate at which measurement steps are numbered (the physics rate).
-    pub fn new(robot: &RobotModel, targets: &[Target], guess: Pose2, guess_sigma: [f64; 2], step_hz: f64) -> Ekf {
+    pub fn new(
+        robot: &RobotModel,
+        targets: &[Target],
+        guess: Pose2,
+        guess_sigma: [f64; 2],
+        step_hz: f64,
+    ) -> Ekf {
         let sp = guess_sigma[0].max(1e-3).powi(2);
         let sy = guess_sigma[1].max(1e-4).powi(2);
         Ekf {
@@ -162,7 +168,9 @@ impl Ekf {
         let mut k = self.cov * h0.transpose() / s0;
         let mut h = h0;
         for _ in 0..3 {
-            let Some((zi, hi)) = self.observe(&x, &t) else { break };
+            let Some((zi, hi)) = self.observe(&x, &t) else {
+                break;
+            };
             let si = (hi * self.cov * hi.transpose())[(0, 0)] + r_var;
             k = self.cov * hi.transpose() / si;
             h = hi;
@@ -200,13 +208,19 @@ impl Ekf {
             let mut jtj = Matrix3::zeros();
             let mut jtr = Vector3::zeros();
             for r in &self.pending {
-                let Some(t) = self.targets.iter().find(|t| t.id == r.id) else { continue };
-                let Some((z, h)) = self.observe(&x, t) else { continue };
+                let Some(t) = self.targets.iter().find(|t| t.id == r.id) else {
+                    continue;
+                };
+                let Some((z, h)) = self.observe(&x, t) else {
+                    continue;
+                };
                 let res = wrap_angle(r.bearing - z);
                 jtj += h.transpose() * h;
                 jtr += h.transpose() * res;
             }
-            let Some(inv) = jtj.try_inverse() else { return false };
+            let Some(inv) = jtj.try_inverse() else {
+                return false;
+            };
             let dx = inv * jtr;
             x += dx;
             x[2] = wrap_angle(x[2]);
@@ -219,12 +233,19 @@ impl Ekf {
         // converging to the wrong place): keep collecting instead.
         let mut chi2 = 0.0;
         for r in &self.pending {
-            if let Some((z, _)) = self.targets.iter().find(|t| t.id == r.id).and_then(|t| self.observe(&x, t)) {
+            if let Some((z, _)) = self
+                .targets
+                .iter()
+                .find(|t| t.id == r.id)
+                .and_then(|t| self.observe(&x, t))
+            {
                 chi2 += wrap_angle(r.bearing - z).powi(2) / r_var;
             }
         }
         let dof = self.pending.len().saturating_sub(3).max(1) as f64;
-        let Some(cov) = info.try_inverse() else { return false };
+        let Some(cov) = info.try_inverse() else {
+            return false;
+        };
         if chi2 / dof > 4.0 {
             self.pending.drain(..self.pending.len() / 2);
             return false;

@@ -60,7 +60,10 @@ pub struct ObstacleLayer {
 
 impl ObstacleLayer {
     fn new(n: usize) -> Self {
-        Self { evidence: vec![0; n], threshold: 3 }
+        Self {
+            evidence: vec![0; n],
+            threshold: 3,
+        }
     }
 
     pub fn occupied(&self, idx: usize) -> bool {
@@ -131,7 +134,9 @@ impl Costmap {
 
     /// Recompute distances and costs from both layers.
     pub fn rebuild(&mut self) {
-        let occ: Vec<bool> = (0..self.static_layer.len()).map(|i| self.occupied(i)).collect();
+        let occ: Vec<bool> = (0..self.static_layer.len())
+            .map(|i| self.occupied(i))
+            .collect();
         self.distance = distance_transform(&self.spec, &occ);
         let inf = self.inflation;
         for (c, d) in self.cost.iter_mut().zip(&self.distance) {
@@ -219,7 +224,9 @@ fn distance_transform(spec: &GridSpec, occ: &[bool]) -> Vec<f32> {
         dt_1d(&buf[..w], &mut out[..w], &mut v, &mut z);
         f[j * w..(j + 1) * w].copy_from_slice(&out[..w]);
     }
-    f.iter().map(|d| (d.sqrt() * spec.resolution) as f32).collect()
+    f.iter()
+        .map(|d| (d.sqrt() * spec.resolution) as f32)
+        .collect()
 }
 
 fn dt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
@@ -259,7 +266,12 @@ mod tests {
 
     #[test]
     fn distance_transform_matches_brute_force() {
-        let spec = GridSpec { origin: [0.0, 0.0], resolution: 0.1, width: 23, height: 17 };
+        let spec = GridSpec {
+            origin: [0.0, 0.0],
+            resolution: 0.1,
+            width: 23,
+            height: 17,
+        };
         let mut occ = vec![false; 23 * 17];
         for &(i, j) in &[(3usize, 4usize), (15, 2), (20, 16), (7, 12)] {
             occ[spec.index(i, j)] = true;
@@ -271,12 +283,17 @@ mod tests {
                 for jj in 0..17 {
                     for ii in 0..23 {
                         if occ[spec.index(ii, jj)] {
-                            let dd = ((i as f64 - ii as f64).powi(2) + (j as f64 - jj as f64).powi(2)).sqrt();
+                            let dd = ((i as f64 - ii as f64).powi(2)
+                                + (j as f64 - jj as f64).powi(2))
+                            .sqrt();
                             best = best.min(dd);
                         }
                     }
                 }
-                assert!((d[spec.index(i, j)] as f64 - best * 0.1).abs() < 1e-4, "({i},{j})");
+                assert!(
+                    (d[spec.index(i, j)] as f64 - best * 0.1).abs() < 1e-4,
+                    "({i},{j})"
+                );
             }
         }
     }

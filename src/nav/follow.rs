@@ -49,7 +49,12 @@ pub struct Follower {
 
 impl Follower {
     pub fn new(params: FollowerParams) -> Self {
-        Self { params, v: 0.0, w: 0.0, closest: 0 }
+        Self {
+            params,
+            v: 0.0,
+            w: 0.0,
+            closest: 0,
+        }
     }
 
     /// A new path: restart the search for the closest point.
@@ -59,7 +64,8 @@ impl Follower {
 
     /// Distance from the robot to the path near where it is being followed.
     pub fn path_deviation(&self, pose: &Pose2, path: &[[f64; 2]]) -> f64 {
-        path.get(self.closest).map_or(f64::INFINITY, |p| pose.distance_to(*p))
+        path.get(self.closest)
+            .map_or(f64::INFINITY, |p| pose.distance_to(*p))
     }
 
     /// Decelerate to a stop within the limits.
@@ -77,7 +83,13 @@ impl Follower {
     }
 
     /// Body velocity command (m/s, rad/s) to follow `path` from `pose`.
-    pub fn command(&mut self, pose: &Pose2, path: &[[f64; 2]], map: &Costmap, dt: f64) -> (f64, f64) {
+    pub fn command(
+        &mut self,
+        pose: &Pose2,
+        path: &[[f64; 2]],
+        map: &Costmap,
+        dt: f64,
+    ) -> (f64, f64) {
         if path.len() < 2 {
             return self.stop(dt);
         }
@@ -100,8 +112,8 @@ impl Follower {
             .unwrap_or(path[path.len() - 1]);
         let local = pose.inverse_transform_point(target);
         let alpha = local[1].atan2(local[0]);
-        let remaining: f64 = pose.distance_to(path[self.closest])
-            + super::planner::length(&path[self.closest..]);
+        let remaining: f64 =
+            pose.distance_to(path[self.closest]) + super::planner::length(&path[self.closest..]);
         let l = &p.limits;
         if alpha.abs() > p.rotate_threshold {
             let w = alpha.signum() * (1.5 * alpha.abs()).min(l.max_yaw_rate);
@@ -123,7 +135,11 @@ impl Follower {
             v *= (clearance / p.slow_distance).clamp(0.35, 1.0);
         }
         // Brake so as to stop at the end of the path.
-        v = v.min((2.0 * l.max_accel * 0.8 * remaining).sqrt().max(p.min_approach_speed));
+        v = v.min(
+            (2.0 * l.max_accel * 0.8 * remaining)
+                .sqrt()
+                .max(p.min_approach_speed),
+        );
         let mut w = v * curvature;
         if w.abs() > l.max_yaw_rate {
             v *= l.max_yaw_rate / w.abs();

@@ -94,7 +94,11 @@ impl Navigator {
         let mut from = [pose.x, pose.y];
         for (k, wp) in self.mission.waypoints[self.waypoint..].iter().enumerate() {
             let last = self.waypoint + k + 1 == self.mission.waypoints.len();
-            let tol = if last { self.mission.goal_tolerance } else { WAYPOINT_RADIUS };
+            let tol = if last {
+                self.mission.goal_tolerance
+            } else {
+                WAYPOINT_RADIUS
+            };
             let seg = self.planner.plan(&self.map, from, *wp, tol)?;
             from = *seg.last().unwrap_or(wp);
             if !path.is_empty() {
@@ -142,27 +146,29 @@ impl Navigator {
         }
         self.status = NavStatus::Driving;
         let last = self.mission.waypoints.len() - 1;
-        if self.waypoint < last && pose.distance_to(self.mission.waypoints[self.waypoint]) < WAYPOINT_RADIUS {
+        if self.waypoint < last
+            && pose.distance_to(self.mission.waypoints[self.waypoint]) < WAYPOINT_RADIUS
+        {
             self.waypoint += 1;
             self.path.clear();
         }
-        if self.waypoint == last && pose.distance_to(self.mission.goal()) <= self.mission.goal_tolerance {
+        if self.waypoint == last
+            && pose.distance_to(self.mission.goal()) <= self.mission.goal_tolerance
+        {
             self.status = NavStatus::Reached;
             return self.follower.stop(dt);
         }
         let need_plan = self.path.is_empty()
             || (self.map.revision() != self.planned_revision && self.path_blocked())
             || self.follower.path_deviation(pose, &self.path) > 1.0;
-        if need_plan {
-            if let Err(e) = self.plan(pose) {
-                self.path.clear();
-                self.status = NavStatus::Unreachable(match e {
-                    PlanError::StartOutside => "the robot is outside the map".into(),
-                    PlanError::GoalBlocked => "the goal lies inside an obstacle".into(),
-                    PlanError::NoPath => "no free path to the goal".into(),
-                });
-                return self.follower.stop(dt);
-            }
+        if need_plan && let Err(e) = self.plan(pose) {
+            self.path.clear();
+            self.status = NavStatus::Unreachable(match e {
+                PlanError::StartOutside => "the robot is outside the map".into(),
+                PlanError::GoalBlocked => "the goal lies inside an obstacle".into(),
+                PlanError::NoPath => "no free path to the goal".into(),
+            });
+            return self.follower.stop(dt);
         }
         self.follower.command(pose, &self.path, &self.map, dt)
     }

@@ -96,7 +96,11 @@ impl Planner {
         let mut heap = BinaryHeap::new();
         let mut order = 0u64;
         self.g[start_idx] = 0.0;
-        heap.push(Node { f: h(si, sj), order, idx: start_idx });
+        heap.push(Node {
+            f: h(si, sj),
+            order,
+            idx: start_idx,
+        });
         const NB: [(i64, i64, f64); 8] = [
             (1, 0, 1.0),
             (-1, 0, 1.0),
@@ -171,10 +175,8 @@ impl Planner {
             .map(|&c| spec.center(c % spec.width, c / spec.width))
             .collect();
         path[0] = start;
-        if goal_exact {
-            if let Some(last) = path.last_mut() {
-                *last = goal;
-            }
+        if goal_exact && let Some(last) = path.last_mut() {
+            *last = goal;
         }
         Ok(smooth(map, &path))
     }
@@ -216,8 +218,10 @@ pub fn smooth(map: &Costmap, path: &[[f64; 2]]) -> Vec<[f64; 2]> {
         for k in 1..pts.len() - 1 {
             let p = pts[k];
             let target = [
-                p[0] + 0.1 * (orig[k][0] - p[0]) + 0.4 * (pts[k - 1][0] + pts[k + 1][0] - 2.0 * p[0]),
-                p[1] + 0.1 * (orig[k][1] - p[1]) + 0.4 * (pts[k - 1][1] + pts[k + 1][1] - 2.0 * p[1]),
+                p[0] + 0.1 * (orig[k][0] - p[0])
+                    + 0.4 * (pts[k - 1][0] + pts[k + 1][0] - 2.0 * p[0]),
+                p[1] + 0.1 * (orig[k][1] - p[1])
+                    + 0.4 * (pts[k - 1][1] + pts[k + 1][1] - 2.0 * p[1]),
             ];
             let c_new = map.cost_at(target);
             if c_new != LETHAL && c_new <= map.cost_at(p).max(1) {
@@ -247,10 +251,12 @@ pub fn resample(path: &[[f64; 2]], spacing: f64) -> Vec<[f64; 2]> {
         }
         carry = len - (s - spacing);
     }
-    if let Some(&last) = path.last() {
-        if out.last().is_none_or(|p| (p[0] - last[0]).hypot(p[1] - last[1]) > 1e-9) {
-            out.push(last);
-        }
+    if let Some(&last) = path.last()
+        && out
+            .last()
+            .is_none_or(|p| (p[0] - last[0]).hypot(p[1] - last[1]) > 1e-9)
+    {
+        out.push(last);
     }
     out
 }

@@ -57,7 +57,11 @@ fn boxes(solids: &[&Solid], labels: Vec<String>, tint: Option<[u8; 4]>) -> Boxes
             .map(|s| [s.half[0] as f32, s.half[1] as f32, s.half[2] as f32]),
     )
     .with_quaternions(solids.iter().map(|s| quat_z(s.yaw)))
-    .with_colors(solids.iter().map(|s| tint.unwrap_or_else(|| color_of(s.kind))))
+    .with_colors(
+        solids
+            .iter()
+            .map(|s| tint.unwrap_or_else(|| color_of(s.kind))),
+    )
     .with_labels(labels)
     .with_fill_mode(FillMode::Solid)
 }
@@ -86,7 +90,10 @@ impl Recorder {
     pub fn create(path: &Path, world: &World, seed: u64) -> Result<Recorder, FileError> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| {
-                FileError::new(path, format!("cannot create the folder for the recording: {e}"))
+                FileError::new(
+                    path,
+                    format!("cannot create the folder for the recording: {e}"),
+                )
             })?;
         }
         let rec = RecordingStreamBuilder::new("agv")
@@ -128,34 +135,57 @@ impl Recorder {
             }
             let solids: Vec<&Solid> = sel.iter().map(|t| &t.solid).collect();
             let tint = (origin == Origin::Unexpected).then_some([220, 60, 40, 255]);
-            r.push(rec.log_static(entity, &boxes(&solids, sel.iter().map(|t| t.label.clone()).collect(), tint)));
+            r.push(rec.log_static(
+                entity,
+                &boxes(&solids, sel.iter().map(|t| t.label.clone()).collect(), tint),
+            ));
         }
         let fl = &world.factory.floor;
-        r.push(rec.log_static(
-            "world/factory/floor",
-            &Boxes3D::from_mins_and_sizes(
-                [[fl.min[0] as f32, fl.min[1] as f32, -0.01]],
-                [[(fl.max[0] - fl.min[0]) as f32, (fl.max[1] - fl.min[1]) as f32, 0.01]],
-            )
-            .with_colors([[200u8, 200, 195, 255]])
-            .with_fill_mode(FillMode::Solid),
-        ));
+        r.push(
+            rec.log_static(
+                "world/factory/floor",
+                &Boxes3D::from_mins_and_sizes(
+                    [[fl.min[0] as f32, fl.min[1] as f32, -0.01]],
+                    [[
+                        (fl.max[0] - fl.min[0]) as f32,
+                        (fl.max[1] - fl.min[1]) as f32,
+                        0.01,
+                    ]],
+                )
+                .with_colors([[200u8, 200, 195, 255]])
+                .with_fill_mode(FillMode::Solid),
+            ),
+        );
         let targets = &world.factory.targets;
         if !targets.is_empty() {
-            r.push(rec.log_static(
-                "world/factory/targets",
-                &Points3D::new(targets.iter().map(|t| [t.position[0] as f32, t.position[1] as f32, t.height as f32]))
+            r.push(
+                rec.log_static(
+                    "world/factory/targets",
+                    &Points3D::new(
+                        targets
+                            .iter()
+                            .map(|t| [t.position[0] as f32, t.position[1] as f32, t.height as f32]),
+                    )
                     .with_radii([0.06_f32])
                     .with_colors([[255u8, 220, 0, 255]])
                     .with_labels(targets.iter().map(|t| format!("#{}", t.id))),
-            ));
+                ),
+            );
         }
-        r.push(rec.log_static(
-            "world/plan/waypoints",
-            &Points3D::new(world.mission.waypoints.iter().map(|p| [p[0] as f32, p[1] as f32, 0.05]))
+        r.push(
+            rec.log_static(
+                "world/plan/waypoints",
+                &Points3D::new(
+                    world
+                        .mission
+                        .waypoints
+                        .iter()
+                        .map(|p| [p[0] as f32, p[1] as f32, 0.05]),
+                )
                 .with_radii([0.12_f32])
                 .with_colors([[40u8, 200, 90, 255]]),
-        ));
+            ),
+        );
         let mut body: Vec<(nalgebra::Vector3<f64>, nalgebra::Vector3<f64>)> =
             vec![(robot.chassis.center, robot.chassis.half)];
         body.extend(robot.body.iter().map(|b| (b.center, b.half)));
@@ -163,16 +193,24 @@ impl Recorder {
             ("world/robot/truth/body", [40u8, 40, 40, 255]),
             ("world/robot/estimate/body", [0u8, 180, 255, 255]),
         ] {
-            let fill = if entity.contains("truth") { FillMode::Solid } else { FillMode::MajorWireframe };
-            r.push(rec.log_static(
-                entity,
-                &Boxes3D::from_centers_and_half_sizes(
-                    body.iter().map(|(c, _)| [c.x as f32, c.y as f32, c.z as f32]),
-                    body.iter().map(|(_, h)| [h.x as f32, h.y as f32, h.z as f32]),
-                )
-                .with_colors([color])
-                .with_fill_mode(fill),
-            ));
+            let fill = if entity.contains("truth") {
+                FillMode::Solid
+            } else {
+                FillMode::MajorWireframe
+            };
+            r.push(
+                rec.log_static(
+                    entity,
+                    &Boxes3D::from_centers_and_half_sizes(
+                        body.iter()
+                            .map(|(c, _)| [c.x as f32, c.y as f32, c.z as f32]),
+                        body.iter()
+                            .map(|(_, h)| [h.x as f32, h.y as f32, h.z as f32]),
+                    )
+                    .with_colors([color])
+                    .with_fill_mode(fill),
+                ),
+            );
         }
         for x in r {
             self.note(x);
@@ -185,13 +223,21 @@ impl Recorder {
         let mut r = vec![
             rec.log("world/robot/truth", &pose_transform(&t.truth)),
             rec.log("world/robot/estimate", &pose_transform(&t.estimate)),
-            rec.log("metrics/position_error_m", &Scalars::single(t.truth.distance_to([t.estimate.x, t.estimate.y]))),
+            rec.log(
+                "metrics/position_error_m",
+                &Scalars::single(t.truth.distance_to([t.estimate.x, t.estimate.y])),
+            ),
             rec.log(
                 "metrics/heading_error_deg",
-                &Scalars::single(crate::math::wrap_angle(t.estimate.yaw - t.truth.yaw).to_degrees()),
+                &Scalars::single(
+                    crate::math::wrap_angle(t.estimate.yaw - t.truth.yaw).to_degrees(),
+                ),
             ),
             rec.log("metrics/sigma_position_m", &Scalars::single(t.sigma_pos)),
-            rec.log("metrics/sigma_heading_deg", &Scalars::single(t.sigma_yaw.to_degrees())),
+            rec.log(
+                "metrics/sigma_heading_deg",
+                &Scalars::single(t.sigma_yaw.to_degrees()),
+            ),
             rec.log("metrics/speed_mps", &Scalars::single(t.speed)),
             rec.log("metrics/clearance_m", &Scalars::single(t.clearance)),
         ];
@@ -206,34 +252,57 @@ impl Recorder {
                 let z = scanner[2] as f32;
                 vec![
                     [scanner[0] as f32, scanner[1] as f32, z],
-                    [(scanner[0] + range * b.cos()) as f32, (scanner[1] + range * b.sin()) as f32, target[2] as f32],
+                    [
+                        (scanner[0] + range * b.cos()) as f32,
+                        (scanner[1] + range * b.sin()) as f32,
+                        target[2] as f32,
+                    ],
                 ]
             })
             .collect();
-        r.push(rec.log(
-            "world/robot/estimate/bearings",
-            &LineStrips3D::new(strips).with_colors([[255u8, 120, 0, 255]]).with_radii([0.01_f32]),
-        ));
+        r.push(
+            rec.log(
+                "world/robot/estimate/bearings",
+                &LineStrips3D::new(strips)
+                    .with_colors([[255u8, 120, 0, 255]])
+                    .with_radii([0.01_f32]),
+            ),
+        );
         if let Some(path) = t.path {
-            r.push(rec.log(
-                "world/plan/path",
-                &LineStrips3D::new([path.iter().map(|p| [p[0] as f32, p[1] as f32, 0.03]).collect::<Vec<_>>()])
+            r.push(
+                rec.log(
+                    "world/plan/path",
+                    &LineStrips3D::new([path
+                        .iter()
+                        .map(|p| [p[0] as f32, p[1] as f32, 0.03])
+                        .collect::<Vec<_>>()])
                     .with_colors([[40u8, 200, 90, 255]])
                     .with_radii([0.03_f32]),
-            ));
+                ),
+            );
         }
         if !t.movers.is_empty() {
             let solids: Vec<Solid> = t
                 .movers
                 .iter()
-                .map(|(s, p)| Solid { center: [p.x, p.y, s.center[2]], yaw: p.yaw, ..s.clone() })
+                .map(|(s, p)| Solid {
+                    center: [p.x, p.y, s.center[2]],
+                    yaw: p.yaw,
+                    ..s.clone()
+                })
                 .collect();
             let refs: Vec<&Solid> = solids.iter().collect();
             let labels = (0..refs.len()).map(|i| format!("mover#{i}")).collect();
-            r.push(rec.log("world/movers", &boxes(&refs, labels, Some([230, 120, 30, 255]))));
+            r.push(rec.log(
+                "world/movers",
+                &boxes(&refs, labels, Some([230, 120, 30, 255])),
+            ));
         }
         for (level, text) in &t.events {
-            r.push(rec.log("log", &TextLog::new(text.as_str()).with_level(level.clone())));
+            r.push(rec.log(
+                "log",
+                &TextLog::new(text.as_str()).with_level(level.clone()),
+            ));
         }
         for x in r {
             self.note(x);
@@ -241,13 +310,20 @@ impl Recorder {
     }
 
     /// Log final scalar results and close the file (footer written).
-    pub fn finish(mut self, summary: &[(String, f64)], verdict_text: &str) -> Result<PathBuf, FileError> {
+    pub fn finish(
+        mut self,
+        summary: &[(String, f64)],
+        verdict_text: &str,
+    ) -> Result<PathBuf, FileError> {
         let rec = self.rec.clone();
         let mut r = Vec::new();
         for (name, v) in summary {
             r.push(rec.log_static(format!("summary/{name}"), &Scalars::single(*v)));
         }
-        r.push(rec.log("log", &TextLog::new(verdict_text).with_level(TextLogLevel::INFO)));
+        r.push(rec.log(
+            "log",
+            &TextLog::new(verdict_text).with_level(TextLogLevel::INFO),
+        ));
         for x in r {
             self.note(x);
         }
@@ -257,7 +333,9 @@ impl Recorder {
         if let Some(e) = self.failed.take() {
             return Err(FileError::new(&self.path, format!("logging failed: {e}")));
         }
-        flushed.map_err(|e| FileError::new(&self.path, format!("could not finish the recording: {e}")))?;
+        flushed.map_err(|e| {
+            FileError::new(&self.path, format!("could not finish the recording: {e}"))
+        })?;
         Ok(self.path.clone())
     }
 }

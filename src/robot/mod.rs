@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use toml::Spanned;
 
-use crate::error::{FileError, from_toml, line_col};
+use crate::error::{FileError, from_toml, key_line_col, line_col};
 
 /// A wheel on a continuous joint.
 #[derive(Debug, Clone, PartialEq)]
@@ -163,10 +163,7 @@ impl RobotModel {
         let urdf_text = std::fs::read_to_string(&urdf_path).map_err(|e| {
             FileError::new(
                 toml_path,
-                format!(
-                    "cannot read the URDF {}: {e}",
-                    urdf_path.display()
-                ),
+                format!("cannot read the URDF {}: {e}", urdf_path.display()),
             )
             .at(Some(line_col(&text, file.urdf.span().start)))
             .field("urdf")
@@ -198,8 +195,9 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     fn toml_err<T>(&self, s: &Spanned<T>, field: &str, msg: impl Into<String>) -> FileError {
+        let key = field.rsplit('.').next().unwrap_or(field);
         FileError::new(self.toml_path, msg)
-            .at(Some(line_col(self.toml_text, s.span().start)))
+            .at(Some(key_line_col(self.toml_text, s.span(), key)))
             .field(field)
     }
 
@@ -249,9 +247,9 @@ impl Ctx<'_> {
     }
 
     fn box_of(&self, link_name: &str) -> Result<BodyBox, FileError> {
-        let link = self.link(link_name).ok_or_else(|| {
-            self.urdf_err("<robot", format!("there is no link `{link_name}`"))
-        })?;
+        let link = self
+            .link(link_name)
+            .ok_or_else(|| self.urdf_err("<robot", format!("there is no link `{link_name}`")))?;
         let geom = link.collision.first().map(|c| (&c.geometry, &c.origin));
         let Some((urdf_rs::Geometry::Box { size }, origin)) = geom else {
             return Err(self.urdf_err(
@@ -262,7 +260,10 @@ impl Ctx<'_> {
         if size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
             return Err(self.urdf_err(
                 &format!("name=\"{link_name}\""),
-                format!("link `{link_name}`: box sizes must be positive, got {:?}", size.0),
+                format!(
+                    "link `{link_name}`: box sizes must be positive, got {:?}",
+                    size.0
+                ),
             ));
         }
         let root_from_link = self.root_from(link_name)?;
@@ -275,17 +276,28 @@ impl Ctx<'_> {
         })
     }
 
-    fn wheel(&self, joint_name: &str, field: &Spanned<spec::DriveSpec>, key: &str) -> Result<Wheel, FileError> {
+    fn wheel(
+        &self,
+        joint_name: &str,
+        field: &Spanned<spec::DriveSpec>,
+        key: &str,
+    ) -> Result<Wheel, FileError> {
         let joint = self.joint(joint_name).ok_or_else(|| {
             self.toml_err(
                 field,
                 &format!("drive.{key}"),
-                format!("the URDF {} has no joint `{joint_name}`", self.urdf_path.display()),
+                format!(
+                    "the URDF {} has no joint `{joint_name}`",
+                    self.urdf_path.display()
+                ),
             )
         })?;
         let needle = format!("name=\"{joint_name}\"");
         if joint.joint_type != urdf_rs::JointType::Continuous {
-            return Err(self.urdf_err(&needle, format!("wheel joint `{joint_name}` must be type=\"continuous\"")));
+            return Err(self.urdf_err(
+                &needle,
+                format!("wheel joint `{joint_name}` must be type=\"continuous\""),
+            ));
         }
         let axis = Vector3::new(joint.axis.xyz[0], joint.axis.xyz[1], joint.axis.xyz[2]);
         let root_from_joint = self.root_from(&joint.child.link)?;
@@ -297,18 +309,32 @@ impl Ctx<'_> {
             ));
         }
         let link = self.link(&joint.child.link).ok_or_else(|| {
-            self.urdf_err(&needle, format!("joint `{joint_name}` names a missing child link `{}`", joint.child.link))
+            self.urdf_err(
+                &needle,
+                format!(
+                    "joint `{joint_name}` names a missing child link `{}`",
+                    joint.child.link
+                ),
+            )
         })?;
-        let Some(urdf_rs::Geometry::Cylinder { radius, length }) = link.collision.first().map(|c| &c.geometry) else {
+        let Some(urdf_rs::Geometry::Cylinder { radius, length }) =
+            link.collision.first().map(|c| &c.geometry)
+        else {
             return Err(self.urdf_err(
                 &format!("name=\"{}\"", link.name),
-                format!("wheel link `{}` needs a <collision> with a <cylinder>", link.name),
+                format!(
+                    "wheel link `{}` needs a <collision> with a <cylinder>",
+                    link.name
+                ),
             ));
         };
         if !(radius.is_finite() && *radius > 0.01 && length.is_finite() && *length > 0.0) {
             return Err(self.urdf_err(
                 &format!("name=\"{}\"", link.name),
-                format!("wheel link `{}`: cylinder radius must exceed 1 cm and length be positive", link.name),
+                format!(
+                    "wheel link `{}`: cylinder radius must exceed 1 cm and length be positive",
+                    link.name
+                ),
             ));
         }
         Ok(Wheel {
@@ -321,7 +347,12 @@ impl Ctx<'_> {
         })
     }
 
-    fn mount(&self, link: &str, s: &Spanned<impl Sized>, field: &str) -> Result<Isometry3<f64>, FileError> {
+    fn mount(
+        &self,
+        link: &str,
+        s: &Spanned<impl Sized>,
+        field: &str,
+    ) -> Result<Isometry3<f64>, FileError> {
         if self.link(link).is_none() {
             return Err(self.toml_err(
                 s,
@@ -348,9 +379,8 @@ fn build(
     urdf_path: &Path,
     urdf_text: &str,
 ) -> Result<RobotModel, FileError> {
-    let robot = urdf_rs::read_from_string(urdf_text).map_err(|e| {
-        FileError::new(urdf_path, format!("not a valid URDF: {e}"))
-    })?;
+    let robot = urdf_rs::read_from_string(urdf_text)
+        .map_err(|e| FileError::new(urdf_path, format!("not a valid URDF: {e}")))?;
     let ctx = Ctx {
         toml_path,
         toml_text,
@@ -383,7 +413,10 @@ fn build(
     }
     let chassis = ctx.box_of(roots[0])?;
     if chassis.half.x < 0.2 || chassis.half.y < 0.15 {
-        return Err(ctx.urdf_err(&format!("name=\"{}\"", roots[0]), "the chassis box must be at least 0.4 x 0.3 m"));
+        return Err(ctx.urdf_err(
+            &format!("name=\"{}\"", roots[0]),
+            "the chassis box must be at least 0.4 x 0.3 m",
+        ));
     }
 
     let d = f.drive.get_ref();
@@ -411,7 +444,9 @@ fn build(
         if j.joint_type != urdf_rs::JointType::Fixed {
             continue;
         }
-        let Some(link) = ctx.link(&j.child.link) else { continue };
+        let Some(link) = ctx.link(&j.child.link) else {
+            continue;
+        };
         match link.collision.first().map(|c| &c.geometry) {
             Some(urdf_rs::Geometry::Sphere { radius }) => {
                 let root_from = ctx.root_from(&link.name)?;
@@ -466,15 +501,33 @@ fn build(
     if max_range <= min_range {
         return Err(ctx.toml_err(&f.localiser, "localiser.max_range", "must exceed min_range"));
     }
-    let vfov = positive(&ctx, &f.localiser, "localiser.vertical_fov_deg", l.vertical_fov_deg)?;
+    let vfov = positive(
+        &ctx,
+        &f.localiser,
+        "localiser.vertical_fov_deg",
+        l.vertical_fov_deg,
+    )?;
     if vfov >= 180.0 {
-        return Err(ctx.toml_err(&f.localiser, "localiser.vertical_fov_deg", "must be below 180 degrees"));
+        return Err(ctx.toml_err(
+            &f.localiser,
+            "localiser.vertical_fov_deg",
+            "must be below 180 degrees",
+        ));
     }
-    if !(l.bearing_sigma_deg.is_finite() && l.bearing_sigma_deg >= 0.0 && l.bearing_sigma_deg < 5.0) {
-        return Err(ctx.toml_err(&f.localiser, "localiser.bearing_sigma_deg", "must be in [0, 5) degrees"));
+    if !(l.bearing_sigma_deg.is_finite() && l.bearing_sigma_deg >= 0.0 && l.bearing_sigma_deg < 5.0)
+    {
+        return Err(ctx.toml_err(
+            &f.localiser,
+            "localiser.bearing_sigma_deg",
+            "must be in [0, 5) degrees",
+        ));
     }
     if !(l.dropout.is_finite() && (0.0..1.0).contains(&l.dropout)) {
-        return Err(ctx.toml_err(&f.localiser, "localiser.dropout", "must be a probability in [0, 1)"));
+        return Err(ctx.toml_err(
+            &f.localiser,
+            "localiser.dropout",
+            "must be a probability in [0, 1)",
+        ));
     }
     let localiser = Localiser {
         position: scanner.translation.vector,
@@ -488,7 +541,11 @@ fn build(
 
     let cs = f.cameras.get_ref();
     if cs.width < 16 || cs.height < 16 || cs.width > 8192 || cs.height > 8192 {
-        return Err(ctx.toml_err(&f.cameras, "cameras.width", "image sizes must be in 16..=8192 pixels"));
+        return Err(ctx.toml_err(
+            &f.cameras,
+            "cameras.width",
+            "image sizes must be in 16..=8192 pixels",
+        ));
     }
     let intrinsics = Intrinsics {
         width: cs.width,
@@ -499,19 +556,25 @@ fn build(
         cy: cs.cy,
     };
     if !(cs.cx >= 0.0 && cs.cx < cs.width as f64 && cs.cy >= 0.0 && cs.cy < cs.height as f64) {
-        return Err(ctx.toml_err(&f.cameras, "cameras.cx", "the principal point must lie inside the image"));
+        return Err(ctx.toml_err(
+            &f.cameras,
+            "cameras.cx",
+            "the principal point must lie inside the image",
+        ));
     }
     // Link frame (x forward, y left, z up) from optical frame (x right, y down, z forward).
-    let link_from_optical = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
-        Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0),
-    ));
+    let link_from_optical =
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::new(
+            0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0,
+        )));
     let optical = Isometry3::from_parts(Translation3::identity(), link_from_optical);
     let robot_from_left = ctx.mount(&cs.left_link, &f.cameras, "cameras.left_link")? * optical;
     let robot_from_right = ctx.mount(&cs.right_link, &f.cameras, "cameras.right_link")? * optical;
     // Rectified like the seed's fig. 6: the right camera sits on the left camera's x axis.
     let left_from_right = robot_from_left.inverse() * robot_from_right;
     let t = left_from_right.translation.vector;
-    if t.x <= 0.0 || t.y.abs() > 1e-6 || t.z.abs() > 1e-6 || left_from_right.rotation.angle() > 1e-6 {
+    if t.x <= 0.0 || t.y.abs() > 1e-6 || t.z.abs() > 1e-6 || left_from_right.rotation.angle() > 1e-6
+    {
         return Err(ctx.toml_err(
             &f.cameras,
             "cameras",

@@ -37,11 +37,11 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    /// Named scalars for the recording's summary.
+    /// Named scalars for the recording's summary. Nothing measured on the wall clock goes in:
+    /// a recording must be the same for the same seed.
     pub fn summary(&self) -> Vec<(String, f64)> {
         vec![
             ("sim_time_s".into(), self.sim_time),
-            ("real_time_factor".into(), self.real_time_factor),
             ("path_length_m".into(), self.path_length),
             ("collisions".into(), self.collisions.len() as f64),
             ("min_clearance_m".into(), self.min_clearance),
@@ -86,7 +86,14 @@ impl Tracker {
         }
     }
 
-    pub(super) fn tick(&mut self, truth: &Truth, est: &Pose2, localised: bool, clearance: f64, status: &NavStatus) {
+    pub(super) fn tick(
+        &mut self,
+        truth: &Truth,
+        est: &Pose2,
+        localised: bool,
+        clearance: f64,
+        status: &NavStatus,
+    ) {
         let p = [truth.pose.x, truth.pose.y];
         if let Some(l) = self.last {
             self.path_length += (p[0] - l[0]).hypot(p[1] - l[1]);
@@ -128,7 +135,11 @@ impl Tracker {
             end_time: self.end_time,
             sim_time,
             wall_time,
-            real_time_factor: if wall_time > 0.0 { sim_time / wall_time } else { f64::INFINITY },
+            real_time_factor: if wall_time > 0.0 {
+                sim_time / wall_time
+            } else {
+                f64::INFINITY
+            },
             path_length: self.path_length,
             collisions: collisions.to_vec(),
             min_clearance: self.min_clearance,
@@ -188,9 +199,15 @@ pub fn verdict(world: &World, m: &Metrics, interrupted: bool) -> Verdict {
         }
         ExpectedOutcome::Unreachable => {
             if !matches!(m.status, NavStatus::Unreachable(_)) {
-                fails.push(format!("expected the goal reported unreachable, ended {}", m.status.name()));
+                fails.push(format!(
+                    "expected the goal reported unreachable, ended {}",
+                    m.status.name()
+                ));
             } else if !in_time {
-                fails.push(format!("reported unreachable only after {:.1} s", ex.within_s));
+                fails.push(format!(
+                    "reported unreachable only after {:.1} s",
+                    ex.within_s
+                ));
             }
             if m.final_speed > 0.05 {
                 fails.push(format!("did not stop: {:.2} m/s at the end", m.final_speed));
@@ -208,7 +225,10 @@ pub fn verdict(world: &World, m: &Metrics, interrupted: bool) -> Verdict {
         ));
     }
     if m.min_clearance < ex.min_clearance {
-        fails.push(format!("minimum clearance {:.3} m below {:.3} m", m.min_clearance, ex.min_clearance));
+        fails.push(format!(
+            "minimum clearance {:.3} m below {:.3} m",
+            m.min_clearance, ex.min_clearance
+        ));
     }
     if m.localised_at.is_none() {
         fails.push("never localised".into());
@@ -227,5 +247,8 @@ pub fn verdict(world: &World, m: &Metrics, interrupted: bool) -> Verdict {
             ex.max_heading_error.to_degrees()
         ));
     }
-    Verdict { pass: fails.is_empty(), failures: fails }
+    Verdict {
+        pass: fails.is_empty(),
+        failures: fails,
+    }
 }

@@ -85,7 +85,9 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
     })?;
     let limit = opts.max_time.unwrap_or(world.expect.within_s + 5.0);
     if !(limit.is_finite() && limit > 0.0) {
-        return Err(RunError::Config(format!("--max-time must be a positive number of seconds, got {limit}")));
+        return Err(RunError::Config(format!(
+            "--max-time must be a positive number of seconds, got {limit}"
+        )));
     }
 
     // Open the outputs first, so a bad path fails before any work is done.
@@ -116,7 +118,14 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
         world.start.y + world.guess_sigma[0] * guess_noise.gaussian(),
         world.start.yaw + world.guess_sigma[1] * guess_noise.gaussian(),
     );
-    let mut stack = Stack::new(&world.factory, robot, &world.mission, guess, world.guess_sigma, world.step_hz);
+    let mut stack = Stack::new(
+        &world.factory,
+        robot,
+        &world.mission,
+        guess,
+        world.guess_sigma,
+        world.step_hz,
+    );
     if let Some(r) = recorder.as_mut() {
         r.world(world, robot, &sim.things);
     }
@@ -131,14 +140,18 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
     let mut interrupted = false;
     let mut last_status = stack.status().clone();
     let mut collisions_seen = 0usize;
-    let scanner_pos = [robot.localiser.position.x, robot.localiser.position.y, robot.localiser.position.z];
+    let scanner_pos = [
+        robot.localiser.position.x,
+        robot.localiser.position.y,
+        robot.localiser.position.z,
+    ];
     let mut traj_error: Option<FileError> = None;
 
     while sim.step_index() < total_steps {
         sim.step();
         obs.odometry.push(encoders.read(&sim));
         scanner.scan(&sim, &mut obs.bearings);
-        if sim.step_index() % control_every != 0 {
+        if !sim.step_index().is_multiple_of(control_every) {
             continue;
         }
         obs.time = sim.time();
@@ -149,16 +162,34 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
         let truth = sim.truth();
         let estimate = stack.estimate();
         let (clearance, _) = sim.clearance();
-        metrics.tick(&truth, &estimate, stack.localised, clearance, stack.status());
-        let row = TrajectoryRow { t: obs.time, truth: truth.pose, estimate };
+        metrics.tick(
+            &truth,
+            &estimate,
+            stack.localised,
+            clearance,
+            stack.status(),
+        );
+        let row = TrajectoryRow {
+            t: obs.time,
+            truth: truth.pose,
+            estimate,
+        };
         if let Some((p, w)) = traj_out.as_mut() {
             let r = writeln!(
                 w,
                 "{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
-                row.t, row.truth.x, row.truth.y, row.truth.yaw, row.estimate.x, row.estimate.y, row.estimate.yaw
+                row.t,
+                row.truth.x,
+                row.truth.y,
+                row.truth.yaw,
+                row.estimate.x,
+                row.estimate.y,
+                row.estimate.yaw
             );
             if let Err(e) = r {
-                traj_error.get_or_insert_with(|| FileError::new(p, format!("cannot write the trajectory: {e}")));
+                traj_error.get_or_insert_with(|| {
+                    FileError::new(p, format!("cannot write the trajectory: {e}"))
+                });
             }
         }
         trajectory.push(row);
@@ -172,10 +203,20 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
                 events.push((TextLogLevel::INFO.into(), text));
             }
             for c in &sim.collisions()[collisions_seen..] {
-                events.push((TextLogLevel::WARN.into(), format!("collision with {} at {:.2} s", c.with, c.time)));
+                events.push((
+                    TextLogLevel::WARN.into(),
+                    format!("collision with {} at {:.2} s", c.with, c.time),
+                ));
             }
             if stack.nav.replanned {
-                events.push((TextLogLevel::DEBUG.into(), format!("plan #{}: {:.1} m", stack.nav.plans, crate::nav::planner::length(&stack.nav.path))));
+                events.push((
+                    TextLogLevel::DEBUG.into(),
+                    format!(
+                        "plan #{}: {:.1} m",
+                        stack.nav.plans,
+                        crate::nav::planner::length(&stack.nav.path)
+                    ),
+                ));
             }
             let targets = &world.factory.targets;
             let (sp, sy) = stack.ekf.sigmas();
@@ -189,7 +230,10 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
                     .bearings
                     .iter()
                     .filter_map(|b| {
-                        targets.iter().find(|t| t.id == b.id).map(|t| (b.bearing, [t.position[0], t.position[1], t.height]))
+                        targets
+                            .iter()
+                            .find(|t| t.id == b.id)
+                            .map(|t| (b.bearing, [t.position[0], t.position[1], t.height]))
                     })
                     .collect(),
                 path: stack.nav.replanned.then_some(stack.nav.path.as_slice()),
@@ -212,8 +256,10 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
         if opts.progress && bar.is_none() && wall.elapsed().as_secs_f64() > 1.0 {
             let b = indicatif::ProgressBar::new(total_steps);
             b.set_style(
-                indicatif::ProgressStyle::with_template("{spinner} sim {msg} [{bar:30}] {percent}% ({elapsed})")
-                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                indicatif::ProgressStyle::with_template(
+                    "{spinner} sim {msg} [{bar:30}] {percent}% ({elapsed})",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
             bar = Some(b);
         }
@@ -228,7 +274,11 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
                 break;
             }
         }
-        if opts.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst)) {
+        if opts
+            .interrupt
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::SeqCst))
+        {
             interrupted = true;
             break;
         }
@@ -238,19 +288,28 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
     }
     let wall_s = wall.elapsed().as_secs_f64();
     let truth = sim.truth();
-    let m = metrics.finish(&truth, sim.collisions(), sim.time(), wall_s, stack.nav.plans, stack.ekf.accepted, stack.ekf.rejected);
+    let m = metrics.finish(
+        &truth,
+        sim.collisions(),
+        sim.time(),
+        wall_s,
+        stack.nav.plans,
+        stack.ekf.accepted,
+        stack.ekf.rejected,
+    );
     let verdict = metrics::verdict(world, &m, interrupted);
 
     let mut recording_error = None;
-    if let Some(r) = recorder {
-        if let Err(e) = r.finish(&m.summary(), &verdict.to_string()) {
-            recording_error = Some(e.to_string());
-        }
+    if let Some(r) = recorder
+        && let Err(e) = r.finish(&m.summary(), &verdict.to_string())
+    {
+        recording_error = Some(e.to_string());
     }
-    if let Some((p, mut w)) = traj_out {
-        if let Err(e) = w.flush() {
-            traj_error.get_or_insert_with(|| FileError::new(&p, format!("cannot write the trajectory: {e}")));
-        }
+    if let Some((p, mut w)) = traj_out
+        && let Err(e) = w.flush()
+    {
+        traj_error
+            .get_or_insert_with(|| FileError::new(&p, format!("cannot write the trajectory: {e}")));
     }
     if let Some(e) = traj_error {
         return Err(e.into());

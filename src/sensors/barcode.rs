@@ -78,10 +78,10 @@ impl BarcodeScanner {
             }
             // Line of sight: anything closer than the target (bar its mounting, 5 cm) blocks it.
             let dist = (tw - scanner_world).norm();
-            if let Some(hit) = sim.ray_hit(scanner_world.coords, tw.coords) {
-                if hit < dist - 0.05 {
-                    continue;
-                }
+            if let Some(hit) = sim.ray_hit(scanner_world.coords, tw.coords)
+                && hit < dist - 0.05
+            {
+                continue;
             }
             // Draw both numbers always, so the noise sequence does not depend on dropouts.
             let drop = self.noise.uniform() < self.dropout;

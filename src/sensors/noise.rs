@@ -64,9 +64,18 @@ mod tests {
 
     #[test]
     fn streams_differ_and_repeat() {
-        let a: Vec<f64> = { let mut n = Noise::new(3, 1); (0..4).map(|_| n.uniform()).collect() };
-        let b: Vec<f64> = { let mut n = Noise::new(3, 2); (0..4).map(|_| n.uniform()).collect() };
-        let c: Vec<f64> = { let mut n = Noise::new(3, 1); (0..4).map(|_| n.uniform()).collect() };
+        let a: Vec<f64> = {
+            let mut n = Noise::new(3, 1);
+            (0..4).map(|_| n.uniform()).collect()
+        };
+        let b: Vec<f64> = {
+            let mut n = Noise::new(3, 2);
+            (0..4).map(|_| n.uniform()).collect()
+        };
+        let c: Vec<f64> = {
+            let mut n = Noise::new(3, 1);
+            (0..4).map(|_| n.uniform()).collect()
+        };
         assert_ne!(a, b);
         assert_eq!(a, c);
     }

@@ -125,17 +125,22 @@ impl Sim {
     pub fn new(world: &World, robot: &RobotModel) -> Sim {
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
-        let mut params = IntegrationParameters::default();
-        params.dt = (1.0 / world.step_hz) as f32;
-        // Coulomb friction per contact point. The default simplified model adds a "twist"
-        // constraint that resists a wheel pivoting on its contact patch, which stole 10 % of every
-        // turn on the spot from what the encoders measured.
-        params.friction_model = FrictionModel::Coulomb;
+        let params = IntegrationParameters {
+            dt: (1.0 / world.step_hz) as f32,
+            // Coulomb friction per contact point. The default simplified model adds a "twist"
+            // constraint that resists a wheel pivoting on its contact patch, which stole 10 % of
+            // every turn on the spot from what the encoders measured.
+            friction_model: FrictionModel::Coulomb,
+            ..IntegrationParameters::default()
+        };
 
         // The floor: a thick slab whose top face is z = 0.
         let fl = &world.factory.floor;
         let (cx, cy) = ((fl.min[0] + fl.max[0]) / 2.0, (fl.min[1] + fl.max[1]) / 2.0);
-        let (hx, hy) = ((fl.max[0] - fl.min[0]) / 2.0 + 1.0, (fl.max[1] - fl.min[1]) / 2.0 + 1.0);
+        let (hx, hy) = (
+            (fl.max[0] - fl.min[0]) / 2.0 + 1.0,
+            (fl.max[1] - fl.min[1]) / 2.0 + 1.0,
+        );
         colliders.insert(
             ColliderBuilder::cuboid(hx as f32, hy as f32, 0.5)
                 .translation(Vector::new(cx as f32, cy as f32, -0.5))
@@ -144,31 +149,57 @@ impl Sim {
         );
 
         let mut things = Vec::new();
-        let add_fixed = |things: &mut Vec<Thing>, colliders: &mut ColliderSet, s: &Solid, origin: Origin, label: String| {
+        let add_fixed = |things: &mut Vec<Thing>,
+                         colliders: &mut ColliderSet,
+                         s: &Solid,
+                         origin: Origin,
+                         label: String| {
             let idx = things.len();
             let h = colliders.insert(cuboid_of(s).user_data(Tag::Thing(idx).encode()));
-            things.push(Thing { label, origin, solid: s.clone(), collider: h, body: None });
+            things.push(Thing {
+                label,
+                origin,
+                solid: s.clone(),
+                collider: h,
+                body: None,
+            });
         };
         for (i, s) in world.factory.solids.iter().enumerate() {
-            add_fixed(&mut things, &mut colliders, s, Origin::Factory, format!("{}#{i}", s.kind.name()));
+            add_fixed(
+                &mut things,
+                &mut colliders,
+                s,
+                Origin::Factory,
+                format!("{}#{i}", s.kind.name()),
+            );
         }
         for (i, s) in world.unexpected.iter().enumerate() {
-            add_fixed(&mut things, &mut colliders, s, Origin::Unexpected, format!("unexpected {}#{i}", s.kind.name()));
+            add_fixed(
+                &mut things,
+                &mut colliders,
+                s,
+                Origin::Unexpected,
+                format!("unexpected {}#{i}", s.kind.name()),
+            );
         }
         let mut movers = Vec::new();
         for (i, m) in world.movers.iter().enumerate() {
             let p = m.pose_at(0.0);
-            let body = bodies.insert(
-                RigidBodyBuilder::kinematic_position_based().pose(Pose::from_parts(
+            let body = bodies.insert(RigidBodyBuilder::kinematic_position_based().pose(
+                Pose::from_parts(
                     Vector::new(p.x as f32, p.y as f32, m.solid.center[2] as f32),
                     Rotation::from_rotation_z(p.yaw as f32),
-                )),
-            );
+                ),
+            ));
             let idx = things.len();
             let h = colliders.insert_with_parent(
-                ColliderBuilder::cuboid(m.solid.half[0] as f32, m.solid.half[1] as f32, m.solid.half[2] as f32)
-                    .friction(0.6)
-                    .user_data(Tag::Thing(idx).encode()),
+                ColliderBuilder::cuboid(
+                    m.solid.half[0] as f32,
+                    m.solid.half[1] as f32,
+                    m.solid.half[2] as f32,
+                )
+                .friction(0.6)
+                .user_data(Tag::Thing(idx).encode()),
                 body,
                 &mut bodies,
             );
@@ -197,7 +228,11 @@ impl Sim {
         let c = &robot.chassis;
         let chassis_collider = colliders.insert_with_parent(
             ColliderBuilder::cuboid(c.half.x as f32, c.half.y as f32, c.half.z as f32)
-                .translation(Vector::new(c.center.x as f32, c.center.y as f32, c.center.z as f32))
+                .translation(Vector::new(
+                    c.center.x as f32,
+                    c.center.y as f32,
+                    c.center.z as f32,
+                ))
                 .mass(c.mass as f32)
                 .friction(0.3)
                 .active_events(robot_events)
@@ -208,7 +243,11 @@ impl Sim {
         for b in &robot.body {
             colliders.insert_with_parent(
                 ColliderBuilder::cuboid(b.half.x as f32, b.half.y as f32, b.half.z as f32)
-                    .translation(Vector::new(b.center.x as f32, b.center.y as f32, b.center.z as f32))
+                    .translation(Vector::new(
+                        b.center.x as f32,
+                        b.center.y as f32,
+                        b.center.z as f32,
+                    ))
                     .mass(b.mass as f32)
                     .friction(0.3)
                     .active_events(robot_events)
@@ -245,13 +284,21 @@ impl Sim {
                 .local_anchor2(Vector::ZERO)
                 .limits([-0.02, 0.02])
                 .motor_model(MotorModel::ForceBased)
-                .motor_position(-CASTER_PRELOAD_TRAVEL as f32, CASTER_STIFFNESS as f32, CASTER_DAMPING as f32)
+                .motor_position(
+                    -CASTER_PRELOAD_TRAVEL as f32,
+                    CASTER_STIFFNESS as f32,
+                    CASTER_DAMPING as f32,
+                )
                 .contacts_enabled(false);
             impulse_joints.insert(chassis, body, spring, true);
         }
         let max_torque = robot.drive.max_wheel_torque as f32;
         let mut wheel = |w: &crate::robot::Wheel| {
-            let anchor = Vector::new(w.position.x as f32, w.position.y as f32, w.position.z as f32);
+            let anchor = Vector::new(
+                w.position.x as f32,
+                w.position.y as f32,
+                w.position.z as f32,
+            );
             let body = bodies.insert(
                 RigidBodyBuilder::dynamic()
                     .pose(Pose::from_parts(base + rot * anchor, rot))
@@ -264,10 +311,10 @@ impl Sim {
                     (w.radius - WHEEL_ROUNDING) as f32,
                     WHEEL_ROUNDING as f32,
                 )
-                    .mass(w.mass as f32)
-                    .friction(robot.drive.wheel_friction as f32)
-                    .active_events(robot_events)
-                    .user_data(Tag::Robot.encode()),
+                .mass(w.mass as f32)
+                .friction(robot.drive.wheel_friction as f32)
+                .active_events(robot_events)
+                .user_data(Tag::Robot.encode()),
                 body,
                 &mut bodies,
             );
@@ -279,7 +326,11 @@ impl Sim {
                 .motor_max_force(max_torque)
                 .contacts_enabled(false);
             let joint = impulse_joints.insert(chassis, body, joint, true);
-            Drive { joint, prev_angle: 0.0, angle: 0.0 }
+            Drive {
+                joint,
+                prev_angle: 0.0,
+                angle: 0.0,
+            }
         };
         let left = wheel(&robot.left_wheel);
         let right = wheel(&robot.right_wheel);
@@ -369,7 +420,10 @@ impl Sim {
                 .get(d.joint)
                 .and_then(|j| {
                     j.data.as_revolute().map(|r| {
-                        r.angle(self.bodies[j.body1()].rotation(), self.bodies[j.body2()].rotation())
+                        r.angle(
+                            self.bodies[j.body1()].rotation(),
+                            self.bodies[j.body2()].rotation(),
+                        )
                     })
                 })
                 .unwrap_or(0.0);
@@ -401,7 +455,8 @@ impl Sim {
             }
             self.touching.push((robot_c, thing));
         } else {
-            self.touching.retain(|(c, i)| !(*c == robot_c && *i == thing));
+            self.touching
+                .retain(|(c, i)| !(*c == robot_c && *i == thing));
         }
     }
 
@@ -424,7 +479,9 @@ impl Sim {
             return None;
         }
         let dir = d / len;
-        let pred = |_h: ColliderHandle, c: &Collider| !matches!(Tag::decode(c.user_data), Tag::Robot | Tag::Floor);
+        let pred = |_h: ColliderHandle, c: &Collider| {
+            !matches!(Tag::decode(c.user_data), Tag::Robot | Tag::Floor)
+        };
         let filter = QueryFilter::default().predicate(&pred);
         let qp = self.broad_phase.as_query_pipeline(
             self.narrow_phase.query_dispatcher(),
@@ -436,7 +493,8 @@ impl Sim {
             Vector::new(from.x as f32, from.y as f32, from.z as f32),
             Vector::new(dir.x as f32, dir.y as f32, dir.z as f32),
         );
-        qp.cast_ray(&ray, len as f32, true).map(|(_, toi)| toi as f64)
+        qp.cast_ray(&ray, len as f32, true)
+            .map(|(_, toi)| toi as f64)
     }
 
     /// Smallest distance between the chassis box and any thing in the world (the floor excluded).
@@ -452,7 +510,9 @@ impl Sim {
             if (pa - pb).norm() - ra - rb > best.0 {
                 continue;
             }
-            if let Ok(d) = rapier3d::parry::query::distance(a.position(), a.shape(), b.position(), b.shape()) {
+            if let Ok(d) =
+                rapier3d::parry::query::distance(a.position(), a.shape(), b.position(), b.shape())
+            {
                 let d = d.distance as f64;
                 if d < best.0 {
                     best = (d, Some(i));

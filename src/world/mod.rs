@@ -8,7 +8,7 @@ pub mod spec;
 
 use std::path::{Path, PathBuf};
 
-use crate::error::{FileError, from_toml, line_col};
+use crate::error::{FileError, from_toml, key_line_col};
 use crate::math::Pose2;
 pub use spec::{BoxKind, ExpectedOutcome, MoverMode};
 use toml::Spanned;
@@ -141,14 +141,22 @@ impl Mover {
             MoverMode::Loop => (travelled % len, false),
             MoverMode::PingPong => {
                 let m = travelled % (2.0 * len);
-                if m <= len { (m, false) } else { (2.0 * len - m, true) }
+                if m <= len {
+                    (m, false)
+                } else {
+                    (2.0 * len - m, true)
+                }
             }
         };
         let n = pts.len();
         for (k, w) in pts.windows(2).enumerate() {
             let seg = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
             if s <= seg || k + 2 == n {
-                let f = if seg > 0.0 { (s / seg).clamp(0.0, 1.0) } else { 0.0 };
+                let f = if seg > 0.0 {
+                    (s / seg).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
                 let mut yaw = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
                 if reverse {
                     yaw = crate::math::wrap_angle(yaw + std::f64::consts::PI);
@@ -234,10 +242,16 @@ struct Builder<'a> {
 
 impl Builder<'_> {
     fn err<T>(&self, span: &Spanned<T>, field: String, msg: impl Into<String>) -> FileError {
-        let at = if span.span().is_empty() && span.span().start == 0 {
+        let sp = span.span();
+        let at = if sp.is_empty() && sp.start == 0 {
             None
         } else {
-            Some(line_col(self.text, span.span().start))
+            let key = field.rsplit('.').next().unwrap_or("");
+            Some(key_line_col(
+                self.text,
+                sp,
+                key.split('[').next().unwrap_or(key),
+            ))
         };
         FileError::new(self.path, msg).at(at).field(field)
     }
@@ -278,14 +292,15 @@ impl Builder<'_> {
             return Err(self.err(
                 b,
                 format!("{at}.size"),
-                format!(
-                    "every extent must be positive (metres), got {:?}",
-                    v.size
-                ),
+                format!("every extent must be positive (metres), got {:?}", v.size),
             ));
         }
         if v.base < 0.0 {
-            return Err(self.err(b, format!("{at}.base"), "must be >= 0 (metres above the floor)"));
+            return Err(self.err(
+                b,
+                format!("{at}.base"),
+                "must be >= 0 (metres above the floor)",
+            ));
         }
         if !floor.contains(v.center) {
             return Err(self.err(
@@ -312,7 +327,9 @@ impl Builder<'_> {
 
     fn build(&self, f: spec::WorldFile) -> Result<World, FileError> {
         if f.name.trim().is_empty() {
-            return Err(FileError::new(self.path, "the world needs a non-empty name").field("name"));
+            return Err(
+                FileError::new(self.path, "the world needs a non-empty name").field("name"),
+            );
         }
         let step = &f.sim.step_hz;
         if !step.get_ref().is_finite() || *step.get_ref() < 50.0 || *step.get_ref() > 2000.0 {
@@ -326,7 +343,11 @@ impl Builder<'_> {
             ));
         }
         let fl = f.floor.get_ref();
-        self.finite(&f.floor, "floor", &[fl.min[0], fl.min[1], fl.max[0], fl.max[1]])?;
+        self.finite(
+            &f.floor,
+            "floor",
+            &[fl.min[0], fl.min[1], fl.max[0], fl.max[1]],
+        )?;
         if fl.max[0] <= fl.min[0] || fl.max[1] <= fl.min[1] {
             return Err(self.err(
                 &f.floor,
@@ -347,17 +368,24 @@ impl Builder<'_> {
         for (i, w) in f.factory.walls.iter().enumerate() {
             let at = format!("factory.walls[{i}]");
             let v = w.get_ref();
-            self.finite(w, &at, &[v.from[0], v.from[1], v.to[0], v.to[1], v.thickness, v.height])?;
+            self.finite(
+                w,
+                &at,
+                &[
+                    v.from[0],
+                    v.from[1],
+                    v.to[0],
+                    v.to[1],
+                    v.thickness,
+                    v.height,
+                ],
+            )?;
             let len = (v.to[0] - v.from[0]).hypot(v.to[1] - v.from[1]);
             if len < 1e-6 {
                 return Err(self.err(w, format!("{at}.to"), "a wall needs `from` and `to` apart"));
             }
             if v.thickness <= 0.0 || v.height <= 0.0 {
-                return Err(self.err(
-                    w,
-                    at,
-                    "`thickness` and `height` must be positive (metres)",
-                ));
+                return Err(self.err(w, at, "`thickness` and `height` must be positive (metres)"));
             }
             let material = self.material(w, format!("{at}.material"), &v.material)?;
             solids.push(Solid {
@@ -368,7 +396,11 @@ impl Builder<'_> {
                     v.height / 2.0,
                 ],
                 // Walls overlap by half their thickness at the ends, so corners close.
-                half: [len / 2.0 + v.thickness / 2.0, v.thickness / 2.0, v.height / 2.0],
+                half: [
+                    len / 2.0 + v.thickness / 2.0,
+                    v.thickness / 2.0,
+                    v.height / 2.0,
+                ],
                 yaw: (v.to[1] - v.from[1]).atan2(v.to[0] - v.from[0]),
                 material,
             });
@@ -469,7 +501,11 @@ impl Builder<'_> {
         self.finite(&f.start, "start.pose", &st.pose)?;
         self.finite(&f.start, "start.guess_sigma", &st.guess_sigma)?;
         if !floor.contains([st.pose[0], st.pose[1]]) {
-            return Err(self.err(&f.start, "start.pose".into(), "the start lies outside the floor"));
+            return Err(self.err(
+                &f.start,
+                "start.pose".into(),
+                "the start lies outside the floor",
+            ));
         }
         if st.guess_sigma.iter().any(|s| *s < 0.0) || st.guess_sigma[0] > 2.0 {
             return Err(self.err(
@@ -479,17 +515,28 @@ impl Builder<'_> {
             ));
         }
         let start_xy = [st.pose[0], st.pose[1]];
-        if let Some(s) = solids.iter().chain(&unexpected).find(|s| s.contains_xy(start_xy)) {
+        if let Some(s) = solids
+            .iter()
+            .chain(&unexpected)
+            .find(|s| s.contains_xy(start_xy))
+        {
             return Err(self.err(
                 &f.start,
                 "start.pose".into(),
-                format!("the start lies inside a {}; move it to free floor", s.kind.name()),
+                format!(
+                    "the start lies inside a {}; move it to free floor",
+                    s.kind.name()
+                ),
             ));
         }
 
         let mi = f.mission.get_ref();
         if mi.waypoints.is_empty() {
-            return Err(self.err(&f.mission, "mission.waypoints".into(), "give at least one waypoint (the last is the goal)"));
+            return Err(self.err(
+                &f.mission,
+                "mission.waypoints".into(),
+                "give at least one waypoint (the last is the goal)",
+            ));
         }
         for p in &mi.waypoints {
             self.finite(&f.mission, "mission.waypoints", p)?;
@@ -502,19 +549,33 @@ impl Builder<'_> {
             }
         }
         if !(mi.goal_tolerance.is_finite() && mi.goal_tolerance > 0.0 && mi.goal_tolerance <= 2.0) {
-            return Err(self.err(&f.mission, "mission.goal_tolerance".into(), "must be in (0, 2] metres"));
+            return Err(self.err(
+                &f.mission,
+                "mission.goal_tolerance".into(),
+                "must be in (0, 2] metres",
+            ));
         }
 
         let ex = f.expect.get_ref();
         self.finite(
             &f.expect,
             "expect",
-            &[ex.within_s, ex.min_clearance, ex.max_position_error, ex.max_heading_error_deg],
+            &[
+                ex.within_s,
+                ex.min_clearance,
+                ex.max_position_error,
+                ex.max_heading_error_deg,
+            ],
         )?;
         if ex.within_s <= 0.0 || ex.within_s > 3600.0 {
-            return Err(self.err(&f.expect, "expect.within_s".into(), "must be in (0, 3600] seconds"));
+            return Err(self.err(
+                &f.expect,
+                "expect.within_s".into(),
+                "must be in (0, 3600] seconds",
+            ));
         }
-        if ex.min_clearance < 0.0 || ex.max_position_error <= 0.0 || ex.max_heading_error_deg <= 0.0 {
+        if ex.min_clearance < 0.0 || ex.max_position_error <= 0.0 || ex.max_heading_error_deg <= 0.0
+        {
             return Err(self.err(
                 &f.expect,
                 "expect".into(),

@@ -34,10 +34,9 @@ pub fn rerun() -> PathBuf {
     if let Some(p) = std::env::var_os("AGV_RERUN") {
         return PathBuf::from(p);
     }
-    let venv = PathBuf::from(
-        std::env::var_os("AGV_VENV").unwrap_or_else(|| "/var/tmp/agv-venv".into()),
-    )
-    .join("bin/rerun");
+    let venv =
+        PathBuf::from(std::env::var_os("AGV_VENV").unwrap_or_else(|| "/var/tmp/agv-venv".into()))
+            .join("bin/rerun");
     if venv.exists() {
         return venv;
     }
@@ -65,12 +64,22 @@ fn rerun_cmd(args: &[&std::ffi::OsStr]) -> (bool, String) {
 /// `rerun rrd verify FILE` must succeed and say it verified exactly one file.
 pub fn verify_recording(p: &Path) {
     let (ok, text) = rerun_cmd(&["rrd".as_ref(), "verify".as_ref(), p.as_os_str()]);
-    assert!(ok && text.contains("1 file verified without error"), "rerun rrd verify {}: {text}", p.display());
+    assert!(
+        ok && text.contains("1 file verified without error"),
+        "rerun rrd verify {}: {text}",
+        p.display()
+    );
 }
 
 /// `rerun rrd compare --unordered A B`: true if the recordings hold the same data.
 pub fn recordings_equal(a: &Path, b: &Path) -> (bool, String) {
-    rerun_cmd(&["rrd".as_ref(), "compare".as_ref(), "--unordered".as_ref(), a.as_os_str(), b.as_os_str()])
+    rerun_cmd(&[
+        "rrd".as_ref(),
+        "compare".as_ref(),
+        "--unordered".as_ref(),
+        a.as_os_str(),
+        b.as_os_str(),
+    ])
 }
 
 /// A fresh scratch folder under the target dir.
