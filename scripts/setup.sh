@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
 # Installs what agv's tests need beyond the Rust toolchain, on Debian (as root, or with sudo):
+#   - Mesa's lavapipe Vulkan driver (mesa-vulkan-drivers, libvulkan1): the renderer runs on the CPU
+#     where there is no GPU,
 #   - python3 with venv (for the rerun command-line tool),
 #   - rerun-sdk 0.36.3 from PyPI in a virtual environment, which ships the `rerun` CLI that the
 #     tests use to verify and compare every recording they write.
@@ -26,6 +28,8 @@ apt_install() {
         DEBIAN_FRONTEND=noninteractive as_root apt-get install -y -qq --no-install-recommends "${missing[@]}"
     fi
 }
+
+apt_install mesa-vulkan-drivers libvulkan1
 
 if ! command -v python3 >/dev/null || ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
     apt_install python3 python3-venv python3-pip

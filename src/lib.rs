@@ -12,6 +12,7 @@ pub mod localise;
 pub mod math;
 pub mod nav;
 pub mod record;
+pub mod render;
 pub mod robot;
 pub mod run;
 pub mod sensors;

@@ -42,6 +42,25 @@ enum Command {
         /// Stop after this many sim seconds.
         #[arg(long, value_name = "S")]
         max_time: Option<f64>,
+        /// Render the stereo cameras (always on with --record).
+        #[arg(long)]
+        cameras: bool,
+        /// Cameras without noise, blur, vibration or calibration error.
+        #[arg(long)]
+        ideal_cameras: bool,
+    },
+    /// Drive the default route with the cameras on and write every stereo frame with its truth.
+    Render {
+        world: PathBuf,
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 20)]
+        frames: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// No camera noise, blur, vibration or calibration error.
+        #[arg(long)]
+        ideal: bool,
     },
     /// Validate world files; print one line per file.
     Check {
@@ -143,6 +162,8 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             record,
             trajectory,
             max_time,
+            cameras,
+            ideal_cameras,
         } => {
             let robot = load_robot(cli.robot.as_deref())?;
             let path = world.unwrap_or_else(|| default_worlds_dir().join("aisle_loop.toml"));
@@ -158,6 +179,8 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                 trajectory,
                 progress: true,
                 interrupt: Some(interrupt),
+                cameras,
+                ideal_cameras,
             };
             let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
             print_report(&report);
@@ -177,6 +200,20 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             } else {
                 ExitCode::from(1)
             })
+        }
+        Command::Render {
+            world,
+            out,
+            frames,
+            seed,
+            ideal,
+        } => {
+            let robot = load_robot(cli.robot.as_deref())?;
+            let world = World::load(&world).map_err(|e| e.to_string())?;
+            if frames == 0 {
+                return Err("--frames must be at least 1".into());
+            }
+            render_frames(&world, &robot, &out, frames, seed, ideal)
         }
         Command::Check { worlds } => {
             let mut bad = 0;
@@ -262,4 +299,73 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             })
         }
     }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn render_frames(
+    world: &World,
+    robot: &RobotModel,
+    out: &Path,
+    frames: usize,
+    seed: u64,
+    ideal: bool,
+) -> Result<ExitCode, String> {
+    use agv::render::Renderer;
+    let model = if ideal {
+        agv::sensors::camera::CameraModel::ideal()
+    } else {
+        robot.camera_model.clone()
+    };
+    let (k, l, r) = model.true_rig(&robot.cameras);
+    // Speed first, on a quiet machine state: a stereo step (two renders + readback) at the start
+    // pose against a bare clear + readback of the same targets.
+    let mut scene = Renderer::new(world, &k, 2).map_err(|e| e.to_string())?;
+    let mut bare = Renderer::bare(&k, 2).map_err(|e| e.to_string())?;
+    let robot_pose = world.start.to_isometry3(0.0);
+    let cams = [(robot_pose * l).inverse(), (robot_pose * r).inverse()];
+    let time = |rd: &mut Renderer| -> Result<f64, String> {
+        let mut ms = Vec::new();
+        for _ in 0..21 {
+            let t = std::time::Instant::now();
+            rd.render(&cams, &[]).map_err(|e| e.to_string())?;
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        Ok(median(ms))
+    };
+    let scene_ms = time(&mut scene)?;
+    let bare_ms = time(&mut bare)?;
+    let adapter = scene.adapter().to_string();
+    drop(scene);
+    drop(bare);
+
+    let mut writer =
+        agv::run::frames::FrameWriter::new(out, frames, world, robot, &k, seed, &adapter)
+            .map_err(|e| e.to_string())?;
+    let opts = RunOptions {
+        seed,
+        ideal_cameras: ideal,
+        ..RunOptions::default()
+    };
+    let t = std::time::Instant::now();
+    let report =
+        agv::run::run_with(world, robot, &opts, Some(&mut writer)).map_err(|e| e.to_string())?;
+    let wall = t.elapsed().as_secs_f64();
+    println!("adapter    {adapter}");
+    println!(
+        "render     {scene_ms:.2} ms per stereo step ({} x {}, two renders + readback), bare clear + readback {bare_ms:.2} ms: ratio {:.2}",
+        k.width,
+        k.height,
+        scene_ms / bare_ms
+    );
+    println!(
+        "frames     {frames} written to {} in {wall:.2} s wall ({:.1} s simulated; file writing {:.0} ms)",
+        out.display(),
+        report.metrics.sim_time,
+        writer.write_ms
+    );
+    Ok(ExitCode::SUCCESS)
 }

@@ -6,16 +6,19 @@
 //! `world/plan/*`, `metrics/*` (scalars) and `log` (events).
 //!
 //! The stream is created with a recording id derived from world and seed, without the wall-clock
-//! `log_time` timeline and with time-independent batching, so two runs of the same seed hold the
-//! same data (`rerun rrd compare --unordered` accepts them).
+//! `log_time` timeline, and its chunks are cut only at explicit flushes (after each stereo frame
+//! and at the end), so two runs of the same seed hold the same chunks (`rerun rrd compare
+//! --unordered` accepts them).
 
 use std::path::{Path, PathBuf};
 
+use image::ImageEncoder;
 use re_sdk::{RecordingStream, RecordingStreamBuilder, log::ChunkBatcherConfig};
 use re_sdk_types::archetypes::{
-    Boxes3D, LineStrips3D, Points3D, Scalars, TextLog, Transform3D, ViewCoordinates,
+    Boxes3D, EncodedDepthImage, EncodedImage, LineStrips3D, Pinhole, Points3D, Scalars, TextLog,
+    Transform3D, ViewCoordinates,
 };
-use re_sdk_types::components::{FillMode, TextLogLevel};
+use re_sdk_types::components::{FillMode, MediaType, PinholeProjection, TextLogLevel};
 use re_sdk_types::datatypes::Quaternion;
 
 use crate::error::FileError;
@@ -100,10 +103,10 @@ impl Recorder {
             .recording_id(format!("agv-{}-seed-{seed}", world.name))
             .recording_name(format!("{} (seed {seed})", world.name))
             .enabled(true)
-            .batcher_config(ChunkBatcherConfig {
-                flush_tick: std::time::Duration::MAX,
-                ..ChunkBatcherConfig::DEFAULT
-            })
+            // Chunks are cut only where we say (after each stereo frame, and at the end), never
+            // by wall-clock ticks or byte counts that depend on timing: the same run gives the
+            // same chunks, which `rerun rrd compare` needs.
+            .batcher_config(ChunkBatcherConfig::NEVER)
             .save(path)
             .map_err(|e| FileError::new(path, format!("cannot write the recording: {e}")))?;
         rec.set_log_time_enabled(false);
@@ -306,6 +309,109 @@ impl Recorder {
         }
         for x in r {
             self.note(x);
+        }
+    }
+
+    /// The stereo rig under the true robot pose: a transform and a pinhole per camera (the rig
+    /// that is really rendered, so the images line up with the 3-D scene).
+    pub fn cameras(&mut self, robot: &RobotModel, k: &crate::robot::Intrinsics) {
+        let rec = self.rec.clone();
+        let (_, l, r) = robot.camera_model.true_rig(&robot.cameras);
+        let mut res = Vec::new();
+        for (name, iso) in [("left", l), ("right", r)] {
+            let t = iso.translation.vector;
+            let q = iso.rotation;
+            res.push(rec.log_static(
+                format!("world/robot/truth/{name}"),
+                &Transform3D::from_translation_rotation(
+                    [t.x as f32, t.y as f32, t.z as f32],
+                    Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
+                ),
+            ));
+            res.push(
+                rec.log_static(
+                    format!("world/robot/truth/{name}"),
+                    // Rerun's image coordinates put pixel centres at +0.5; ours at integers.
+                    &Pinhole::new(PinholeProjection::from_focal_length_and_principal_point(
+                        [k.fx as f32, k.fy as f32],
+                        [k.cx as f32 + 0.5, k.cy as f32 + 0.5],
+                    ))
+                    .with_resolution([k.width as f32, k.height as f32])
+                    .with_image_plane_distance(0.5_f32),
+                ),
+            );
+        }
+        for x in res {
+            self.note(x);
+        }
+    }
+
+    /// One stereo frame: both gray images as the stack gets them, and the left depth, PNG-encoded
+    /// (gray 8-bit; depth 16-bit millimetres): raw images made recordings of 17 MB per sim second.
+    pub fn stereo(&mut self, c: &crate::sensors::StereoCapture) {
+        let rec = self.rec.clone();
+        rec.set_duration_secs("sim_time", c.time);
+        let (w, h) = (c.images.width, c.images.height);
+        let png8 = |px: &[u8]| -> Result<Vec<u8>, String> {
+            let mut out = Vec::new();
+            image::codecs::png::PngEncoder::new_with_quality(
+                &mut out,
+                image::codecs::png::CompressionType::Fast,
+                image::codecs::png::FilterType::Sub,
+            )
+            .write_image(px, w, h, image::ExtendedColorType::L8)
+            .map_err(|e| e.to_string())?;
+            Ok(out)
+        };
+        let depth_mm: Vec<u8> = c
+            .left
+            .depth
+            .iter()
+            .flat_map(|d| ((d * 1000.0).round().clamp(0.0, 65535.0) as u16).to_be_bytes())
+            .collect();
+        let png16 = || -> Result<Vec<u8>, String> {
+            let mut out = Vec::new();
+            image::codecs::png::PngEncoder::new_with_quality(
+                &mut out,
+                image::codecs::png::CompressionType::Fast,
+                image::codecs::png::FilterType::Sub,
+            )
+            .write_image(&depth_mm, w, h, image::ExtendedColorType::L16)
+            .map_err(|e| e.to_string())?;
+            Ok(out)
+        };
+        let encoded =
+            (|| Ok::<_, String>((png8(&c.images.left)?, png8(&c.images.right)?, png16()?)))();
+        let (l, r, d) = match encoded {
+            Ok(x) => x,
+            Err(e) => {
+                self.failed
+                    .get_or_insert(format!("cannot encode a camera image: {e}"));
+                return;
+            }
+        };
+        let res = vec![
+            rec.log(
+                "world/robot/truth/left/image",
+                &EncodedImage::new(l).with_media_type(MediaType::png()),
+            ),
+            rec.log(
+                "world/robot/truth/right/image",
+                &EncodedImage::new(r).with_media_type(MediaType::png()),
+            ),
+            rec.log(
+                "world/robot/truth/left/depth",
+                &EncodedDepthImage::new(d)
+                    .with_media_type(MediaType::png())
+                    .with_meter(1000.0_f32),
+            ),
+        ];
+        for x in res {
+            self.note(x);
+        }
+        // Images are large: cut the chunks here so memory stays bounded.
+        if let Err(e) = rec.flush_async() {
+            self.failed.get_or_insert_with(|| e.to_string());
         }
     }
 

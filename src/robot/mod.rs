@@ -111,6 +111,8 @@ pub struct RobotModel {
     pub odometry: Odometry,
     pub localiser: Localiser,
     pub cameras: StereoRig,
+    /// What happens to the images after the render (noise, blur, vibration, calibration error).
+    pub camera_model: crate::sensors::camera::CameraModel,
 }
 
 impl RobotModel {
@@ -592,6 +594,43 @@ fn build(
         rate_hz: positive(&ctx, &f.cameras, "cameras.rate_hz", cs.rate_hz)?,
     };
 
+    let m = f.camera_model.get_ref();
+    let nonneg = |field: &str, v: f64, max: f64| {
+        if v.is_finite() && (0.0..=max).contains(&v) {
+            Ok(v)
+        } else {
+            Err(ctx.toml_err(
+                &f.camera_model,
+                field,
+                format!("must be in [0, {max}], got {v}"),
+            ))
+        }
+    };
+    let bounded = |field: &str, v: f64, max: f64| {
+        if v.is_finite() && v.abs() <= max {
+            Ok(v)
+        } else {
+            Err(ctx.toml_err(
+                &f.camera_model,
+                field,
+                format!("must be within +-{max}, got {v}"),
+            ))
+        }
+    };
+    let rot = m.right_rotation_error_deg;
+    for r in rot {
+        bounded("camera_model.right_rotation_error_deg", r, 5.0)?;
+    }
+    let camera_model = crate::sensors::camera::CameraModel {
+        noise_sigma: nonneg("camera_model.noise_sigma", m.noise_sigma, 50.0)?,
+        shot_noise: nonneg("camera_model.shot_noise", m.shot_noise, 5.0)?,
+        blur_sigma: nonneg("camera_model.blur_sigma", m.blur_sigma, 10.0)?,
+        vibration: nonneg("camera_model.vibration_deg", m.vibration_deg, 2.0)?.to_radians(),
+        right_rotation_error: rot.map(f64::to_radians),
+        baseline_error: bounded("camera_model.baseline_error", m.baseline_error, 0.05)?,
+        focal_error: bounded("camera_model.focal_error", m.focal_error, 0.2)?,
+    };
+
     Ok(RobotModel {
         name: ctx.robot.name.clone(),
         urdf_path: urdf_path.to_path_buf(),
@@ -605,6 +644,7 @@ fn build(
         odometry,
         localiser,
         cameras,
+        camera_model,
     })
 }
 

@@ -12,6 +12,7 @@ pub struct RobotFile {
     pub odometry: Spanned<OdometrySpec>,
     pub localiser: Spanned<LocaliserSpec>,
     pub cameras: Spanned<CameraSpec>,
+    pub camera_model: Spanned<CameraModelSpec>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -65,4 +66,16 @@ pub struct CameraSpec {
     pub cx: f64,
     pub cy: f64,
     pub rate_hz: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraModelSpec {
+    pub noise_sigma: f64,
+    pub shot_noise: f64,
+    pub blur_sigma: f64,
+    pub vibration_deg: f64,
+    pub right_rotation_error_deg: [f64; 3],
+    pub baseline_error: f64,
+    pub focal_error: f64,
 }

@@ -1,6 +1,7 @@
 //! The closed loop: a fixed physics step, sensors every step, the stack at the control rate,
 //! sim -> sensors -> stack -> command -> sim. Truth flows only into [`metrics`] and the recorder.
 
+pub mod frames;
 pub mod metrics;
 
 use std::io::Write;
@@ -17,7 +18,7 @@ use crate::nav::NavStatus;
 use crate::record::{Recorder, TickRecord};
 use crate::robot::RobotModel;
 use crate::sensors::noise::{Noise, stream};
-use crate::sensors::{BarcodeScanner, Encoders, Observation};
+use crate::sensors::{BarcodeScanner, Encoders, Observation, StereoCamera, StereoCapture};
 use crate::sim::Sim;
 use crate::stack::Stack;
 use crate::world::World;
@@ -35,6 +36,21 @@ pub struct RunOptions {
     pub progress: bool,
     /// Set from outside (Ctrl-C) to end the run early; the recording is still finished.
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// Render the stereo cameras at their rate (always on when recording).
+    pub cameras: bool,
+    /// Switch the camera model off: no noise, blur, vibration or calibration error.
+    pub ideal_cameras: bool,
+}
+
+/// Receives every stereo frame of a run with its truth and the stack's estimate of the robot
+/// pose at that moment (`agv render` writes them to disk). Returning false ends the run.
+pub trait FrameSink {
+    fn frame(
+        &mut self,
+        capture: &StereoCapture,
+        estimate: &Pose2,
+        truth: &Pose2,
+    ) -> Result<bool, RunError>;
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -43,6 +59,8 @@ pub enum RunError {
     File(#[from] FileError),
     #[error("{0}")]
     Config(String),
+    #[error("{0}")]
+    Render(#[from] crate::render::RenderError),
 }
 
 /// One row of the trajectory, per control tick.
@@ -74,11 +92,30 @@ fn steps_per(step_hz: f64, rate_hz: f64) -> Option<u64> {
 
 /// Run a world in closed loop.
 pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunReport, RunError> {
+    run_with(world, robot, opts, None)
+}
+
+/// Run a world in closed loop, handing every stereo frame to `sink` (cameras are on when a sink
+/// is given).
+pub fn run_with(
+    world: &World,
+    robot: &RobotModel,
+    opts: &RunOptions,
+    mut sink: Option<&mut dyn FrameSink>,
+) -> Result<RunReport, RunError> {
     let control_every = steps_per(world.step_hz, robot.control.rate_hz).ok_or_else(|| {
         RunError::Config(format!(
             "the control rate {} Hz of {} does not divide the physics rate {} Hz of {}: choose rates whose ratio is a whole number",
             robot.control.rate_hz,
             robot.urdf_path.display(),
+            world.step_hz,
+            world.path.display()
+        ))
+    })?;
+    let camera_every = steps_per(world.step_hz, robot.cameras.rate_hz).ok_or_else(|| {
+        RunError::Config(format!(
+            "the camera rate {} Hz does not divide the physics rate {} Hz of {}",
+            robot.cameras.rate_hz,
             world.step_hz,
             world.path.display()
         ))
@@ -108,6 +145,16 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
     };
 
     let mut sim = Sim::new(world, robot);
+    let mut camera = if opts.cameras || opts.record.is_some() || sink.is_some() {
+        Some(StereoCamera::new(
+            world,
+            robot,
+            opts.seed,
+            opts.ideal_cameras,
+        )?)
+    } else {
+        None
+    };
     let mut encoders = Encoders::new(robot, opts.seed);
     let mut scanner = BarcodeScanner::new(robot, &world.factory.targets, opts.seed);
     // The operator's guess of the start pose: the truth blurred by the world's guess sigma. It is
@@ -128,6 +175,9 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
     );
     if let Some(r) = recorder.as_mut() {
         r.world(world, robot, &sim.things);
+        if let Some(c) = &camera {
+            r.cameras(robot, &c.true_intrinsics);
+        }
     }
 
     let mut metrics = metrics::Tracker::new(world);
@@ -146,11 +196,31 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
         robot.localiser.position.z,
     ];
     let mut traj_error: Option<FileError> = None;
+    let mut interrupted_by_sink = false;
 
     while sim.step_index() < total_steps {
         sim.step();
         obs.odometry.push(encoders.read(&sim));
         scanner.scan(&sim, &mut obs.bearings);
+        if let Some(cam) = camera
+            .as_mut()
+            .filter(|_| sim.step_index().is_multiple_of(camera_every))
+        {
+            let capture = cam.capture(&sim)?;
+            if let Some(r) = recorder.as_mut() {
+                r.stereo(&capture);
+            }
+            if let Some(s) = sink.as_mut() {
+                let truth = sim.truth().pose;
+                if !s.frame(&capture, &stack.estimate(), &truth)? {
+                    interrupted_by_sink = true;
+                }
+            }
+            obs.stereo = Some(capture.images);
+        }
+        if interrupted_by_sink {
+            break;
+        }
         if !sim.step_index().is_multiple_of(control_every) {
             continue;
         }
@@ -252,6 +322,7 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
         last_status = stack.status().clone();
         obs.odometry.clear();
         obs.bearings.clear();
+        obs.stereo = None;
 
         if opts.progress && bar.is_none() && wall.elapsed().as_secs_f64() > 1.0 {
             let b = indicatif::ProgressBar::new(total_steps);

@@ -9,6 +9,9 @@ pub mod stream {
     pub const ODOMETRY: u64 = 1;
     pub const BARCODE: u64 = 2;
     pub const START_GUESS: u64 = 3;
+    pub const CAMERA_LEFT: u64 = 4;
+    pub const CAMERA_RIGHT: u64 = 5;
+    pub const VIBRATION: u64 = 6;
 }
 
 pub struct Noise {

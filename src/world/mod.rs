@@ -468,8 +468,8 @@ impl Builder<'_> {
                     format!("must be in (0, 5] m/s, got {}", v.speed),
                 ));
             }
-            if v.size.iter().any(|s| *s <= 0.0) {
-                return Err(self.err(m, format!("{at}.size"), "every extent must be positive"));
+            if v.size.iter().any(|s| *s <= 0.0 || *s > 4.0) {
+                return Err(self.err(m, format!("{at}.size"), "every extent must be positive and at most 4 m (a mover is a vehicle or a load)"));
             }
             if v.start_delay < 0.0 {
                 return Err(self.err(m, format!("{at}.start_delay"), "must be >= 0 seconds"));

@@ -1,0 +1,191 @@
+//! Triangle meshes of a world for the renderer: every wall, rack, pallet, box, target and mover,
+//! and the floor, with normals, metric texture coordinates and an instance id per triangle.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::materials::Material;
+use crate::math::Pose2;
+use crate::world::{Solid, Target, World};
+
+/// Largest side of a mesh cell, metres.
+pub const CELL: f64 = 1.0;
+
+/// Instance id of pixels that see nothing.
+pub const ID_NONE: u32 = 0;
+/// Instance id of the floor.
+pub const ID_FLOOR: u32 = 1;
+/// Bit set in the instance id of a bar-code target; the low bits are its bar-code id.
+pub const ID_TARGET_BIT: u32 = 0x8000_0000;
+
+/// Instance id of the `i`-th simulator thing (factory solids, then unexpected, then movers).
+pub fn thing_id(i: usize) -> u32 {
+    2 + i as u32
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct Vertex {
+    pub position: [f32; 3],
+    pub normal: [f32; 3],
+    pub uv: [f32; 2],
+    /// Texture layer (the material).
+    pub layer: u32,
+    pub id: u32,
+}
+
+impl Vertex {
+    pub fn zeroed_vertex() -> Vertex {
+        Vertex::zeroed()
+    }
+}
+
+#[derive(Default, Clone)]
+pub struct Mesh {
+    pub vertices: Vec<Vertex>,
+    pub indices: Vec<u32>,
+}
+
+impl Mesh {
+    /// A planar quad (corners counter-clockwise seen from outside), subdivided into cells of at
+    /// most [`CELL`] metres so per-vertex lighting stays smooth.
+    fn quad(&mut self, p: [[f64; 3]; 4], n: [f64; 3], uv: [[f64; 2]; 4], layer: u32, id: u32) {
+        let len = |a: [f64; 3], b: [f64; 3]| {
+            ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt()
+        };
+        let nu = ((len(p[0], p[1]) / CELL).ceil() as usize).clamp(1, 64);
+        let nv = ((len(p[1], p[2]) / CELL).ceil() as usize).clamp(1, 64);
+        let base = self.vertices.len() as u32;
+        for j in 0..=nv {
+            let t = j as f64 / nv as f64;
+            for i in 0..=nu {
+                let s = i as f64 / nu as f64;
+                // Bilinear in the quad's corners (exact for the planar parallelograms used here).
+                let w = [(1.0 - s) * (1.0 - t), s * (1.0 - t), s * t, (1.0 - s) * t];
+                let mut pos = [0.0f64; 3];
+                let mut tex = [0.0f64; 2];
+                for k in 0..4 {
+                    for c in 0..3 {
+                        pos[c] += w[k] * p[k][c];
+                    }
+                    tex[0] += w[k] * uv[k][0];
+                    tex[1] += w[k] * uv[k][1];
+                }
+                self.vertices.push(Vertex {
+                    position: [pos[0] as f32, pos[1] as f32, pos[2] as f32],
+                    normal: [n[0] as f32, n[1] as f32, n[2] as f32],
+                    uv: [tex[0] as f32, tex[1] as f32],
+                    layer,
+                    id,
+                });
+            }
+        }
+        let row = nu as u32 + 1;
+        for j in 0..nv as u32 {
+            for i in 0..nu as u32 {
+                let a = base + j * row + i;
+                self.indices
+                    .extend_from_slice(&[a, a + 1, a + row + 1, a, a + row + 1, a + row]);
+            }
+        }
+    }
+
+    /// An oriented box: four sides and the top (the underside faces the floor and is never seen).
+    pub fn add_solid(&mut self, s: &Solid, pose: Pose2, material: Material, id: u32) {
+        let tile = material.tile_metres();
+        let layer = material.layer();
+        let [hx, hy, hz] = s.half;
+        let z0 = s.center[2] - hz;
+        let z1 = s.center[2] + hz;
+        let corner = |x: f64, y: f64| pose.transform_point([x, y]);
+        // Footprint corners counter-clockwise from (+x, +y).
+        let c = [
+            corner(hx, hy),
+            corner(-hx, hy),
+            corner(-hx, -hy),
+            corner(hx, -hy),
+        ];
+        // Side faces: from corner k to k+1 seen from outside, u along the face, v down from the top.
+        let mut u0 = 0.0;
+        for k in 0..4 {
+            let (a, b) = (c[(k + 3) % 4], c[k]);
+            let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+            let n = [(b[1] - a[1]) / len, -(b[0] - a[0]) / len, 0.0];
+            let (ua, ub) = (u0 / tile, (u0 + len) / tile);
+            let (vt, vb) = (0.0, (z1 - z0) / tile);
+            self.quad(
+                [
+                    [a[0], a[1], z0],
+                    [b[0], b[1], z0],
+                    [b[0], b[1], z1],
+                    [a[0], a[1], z1],
+                ],
+                n,
+                [[ua, vb], [ub, vb], [ub, vt], [ua, vt]],
+                layer,
+                id,
+            );
+            u0 += len;
+        }
+        let top = [c[3], c[0], c[1], c[2]];
+        self.quad(
+            top.map(|p| [p[0], p[1], z1]),
+            [0.0, 0.0, 1.0],
+            top.map(|p| [p[0] / tile, p[1] / tile]),
+            layer,
+            id,
+        );
+    }
+
+    /// A bar-code target: a small square column of the bar-code material at the surveyed point.
+    pub fn add_target(&mut self, t: &Target) {
+        let s = Solid {
+            kind: crate::world::SolidKind::Wall,
+            center: [t.position[0], t.position[1], t.height],
+            half: [0.05, 0.05, 0.15],
+            yaw: 0.0,
+            material: "barcode".into(),
+        };
+        self.add_solid(
+            &s,
+            Pose2::new(t.position[0], t.position[1], 0.0),
+            Material::Barcode,
+            ID_TARGET_BIT | t.id,
+        );
+    }
+
+    /// The static scene of a world: floor, factory solids, unexpected obstacles, targets (movers
+    /// are added per frame with [`Mesh::add_solid`]).
+    pub fn static_scene(world: &World) -> Mesh {
+        let mut m = Mesh::default();
+        let f = &world.factory.floor;
+        let mat = Material::from_name(&f.material);
+        let tile = mat.tile_metres();
+        let p = [
+            [f.min[0], f.min[1]],
+            [f.max[0], f.min[1]],
+            [f.max[0], f.max[1]],
+            [f.min[0], f.max[1]],
+        ];
+        m.quad(
+            p.map(|q| [q[0], q[1], 0.0]),
+            [0.0, 0.0, 1.0],
+            p.map(|q| [q[0] / tile, q[1] / tile]),
+            mat.layer(),
+            ID_FLOOR,
+        );
+        for (i, s) in world
+            .factory
+            .solids
+            .iter()
+            .chain(&world.unexpected)
+            .enumerate()
+        {
+            let pose = Pose2::new(s.center[0], s.center[1], s.yaw);
+            m.add_solid(s, pose, Material::from_name(&s.material), thing_id(i));
+        }
+        for t in &world.factory.targets {
+            m.add_target(t);
+        }
+        m
+    }
+}

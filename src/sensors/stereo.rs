@@ -1,0 +1,135 @@
+//! The stereo camera as a sensor: renders the pair at the robot's true pose (through the true,
+//! possibly miscalibrated, rig and this frame's mast vibration), degrades the images with the
+//! camera model, and hands on gray images only. The render's truth (depth, ids, the true camera
+//! poses) stays in [`StereoCapture`] for evaluation and the recorder.
+
+use nalgebra::Isometry3;
+
+use super::camera::CameraModel;
+use super::noise::{Noise, stream};
+use crate::math::Pose2;
+use crate::render::{RenderError, Renderer, View};
+use crate::robot::{Intrinsics, RobotModel};
+use crate::sim::Sim;
+use crate::world::{Solid, World};
+
+/// What the stack receives of a stereo frame: the two gray images, as a camera delivers them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StereoImages {
+    pub step: u64,
+    pub width: u32,
+    pub height: u32,
+    pub left: Vec<u8>,
+    pub right: Vec<u8>,
+}
+
+/// One captured frame with its truth, for evaluation and recording only.
+#[derive(Debug, Clone)]
+pub struct StereoCapture {
+    pub time: f64,
+    pub images: StereoImages,
+    /// The render before degradation, with depth and ids.
+    pub left: View,
+    pub right: View,
+    pub left_from_world: Isometry3<f64>,
+    pub right_from_world: Isometry3<f64>,
+    /// Movers at capture time: (instance id, solid, pose).
+    pub movers: Vec<(u32, Solid, Pose2)>,
+}
+
+pub struct StereoCamera {
+    renderer: Renderer,
+    model: CameraModel,
+    pub true_intrinsics: Intrinsics,
+    robot_from_left: Isometry3<f64>,
+    robot_from_right: Isometry3<f64>,
+    noise_left: Noise,
+    noise_right: Noise,
+    vibration: Noise,
+}
+
+impl StereoCamera {
+    /// `ideal` switches the whole camera model off (truth tests).
+    pub fn new(
+        world: &World,
+        robot: &RobotModel,
+        seed: u64,
+        ideal: bool,
+    ) -> Result<StereoCamera, RenderError> {
+        let model = if ideal {
+            CameraModel::ideal()
+        } else {
+            robot.camera_model.clone()
+        };
+        let (k, l, r) = model.true_rig(&robot.cameras);
+        Ok(StereoCamera {
+            renderer: Renderer::new(world, &k, 2)?,
+            model,
+            true_intrinsics: k,
+            robot_from_left: l,
+            robot_from_right: r,
+            noise_left: Noise::new(seed, stream::CAMERA_LEFT),
+            noise_right: Noise::new(seed, stream::CAMERA_RIGHT),
+            vibration: Noise::new(seed, stream::VIBRATION),
+        })
+    }
+
+    pub fn adapter(&self) -> &str {
+        self.renderer.adapter()
+    }
+
+    pub fn capture(&mut self, sim: &Sim) -> Result<StereoCapture, RenderError> {
+        let world_from_robot = sim.world_from_robot();
+        // The mast shakes both cameras together, about the left one.
+        let shake = Isometry3::from_parts(
+            nalgebra::Translation3::identity(),
+            self.model.shake(&mut self.vibration),
+        );
+        let world_from_left = world_from_robot * self.robot_from_left * shake;
+        let world_from_right =
+            world_from_left * (self.robot_from_left.inverse() * self.robot_from_right);
+        let left_from_world = world_from_left.inverse();
+        let right_from_world = world_from_right.inverse();
+        let movers: Vec<(u32, Solid, Pose2)> = sim
+            .mover_poses()
+            .into_iter()
+            .map(|(i, p)| {
+                (
+                    crate::render::mesh::thing_id(i),
+                    sim.things[i].solid.clone(),
+                    p,
+                )
+            })
+            .collect();
+        let placed: Vec<(Solid, Pose2)> = movers.iter().map(|(_, s, p)| (s.clone(), *p)).collect();
+        let mut views = self
+            .renderer
+            .render(&[left_from_world, right_from_world], &placed)?;
+        let right = views
+            .pop()
+            .ok_or_else(|| RenderError::Device("no right view".into()))?;
+        let left = views
+            .pop()
+            .ok_or_else(|| RenderError::Device("no left view".into()))?;
+        let (w, h) = (left.width as usize, left.height as usize);
+        let mut gl = left.gray.clone();
+        let mut gr = right.gray.clone();
+        self.model.degrade(&mut gl, w, h, &mut self.noise_left);
+        self.model.degrade(&mut gr, w, h, &mut self.noise_right);
+        Ok(StereoCapture {
+            time: sim.time(),
+            images: StereoImages {
+                step: sim.step_index(),
+                width: left.width,
+                height: left.height,
+                left: gl,
+                right: gr,
+            },
+            left,
+            right,
+            left_from_world,
+            right_from_world,
+            movers,
+        })
+    }
+}
