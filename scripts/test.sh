@@ -4,6 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-export AGV_RERUN=${AGV_RERUN:-${AGV_VENV:-/var/tmp/agv-venv}/bin/rerun}
-export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-/var/tmp/agv-target}
+source scripts/env.sh
 cargo test "$@"

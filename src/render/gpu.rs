@@ -104,8 +104,11 @@ impl Gpu {
     ) -> Result<Gpu, RenderError> {
         // No API validation (wgpu turns it on in debug builds, which the test profile is): it
         // costs several milliseconds a frame on lavapipe. WGPU_VALIDATION=1 turns it back on.
+        // Backends: Vulkan, Metal or DX12 unless WGPU_BACKEND says otherwise. Never GL by
+        // default: through EGL it cannot render to R32Float or copy depth (STACK.md).
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.flags = wgpu::InstanceFlags::empty();
+        desc.backends = wgpu::Backends::PRIMARY;
         let instance = wgpu::Instance::new(desc.with_env());
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
