@@ -41,4 +41,4 @@ if ! "$VENV/bin/rerun" --version 2>/dev/null | grep -q "rerun-cli $RERUN_VERSION
     "$VENV/bin/pip" install -q --disable-pip-version-check "rerun-sdk==$RERUN_VERSION"
 fi
 "$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
-echo "setup: $("$VENV/bin/rerun" --version | cut -d' ' -f1-2) at $VENV/bin/rerun"
+echo "setup: $("$VENV/bin/rerun" --version | head -n 1 | cut -d" " -f1-2) at $VENV/bin/rerun"

@@ -418,10 +418,13 @@ impl Gpu {
 
     /// Render one image per pose (`camera_from_world`, at most the number of views made), with the
     /// given moving boxes, in one submission.
+    /// With `truth` false only the gray images are read back (depth and ids stay on the device,
+    /// and come back empty): the closed loop needs no more unless it records or evaluates.
     pub fn render(
         &mut self,
         poses: &[Isometry3<f64>],
         dynamic: &Mesh,
+        truth: bool,
     ) -> Result<Vec<View>, RenderError> {
         if poses.len() > self.views.len() {
             return Err(RenderError::Device(format!(
@@ -563,8 +566,9 @@ impl Gpu {
         let idx = self.queue.submit([encoder.finish()]);
         let n = poses.len();
         let (tx, rx) = std::sync::mpsc::channel();
+        let per_view = if truth { 3 } else { 1 };
         for view in &self.views[..n] {
-            for b in &view.readback {
+            for b in view.readback.iter().take(per_view) {
                 let tx = tx.clone();
                 b.slice(..).map_async(wgpu::MapMode::Read, move |r| {
                     let _ = tx.send(r);
@@ -577,7 +581,7 @@ impl Gpu {
                 timeout: None,
             })
             .map_err(|e| RenderError::Device(e.to_string()))?;
-        for _ in 0..3 * n {
+        for _ in 0..per_view * n {
             rx.recv()
                 .map_err(|e| RenderError::Device(e.to_string()))?
                 .map_err(|e| RenderError::Device(e.to_string()))?;
@@ -598,15 +602,20 @@ impl Gpu {
                 Ok(v)
             };
             let gray = strip(&view.readback[0], 1)?;
-            let depth: Vec<f32> = strip(&view.readback[1], 4)?
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            let ids: Vec<u32> = strip(&view.readback[2], 4)?
-                .chunks_exact(4)
-                .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            for b in &view.readback {
+            let (depth, ids) = if truth {
+                let depth: Vec<f32> = strip(&view.readback[1], 4)?
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect();
+                let ids: Vec<u32> = strip(&view.readback[2], 4)?
+                    .chunks_exact(4)
+                    .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect();
+                (depth, ids)
+            } else {
+                (Vec::new(), Vec::new())
+            };
+            for b in view.readback.iter().take(per_view) {
                 b.unmap();
             }
             out.push(View {

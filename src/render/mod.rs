@@ -34,7 +34,8 @@ pub struct View {
     pub width: u32,
     pub height: u32,
     pub gray: Vec<u8>,
-    /// Depth along the optical axis, metres; 0 where the pixel sees nothing.
+    /// Depth along the optical axis, metres; 0 where the pixel sees nothing. Empty when the
+    /// render was asked for gray only.
     pub depth: Vec<f32>,
     /// Instance id ([`mesh::ID_NONE`], [`mesh::ID_FLOOR`], [`mesh::thing_id`], targets).
     pub ids: Vec<u32>,
@@ -117,6 +118,16 @@ impl Renderer {
         cameras: &[Isometry3<f64>],
         movers: &[(Solid, Pose2)],
     ) -> Result<Vec<View>, RenderError> {
+        self.render_with(cameras, movers, true)
+    }
+
+    /// As [`Renderer::render`]; with `truth` false the views carry gray images only.
+    pub fn render_with(
+        &mut self,
+        cameras: &[Isometry3<f64>],
+        movers: &[(Solid, Pose2)],
+        truth: bool,
+    ) -> Result<Vec<View>, RenderError> {
         let mut dynamic = Mesh::default();
         for (k, (s, p)) in movers.iter().enumerate() {
             let placed = Solid {
@@ -131,6 +142,6 @@ impl Renderer {
                 mesh::thing_id(self.first_mover_id + k),
             );
         }
-        self.gpu.render(cameras, &dynamic)
+        self.gpu.render(cameras, &dynamic, truth)
     }
 }

@@ -206,7 +206,7 @@ pub fn run_with(
             .as_mut()
             .filter(|_| sim.step_index().is_multiple_of(camera_every))
         {
-            let capture = cam.capture(&sim)?;
+            let capture = cam.capture(&sim, recorder.is_some() || sink.is_some())?;
             if let Some(r) = recorder.as_mut() {
                 r.stereo(&capture);
             }

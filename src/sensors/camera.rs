@@ -73,10 +73,16 @@ impl CameraModel {
             blur(gray, width, height, self.blur_sigma);
         }
         if self.noise_sigma > 0.0 || self.shot_noise > 0.0 {
-            for g in gray.iter_mut() {
-                let v = *g as f64;
-                let sigma = (self.noise_sigma.powi(2) + self.shot_noise.powi(2) * v).sqrt();
-                *g = (v + sigma * noise.gaussian()).round().clamp(0.0, 255.0) as u8;
+            let sigma: Vec<f32> = (0..256)
+                .map(|v| {
+                    (self.noise_sigma.powi(2) + self.shot_noise.powi(2) * v as f64).sqrt() as f32
+                })
+                .collect();
+            let mut n = vec![0.0f32; gray.len()];
+            noise.fill_gaussian_fast(&mut n);
+            for (g, z) in gray.iter_mut().zip(&n) {
+                let v = *g as f32;
+                *g = (v + sigma[*g as usize] * z).round().clamp(0.0, 255.0) as u8;
             }
         }
     }

@@ -78,7 +78,9 @@ impl StereoCamera {
         self.renderer.adapter()
     }
 
-    pub fn capture(&mut self, sim: &Sim) -> Result<StereoCapture, RenderError> {
+    /// Render and degrade one pair; `truth` asks for depth and ids as well (recording, `agv
+    /// render`), which costs a readback of 8 more bytes a pixel.
+    pub fn capture(&mut self, sim: &Sim, truth: bool) -> Result<StereoCapture, RenderError> {
         let world_from_robot = sim.world_from_robot();
         // The mast shakes both cameras together, about the left one.
         let shake = Isometry3::from_parts(
@@ -102,9 +104,9 @@ impl StereoCamera {
             })
             .collect();
         let placed: Vec<(Solid, Pose2)> = movers.iter().map(|(_, s, p)| (s.clone(), *p)).collect();
-        let mut views = self
-            .renderer
-            .render(&[left_from_world, right_from_world], &placed)?;
+        let mut views =
+            self.renderer
+                .render_with(&[left_from_world, right_from_world], &placed, truth)?;
         let right = views
             .pop()
             .ok_or_else(|| RenderError::Device("no right view".into()))?;
