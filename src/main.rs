@@ -193,6 +193,10 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                     r.display()
                 );
             }
+            if let Some(f) = &report.failure {
+                eprintln!("error: {f}");
+                return Ok(ExitCode::from(2));
+            }
             Ok(if report.interrupted {
                 ExitCode::from(130)
             } else if report.verdict.pass {

@@ -118,3 +118,64 @@ fn ctrl_c_still_finishes_the_recording() {
     );
     common::verify_recording(&rrd);
 }
+
+/// A frame sink that fails on its third frame, as a full disk would.
+struct FailingSink(usize);
+
+impl agv::run::FrameSink for FailingSink {
+    fn frame(
+        &mut self,
+        _c: &agv::sensors::StereoCapture,
+        _e: &agv::math::Pose2,
+        _t: &agv::math::Pose2,
+    ) -> Result<bool, agv::run::RunError> {
+        self.0 += 1;
+        if self.0 == 3 {
+            return Err(agv::run::RunError::Config("disk full (simulated)".into()));
+        }
+        Ok(true)
+    }
+}
+
+#[test]
+fn a_run_that_fails_mid_way_keeps_its_recording_and_results() {
+    let dir = common::scratch("fail");
+    let rrd = dir.join("f.rrd");
+    let csv = dir.join("f.csv");
+    let opts = agv::run::RunOptions {
+        record: Some(rrd.clone()),
+        trajectory: Some(csv.clone()),
+        ..agv::run::RunOptions::default()
+    };
+    let mut sink = FailingSink(0);
+    let report = agv::run::run_with(
+        &common::world("aisle_loop"),
+        &common::robot(),
+        &opts,
+        Some(&mut sink),
+    )
+    .expect("the run reports, it does not vanish");
+    assert!(
+        report
+            .failure
+            .as_deref()
+            .is_some_and(|f| f.contains("disk full")),
+        "{:?}",
+        report.failure
+    );
+    assert!(!report.verdict.pass);
+    assert!(
+        report.metrics.sim_time > 0.15 && report.metrics.sim_time < 0.5,
+        "{}",
+        report.metrics.sim_time
+    );
+    common::verify_recording(&rrd);
+    let rows = std::fs::read_to_string(&csv)
+        .expect("trajectory")
+        .lines()
+        .count();
+    assert!(
+        rows >= 4,
+        "the trajectory so far must be on disk: {rows} lines"
+    );
+}

@@ -81,6 +81,9 @@ pub struct RunReport {
     pub interrupted: bool,
     /// Set when the recording could not be finished; the run's results still stand.
     pub recording_error: Option<String>,
+    /// Set when the run stopped early on an error; everything up to it is in the report, the
+    /// recording and the trajectory.
+    pub failure: Option<String>,
 }
 
 /// Ticks of the physics step per period of a rate, if it divides evenly.
@@ -197,6 +200,7 @@ pub fn run_with(
     ];
     let mut traj_error: Option<FileError> = None;
     let mut interrupted_by_sink = false;
+    let mut failure: Option<RunError> = None;
 
     while sim.step_index() < total_steps {
         sim.step();
@@ -206,14 +210,26 @@ pub fn run_with(
             .as_mut()
             .filter(|_| sim.step_index().is_multiple_of(camera_every))
         {
-            let capture = cam.capture(&sim, recorder.is_some() || sink.is_some())?;
+            // A failure mid-run (the graphics device lost, a disk full) ends the loop but not
+            // the run's outputs: the recording, the trajectory and the metrics so far are kept.
+            let capture = match cam.capture(&sim, recorder.is_some() || sink.is_some()) {
+                Ok(c) => c,
+                Err(e) => {
+                    failure = Some(e.into());
+                    break;
+                }
+            };
             if let Some(r) = recorder.as_mut() {
                 r.stereo(&capture);
             }
             if let Some(s) = sink.as_mut() {
                 let truth = sim.truth().pose;
-                if !s.frame(&capture, &stack.estimate(), &truth)? {
-                    interrupted_by_sink = true;
+                match s.frame(&capture, &stack.estimate(), &truth) {
+                    Ok(more) => interrupted_by_sink = !more,
+                    Err(e) => {
+                        failure = Some(e);
+                        break;
+                    }
                 }
             }
             obs.stereo = Some(capture.images);
@@ -368,7 +384,13 @@ pub fn run_with(
         stack.ekf.accepted,
         stack.ekf.rejected,
     );
-    let verdict = metrics::verdict(world, &m, interrupted);
+    let mut verdict = metrics::verdict(world, &m, interrupted);
+    if let Some(f) = &failure {
+        verdict.pass = false;
+        verdict
+            .failures
+            .insert(0, format!("the run stopped early: {f}"));
+    }
 
     let mut recording_error = None;
     if let Some(r) = recorder
@@ -393,5 +415,6 @@ pub fn run_with(
         trajectory,
         interrupted,
         recording_error,
+        failure: failure.map(|f| f.to_string()),
     })
 }

@@ -119,3 +119,75 @@ fn blur(img: &mut [u8], w: usize, h: usize, sigma: f64) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stats(v: &[u8]) -> (f64, f64) {
+        let m = v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+        (
+            m,
+            (v.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt(),
+        )
+    }
+
+    #[test]
+    fn noise_has_the_configured_read_and_shot_parts() {
+        let mut m = CameraModel::ideal();
+        m.noise_sigma = 3.0;
+        let mut img = vec![100u8; 200 * 200];
+        m.degrade(&mut img, 200, 200, &mut Noise::new(1, 9));
+        let (mean, sd) = stats(&img);
+        assert!(
+            (mean - 100.0).abs() < 0.2 && (sd - 3.0).abs() < 0.15,
+            "{mean} {sd}"
+        );
+        // Shot noise grows with the signal: sigma = shot * sqrt(level).
+        m.noise_sigma = 0.0;
+        m.shot_noise = 0.5;
+        let mut dark = vec![16u8; 200 * 200];
+        let mut bright = vec![196u8; 200 * 200];
+        m.degrade(&mut dark, 200, 200, &mut Noise::new(2, 9));
+        m.degrade(&mut bright, 200, 200, &mut Noise::new(3, 9));
+        let (sd_dark, sd_bright) = (stats(&dark).1, stats(&bright).1);
+        assert!(
+            (sd_dark - 2.0).abs() < 0.2 && (sd_bright - 7.0).abs() < 0.3,
+            "{sd_dark} {sd_bright}"
+        );
+    }
+
+    #[test]
+    fn blur_smooths_and_ideal_changes_nothing() {
+        let mut img: Vec<u8> = (0..64 * 64)
+            .map(|i| if (i / 64 + i % 64) % 2 == 0 { 200 } else { 50 })
+            .collect();
+        let orig = img.clone();
+        CameraModel::ideal().degrade(&mut img, 64, 64, &mut Noise::new(1, 9));
+        assert_eq!(img, orig);
+        let mut m = CameraModel::ideal();
+        m.blur_sigma = 1.0;
+        m.degrade(&mut img, 64, 64, &mut Noise::new(1, 9));
+        assert!(stats(&img).1 < 0.2 * stats(&orig).1);
+    }
+
+    #[test]
+    fn calibration_error_moves_the_rendered_right_camera() {
+        let robot = crate::robot::RobotModel::load(&crate::robot::RobotModel::default_path())
+            .expect("robot");
+        let mut m = CameraModel::ideal();
+        let (k0, l0, r0) = m.true_rig(&robot.cameras);
+        assert_eq!(k0, robot.cameras.intrinsics);
+        assert_eq!(l0, robot.cameras.robot_from_left);
+        let d = r0.inverse() * robot.cameras.robot_from_right;
+        assert!(d.translation.vector.norm() < 1e-12 && d.rotation.angle() < 1e-12);
+        m.right_rotation_error = [0.0, 0.0, 0.01];
+        m.baseline_error = 0.002;
+        m.focal_error = 0.01;
+        let (k, l, r) = m.true_rig(&robot.cameras);
+        let lr = l.inverse() * r;
+        assert!((lr.translation.vector.x - 0.302).abs() < 1e-9);
+        assert!((lr.rotation.angle() - 0.01).abs() < 1e-9);
+        assert!((k.fx - 505.0).abs() < 1e-9);
+    }
+}
