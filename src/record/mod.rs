@@ -365,9 +365,9 @@ impl Recorder {
         };
         let depth_mm: Vec<u8> = c
             .left
-            .depth
+            .depth_mm()
             .iter()
-            .flat_map(|d| ((d * 1000.0).round().clamp(0.0, 65535.0) as u16).to_be_bytes())
+            .flat_map(|d| d.to_be_bytes())
             .collect();
         let png16 = || -> Result<Vec<u8>, String> {
             let mut out = Vec::new();

@@ -42,6 +42,14 @@ pub struct View {
 }
 
 impl View {
+    /// Depth in whole millimetres, saturating at 65.535 m (0 = nothing): for 16-bit files.
+    pub fn depth_mm(&self) -> Vec<u16> {
+        self.depth
+            .iter()
+            .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16)
+            .collect()
+    }
+
     pub fn at(&self, u: usize, v: usize) -> (u8, f32, u32) {
         let k = v * self.width as usize + u;
         (self.gray[k], self.depth[k], self.ids[k])

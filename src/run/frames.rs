@@ -147,17 +147,6 @@ impl FrameSink for FrameWriter {
                 .save(&p)
                 .map_err(png_err(&p))?;
         }
-        let depth: Vec<u16> = c
-            .left
-            .depth
-            .iter()
-            .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16)
-            .collect();
-        let p = self.dir.join(name("depth"));
-        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, depth)
-            .ok_or_else(|| RunError::Config("depth size mismatch".into()))?
-            .save(&p)
-            .map_err(png_err(&p))?;
         let ids: Vec<u16> = c
             .left
             .ids
@@ -170,11 +159,13 @@ impl FrameSink for FrameWriter {
                 }
             })
             .collect();
-        let p = self.dir.join(name("ids"));
-        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, ids)
-            .ok_or_else(|| RunError::Config("id size mismatch".into()))?
-            .save(&p)
-            .map_err(png_err(&p))?;
+        for (kind, data) in [("depth", c.left.depth_mm()), ("ids", ids)] {
+            let p = self.dir.join(name(kind));
+            image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, data)
+                .ok_or_else(|| RunError::Config(format!("{kind} image size mismatch")))?
+                .save(&p)
+                .map_err(png_err(&p))?;
+        }
 
         // Flow from the previous frame to this one, written under the previous frame's number.
         if let Some(prev) = &self.previous {
