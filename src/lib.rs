@@ -11,6 +11,7 @@ pub mod error;
 pub mod localise;
 pub mod math;
 pub mod nav;
+pub mod perception;
 pub mod record;
 pub mod render;
 pub mod robot;

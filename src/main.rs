@@ -62,6 +62,20 @@ enum Command {
         #[arg(long)]
         ideal: bool,
     },
+    /// Detect corners in a gray (or colour, converted) image file.
+    Corners {
+        image: PathBuf,
+        #[arg(long, default_value = "harris")]
+        detector: String,
+        #[arg(long, default_value_t = 500)]
+        max: usize,
+        /// Write {"corners": [[x, y, score], ...]} here (pixel centres at integers, best first).
+        #[arg(long, value_name = "FILE.json")]
+        json: Option<PathBuf>,
+        /// Detect this many times and print the median milliseconds of detection alone.
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+    },
     /// Validate world files; print one line per file.
     Check {
         #[arg(required = true)]
@@ -219,6 +233,13 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             }
             render_frames(&world, &robot, &out, frames, seed, ideal)
         }
+        Command::Corners {
+            image,
+            detector,
+            max,
+            json,
+            repeat,
+        } => corners_cmd(&image, &detector, max, json.as_deref(), repeat),
         Command::Check { worlds } => {
             let mut bad = 0;
             for p in &worlds {
@@ -371,5 +392,65 @@ fn render_frames(
         report.metrics.sim_time,
         writer.write_ms
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Load an image file as 8-bit gray, with an error that names the file.
+fn load_gray(path: &Path) -> Result<agv::perception::image::ImageF32, String> {
+    let img = image::open(path).map_err(|e| {
+        format!(
+            "{}: cannot read the image: {e} (PNG files are supported)",
+            path.display()
+        )
+    })?;
+    let g = img.to_luma8();
+    agv::perception::image::ImageF32::from_u8(g.width() as usize, g.height() as usize, g.as_raw())
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn corners_cmd(
+    path: &Path,
+    detector: &str,
+    max: usize,
+    json: Option<&Path>,
+    repeat: usize,
+) -> Result<ExitCode, String> {
+    if max == 0 || repeat == 0 {
+        return Err("--max and --repeat must be at least 1".into());
+    }
+    let mut det = agv::perception::corners::by_name(detector, max).ok_or_else(|| {
+        format!(
+            "unknown detector `{detector}`; choose one of: {}",
+            agv::perception::corners::DETECTORS.join(", ")
+        )
+    })?;
+    let img = load_gray(path)?;
+    let mut ms = Vec::with_capacity(repeat);
+    let mut found = Vec::new();
+    for _ in 0..repeat {
+        let t = std::time::Instant::now();
+        found = det.detect(&img);
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let doc = serde_json::json!({ "corners": found.iter().map(|c| [c.x, c.y, c.score]).collect::<Vec<_>>() });
+    match json {
+        Some(p) => std::fs::write(p, doc.to_string())
+            .map_err(|e| format!("{}: cannot write: {e}", p.display()))?,
+        None => println!("{doc}"),
+    }
+    eprintln!(
+        "{} corners by {} in {}x{}",
+        found.len(),
+        det.name(),
+        img.width,
+        img.height
+    );
+    if repeat > 1 {
+        println!(
+            "median {:.3} ms over {repeat} runs ({})",
+            median(ms),
+            det.name()
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -379,3 +379,27 @@ fn cli_reports_bad_files_and_exits_non_zero() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn corners_on_a_file_that_is_not_an_image_is_a_clear_error() {
+    let dir = common::scratch("corners-bad");
+    let p = dir.join("not_an_image.png");
+    std::fs::write(&p, b"this is text").expect("write");
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .arg("corners")
+        .arg(&p)
+        .output()
+        .expect("agv runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("not_an_image.png") && err.contains("cannot read the image"),
+        "{err}"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["corners", "--detector", "moravec"])
+        .arg(&p)
+        .output()
+        .expect("agv runs");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown detector `moravec`"));
+}

@@ -88,35 +88,16 @@ impl CameraModel {
     }
 }
 
-/// Separable Gaussian blur with clamped borders.
+/// Gaussian blur with clamped borders, through the perception image core (separable, f32).
 fn blur(img: &mut [u8], w: usize, h: usize, sigma: f64) {
-    let r = (3.0 * sigma).ceil() as i64;
-    let kernel: Vec<f64> = (-r..=r)
-        .map(|x| (-(x * x) as f64 / (2.0 * sigma * sigma)).exp())
-        .collect();
-    let sum: f64 = kernel.iter().sum();
-    let kernel: Vec<f64> = kernel.iter().map(|k| k / sum).collect();
-    let src: Vec<f64> = img.iter().map(|&v| v as f64).collect();
-    let mut tmp = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (i, kv) in kernel.iter().enumerate() {
-                let xx = (x as i64 + i as i64 - r).clamp(0, w as i64 - 1) as usize;
-                acc += kv * src[y * w + xx];
-            }
-            tmp[y * w + x] = acc;
-        }
-    }
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (i, kv) in kernel.iter().enumerate() {
-                let yy = (y as i64 + i as i64 - r).clamp(0, h as i64 - 1) as usize;
-                acc += kv * tmp[yy * w + x];
-            }
-            img[y * w + x] = acc.round().clamp(0.0, 255.0) as u8;
-        }
+    use crate::perception::image::{Gaussian, ImageF32, gaussian_blur};
+    let Ok(src) = ImageF32::from_u8(w, h, img) else {
+        return;
+    };
+    let (mut tmp, mut dst) = (ImageF32::new(w, h), ImageF32::new(w, h));
+    gaussian_blur(&src, &Gaussian::new(sigma as f32), &mut tmp, &mut dst);
+    for (o, v) in img.iter_mut().zip(&dst.data) {
+        *o = v.round().clamp(0.0, 255.0) as u8;
     }
 }
 

@@ -1,0 +1,300 @@
+//! Harris corners as the seed states them (§3, after Harris & Stephens 1988): the image
+//! gradients' products smoothed by a Gaussian, <Ix²>, <Iy²>, <IxIy>; the response
+//! λ1λ2 / (λ1 + λ2) = det / trace (or det - k trace² as an option); a threshold; non-maximum
+//! suppression over 3 x 3; subpixel position from a quadratic fit of the response; a cap on the
+//! count with spatial spread.
+
+use super::{Corner, CornerDetector, select_spread};
+use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Response {
+    /// λ1λ2 / (λ1 + λ2): the harmonic mean form the seed uses.
+    Harmonic,
+    /// det - k trace² (Harris & Stephens' original).
+    DetMinusKTrace { k: f32 },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct HarrisParams {
+    /// Smoothing before differentiation, pixels (0 = none).
+    pub sigma_d: f32,
+    /// Integration scale of the gradient products, pixels.
+    pub sigma_i: f32,
+    pub response: Response,
+    /// Keep responses above this fraction of the frame's largest response...
+    pub relative_threshold: f32,
+    /// ... and above this absolute value (gray levels² for the harmonic response).
+    pub absolute_threshold: f32,
+    pub max_corners: usize,
+    /// Buckets across and down for the spread of the kept corners.
+    pub buckets: (usize, usize),
+}
+
+impl Default for HarrisParams {
+    fn default() -> Self {
+        HarrisParams {
+            sigma_d: 0.7,
+            sigma_i: 1.5,
+            response: Response::Harmonic,
+            relative_threshold: 0.01,
+            absolute_threshold: 1.0,
+            max_corners: 500,
+            buckets: (8, 6),
+        }
+    }
+}
+
+/// A Harris detector with its working buffers.
+pub struct Harris {
+    pub params: HarrisParams,
+    gd: Gaussian,
+    gi: Gaussian,
+    smooth: ImageF32,
+    tmp: ImageF32,
+    gx: ImageF32,
+    gy: ImageF32,
+    xx: ImageF32,
+    yy: ImageF32,
+    xy: ImageF32,
+    sxx: ImageF32,
+    syy: ImageF32,
+    sxy: ImageF32,
+    response: ImageF32,
+}
+
+impl Harris {
+    pub fn new(params: HarrisParams) -> Harris {
+        let e = || ImageF32::new(1, 1);
+        Harris {
+            gd: Gaussian::new(params.sigma_d.max(0.1)),
+            gi: Gaussian::new(params.sigma_i.max(0.1)),
+            params,
+            smooth: e(),
+            tmp: e(),
+            gx: e(),
+            gy: e(),
+            xx: e(),
+            yy: e(),
+            xy: e(),
+            sxx: e(),
+            syy: e(),
+            sxy: e(),
+            response: e(),
+        }
+    }
+
+    /// The response image of the last detection (for display and tests).
+    pub fn response(&self) -> &ImageF32 {
+        &self.response
+    }
+
+    fn compute_response(&mut self, img: &ImageF32) {
+        let (w, h) = (img.width, img.height);
+        if self.params.sigma_d > 0.0 {
+            gaussian_blur(img, &self.gd, &mut self.tmp, &mut self.smooth);
+            gradients(&self.smooth, &mut self.gx, &mut self.gy);
+        } else {
+            gradients(img, &mut self.gx, &mut self.gy);
+        }
+        for b in [&mut self.xx, &mut self.yy, &mut self.xy] {
+            b.reshape(w, h);
+        }
+        for (((xx, yy), xy), (gx, gy)) in self
+            .xx
+            .data
+            .iter_mut()
+            .zip(self.yy.data.iter_mut())
+            .zip(self.xy.data.iter_mut())
+            .zip(self.gx.data.iter().zip(&self.gy.data))
+        {
+            *xx = gx * gx;
+            *yy = gy * gy;
+            *xy = gx * gy;
+        }
+        gaussian_blur(&self.xx, &self.gi, &mut self.tmp, &mut self.sxx);
+        gaussian_blur(&self.yy, &self.gi, &mut self.tmp, &mut self.syy);
+        gaussian_blur(&self.xy, &self.gi, &mut self.tmp, &mut self.sxy);
+        self.response.reshape(w, h);
+        let resp = self.params.response;
+        for (((r, a), b), c) in self
+            .response
+            .data
+            .iter_mut()
+            .zip(&self.sxx.data)
+            .zip(&self.syy.data)
+            .zip(&self.sxy.data)
+        {
+            let det = a * b - c * c;
+            let tr = a + b;
+            *r = match resp {
+                Response::Harmonic => det / (tr + 1e-6),
+                Response::DetMinusKTrace { k } => det - k * tr * tr,
+            };
+        }
+    }
+}
+
+/// Offset of the vertex of the parabola through (-1, a), (0, b), (1, c), clamped to half a pixel.
+fn parabola_peak(a: f32, b: f32, c: f32) -> f32 {
+    let d = a - 2.0 * b + c;
+    if d.abs() < 1e-12 {
+        0.0
+    } else {
+        (0.5 * (a - c) / d).clamp(-0.5, 0.5)
+    }
+}
+
+impl CornerDetector for Harris {
+    fn name(&self) -> &'static str {
+        "harris"
+    }
+
+    fn detect(&mut self, img: &ImageF32) -> Vec<Corner> {
+        let (w, h) = (img.width, img.height);
+        if w < 3 || h < 3 {
+            return Vec::new();
+        }
+        self.compute_response(img);
+        let r = &self.response;
+        let max = r.data.iter().copied().fold(f32::MIN, f32::max);
+        let thresh = (self.params.relative_threshold * max).max(self.params.absolute_threshold);
+        // Skip a border where the smoothing saw clamped pixels.
+        let border = (self.gi.radius / 2 + 1).max(1).min(w / 2).min(h / 2);
+        let mut cands = Vec::new();
+        for y in border.max(1)..h - border.max(1) {
+            let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
+            for x in border.max(1)..w - border.max(1) {
+                let v = row[x];
+                if v <= thresh {
+                    continue;
+                }
+                // Strict maximum against the neighbours before it, non-strict after: one pixel
+                // wins a plateau, deterministically.
+                let before = [up[x - 1], up[x], up[x + 1], row[x - 1]];
+                let after = [row[x + 1], down[x - 1], down[x], down[x + 1]];
+                if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
+                    continue;
+                }
+                let dx = parabola_peak(row[x - 1], v, row[x + 1]);
+                let dy = parabola_peak(up[x], v, down[x]);
+                cands.push(Corner {
+                    x: x as f32 + dx,
+                    y: y as f32 + dy,
+                    score: v,
+                });
+            }
+        }
+        cands.sort_by(|a, b| {
+            b.score
+                .total_cmp(&a.score)
+                .then(a.y.total_cmp(&b.y))
+                .then(a.x.total_cmp(&b.x))
+        });
+        let (bx, by) = self.params.buckets;
+        select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An anti-aliased checkerboard of `cell`-pixel squares, offset by (ox, oy) pixels: its
+    /// X-junctions lie at ox + i * cell - 0.5 (pixel centres at integers).
+    fn checkerboard(w: usize, h: usize, cell: f32, ox: f32, oy: f32) -> ImageF32 {
+        let mut img = ImageF32::new(w, h);
+        let ss = 8;
+        for y in 0..h {
+            for x in 0..w {
+                let mut acc = 0.0;
+                for sy in 0..ss {
+                    for sx in 0..ss {
+                        let px = x as f32 - 0.5 + (sx as f32 + 0.5) / ss as f32 - ox + 0.5;
+                        let py = y as f32 - 0.5 + (sy as f32 + 0.5) / ss as f32 - oy + 0.5;
+                        let c =
+                            ((px / cell).floor() as i64 + (py / cell).floor() as i64).rem_euclid(2);
+                        acc += if c == 0 { 40.0 } else { 210.0 };
+                    }
+                }
+                img.data[y * w + x] = acc / (ss * ss) as f32;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn checkerboard_junctions_within_half_a_pixel() {
+        let (ox, oy) = (0.3, -0.2);
+        let img = checkerboard(120, 100, 16.0, ox, oy);
+        let mut h = Harris::new(HarrisParams::default());
+        let found = h.detect(&img);
+        let mut matched = 0;
+        for i in 1..7 {
+            for j in 1..6 {
+                let (tx, ty) = (ox + i as f32 * 16.0 - 0.5, oy + j as f32 * 16.0 - 0.5);
+                let best = found
+                    .iter()
+                    .map(|c| (c.x - tx).hypot(c.y - ty))
+                    .fold(f32::MAX, f32::min);
+                assert!(
+                    best < 0.5,
+                    "junction ({tx}, {ty}): nearest detection {best:.3} px away"
+                );
+                matched += 1;
+            }
+        }
+        // Nothing but junctions: every detection is near one.
+        for c in &found {
+            let near = |v: f32, o: f32| {
+                ((v - o + 0.5) / 16.0 - ((v - o + 0.5) / 16.0).round()).abs() * 16.0
+            };
+            assert!(
+                near(c.x, ox) < 1.0 && near(c.y, oy) < 1.0,
+                "spurious corner {c:?}"
+            );
+        }
+        assert!(matched == 30);
+    }
+
+    #[test]
+    fn nothing_on_straight_edges_or_ramps() {
+        let (w, h) = (80, 60);
+        let mut edge = ImageF32::new(w, h);
+        let mut ramp = ImageF32::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                // A straight edge at 30 degrees, anti-aliased by a smooth step.
+                let d = (x as f32 - 40.0) * 0.5 - (y as f32 - 30.0) * 0.866;
+                edge.data[y * w + x] = 50.0 + 150.0 / (1.0 + (-2.0 * d).exp());
+                ramp.data[y * w + x] = 20.0 + 2.0 * x as f32 + 1.0 * y as f32;
+            }
+        }
+        let mut hd = Harris::new(HarrisParams::default());
+        assert!(
+            hd.detect(&edge).is_empty(),
+            "corners on a straight edge: {:?}",
+            hd.detect(&edge)
+        );
+        assert!(hd.detect(&ramp).is_empty(), "corners on a ramp");
+    }
+
+    #[test]
+    fn the_cap_keeps_the_spread() {
+        let img = checkerboard(160, 120, 8.0, 0.0, 0.0);
+        let mut h = Harris::new(HarrisParams {
+            max_corners: 48,
+            ..Default::default()
+        });
+        let found = h.detect(&img);
+        assert_eq!(found.len(), 48);
+        // Every bucket of the 8 x 6 grid got one.
+        let mut seen = [false; 48];
+        for c in &found {
+            let i = ((c.x as usize * 8) / 160).min(7);
+            let j = ((c.y as usize * 6) / 120).min(5);
+            seen[j * 8 + i] = true;
+        }
+        assert!(seen.iter().all(|s| *s));
+    }
+}
