@@ -17,6 +17,13 @@ pub fn wrap_angle(a: f64) -> f64 {
     a
 }
 
+/// Length of a polyline, metres.
+pub fn polyline_length(path: &[[f64; 2]]) -> f64 {
+    path.windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        .sum()
+}
+
 /// A planar pose: position in metres, heading (yaw about +z) in radians.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Pose2 {

@@ -263,7 +263,5 @@ pub fn resample(path: &[[f64; 2]], spacing: f64) -> Vec<[f64; 2]> {
 
 /// Length of a polyline, metres.
 pub fn length(path: &[[f64; 2]]) -> f64 {
-    path.windows(2)
-        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-        .sum()
+    crate::math::polyline_length(path)
 }

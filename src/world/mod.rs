@@ -115,26 +115,17 @@ pub struct Mover {
     pub speed: f64,
     pub mode: MoverMode,
     pub start_delay: f64,
+    /// The polyline actually driven (`path`, closed for [`MoverMode::Loop`]) and its length:
+    /// computed once, since `pose_at` runs every physics step.
+    pub track: Vec<[f64; 2]>,
+    pub track_length: f64,
 }
 
 impl Mover {
-    fn path_length(&self) -> f64 {
-        self.path
-            .windows(2)
-            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-            .sum()
-    }
-
     /// Where the mover is at sim time `t`: `(x, y, yaw)`; yaw follows the current segment.
     pub fn pose_at(&self, t: f64) -> Pose2 {
-        let mut pts = self.path.clone();
-        if self.mode == MoverMode::Loop {
-            pts.push(self.path[0]);
-        }
-        let len: f64 = pts
-            .windows(2)
-            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-            .sum();
+        let pts = &self.track;
+        let len = self.track_length;
         let travelled = (t - self.start_delay).max(0.0) * self.speed;
         let (mut s, reverse) = match self.mode {
             MoverMode::Once => (travelled.min(len), false),
@@ -478,6 +469,11 @@ impl Builder<'_> {
                 Some(x) => self.material(m, format!("{at}.material"), x)?,
                 None => v.kind.default_material().to_string(),
             };
+            let mut track = v.path.clone();
+            if v.mode == MoverMode::Loop {
+                track.push(v.path[0]);
+            }
+            let track_length = crate::math::polyline_length(&track);
             let mover = Mover {
                 solid: Solid {
                     kind: SolidKind::Box(v.kind),
@@ -490,8 +486,10 @@ impl Builder<'_> {
                 speed: v.speed,
                 mode: v.mode,
                 start_delay: v.start_delay,
+                track,
+                track_length,
             };
-            if mover.path_length() < 1e-6 {
+            if crate::math::polyline_length(&mover.path) < 1e-6 {
                 return Err(self.err(m, format!("{at}.path"), "the path has zero length"));
             }
             movers.push(mover);
