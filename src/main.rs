@@ -42,9 +42,10 @@ enum Command {
         /// Stop after this many sim seconds.
         #[arg(long, value_name = "S")]
         max_time: Option<f64>,
-        /// Render the stereo cameras (always on with --record).
+        /// No vision: the stack sees only the factory map and cannot detect unexpected obstacles
+        /// (the cameras still render into a recording). Much faster.
         #[arg(long)]
-        cameras: bool,
+        blind: bool,
         /// Cameras without noise, blur, vibration or calibration error.
         #[arg(long)]
         ideal_cameras: bool,
@@ -73,6 +74,30 @@ enum Command {
         #[arg(long, value_name = "FILE.json")]
         json: Option<PathBuf>,
         /// Detect this many times and print the median milliseconds of detection alone.
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+    },
+    /// Match corners between a rectified stereo pair (seed §4: NCC mutual best, then the
+    /// disparity-gradient limit).
+    Stereo {
+        left: PathBuf,
+        right: PathBuf,
+        /// Largest disparity searched, pixels.
+        #[arg(long, default_value_t = 160.0)]
+        max_disparity: f32,
+        #[arg(long, default_value = "harris")]
+        detector: String,
+        /// Corners per image.
+        #[arg(long, default_value_t = 500)]
+        max: usize,
+        /// Skip the disparity-gradient verification (mutual-best matching alone).
+        #[arg(long)]
+        no_verify: bool,
+        /// Write {"matches": [[x, y, d], ...]} here: (x, y) in the left image, d = x_left - x_right.
+        #[arg(long, value_name = "FILE.json")]
+        json: Option<PathBuf>,
+        /// Match this many times and print the median milliseconds of matching alone (corner
+        /// detection and image loading excluded).
         #[arg(long, default_value_t = 1)]
         repeat: usize,
     },
@@ -176,7 +201,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             record,
             trajectory,
             max_time,
-            cameras,
+            blind,
             ideal_cameras,
         } => {
             let robot = load_robot(cli.robot.as_deref())?;
@@ -193,7 +218,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                 trajectory,
                 progress: true,
                 interrupt: Some(interrupt),
-                cameras,
+                blind,
                 ideal_cameras,
             };
             let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
@@ -240,6 +265,24 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             json,
             repeat,
         } => corners_cmd(&image, &detector, max, json.as_deref(), repeat),
+        Command::Stereo {
+            left,
+            right,
+            max_disparity,
+            detector,
+            max,
+            no_verify,
+            json,
+            repeat,
+        } => stereo_cmd(
+            [&left, &right],
+            max_disparity,
+            &detector,
+            max,
+            !no_verify,
+            json.as_deref(),
+            repeat,
+        ),
         Command::Check { worlds } => {
             let mut bad = 0;
             for p in &worlds {
@@ -406,6 +449,87 @@ fn load_gray(path: &Path) -> Result<agv::perception::image::ImageF32, String> {
     let g = img.to_luma8();
     agv::perception::image::ImageF32::from_u8(g.width() as usize, g.height() as usize, g.as_raw())
         .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn stereo_cmd(
+    paths: [&Path; 2],
+    max_disparity: f32,
+    detector: &str,
+    max: usize,
+    verify: bool,
+    json: Option<&Path>,
+    repeat: usize,
+) -> Result<ExitCode, String> {
+    use agv::perception::stereo::{StereoMatcher, StereoParams};
+    if max == 0 || repeat == 0 {
+        return Err("--max and --repeat must be at least 1".into());
+    }
+    let params = StereoParams {
+        max_disparity,
+        verify,
+        ..Default::default()
+    };
+    params
+        .validate()
+        .map_err(|e| format!("--max-disparity: {e}"))?;
+    let mut det = agv::perception::corners::by_name(detector, max).ok_or_else(|| {
+        format!(
+            "unknown detector `{detector}`; choose one of: {}",
+            agv::perception::corners::DETECTORS.join(", ")
+        )
+    })?;
+    let l = load_gray(paths[0])?;
+    let r = load_gray(paths[1])?;
+    if (l.width, l.height) != (r.width, r.height) {
+        return Err(format!(
+            "{} is {}x{} but {} is {}x{}: a rectified pair has two images of one size",
+            paths[0].display(),
+            l.width,
+            l.height,
+            paths[1].display(),
+            r.width,
+            r.height
+        ));
+    }
+    let (lc, rc) = (det.detect(&l), det.detect(&r));
+    let mut matcher = StereoMatcher::new(params);
+    let mut ms = Vec::with_capacity(repeat);
+    let mut found = Vec::new();
+    for _ in 0..repeat {
+        let t = std::time::Instant::now();
+        found = matcher.match_pair(&l, &r, &lc, &rc);
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let doc = serde_json::json!({
+        "matches": found.iter().map(|m| [m.left[0], m.left[1], m.disparity]).collect::<Vec<_>>()
+    });
+    match json {
+        Some(p) => std::fs::write(p, doc.to_string())
+            .map_err(|e| format!("{}: cannot write: {e}", p.display()))?,
+        None => println!("{doc}"),
+    }
+    let st = matcher.stats;
+    eprintln!(
+        "{} + {} {} corners, {} candidate pairs, {} mutual best, {} accepted{}",
+        st.left_corners,
+        st.right_corners,
+        det.name(),
+        st.candidates,
+        st.mutual,
+        st.accepted,
+        if verify {
+            " by the DGL"
+        } else {
+            " (no verification)"
+        }
+    );
+    if repeat > 1 {
+        println!(
+            "median {:.3} ms over {repeat} runs (stereo matching)",
+            median(ms)
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn corners_cmd(

@@ -2,11 +2,16 @@
 //! model, its own calibration, the mission and an operator's guess of where it starts) and is fed
 //! [`Observation`]s, which hold measurements only. There is no path from truth into here.
 
+use nalgebra::{Isometry3, Point3, Vector3};
+
 use crate::localise::Ekf;
 use crate::math::Pose2;
+use crate::nav::costmap::{Integration, SeenPoint};
 use crate::nav::{NavStatus, Navigator};
+use crate::perception::corners;
+use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame};
 use crate::robot::RobotModel;
-use crate::sensors::Observation;
+use crate::sensors::{Observation, StereoImages};
 use crate::world::{FactoryModel, Mission};
 
 /// Localised once the 1-sigma position uncertainty is below this (metres)...
@@ -27,9 +32,105 @@ pub struct Command {
     pub right: f64,
 }
 
+/// The vision stage of the stack: sparse stereo on each pair, placed in the world with the
+/// localiser's pose and folded into the navigator's obstacle layer.
+pub struct Vision {
+    pub stereo: SparseStereo,
+    robot_from_left: Isometry3<f64>,
+    /// The last frame processed, for the recorder.
+    pub last: Option<VisionFrame>,
+    /// Frames processed.
+    pub frames: u64,
+}
+
+/// One processed stereo frame, in the stack's own estimate of the world.
+#[derive(Debug, Clone)]
+pub struct VisionFrame {
+    pub step: u64,
+    pub frame: StereoFrame,
+    /// The estimated world pose of the left camera when the pair was taken.
+    pub world_from_left: Isometry3<f64>,
+    /// The points of `frame.points` in the world frame.
+    pub world_points: Vec<[f64; 3]>,
+    /// What they did to the obstacle layer (nothing while the robot is not localised).
+    pub integration: Integration,
+}
+
+impl Vision {
+    fn new(robot: &RobotModel) -> Vision {
+        let p = &robot.perception;
+        let k = &robot.cameras.intrinsics;
+        // The robot file was validated, so the name is known; Harris is the fallback all the same.
+        let detector = corners::by_name(&p.detector, p.max_corners)
+            .or_else(|| corners::by_name("harris", p.max_corners))
+            .unwrap_or_else(|| unreachable!("harris is always a detector"));
+        Vision {
+            stereo: SparseStereo::new(
+                detector,
+                p.stereo.clone(),
+                Rectified {
+                    fx: k.fx,
+                    fy: k.fy,
+                    cx: k.cx,
+                    cy: k.cy,
+                    baseline: robot.cameras.baseline,
+                },
+            ),
+            robot_from_left: robot.cameras.robot_from_left,
+            last: None,
+            frames: 0,
+        }
+    }
+
+    fn process(&mut self, img: &StereoImages, pose: &Pose2, nav: Option<&mut Navigator>) {
+        let Ok(frame) = self.stereo.process_u8(
+            img.width as usize,
+            img.height as usize,
+            &img.left,
+            &img.right,
+        ) else {
+            // A camera that delivers a malformed pair gives no evidence this frame.
+            return;
+        };
+        self.frames += 1;
+        let world_from_robot = Isometry3::new(
+            Vector3::new(pose.x, pose.y, 0.0),
+            Vector3::new(0.0, 0.0, pose.yaw),
+        );
+        let world_from_left = world_from_robot * self.robot_from_left;
+        let rot = world_from_left.rotation.to_rotation_matrix();
+        let mut world_points = Vec::with_capacity(frame.points.len());
+        let mut seen = Vec::with_capacity(frame.points.len());
+        for sp in &frame.points {
+            let q = world_from_left * Point3::from(sp.p);
+            world_points.push([q.x, q.y, q.z]);
+            // Floor-plane uncertainty: the largest spread of the world-frame covariance in x, y.
+            let c = rot.matrix() * sp.cov * rot.matrix().transpose();
+            let sigma = c[(0, 0)].max(c[(1, 1)]).sqrt();
+            seen.push(SeenPoint {
+                p: [q.x, q.y, q.z],
+                sigma,
+            });
+        }
+        let t = world_from_left.translation.vector;
+        let integration = match nav {
+            Some(n) => n.map.integrate([t.x, t.y, t.z], &seen),
+            None => Integration::default(),
+        };
+        self.last = Some(VisionFrame {
+            step: img.step,
+            frame,
+            world_from_left,
+            world_points,
+            integration,
+        });
+    }
+}
+
 pub struct Stack {
     pub ekf: Ekf,
     pub nav: Navigator,
+    pub vision: Vision,
     pub localised: bool,
     /// Since when the uncertainty has been below the thresholds while not yet localised.
     converged_since: Option<f64>,
@@ -49,6 +150,7 @@ impl Stack {
         Stack {
             ekf: Ekf::new(robot, &factory.targets, start_guess, guess_sigma, step_hz),
             nav: Navigator::new(factory, robot, mission),
+            vision: Vision::new(robot),
             localised: false,
             converged_since: None,
             last_time: None,
@@ -74,7 +176,15 @@ impl Stack {
         } else {
             self.converged_since = None;
         }
-        let (left, right) = self.nav.tick(&self.ekf.pose(), self.localised, dt);
+        if let Some(img) = &obs.stereo {
+            // Only a localised pose may place evidence in the map.
+            let pose = self.ekf.pose();
+            let nav = self.localised.then_some(&mut self.nav);
+            self.vision.process(img, &pose, nav);
+        }
+        let (left, right) = self
+            .nav
+            .tick(&self.ekf.pose(), self.localised, obs.time, dt);
         Command { left, right }
     }
 

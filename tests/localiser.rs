@@ -15,6 +15,8 @@ fn bearing_ekf_meets_the_accuracy_target_over_the_loop() {
             &robot,
             &RunOptions {
                 seed,
+                // The localiser does not use the cameras; blind runs are 50 times faster.
+                blind: true,
                 ..RunOptions::default()
             },
         )

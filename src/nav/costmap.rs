@@ -1,6 +1,6 @@
 //! The occupancy grid the planner searches: a static layer rasterised from the factory model, an
-//! obstacle layer that perception writes into (empty until the vision stages feed it), and their
-//! union inflated by the robot's footprint into a cost per cell.
+//! obstacle layer that perception writes into (evidence per cell from stereo points, see
+//! [`Costmap::integrate`]), and their union inflated by the robot's footprint into a cost per cell.
 
 use crate::world::{FactoryModel, Solid};
 
@@ -50,25 +50,101 @@ pub struct Inflation {
     pub cost_scale: f64,
 }
 
+/// How world points from perception turn into obstacle evidence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObstacleParams {
+    /// Points between these heights above the floor (metres) are obstacle points; below the lower
+    /// one they are floor points, above the upper one they pass over the robot.
+    pub min_height: f64,
+    pub max_height: f64,
+    /// Points farther than this from the camera (metres, in the plane) are not used: the depth
+    /// error grows with the square of the distance.
+    pub max_range: f64,
+    /// A point within this distance (plus twice its own uncertainty) of the factory model's solids
+    /// is explained by the model.
+    pub explained_within: f64,
+    /// Evidence added to a cell holding obstacle points in a frame...
+    pub hit: i16,
+    /// ... taken from a cell in which the floor was seen, or which a sight line crossed lower
+    /// than `min_height` ...
+    pub miss: i16,
+    /// ... kept within 0..=max_evidence, and occupied at or above `threshold`.
+    pub max_evidence: i16,
+    pub threshold: i16,
+}
+
+impl Default for ObstacleParams {
+    fn default() -> Self {
+        ObstacleParams {
+            min_height: 0.08,
+            max_height: 1.8,
+            max_range: 8.0,
+            explained_within: 0.15,
+            hit: 2,
+            miss: 1,
+            max_evidence: 10,
+            threshold: 4,
+        }
+    }
+}
+
 /// An obstacle layer: cells marked occupied by perception, with a per-cell evidence count.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObstacleLayer {
+    pub params: ObstacleParams,
     pub evidence: Vec<i16>,
-    /// Evidence at or above which a cell counts as occupied.
-    pub threshold: i16,
+    /// Scratch: the frame's vote per cell (+1 hit, -1 miss), reset after each frame.
+    vote: Vec<i8>,
+    touched: Vec<usize>,
 }
 
 impl ObstacleLayer {
     fn new(n: usize) -> Self {
         Self {
+            params: ObstacleParams::default(),
             evidence: vec![0; n],
-            threshold: 3,
+            vote: vec![0; n],
+            touched: Vec::new(),
         }
     }
 
     pub fn occupied(&self, idx: usize) -> bool {
-        self.evidence[idx] >= self.threshold
+        self.evidence[idx] >= self.params.threshold
     }
+
+    /// Number of occupied cells.
+    pub fn count(&self) -> usize {
+        (0..self.evidence.len())
+            .filter(|&i| self.occupied(i))
+            .count()
+    }
+
+    /// Centres of the occupied cells (world metres), row by row.
+    pub fn cells(&self, spec: &GridSpec) -> Vec<[f64; 2]> {
+        (0..self.evidence.len())
+            .filter(|&i| self.occupied(i))
+            .map(|i| spec.center(i % spec.width, i / spec.width))
+            .collect()
+    }
+}
+
+/// A perceived point in the world frame (metres, z up from the floor) with the 1-sigma
+/// uncertainty of its floor position (metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeenPoint {
+    pub p: [f64; 3],
+    pub sigma: f64,
+}
+
+/// What one frame did to the obstacle layer.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Integration {
+    pub obstacle_points: usize,
+    pub floor_points: usize,
+    pub explained_points: usize,
+    /// Cells that became occupied / free.
+    pub marked: usize,
+    pub cleared: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -77,6 +153,8 @@ pub struct Costmap {
     pub inflation: Inflation,
     /// Occupied by the factory model.
     pub static_layer: Vec<bool>,
+    /// Distance from each cell centre to the factory model (static layer only), metres.
+    static_distance: Vec<f32>,
     pub obstacles: ObstacleLayer,
     /// Distance from each cell centre to the nearest occupied cell, metres.
     distance: Vec<f32>,
@@ -111,6 +189,7 @@ impl Costmap {
             rasterise(&spec, s, &mut static_layer);
         }
         let mut map = Costmap {
+            static_distance: distance_transform(&spec, &static_layer),
             obstacles: ObstacleLayer::new(n),
             distance: vec![0.0; n],
             cost: vec![0; n],
@@ -151,6 +230,101 @@ impl Costmap {
             };
         }
         self.revision += 1;
+    }
+
+    /// Fold one frame of perceived world points (metres, z up from the floor) seen from `camera`
+    /// into the obstacle layer, and rebuild the costs if a cell changed state. Within the frame each
+    /// cell votes once: a cell holding an obstacle point gains `hit`; a cell where the floor was
+    /// seen, or that a sight line to a point crossed below `min_height`, loses `miss` (a sight line
+    /// that low would have met any obstacle standing there). Points near the factory model's
+    /// solids are explained by the map and only clear.
+    pub fn integrate(&mut self, camera: [f64; 3], points: &[SeenPoint]) -> Integration {
+        let p = self.obstacles.params;
+        let mut out = Integration::default();
+        let spec = self.spec.clone();
+        let Some(cam_cell) = spec.cell_of([camera[0], camera[1]]) else {
+            return out;
+        };
+        for sp in points {
+            let q = sp.p;
+            let range = ((q[0] - camera[0]).powi(2) + (q[1] - camera[1]).powi(2)).sqrt();
+            if range > p.max_range || q[2] > p.max_height {
+                continue;
+            }
+            let Some(cell) = spec.cell_of([q[0], q[1]]) else {
+                continue;
+            };
+            let idx = spec.index(cell.0, cell.1);
+            let obstacle = q[2] >= p.min_height;
+            let explained = self.static_distance[idx] as f64 <= p.explained_within + 2.0 * sp.sigma;
+            if obstacle && explained {
+                out.explained_points += 1;
+            } else if obstacle {
+                out.obstacle_points += 1;
+                self.vote(idx, 1);
+            } else {
+                out.floor_points += 1;
+            }
+            // The sight line: from the camera's height down (or up) to the point; it clears the
+            // cells it crosses below `min_height`, and the point's own cell if it is floor.
+            let (ci, cj) = (cam_cell.0 as i64, cam_cell.1 as i64);
+            let (ti, tj) = (cell.0 as i64, cell.1 as i64);
+            let steps = (ti - ci).abs().max((tj - cj).abs());
+            for s in 1..=steps {
+                let f = s as f64 / steps as f64;
+                let h = camera[2] + f * (q[2] - camera[2]);
+                if h >= p.min_height {
+                    continue;
+                }
+                let i = ci + ((ti - ci) as f64 * f).round() as i64;
+                let j = cj + ((tj - cj) as f64 * f).round() as i64;
+                let k = spec.index(i as usize, j as usize);
+                if s == steps && obstacle {
+                    continue;
+                }
+                self.vote(k, -1);
+            }
+            if !obstacle && steps == 0 {
+                self.vote(idx, -1);
+            }
+        }
+        let mut changed = false;
+        let touched = std::mem::take(&mut self.obstacles.touched);
+        for &k in &touched {
+            let before = self.obstacles.occupied(k);
+            let v = self.obstacles.vote[k];
+            self.obstacles.vote[k] = 0;
+            let e = &mut self.obstacles.evidence[k];
+            *e = if v > 0 { *e + p.hit } else { *e - p.miss }.clamp(0, p.max_evidence);
+            let after = self.obstacles.occupied(k);
+            if before != after {
+                changed = true;
+                if after {
+                    out.marked += 1;
+                } else {
+                    out.cleared += 1;
+                }
+            }
+        }
+        self.obstacles.touched = touched;
+        self.obstacles.touched.clear();
+        if changed {
+            self.rebuild();
+        }
+        out
+    }
+
+    /// A hit outvotes misses within one frame: the point is there, whatever else was seen past it.
+    fn vote(&mut self, idx: usize, v: i8) {
+        let slot = &mut self.obstacles.vote[idx];
+        if *slot == 0 {
+            self.obstacles.touched.push(idx);
+        }
+        if v > 0 {
+            *slot = 1;
+        } else if *slot == 0 {
+            *slot = -1;
+        }
     }
 
     pub fn cost_at(&self, p: [f64; 2]) -> u16 {

@@ -20,6 +20,9 @@ pub enum NavStatus {
     /// Waiting for the localiser to converge before moving.
     Localising,
     Driving,
+    /// Perceived obstacles cut every path: stopped, waiting for the view to change before giving
+    /// up (since the given time, seconds).
+    Blocked(f64),
     /// Within the goal tolerance, stopped.
     Reached,
     /// No path to the goal: stopped, with the reason.
@@ -35,6 +38,7 @@ impl NavStatus {
         match self {
             NavStatus::Localising => "localising",
             NavStatus::Driving => "driving",
+            NavStatus::Blocked(_) => "blocked",
             NavStatus::Reached => "reached",
             NavStatus::Unreachable(_) => "unreachable",
         }
@@ -43,6 +47,10 @@ impl NavStatus {
 
 /// An intermediate waypoint counts as passed within this distance, metres.
 pub const WAYPOINT_RADIUS: f64 = 0.5;
+
+/// How long the robot waits, stopped, when perceived obstacles block every path, before it reports
+/// the goal unreachable: long enough for a few more stereo frames to confirm or clear them.
+pub const BLOCKED_PATIENCE: f64 = 3.0;
 
 /// Grid resolution of the costmap, metres.
 pub const RESOLUTION: f64 = 0.05;
@@ -72,8 +80,10 @@ impl Navigator {
             cost_radius: robot.circumscribed_radius() + 0.6,
             cost_scale: 30.0,
         };
+        let mut map = Costmap::from_factory(model, RESOLUTION, inflation);
+        map.obstacles.params = robot.perception.obstacles;
         Navigator {
-            map: Costmap::from_factory(model, RESOLUTION, inflation),
+            map,
             planner: Planner::default(),
             follower: Follower::new(FollowerParams::new(&robot.control)),
             mission: mission.clone(),
@@ -122,9 +132,9 @@ impl Navigator {
     }
 
     /// One control tick: returns wheel speeds (left, right), rad/s.
-    pub fn tick(&mut self, pose: &Pose2, localised: bool, dt: f64) -> (f64, f64) {
+    pub fn tick(&mut self, pose: &Pose2, localised: bool, time: f64, dt: f64) -> (f64, f64) {
         self.replanned = false;
-        let (v, w) = self.body_command(pose, localised, dt);
+        let (v, w) = self.body_command(pose, localised, time, dt);
         let half = 0.5 * self.track;
         let mut wl = (v - w * half) / self.wheel_radius;
         let mut wr = (v + w * half) / self.wheel_radius;
@@ -136,12 +146,27 @@ impl Navigator {
         (wl, wr)
     }
 
-    fn body_command(&mut self, pose: &Pose2, localised: bool, dt: f64) -> (f64, f64) {
+    fn body_command(&mut self, pose: &Pose2, localised: bool, time: f64, dt: f64) -> (f64, f64) {
         if self.status.is_final() {
             return self.follower.stop(dt);
         }
         if !localised {
             self.status = NavStatus::Localising;
+            return self.follower.stop(dt);
+        }
+        let blocked_since = match self.status {
+            NavStatus::Blocked(t) => Some(t),
+            _ => None,
+        };
+        if let Some(t) = blocked_since
+            && self.map.revision() == self.planned_revision
+        {
+            // Nothing changed in the map since the failed plan: keep waiting, or give up.
+            if time - t >= BLOCKED_PATIENCE {
+                self.status = NavStatus::Unreachable(format!(
+                    "perceived obstacles block every path to the goal (waited {BLOCKED_PATIENCE:.0} s)"
+                ));
+            }
             return self.follower.stop(dt);
         }
         self.status = NavStatus::Driving;
@@ -161,8 +186,22 @@ impl Navigator {
         let need_plan = self.path.is_empty()
             || (self.map.revision() != self.planned_revision && self.path_blocked())
             || self.follower.path_deviation(pose, &self.path) > 1.0;
+        let need_plan = need_plan || blocked_since.is_some();
         if need_plan && let Err(e) = self.plan(pose) {
             self.path.clear();
+            // Remember the map this plan failed on, so the wait above re-plans only on change.
+            self.planned_revision = self.map.revision();
+            if e == PlanError::NoPath && self.map.obstacles.count() > 0 {
+                let since = blocked_since.unwrap_or(time);
+                if time - since < BLOCKED_PATIENCE {
+                    self.status = NavStatus::Blocked(since);
+                    return self.follower.stop(dt);
+                }
+                self.status = NavStatus::Unreachable(format!(
+                    "perceived obstacles block every path to the goal (waited {BLOCKED_PATIENCE:.0} s)"
+                ));
+                return self.follower.stop(dt);
+            }
             self.status = NavStatus::Unreachable(match e {
                 PlanError::StartOutside => "the robot is outside the map".into(),
                 PlanError::GoalBlocked => "the goal lies inside an obstacle".into(),

@@ -63,6 +63,29 @@ impl ImageF32 {
         })
     }
 
+    /// Refill from 8-bit gray pixels, reusing this image's buffer.
+    pub fn fill_from_u8(
+        &mut self,
+        width: usize,
+        height: usize,
+        px: &[u8],
+    ) -> Result<(), ImageError> {
+        if width == 0 || height == 0 {
+            return Err(ImageError::Empty);
+        }
+        if px.len() != width * height {
+            return Err(ImageError::SizeMismatch {
+                expected: width * height,
+                got: px.len(),
+            });
+        }
+        self.reshape(width, height);
+        for (d, &v) in self.data.iter_mut().zip(px) {
+            *d = v as f32;
+        }
+        Ok(())
+    }
+
     /// Resize (reallocating only when it grows) so a buffer can be reused for another image.
     pub fn reshape(&mut self, width: usize, height: usize) {
         self.width = width;

@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 use image::ImageEncoder;
 use re_sdk::{RecordingStream, RecordingStreamBuilder, log::ChunkBatcherConfig};
 use re_sdk_types::archetypes::{
-    Boxes3D, EncodedDepthImage, EncodedImage, LineStrips3D, Pinhole, Points3D, Scalars, TextLog,
-    Transform3D, ViewCoordinates,
+    Arrows2D, Boxes3D, EncodedDepthImage, EncodedImage, LineStrips3D, Pinhole, Points2D, Points3D,
+    Scalars, TextLog, Transform3D, ViewCoordinates,
 };
 use re_sdk_types::components::{FillMode, MediaType, PinholeProjection, TextLogLevel};
 use re_sdk_types::datatypes::Quaternion;
@@ -412,6 +412,93 @@ impl Recorder {
         // Images are large: cut the chunks here so memory stays bounded.
         if let Err(e) = rec.flush_async() {
             self.failed.get_or_insert_with(|| e.to_string());
+        }
+    }
+
+    /// What the vision stage made of one stereo frame: the corners on both images, the verified
+    /// matches as disparity vectors on the left image (the seed's fig. 6), the triangulated points
+    /// in the world (placed with the estimated pose) coloured by depth, and the obstacle layer.
+    pub fn vision(
+        &mut self,
+        time: f64,
+        v: &crate::stack::VisionFrame,
+        obstacle_cells: &[[f64; 2]],
+    ) {
+        let rec = self.rec.clone();
+        rec.set_duration_secs("sim_time", time);
+        let f = &v.frame;
+        let pts = |cs: &[crate::perception::corners::Corner]| -> Vec<[f32; 2]> {
+            // Rerun puts pixel centres at +0.5.
+            cs.iter().map(|c| [c.x + 0.5, c.y + 0.5]).collect()
+        };
+        let origins: Vec<[f32; 2]> = f
+            .matches
+            .iter()
+            .map(|m| [m.left[0] + 0.5, m.left[1] + 0.5])
+            .collect();
+        let vectors: Vec<[f32; 2]> = f.matches.iter().map(|m| [-m.disparity, 0.0]).collect();
+        let colour = |depth: f64| -> [u8; 4] {
+            // Near red, far blue, over 0.5 .. 10 m.
+            let t = ((depth - 0.5) / 9.5).clamp(0.0, 1.0);
+            [
+                (255.0 * (1.0 - t)) as u8,
+                (80.0 + 100.0 * (1.0 - (2.0 * t - 1.0).abs())) as u8,
+                (255.0 * t) as u8,
+                255,
+            ]
+        };
+        let colours: Vec<[u8; 4]> = f.points.iter().map(|p| colour(p.p.z)).collect();
+        let world: Vec<[f32; 3]> = v
+            .world_points
+            .iter()
+            .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+            .collect();
+        let cells: Vec<[f32; 3]> = obstacle_cells
+            .iter()
+            .map(|c| [c[0] as f32, c[1] as f32, 0.02])
+            .collect();
+        let res = vec![
+            rec.log(
+                "world/robot/truth/left/corners",
+                &Points2D::new(pts(&f.left_corners))
+                    .with_colors([[255u8, 200, 0, 255]])
+                    .with_radii([1.5_f32]),
+            ),
+            rec.log(
+                "world/robot/truth/right/corners",
+                &Points2D::new(pts(&f.right_corners))
+                    .with_colors([[255u8, 200, 0, 255]])
+                    .with_radii([1.5_f32]),
+            ),
+            rec.log(
+                "world/robot/truth/left/matches",
+                &Arrows2D::from_vectors(vectors)
+                    .with_origins(origins)
+                    .with_colors(colours.clone()),
+            ),
+            rec.log(
+                "world/perception/points",
+                &Points3D::new(world)
+                    .with_colors(colours)
+                    .with_radii([0.03_f32]),
+            ),
+            rec.log(
+                "world/plan/obstacles",
+                &Points3D::new(cells)
+                    .with_colors([[230u8, 30, 30, 255]])
+                    .with_radii([0.03_f32]),
+            ),
+            rec.log(
+                "metrics/stereo_matches",
+                &Scalars::single(f.matches.len() as f64),
+            ),
+            rec.log(
+                "metrics/obstacle_cells",
+                &Scalars::single(obstacle_cells.len() as f64),
+            ),
+        ];
+        for x in res {
+            self.note(x);
         }
     }
 

@@ -113,6 +113,18 @@ pub struct RobotModel {
     pub cameras: StereoRig,
     /// What happens to the images after the render (noise, blur, vibration, calibration error).
     pub camera_model: crate::sensors::camera::CameraModel,
+    /// What the vision stack runs on the images.
+    pub perception: Perception,
+}
+
+/// The vision stack's choices from `[perception]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Perception {
+    /// Corner detector by name (`perception::corners::DETECTORS`).
+    pub detector: String,
+    pub max_corners: usize,
+    pub stereo: crate::perception::stereo::StereoParams,
+    pub obstacles: crate::nav::costmap::ObstacleParams,
 }
 
 impl RobotModel {
@@ -631,6 +643,58 @@ fn build(
         focal_error: bounded("camera_model.focal_error", m.focal_error, 0.2)?,
     };
 
+    let default_perception;
+    let pspan = match &f.perception {
+        Some(p) => p,
+        None => {
+            default_perception = toml::Spanned::new(0..0, spec::PerceptionSpec::default());
+            &default_perception
+        }
+    };
+    let ps = pspan.get_ref();
+    let perr = |field: &str, msg: String| ctx.toml_err(pspan, field, msg);
+    if !crate::perception::corners::DETECTORS.contains(&ps.detector.as_str()) {
+        return Err(perr(
+            "perception.detector",
+            format!(
+                "unknown corner detector `{}`; use one of: {}",
+                ps.detector,
+                crate::perception::corners::DETECTORS.join(", ")
+            ),
+        ));
+    }
+    if !(10..=5000).contains(&ps.max_corners) {
+        return Err(perr(
+            "perception.max_corners",
+            format!("must be 10..=5000, got {}", ps.max_corners),
+        ));
+    }
+    let stereo = crate::perception::stereo::StereoParams {
+        max_disparity: ps.max_disparity as f32,
+        min_ncc: ps.min_ncc as f32,
+        dgl_limit: ps.dgl_limit as f32,
+        ..Default::default()
+    };
+    if let Err(e) = stereo.validate() {
+        let field = e.split(' ').next().unwrap_or("perception");
+        return Err(perr(&format!("perception.{field}"), e));
+    }
+    if !(ps.obstacle_range.is_finite() && ps.obstacle_range > 0.5 && ps.obstacle_range <= 50.0) {
+        return Err(perr(
+            "perception.obstacle_range",
+            format!("must be in (0.5, 50] metres, got {}", ps.obstacle_range),
+        ));
+    }
+    let perception = Perception {
+        detector: ps.detector.clone(),
+        max_corners: ps.max_corners,
+        stereo,
+        obstacles: crate::nav::costmap::ObstacleParams {
+            max_range: ps.obstacle_range,
+            ..Default::default()
+        },
+    };
+
     Ok(RobotModel {
         name: ctx.robot.name.clone(),
         urdf_path: urdf_path.to_path_buf(),
@@ -645,6 +709,7 @@ fn build(
         localiser,
         cameras,
         camera_model,
+        perception,
     })
 }
 

@@ -13,6 +13,33 @@ pub struct RobotFile {
     pub localiser: Spanned<LocaliserSpec>,
     pub cameras: Spanned<CameraSpec>,
     pub camera_model: Spanned<CameraModelSpec>,
+    /// Optional: the vision stack's choices (defaults in `PerceptionSpec::default`).
+    pub perception: Option<Spanned<PerceptionSpec>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerceptionSpec {
+    pub detector: String,
+    pub max_corners: usize,
+    pub max_disparity: f64,
+    pub min_ncc: f64,
+    pub dgl_limit: f64,
+    pub obstacle_range: f64,
+}
+
+impl Default for PerceptionSpec {
+    fn default() -> Self {
+        let s = crate::perception::stereo::StereoParams::default();
+        PerceptionSpec {
+            detector: "harris".into(),
+            max_corners: 500,
+            max_disparity: s.max_disparity as f64,
+            min_ncc: s.min_ncc as f64,
+            dgl_limit: s.dgl_limit as f64,
+            obstacle_range: crate::nav::costmap::ObstacleParams::default().max_range,
+        }
+    }
 }
 
 #[derive(Debug, Deserialize)]

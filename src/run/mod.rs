@@ -36,8 +36,9 @@ pub struct RunOptions {
     pub progress: bool,
     /// Set from outside (Ctrl-C) to end the run early; the recording is still finished.
     pub interrupt: Option<Arc<AtomicBool>>,
-    /// Render the stereo cameras at their rate (always on when recording).
-    pub cameras: bool,
+    /// Run without vision: the cameras are not rendered (unless recording) and the stack sees
+    /// only the factory map, so it cannot detect unexpected obstacles. Much faster.
+    pub blind: bool,
     /// Switch the camera model off: no noise, blur, vibration or calibration error.
     pub ideal_cameras: bool,
 }
@@ -148,7 +149,7 @@ pub fn run_with(
     };
 
     let mut sim = Sim::new(world, robot);
-    let mut camera = if opts.cameras || opts.record.is_some() || sink.is_some() {
+    let mut camera = if !opts.blind || opts.record.is_some() || sink.is_some() {
         Some(StereoCamera::new(
             world,
             robot,
@@ -232,7 +233,9 @@ pub fn run_with(
                     }
                 }
             }
-            obs.stereo = Some(capture.images);
+            if !opts.blind {
+                obs.stereo = Some(capture.images);
+            }
         }
         if interrupted_by_sink {
             break;
@@ -243,6 +246,15 @@ pub fn run_with(
         obs.time = sim.time();
         let cmd = stack.tick(&obs);
         sim.set_wheel_speeds(cmd.left, cmd.right);
+        if let (Some(r), Some(img), Some(v)) = (
+            recorder.as_mut(),
+            obs.stereo.as_ref(),
+            stack.vision.last.as_ref(),
+        ) && v.step == img.step
+        {
+            let cells = stack.nav.map.obstacles.cells(&stack.nav.map.spec);
+            r.vision(obs.time, v, &cells);
+        }
 
         // --- evaluation and recording only below: truth is read here and nowhere upstream ---
         let truth = sim.truth();
