@@ -88,6 +88,9 @@ fn main() {
         }
         g
     });
+    // Matte paint, flat: for truth scenes in which every corner is a 3-D vertex.
+    save("matte_light", |_, _, _, _| 200.0);
+    save("matte_dark", |_, _, _, _| 90.0);
     // Painted wall, 3 m tile (v = 1 at the floor): mottled paint, dark skirting, a conduit.
     save("wall_paint", |u, v, _, _| {
         let mut g = 185.0 + 12.0 * (fbm(u, v, 4, 4, 8) - 0.5);

@@ -42,3 +42,9 @@ if ! "$VENV/bin/rerun" --version 2>/dev/null | grep -q "rerun-cli $RERUN_VERSION
 fi
 "$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
 echo "setup: $("$VENV/bin/rerun" --version | head -n 1 | cut -d" " -f1-2) at $VENV/bin/rerun"
+
+# `scripts/setup.sh --bench`: OpenCV and matplotlib for the comparison scripts under benches/.
+if [[ "${1:-}" == "--bench" ]] && ! "$VENV/bin/python" -c 'import cv2, numpy, matplotlib' 2>/dev/null; then
+    echo "setup: installing opencv-python-headless, numpy and matplotlib into $VENV"
+    "$VENV/bin/pip" install -q --disable-pip-version-check opencv-python-headless numpy matplotlib
+fi

@@ -277,6 +277,20 @@ fn malformed_robots_give_located_errors() {
             &["cameras.left_link", "eye"],
         ),
         (
+            "unknown corner detector",
+            ("detector = \"harris\"", "detector = \"moravec\""),
+            unone,
+            "agv.toml",
+            &["perception.detector", "moravec", "harris"],
+        ),
+        (
+            "impossible disparity range",
+            ("max_disparity = 160.0", "max_disparity = -3.0"),
+            unone,
+            "agv.toml",
+            &["perception.max_disparity"],
+        ),
+        (
             "unknown key",
             ("rate_hz = 20.0", "rate_hz = 20.0\nturbo = true"),
             unone,
@@ -402,4 +416,46 @@ fn corners_on_a_file_that_is_not_an_image_is_a_clear_error() {
         .output()
         .expect("agv runs");
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown detector `moravec`"));
+}
+
+#[test]
+fn stereo_on_a_bad_pair_is_a_clear_error() {
+    let dir = common::scratch("stereo-bad");
+    let small = dir.join("small.png");
+    image::GrayImage::new(32, 24).save(&small).expect("png");
+    let big = dir.join("big.png");
+    image::GrayImage::new(64, 48).save(&big).expect("png");
+    let text = dir.join("text.png");
+    std::fs::write(&text, b"not a png").expect("write");
+    let run = |args: &[&std::ffi::OsStr]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+            .arg("stereo")
+            .args(args)
+            .output()
+            .expect("agv runs");
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        )
+    };
+    let (code, err) = run(&[small.as_os_str(), big.as_os_str()]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("small.png is 32x24 but") && err.contains("one size"),
+        "{err}"
+    );
+    let (code, err) = run(&[small.as_os_str(), text.as_os_str()]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("text.png") && err.contains("cannot read the image"),
+        "{err}"
+    );
+    let (code, err) = run(&[
+        small.as_os_str(),
+        small.as_os_str(),
+        "--max-disparity".as_ref(),
+        "0".as_ref(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("max_disparity"), "{err}");
 }

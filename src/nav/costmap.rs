@@ -438,6 +438,86 @@ fn dt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 mod tests {
     use super::*;
 
+    fn empty_map() -> Costmap {
+        let model = FactoryModel {
+            floor: crate::world::Floor {
+                min: [0.0, 0.0],
+                max: [10.0, 6.0],
+                material: "floor_concrete".into(),
+            },
+            solids: Vec::new(),
+            targets: Vec::new(),
+        };
+        let inf = Inflation {
+            lethal_radius: 0.45,
+            cost_radius: 1.0,
+            cost_scale: 30.0,
+        };
+        Costmap::from_factory(&model, 0.05, inf)
+    }
+
+    #[test]
+    fn stereo_points_mark_an_obstacle_and_the_floor_seen_again_clears_it() {
+        let mut map = empty_map();
+        let cam = [1.0, 3.0, 1.4];
+        // A box face at x = 5 between y 2.8 and 3.2, 0.2 to 1.0 m up.
+        let face: Vec<SeenPoint> = (0..9)
+            .flat_map(|i| {
+                (0..5).map(move |k| SeenPoint {
+                    p: [5.0, 2.8 + 0.05 * i as f64, 0.2 + 0.2 * k as f64],
+                    sigma: 0.02,
+                })
+            })
+            .collect();
+        let r0 = map.revision();
+        let first = map.integrate(cam, &face);
+        assert_eq!(first.obstacle_points, 45);
+        assert_eq!(first.marked, 0, "one frame is not yet evidence enough");
+        let second = map.integrate(cam, &face);
+        assert!(second.marked >= 9, "{second:?}");
+        assert!(map.revision() > r0);
+        assert_eq!(map.cost_at([5.0, 3.0]), LETHAL);
+        assert_eq!(map.cost_at([4.6, 3.0]), LETHAL, "inflated by the footprint");
+        assert_eq!(map.cost_at([3.0, 3.0]), 1);
+        // The box is gone: the floor where it stood is seen, frame after frame.
+        let floor: Vec<SeenPoint> = (0..9)
+            .map(|i| SeenPoint {
+                p: [5.0, 2.8 + 0.05 * i as f64, 0.0],
+                sigma: 0.02,
+            })
+            .collect();
+        let mut cleared = 0;
+        for _ in 0..4 {
+            cleared += map.integrate(cam, &floor).cleared;
+        }
+        assert!(cleared >= 9);
+        assert_eq!(map.obstacles.count(), 0);
+        assert_eq!(map.cost_at([5.0, 3.0]), 1);
+    }
+
+    #[test]
+    fn points_on_the_factory_model_and_over_the_robot_are_not_obstacles() {
+        let mut map = empty_map();
+        let cam = [1.0, 3.0, 1.4];
+        // The floor's edge is a wall of the static layer (y = 6).
+        let wall: Vec<SeenPoint> = (0..5)
+            .map(|k| SeenPoint {
+                p: [4.0, 5.98, 0.3 * k as f64 + 0.2],
+                sigma: 0.05,
+            })
+            .collect();
+        let high = [SeenPoint {
+            p: [5.0, 3.0, 2.5],
+            sigma: 0.01,
+        }];
+        for _ in 0..5 {
+            let r = map.integrate(cam, &wall);
+            assert_eq!(r.explained_points, 5);
+            map.integrate(cam, &high);
+        }
+        assert_eq!(map.obstacles.count(), 0);
+    }
+
     #[test]
     fn distance_transform_matches_brute_force() {
         let spec = GridSpec {

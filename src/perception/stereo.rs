@@ -34,7 +34,9 @@ pub struct StereoParams {
     pub min_ncc: f32,
     /// Run the DGL verification (off: mutual-best matching alone, for comparison).
     pub verify: bool,
-    /// The disparity-gradient limit (1 for PMF; human stereopsis tolerates about 1).
+    /// The disparity-gradient limit. PMF and human stereopsis use 1; on our noisy sparse corners
+    /// 0.5 halves the wrong matches that survive on repetitive racking at the cost of 5% of the
+    /// right ones (tests/vision.rs), and the floor (gradient about B / h = 0.2) stays within it.
     pub dgl_limit: f32,
     /// Neighbours are the matches within this cyclopean distance, pixels...
     pub support_radius: f32,
@@ -55,11 +57,11 @@ impl Default for StereoParams {
             max_disparity: 160.0,
             min_ncc: 0.8,
             verify: true,
-            dgl_limit: 1.0,
+            dgl_limit: 0.5,
             support_radius: 60.0,
             max_neighbours: 8,
             min_support: 2,
-            min_support_fraction: 0.3,
+            min_support_fraction: 0.5,
         }
     }
 }

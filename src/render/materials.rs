@@ -17,9 +17,12 @@ pub enum Material {
     Metal,
     PlasticCrate,
     Barcode,
+    /// Flat paint without texture (truth scenes).
+    MatteLight,
+    MatteDark,
 }
 
-pub const ALL: [Material; 11] = [
+pub const ALL: [Material; 13] = [
     Material::FloorConcrete,
     Material::FloorEpoxy,
     Material::WallPaint,
@@ -31,6 +34,8 @@ pub const ALL: [Material; 11] = [
     Material::Metal,
     Material::PlasticCrate,
     Material::Barcode,
+    Material::MatteLight,
+    Material::MatteDark,
 ];
 
 /// Side of every texture, pixels.
@@ -66,6 +71,7 @@ impl Material {
             Material::Metal => 1.0,
             Material::PlasticCrate => 0.6,
             Material::Barcode => 0.3,
+            Material::MatteLight | Material::MatteDark => 1.0,
         }
     }
 
@@ -82,6 +88,8 @@ impl Material {
             Material::Metal => include_bytes!("../../assets/textures/metal.png"),
             Material::PlasticCrate => include_bytes!("../../assets/textures/plastic_crate.png"),
             Material::Barcode => include_bytes!("../../assets/textures/barcode.png"),
+            Material::MatteLight => include_bytes!("../../assets/textures/matte_light.png"),
+            Material::MatteDark => include_bytes!("../../assets/textures/matte_dark.png"),
         }
     }
 }

@@ -26,6 +26,8 @@ pub const MATERIALS: &[&str] = &[
     "metal",
     "plastic_crate",
     "barcode",
+    "matte_light",
+    "matte_dark",
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

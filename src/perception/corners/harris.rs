@@ -29,6 +29,16 @@ pub struct HarrisParams {
     pub max_corners: usize,
     /// Buckets across and down for the spread of the kept corners.
     pub buckets: (usize, usize),
+    /// Edge test: keep only points where det / trace² of the smoothed gradient matrix is at least
+    /// this (0.25 for two equal eigenvalues; 0.05 asks λ2/λ1 ≥ 0.056). The harmonic response on
+    /// a straight edge is λ_min, which noise and the stair steps of a rendered edge keep above any
+    /// useful threshold; this test is what Harris & Stephens' k does for det − k·tr².
+    pub min_isotropy: f32,
+    /// Refine the subpixel position (after the quadratic fit) to the point nearest all gradient
+    /// lines in the window (Förstner 1987): the response peak of an L-junction lies about 1.5 px
+    /// inside the corner at these scales (measured on rendered boxes), the gradient lines meet at
+    /// the vertex itself.
+    pub refine: bool,
 }
 
 impl Default for HarrisParams {
@@ -41,6 +51,8 @@ impl Default for HarrisParams {
             absolute_threshold: 1.0,
             max_corners: 500,
             buckets: (8, 6),
+            min_isotropy: 0.05,
+            refine: true,
         }
     }
 }
@@ -176,6 +188,12 @@ impl CornerDetector for Harris {
                 if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
                     continue;
                 }
+                let i = y * w + x;
+                let (a, b, c) = (self.sxx.data[i], self.syy.data[i], self.sxy.data[i]);
+                let tr = a + b;
+                if a * b - c * c < self.params.min_isotropy * tr * tr {
+                    continue;
+                }
                 let dx = parabola_peak(row[x - 1], v, row[x + 1]);
                 let dy = parabola_peak(up[x], v, down[x]);
                 cands.push(Corner {
@@ -192,8 +210,86 @@ impl CornerDetector for Harris {
                 .then(a.x.total_cmp(&b.x))
         });
         let (bx, by) = self.params.buckets;
-        select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1))
+        let mut out = select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1));
+        if self.params.refine {
+            let radius = (2.0 * self.params.sigma_i).ceil().max(2.0) as isize;
+            for c in &mut out {
+                if let Some((x, y)) =
+                    refine_forstner(&self.gx, &self.gy, c.x, c.y, radius, self.params.sigma_i)
+                {
+                    c.x = x;
+                    c.y = y;
+                }
+            }
+        }
+        out
     }
+}
+
+/// The point nearest, in the least-squares sense, to the lines through each pixel of the window
+/// along its edge direction (normal = gradient), weighted by gradient² and a Gaussian of `sigma`:
+/// solve (Σ w g gᵀ) x = Σ w g gᵀ p. Iterated with the window recentred, up to three times. None
+/// when the system is ill-conditioned or the point would move more than `radius` from the start.
+fn refine_forstner(
+    gx: &ImageF32,
+    gy: &ImageF32,
+    x0: f32,
+    y0: f32,
+    radius: isize,
+    sigma: f32,
+) -> Option<(f32, f32)> {
+    let (w, h) = (gx.width as isize, gx.height as isize);
+    let (mut x, mut y) = (x0, y0);
+    // Window weights on the integer grid round the rounded centre (the half-pixel offset of the
+    // estimate changes them by little and would cost an exp per pixel).
+    let side = (2 * radius + 1) as usize;
+    let inv2s2 = 1.0 / (2.0 * sigma * sigma);
+    let mut wts = [0.0f64; 33 * 33];
+    if side > 33 {
+        return None;
+    }
+    for j in 0..side {
+        for i in 0..side {
+            let (du, dv) = (i as f32 - radius as f32, j as f32 - radius as f32);
+            wts[j * side + i] = (-(du * du + dv * dv) * inv2s2).exp() as f64;
+        }
+    }
+    for _ in 0..3 {
+        let (cx, cy) = (x.round() as isize, y.round() as isize);
+        if cx - radius < 0 || cy - radius < 0 || cx + radius >= w || cy + radius >= h {
+            return None;
+        }
+        let (mut a, mut b, mut c, mut bx, mut by) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for (j, v) in (cy - radius..=cy + radius).enumerate() {
+            let start = v as usize * gx.stride + (cx - radius) as usize;
+            let (rx, ry) = (&gx.data[start..start + side], &gy.data[start..start + side]);
+            for (i, ((&p, &q), &wt)) in rx.iter().zip(ry).zip(&wts[j * side..]).enumerate() {
+                let (p, q) = (p as f64, q as f64);
+                let (xx, yy, xy) = (wt * p * p, wt * q * q, wt * p * q);
+                let (u, v) = ((cx - radius) as f64 + i as f64, v as f64);
+                a += xx;
+                b += yy;
+                c += xy;
+                bx += xx * u + xy * v;
+                by += xy * u + yy * v;
+            }
+        }
+        let det = a * b - c * c;
+        if det <= 1e-6 * (a + b) * (a + b) {
+            return None;
+        }
+        let nx = ((b * bx - c * by) / det) as f32;
+        let ny = ((a * by - c * bx) / det) as f32;
+        if (nx - x0).hypot(ny - y0) > radius as f32 {
+            return None;
+        }
+        let moved = (nx - x).hypot(ny - y);
+        (x, y) = (nx, ny);
+        if moved < 0.05 || (nx.round() as isize, ny.round() as isize) == (cx, cy) {
+            break;
+        }
+    }
+    Some((x, y))
 }
 
 #[cfg(test)]

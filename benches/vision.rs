@@ -1,0 +1,40 @@
+//! The vision stage on a rendered 640 x 480 stereo pair of the default world (with the robot's
+//! camera noise), stored in `benches/data/` so no GPU is needed: Harris corners on one image, and
+//! stereo matching (NCC mutual best + DGL verification) of 500 corners per image.
+//!
+//!     cargo bench --bench vision
+//!
+//! `python3 benches/opencv_compare.py` times OpenCV's cornerHarris on the same image.
+
+use std::path::{Path, PathBuf};
+
+use criterion::{Criterion, criterion_group, criterion_main};
+
+use agv::perception::corners::{CornerDetector, harris::Harris};
+use agv::perception::image::ImageF32;
+use agv::perception::stereo::{StereoMatcher, StereoParams};
+
+fn load(p: &Path) -> ImageF32 {
+    let g = image::open(p)
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+        .to_luma8();
+    ImageF32::from_u8(g.width() as usize, g.height() as usize, g.as_raw()).expect("image")
+}
+
+fn bench(c: &mut Criterion) {
+    let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("benches/data");
+    let left = load(&data.join("left.png"));
+    let right = load(&data.join("right.png"));
+    let mut harris = Harris::new(Default::default());
+    c.bench_function("harris_640x480", |b| b.iter(|| harris.detect(&left)));
+    let (lc, rc) = (harris.detect(&left), harris.detect(&right));
+    let mut matcher = StereoMatcher::new(StereoParams::default());
+    let n = matcher.match_pair(&left, &right, &lc, &rc).len();
+    eprintln!("{} + {} corners, {n} matches accepted", lc.len(), rc.len());
+    c.bench_function("stereo_match_500_corners", |b| {
+        b.iter(|| matcher.match_pair(&left, &right, &lc, &rc))
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

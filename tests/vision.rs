@@ -1,0 +1,379 @@
+//! The vision stage against render truth: Harris corners against the true 3-D corner projections,
+//! and sparse stereo against the true disparity (depth of the left render, re-projected into the
+//! true right camera), on frames rendered at chosen poses with the robot's camera model (read and
+//! shot noise) applied. Figures are printed; the thresholds are what a wrong algorithm would fail.
+
+mod common;
+
+use std::path::Path;
+
+use agv::math::Pose2;
+use agv::perception::corners::{Corner, CornerDetector, harris::Harris};
+use agv::perception::image::ImageF32;
+use agv::perception::stereo::{StereoMatch, StereoMatcher, StereoParams};
+use agv::render::truth::{self, project, unproject};
+use agv::render::{Renderer, View};
+use agv::robot::Intrinsics;
+use agv::sensors::noise::{Noise, stream};
+use agv::world::World;
+use nalgebra::{Isometry3, Point3};
+
+struct Frame {
+    views: Vec<View>,
+    /// left_from_world, right_from_world.
+    cams: [Isometry3<f64>; 2],
+    left: ImageF32,
+    right: ImageF32,
+}
+
+/// Render `poses` in `world` through the robot's calibrated (here also true) rig and degrade
+/// both images with the robot's camera model.
+fn frames(world: &World, poses: &[Pose2]) -> (Intrinsics, Vec<Frame>) {
+    let robot = common::robot();
+    let model = robot.camera_model.clone();
+    let (k, l, r) = agv::sensors::camera::CameraModel::ideal().true_rig(&robot.cameras);
+    let mut rd = Renderer::new(world, &k, 2)
+        .expect("renderer (install mesa-vulkan-drivers: scripts/setup.sh)");
+    let mut nl = Noise::new(7, stream::CAMERA_LEFT);
+    let mut nr = Noise::new(7, stream::CAMERA_RIGHT);
+    let out = poses
+        .iter()
+        .map(|p| {
+            let w = p.to_isometry3(0.0);
+            let cams = [(w * l).inverse(), (w * r).inverse()];
+            let views = rd.render(&cams, &[]).expect("render");
+            let (wd, ht) = (k.width as usize, k.height as usize);
+            let mut gl = views[0].gray.clone();
+            let mut gr = views[1].gray.clone();
+            model.degrade(&mut gl, wd, ht, &mut nl);
+            model.degrade(&mut gr, wd, ht, &mut nr);
+            Frame {
+                cams,
+                left: ImageF32::from_u8(wd, ht, &gl).expect("image"),
+                right: ImageF32::from_u8(wd, ht, &gr).expect("image"),
+                views,
+            }
+        })
+        .collect();
+    (k, out)
+}
+
+/// The error of a match's disparity against the truth: the left depth at the pixels round the
+/// corner (a corner on an occluding edge may belong to either side), the point at that depth
+/// projected into the true right camera. None where the left pixels see nothing.
+fn disparity_error(k: &Intrinsics, f: &Frame, m: &StereoMatch) -> Option<f64> {
+    let world_from_left = f.cams[0].inverse();
+    let (x, y) = (m.left[0] as f64, m.left[1] as f64);
+    let mut best: Option<f64> = None;
+    for dv in -1i64..=1 {
+        for du in -1i64..=1 {
+            let (u, v) = (x.round() as i64 + du, y.round() as i64 + dv);
+            if u < 0 || v < 0 || u >= k.width as i64 || v >= k.height as i64 {
+                continue;
+            }
+            let (_, z, id) = f.views[0].at(u as usize, v as usize);
+            if id == 0 || z <= 0.0 {
+                continue;
+            }
+            let pw = world_from_left * Point3::from(unproject(k, x, y, z as f64));
+            let Some(q) = project(k, &(f.cams[1] * pw).coords) else {
+                continue;
+            };
+            let e = (m.disparity as f64 - (x - q[0])).abs();
+            best = Some(best.map_or(e, |b: f64| b.min(e)));
+        }
+    }
+    best
+}
+
+struct StereoScore {
+    matches: usize,
+    wrong: usize,
+    /// Wrong by more than 3 px: a different feature, not a poor subpixel estimate.
+    gross: usize,
+}
+
+fn score_stereo(k: &Intrinsics, fs: &[Frame], params: &StereoParams) -> StereoScore {
+    let mut det = Harris::new(Default::default());
+    let mut matcher = StereoMatcher::new(params.clone());
+    let mut s = StereoScore {
+        matches: 0,
+        wrong: 0,
+        gross: 0,
+    };
+    for f in fs {
+        let (lc, rc) = (det.detect(&f.left), det.detect(&f.right));
+        for m in matcher.match_pair(&f.left, &f.right, &lc, &rc) {
+            let Some(e) = disparity_error(k, f, &m) else {
+                continue;
+            };
+            s.matches += 1;
+            if e > 1.0 {
+                s.wrong += 1;
+            }
+            if e > 3.0 {
+                s.gross += 1;
+            }
+        }
+    }
+    s
+}
+
+#[test]
+fn stereo_matches_are_within_a_pixel_of_the_true_disparity() {
+    let mut total = StereoScore {
+        matches: 0,
+        wrong: 0,
+        gross: 0,
+    };
+    for (name, poses) in [
+        (
+            "aisle_loop",
+            vec![
+                Pose2::new(4.0, 3.75, 0.0),
+                Pose2::new(12.0, 3.75, 0.3),
+                Pose2::new(18.0, 6.0, 1.57),
+                Pose2::new(10.0, 10.25, std::f64::consts::PI),
+            ],
+        ),
+        (
+            "loading_bay",
+            vec![Pose2::new(2.5, 6.0, 0.0), Pose2::new(6.0, 4.0, 0.8)],
+        ),
+        (
+            "pallet_in_aisle",
+            vec![Pose2::new(6.0, 3.75, 0.0), Pose2::new(8.0, 3.6, 0.0)],
+        ),
+    ] {
+        let world = common::world(name);
+        let (k, fs) = frames(&world, &poses);
+        let s = score_stereo(&k, &fs, &StereoParams::default());
+        println!(
+            "{name}: {} accepted matches over {} frames, {:.1}% within 1 px of the true disparity",
+            s.matches,
+            fs.len(),
+            100.0 * (1.0 - s.wrong as f64 / s.matches.max(1) as f64)
+        );
+        assert!(
+            s.matches >= 60 * fs.len(),
+            "{name}: too few matches ({})",
+            s.matches
+        );
+        total.matches += s.matches;
+        total.wrong += s.wrong;
+    }
+    let right = 1.0 - total.wrong as f64 / total.matches as f64;
+    println!(
+        "all: {} matches, {:.2}% within 1 px",
+        total.matches,
+        100.0 * right
+    );
+    assert!(
+        right >= 0.95,
+        "only {:.1}% within 1 px of the truth",
+        100.0 * right
+    );
+}
+
+/// A long run of racking seen square on: uprights and beams repeat every few pixels along the
+/// epipolar lines, the case that fools correlation alone.
+const RACKING_WORLD: &str = r#"name = "racking_wall"
+[floor]
+min = [0.0, 0.0]
+max = [10.0, 16.0]
+material = "floor_concrete"
+[[factory.boxes]]
+kind = "rack"
+center = [4.5, 8.0]
+size = [1.0, 14.0, 3.0]
+[[factory.boxes]]
+kind = "rack"
+center = [7.5, 8.0]
+size = [1.0, 14.0, 3.0]
+[[factory.targets]]
+id = 1
+position = [4.0, 8.0]
+height = 1.5
+[start]
+pose = [1.0, 8.0, 0.0]
+[mission]
+waypoints = [[2.0, 8.0]]
+[expect]
+outcome = "reached"
+within_s = 30.0
+"#;
+
+#[test]
+fn dgl_verification_cuts_wrong_matches_on_repetitive_racking() {
+    let world = World::from_str(RACKING_WORLD, Path::new("racking_wall.toml")).expect("world");
+    let poses: Vec<Pose2> = (0..6)
+        .map(|i| {
+            Pose2::new(
+                0.8 + 0.3 * i as f64,
+                4.0 + 1.5 * i as f64,
+                0.15 * (i as f64 - 2.5),
+            )
+        })
+        .collect();
+    let (k, fs) = frames(&world, &poses);
+    let mutual = score_stereo(
+        &k,
+        &fs,
+        &StereoParams {
+            verify: false,
+            ..Default::default()
+        },
+    );
+    let dgl = score_stereo(&k, &fs, &StereoParams::default());
+    let rate = |s: &StereoScore| s.wrong as f64 / s.matches.max(1) as f64;
+    println!(
+        "racking: mutual best {} matches, {:.2}% wrong ({} by > 3 px); with DGL {} matches, {:.2}% wrong ({} by > 3 px)",
+        mutual.matches,
+        100.0 * rate(&mutual),
+        mutual.gross,
+        dgl.matches,
+        100.0 * rate(&dgl),
+        dgl.gross
+    );
+    assert!(
+        dgl.matches * 10 >= mutual.matches * 6,
+        "the DGL dropped too many matches"
+    );
+    // Measured: 16.1% -> 8.5%. What is left are clusters of wrong matches that agree with each
+    // other: mutual-best matching kept no other candidate for those corners to choose instead.
+    assert!(
+        rate(&dgl) <= 0.65 * rate(&mutual),
+        "the DGL must cut the wrong-match rate by at least a third"
+    );
+    assert!(rate(&dgl) <= 0.10);
+}
+
+/// Boxes in flat matte paint on a matte floor: the only corners in the picture are box vertices
+/// and the T-junctions where one box hides another.
+const MATTE_WORLD: &str = r#"name = "matte_blocks"
+[floor]
+min = [0.0, 0.0]
+max = [12.0, 10.0]
+material = "matte_dark"
+[[factory.boxes]]
+kind = "crate"
+center = [5.0, 5.0]
+size = [1.0, 1.0, 1.0]
+material = "matte_light"
+[[factory.boxes]]
+kind = "crate"
+center = [6.5, 3.5]
+size = [0.8, 1.2, 0.6]
+yaw_deg = 30.0
+material = "matte_light"
+[[factory.boxes]]
+kind = "crate"
+center = [7.0, 6.5]
+size = [1.2, 0.8, 1.4]
+yaw_deg = -20.0
+material = "matte_light"
+[[factory.boxes]]
+kind = "crate"
+center = [4.5, 7.5]
+size = [0.6, 0.6, 0.5]
+yaw_deg = 45.0
+material = "matte_light"
+[[factory.boxes]]
+kind = "crate"
+center = [4.0, 2.8]
+size = [0.7, 0.7, 0.9]
+yaw_deg = 10.0
+material = "matte_light"
+[[factory.targets]]
+id = 1
+position = [0.3, 5.0]
+height = 1.5
+[start]
+pose = [1.0, 5.0, 0.0]
+[mission]
+waypoints = [[2.0, 5.0]]
+[expect]
+outcome = "reached"
+within_s = 30.0
+"#;
+
+#[test]
+fn harris_finds_the_true_corners_and_little_else() {
+    let world = World::from_str(MATTE_WORLD, Path::new("matte_blocks.toml")).expect("world");
+    let poses = [
+        Pose2::new(1.0, 5.0, 0.0),
+        Pose2::new(1.5, 4.0, 0.2),
+        Pose2::new(2.0, 6.0, -0.25),
+        Pose2::new(2.5, 5.0, 0.1),
+    ];
+    let (k, fs) = frames(&world, &poses);
+    let solids: Vec<_> = world.factory.solids.iter().cloned().enumerate().collect();
+    let mut det = Harris::new(Default::default());
+    let (mut found, mut near_true, mut truths, mut recalled) = (0usize, 0usize, 0usize, 0usize);
+    let mut sq = 0.0;
+    for f in &fs {
+        let cs: Vec<Corner> = det.detect(&f.left);
+        let tc = truth::corners(
+            &k,
+            &solids,
+            (&f.views[0], &f.cams[0]),
+            (&f.views[1], &f.cams[1]),
+        );
+        // Only the corners a 3 x 3 detector can see: away from the border by its window.
+        let tc: Vec<[f64; 2]> = tc
+            .iter()
+            .map(|t| t.left)
+            .filter(|p| {
+                p[0] > 6.0
+                    && p[1] > 6.0
+                    && p[0] < k.width as f64 - 7.0
+                    && p[1] < k.height as f64 - 7.0
+            })
+            .collect();
+        if let Some(dir) = std::env::var_os("AGV_VISION_DUMP") {
+            let n = found;
+            let g: Vec<u8> = f.left.data.iter().map(|v| *v as u8).collect();
+            image::GrayImage::from_raw(k.width, k.height, g)
+                .expect("image")
+                .save(Path::new(&dir).join(format!("matte_{n}.png")))
+                .expect("save");
+            let j = serde_json::json!({"found": cs.iter().map(|c| [c.x, c.y]).collect::<Vec<_>>(), "truth": tc});
+            std::fs::write(
+                Path::new(&dir).join(format!("matte_{n}.json")),
+                j.to_string(),
+            )
+            .expect("save");
+        }
+        let dist = |c: &Corner, t: &[f64; 2]| (c.x as f64 - t[0]).hypot(c.y as f64 - t[1]);
+        found += cs.len();
+        for c in &cs {
+            let d = tc.iter().map(|t| dist(c, t)).fold(f64::INFINITY, f64::min);
+            if d <= 1.0 {
+                near_true += 1;
+                sq += d * d;
+            }
+        }
+        truths += tc.len();
+        recalled += tc
+            .iter()
+            .filter(|t| cs.iter().any(|c| dist(c, t) <= 1.0))
+            .count();
+    }
+    let precision = near_true as f64 / found.max(1) as f64;
+    let recall = recalled as f64 / truths.max(1) as f64;
+    println!(
+        "harris on matte blocks: {found} corners, {truths} true vertices; precision {:.1}%, recall {:.1}% (at 1 px), RMS error of the hits {:.2} px",
+        100.0 * precision,
+        100.0 * recall,
+        (sq / near_true.max(1) as f64).sqrt()
+    );
+    assert!(
+        truths >= 40,
+        "the scene must show enough vertices ({truths})"
+    );
+    // Measured 32% and 53% (docs/BENCHMARKS.md); marking edges instead scores 2% and 15%. The
+    // rest of the detections are real image corners that are no 3-D vertex: T-junctions where a
+    // box meets the far floor edge, and the stair steps of aliased, slightly tilted edges.
+    assert!(precision >= 0.25, "precision {precision:.2}");
+    assert!(recall >= 0.45, "recall {recall:.2}");
+}
