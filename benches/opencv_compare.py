@@ -4,8 +4,8 @@ single-threaded, in one run (the same machine state for both).
 
     python3 benches/opencv_compare.py [IMAGE] [--repeat N] [--agv PATH]
 
-IMAGE defaults to benches/data/left.png; the agv binary to $CARGO_TARGET_DIR/debug/agv (or
-target/debug/agv). Needs opencv-python-headless and numpy (scripts/setup.sh --bench installs
+IMAGE defaults to benches/data/left.png; the agv binary to $CARGO_TARGET_DIR/debug/agv (else
+/var/tmp/agv-target/debug/agv, where scripts/env.sh builds, else target/debug/agv). Needs opencv-python-headless and numpy (scripts/setup.sh --bench installs
 them into /var/tmp/agv-venv). Prints both medians and the ratio agv / OpenCV.
 """
 import argparse
@@ -35,7 +35,10 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("image", nargs="?", default=os.path.join(ROOT, "benches/data/left.png"))
     ap.add_argument("--repeat", type=int, default=200)
-    target = os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target"))
+    # scripts/env.sh builds into /var/tmp/agv-target unless CARGO_TARGET_DIR says otherwise.
+    target = os.environ.get("CARGO_TARGET_DIR") or (
+        "/var/tmp/agv-target" if os.path.isdir("/var/tmp/agv-target") else os.path.join(ROOT, "target")
+    )
     ap.add_argument("--agv", default=os.path.join(target, "debug/agv"))
     a = ap.parse_args()
     cv2.setNumThreads(1)

@@ -140,11 +140,31 @@ impl Gaussian {
 }
 
 /// Separable Gaussian smoothing of `src` into `dst`, with `tmp` as the intermediate; borders are
-/// clamped (the edge pixel repeats).
+/// clamped (the edge pixel repeats). The symmetric kernel is folded (half the multiplies) and both
+/// passes run over whole rows, which the compiler vectorises.
 pub fn gaussian_blur(src: &ImageF32, g: &Gaussian, tmp: &mut ImageF32, dst: &mut ImageF32) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { blur_avx2(src, g, tmp, dst) };
+    }
+    blur_impl(src, g, tmp, dst)
+}
+
+/// The same loops compiled for AVX2: 8 lanes instead of SSE2's 4. Only elementwise multiplies
+/// and adds, no FMA, so the result is bit-identical to the SSE2 build.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn blur_avx2(src: &ImageF32, g: &Gaussian, tmp: &mut ImageF32, dst: &mut ImageF32) {
+    blur_impl(src, g, tmp, dst)
+}
+
+#[inline(always)]
+fn blur_impl(src: &ImageF32, g: &Gaussian, tmp: &mut ImageF32, dst: &mut ImageF32) {
     let (w, h, r) = (src.width, src.height, g.radius);
     tmp.reshape(w, h);
     dst.reshape(w, h);
+    let wts = &g.weights;
     // Horizontal: a padded copy of each row makes the inner loop branch-free.
     let mut padded = vec![0.0f32; w + 2 * r];
     for y in 0..h {
@@ -154,22 +174,37 @@ pub fn gaussian_blur(src: &ImageF32, g: &Gaussian, tmp: &mut ImageF32, dst: &mut
         padded[..r].fill(first);
         padded[r + w..].fill(last);
         let out = tmp.row_mut(y);
-        out.fill(0.0);
-        for (k, &wk) in g.weights.iter().enumerate() {
-            for (o, &p) in out.iter_mut().zip(&padded[k..k + w]) {
-                *o += wk * p;
+        let w0 = wts[r];
+        for (o, &c) in out.iter_mut().zip(row) {
+            *o = w0 * c;
+        }
+        for k in 1..=r {
+            let wk = wts[r + k];
+            for ((o, &a), &b) in out
+                .iter_mut()
+                .zip(&padded[r + k..r + k + w])
+                .zip(&padded[r - k..r - k + w])
+            {
+                *o += wk * (a + b);
             }
         }
     }
-    // Vertical: whole rows at a time (contiguous, vectorised).
+    // Vertical: whole rows at a time.
     for y in 0..h {
-        let out_start = y * dst.stride;
-        dst.data[out_start..out_start + w].fill(0.0);
-        for (k, &wk) in g.weights.iter().enumerate() {
-            let yy = (y as isize + k as isize - r as isize).clamp(0, h as isize - 1) as usize;
-            let src_row = &tmp.data[yy * tmp.stride..yy * tmp.stride + w];
-            for (o, &p) in dst.data[out_start..out_start + w].iter_mut().zip(src_row) {
-                *o += wk * p;
+        let out = &mut dst.data[y * dst.stride..y * dst.stride + w];
+        let w0 = wts[r];
+        for (o, &c) in out.iter_mut().zip(tmp.row(y)) {
+            *o = w0 * c;
+        }
+        for k in 1..=r {
+            let wk = wts[r + k];
+            let (ya, yb) = (y.saturating_sub(k), (y + k).min(h - 1));
+            let (ra, rb) = (
+                &tmp.data[ya * tmp.stride..ya * tmp.stride + w],
+                &tmp.data[yb * tmp.stride..yb * tmp.stride + w],
+            );
+            for ((o, &a), &b) in out.iter_mut().zip(ra).zip(rb) {
+                *o += wk * (a + b);
             }
         }
     }
@@ -177,6 +212,22 @@ pub fn gaussian_blur(src: &ImageF32, g: &Gaussian, tmp: &mut ImageF32, dst: &mut
 
 /// Central-difference gradients (I(x+1) - I(x-1)) / 2; one-sided at the borders.
 pub fn gradients(src: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { gradients_avx2(src, gx, gy) };
+    }
+    gradients_impl(src, gx, gy)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gradients_avx2(src: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
+    gradients_impl(src, gx, gy)
+}
+
+#[inline(always)]
+fn gradients_impl(src: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
     let (w, h) = (src.width, src.height);
     gx.reshape(w, h);
     gy.reshape(w, h);
@@ -186,8 +237,8 @@ pub fn gradients(src: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
         if w > 1 {
             out[0] = row[1] - row[0];
             out[w - 1] = row[w - 1] - row[w - 2];
-            for x in 1..w - 1 {
-                out[x] = 0.5 * (row[x + 1] - row[x - 1]);
+            for ((o, &a), &b) in out[1..w - 1].iter_mut().zip(&row[2..]).zip(&row[..w - 2]) {
+                *o = 0.5 * (a - b);
             }
         } else {
             out[0] = 0.0;
@@ -203,8 +254,10 @@ pub fn gradients(src: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
         } else {
             (y - 1, y + 1, 0.5)
         };
-        for x in 0..w {
-            gy.data[y * gy.stride + x] = scale * (src.get(x, yb) - src.get(x, ya));
+        let (ra, rb) = (src.row(ya), src.row(yb));
+        let out = &mut gy.data[y * gy.stride..y * gy.stride + w];
+        for ((o, &a), &b) in out.iter_mut().zip(rb).zip(ra) {
+            *o = scale * (a - b);
         }
     }
 }

@@ -69,10 +69,12 @@ pub struct Harris {
     xx: ImageF32,
     yy: ImageF32,
     xy: ImageF32,
-    sxx: ImageF32,
-    syy: ImageF32,
-    sxy: ImageF32,
     response: ImageF32,
+    /// Padded product rows and column accumulators of the integration passes.
+    rows: Vec<f32>,
+    acc: Vec<f32>,
+    /// 1 where the pixel passes the edge test.
+    edge_ok: Vec<u8>,
 }
 
 impl Harris {
@@ -89,10 +91,10 @@ impl Harris {
             xx: e(),
             yy: e(),
             xy: e(),
-            sxx: e(),
-            syy: e(),
-            sxy: e(),
             response: e(),
+            rows: Vec::new(),
+            acc: Vec::new(),
+            edge_ok: Vec::new(),
         }
     }
 
@@ -101,7 +103,28 @@ impl Harris {
         &self.response
     }
 
+    /// The response image, in three streaming passes: gradients of the σ_d-smoothed image; the
+    /// three products formed on the fly and integrated along rows (the symmetric kernel folded,
+    /// half the multiplies); the integration down the columns fused with the response and the
+    /// edge test, so the smoothed products are never stored.
     fn compute_response(&mut self, img: &ImageF32) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.compute_response_avx2(img) };
+        }
+        self.compute_response_impl(img)
+    }
+
+    /// The loops compiled for AVX2 (multiplies and adds only, no FMA: bit-identical results).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn compute_response_avx2(&mut self, img: &ImageF32) {
+        self.compute_response_impl(img)
+    }
+
+    #[inline(always)]
+    fn compute_response_impl(&mut self, img: &ImageF32) {
         let (w, h) = (img.width, img.height);
         if self.params.sigma_d > 0.0 {
             gaussian_blur(img, &self.gd, &mut self.tmp, &mut self.smooth);
@@ -109,42 +132,117 @@ impl Harris {
         } else {
             gradients(img, &mut self.gx, &mut self.gy);
         }
+        let r = self.gi.radius;
+        let wts = &self.gi.weights;
         for b in [&mut self.xx, &mut self.yy, &mut self.xy] {
             b.reshape(w, h);
         }
-        for (((xx, yy), xy), (gx, gy)) in self
-            .xx
-            .data
-            .iter_mut()
-            .zip(self.yy.data.iter_mut())
-            .zip(self.xy.data.iter_mut())
-            .zip(self.gx.data.iter().zip(&self.gy.data))
-        {
-            *xx = gx * gx;
-            *yy = gy * gy;
-            *xy = gx * gy;
+        let pad = w + 2 * r;
+        self.rows.resize(3 * pad, 0.0);
+        let (pxx, rest) = self.rows.split_at_mut(pad);
+        let (pyy, pxy) = rest.split_at_mut(pad);
+        for y in 0..h {
+            let (gx, gy) = (self.gx.row(y), self.gy.row(y));
+            for (((a, b), c), (&p, &q)) in pxx[r..r + w]
+                .iter_mut()
+                .zip(pyy[r..r + w].iter_mut())
+                .zip(pxy[r..r + w].iter_mut())
+                .zip(gx.iter().zip(gy))
+            {
+                *a = p * p;
+                *b = q * q;
+                *c = p * q;
+            }
+            for (buf, out) in [
+                (&mut *pxx, &mut self.xx),
+                (&mut *pyy, &mut self.yy),
+                (&mut *pxy, &mut self.xy),
+            ] {
+                let (first, last) = (buf[r], buf[r + w - 1]);
+                buf[..r].fill(first);
+                buf[r + w..].fill(last);
+                let o = out.row_mut(y);
+                let w0 = wts[r];
+                for (ov, &c) in o.iter_mut().zip(&buf[r..r + w]) {
+                    *ov = w0 * c;
+                }
+                for k in 1..=r {
+                    let wk = wts[r + k];
+                    for ((ov, &a), &b) in o
+                        .iter_mut()
+                        .zip(&buf[r + k..r + k + w])
+                        .zip(&buf[r - k..r - k + w])
+                    {
+                        *ov += wk * (a + b);
+                    }
+                }
+            }
         }
-        gaussian_blur(&self.xx, &self.gi, &mut self.tmp, &mut self.sxx);
-        gaussian_blur(&self.yy, &self.gi, &mut self.tmp, &mut self.syy);
-        gaussian_blur(&self.xy, &self.gi, &mut self.tmp, &mut self.sxy);
         self.response.reshape(w, h);
+        self.edge_ok.resize(w * h, 0);
+        self.acc.resize(3 * w, 0.0);
+        let (sa, rest) = self.acc.split_at_mut(w);
+        let (sb, sc) = rest.split_at_mut(w);
         let resp = self.params.response;
-        for (((r, a), b), c) in self
-            .response
-            .data
-            .iter_mut()
-            .zip(&self.sxx.data)
-            .zip(&self.syy.data)
-            .zip(&self.sxy.data)
-        {
-            let det = a * b - c * c;
-            let tr = a + b;
-            *r = match resp {
-                Response::Harmonic => det / (tr + 1e-6),
-                Response::DetMinusKTrace { k } => det - k * tr * tr,
-            };
+        let iso = self.params.min_isotropy;
+        for y in 0..h {
+            for (acc, src) in [
+                (&mut *sa, &self.xx),
+                (&mut *sb, &self.yy),
+                (&mut *sc, &self.xy),
+            ] {
+                let w0 = wts[r];
+                for (o, &v) in acc.iter_mut().zip(src.row(y)) {
+                    *o = w0 * v;
+                }
+                for k in 1..=r {
+                    let wk = wts[r + k];
+                    let (ya, yb) = (y.saturating_sub(k), (y + k).min(h - 1));
+                    for ((o, &a), &b) in acc.iter_mut().zip(src.row(ya)).zip(src.row(yb)) {
+                        *o += wk * (a + b);
+                    }
+                }
+            }
+            let out = &mut self.response.data[y * w..(y + 1) * w];
+            let flags = &mut self.edge_ok[y * w..(y + 1) * w];
+            for ((((o, f), &a), &b), &c) in out
+                .iter_mut()
+                .zip(flags.iter_mut())
+                .zip(&*sa)
+                .zip(&*sb)
+                .zip(&*sc)
+            {
+                let det = a * b - c * c;
+                let tr = a + b;
+                *o = match resp {
+                    Response::Harmonic => det / (tr + 1e-6),
+                    Response::DetMinusKTrace { k } => det - k * tr * tr,
+                };
+                // The edge test, applied to the maxima after suppression.
+                *f = (det >= iso * tr * tr) as u8;
+            }
         }
     }
+}
+
+/// The largest value of `xs` (f32::MIN if empty), in eight independent lanes so that it
+/// vectorises (a single running maximum is a serial dependency chain). The response has no NaN.
+#[inline(always)]
+fn vmax(xs: &[f32]) -> f32 {
+    let mut m = [f32::MIN; 8];
+    let mut chunks = xs.chunks_exact(8);
+    for c in &mut chunks {
+        for i in 0..8 {
+            m[i] = if c[i] > m[i] { c[i] } else { m[i] };
+        }
+    }
+    let mut best = f32::MIN;
+    for &v in m.iter().chain(chunks.remainder()) {
+        if v > best {
+            best = v;
+        }
+    }
+    best
 }
 
 /// Offset of the vertex of the parabola through (-1, a), (0, b), (1, c), clamped to half a pixel.
@@ -169,38 +267,47 @@ impl CornerDetector for Harris {
         }
         self.compute_response(img);
         let r = &self.response;
-        let max = r.data.iter().copied().fold(f32::MIN, f32::max);
+        let max = vmax(&r.data);
         let thresh = (self.params.relative_threshold * max).max(self.params.absolute_threshold);
         // Skip a border where the smoothing saw clamped pixels.
         let border = (self.gi.radius / 2 + 1).max(1).min(w / 2).min(h / 2);
         let mut cands = Vec::new();
         for y in border.max(1)..h - border.max(1) {
             let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
-            for x in border.max(1)..w - border.max(1) {
-                let v = row[x];
-                if v <= thresh {
+            let (x0, x1) = (border.max(1), w - border.max(1));
+            // Most pixels are far below the threshold: skip runs of 32 whose maximum is.
+            let mut chunk = x0;
+            while chunk < x1 {
+                let end = (chunk + 32).min(x1);
+                if vmax(&row[chunk..end]) <= thresh {
+                    chunk = end;
                     continue;
                 }
-                // Strict maximum against the neighbours before it, non-strict after: one pixel
-                // wins a plateau, deterministically.
-                let before = [up[x - 1], up[x], up[x + 1], row[x - 1]];
-                let after = [row[x + 1], down[x - 1], down[x], down[x + 1]];
-                if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
-                    continue;
+                let start = chunk;
+                chunk = end;
+                for x in start..end {
+                    let v = row[x];
+                    if v <= thresh {
+                        continue;
+                    }
+                    // Strict maximum against the neighbours before it, non-strict after: one pixel
+                    // wins a plateau, deterministically.
+                    let before = [up[x - 1], up[x], up[x + 1], row[x - 1]];
+                    let after = [row[x + 1], down[x - 1], down[x], down[x + 1]];
+                    if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
+                        continue;
+                    }
+                    if self.edge_ok[y * w + x] == 0 {
+                        continue;
+                    }
+                    let dx = parabola_peak(row[x - 1], v, row[x + 1]);
+                    let dy = parabola_peak(up[x], v, down[x]);
+                    cands.push(Corner {
+                        x: x as f32 + dx,
+                        y: y as f32 + dy,
+                        score: v,
+                    });
                 }
-                let i = y * w + x;
-                let (a, b, c) = (self.sxx.data[i], self.syy.data[i], self.sxy.data[i]);
-                let tr = a + b;
-                if a * b - c * c < self.params.min_isotropy * tr * tr {
-                    continue;
-                }
-                let dx = parabola_peak(row[x - 1], v, row[x + 1]);
-                let dy = parabola_peak(up[x], v, down[x]);
-                cands.push(Corner {
-                    x: x as f32 + dx,
-                    y: y as f32 + dy,
-                    score: v,
-                });
             }
         }
         cands.sort_by(|a, b| {
