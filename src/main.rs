@@ -155,6 +155,15 @@ fn print_report(r: &RunReport) {
         m.bearings_accepted,
         m.bearings_rejected
     );
+    let v = &r.vision;
+    if v.frames > 0 {
+        println!(
+            "vision     {} stereo pairs, {:.0} corners and {:.0} verified matches a pair; obstacle cells {} at the end ({} at most)",
+            v.frames, v.mean_corners, v.mean_matches, v.obstacle_cells, v.max_obstacle_cells
+        );
+    } else {
+        println!("vision     off (--blind): the factory map only");
+    }
     println!(
         "speed      {:.1} s simulated in {:.2} s wall: real-time factor {:.1}",
         m.sim_time, m.wall_time, m.real_time_factor

@@ -113,8 +113,24 @@ impl Vision {
             });
         }
         let t = world_from_left.translation.vector;
+        let left_from_world = world_from_left.inverse();
+        let g = self.stereo.geometry;
+        let (w, h) = (img.width as f64, img.height as f64);
+        let range = nav
+            .as_ref()
+            .map_or(0.0, |n| n.map.obstacles.params.max_range);
+        // In view: in front of the camera between the nearest depth it can match and the mapping
+        // range, and inside the image by a margin of the correlation window.
+        let in_view = |p: [f64; 3]| {
+            let c = left_from_world * Point3::new(p[0], p[1], p[2]);
+            if c.z < 1.0 || c.z > range {
+                return false;
+            }
+            let (u, v) = (g.fx * c.x / c.z + g.cx, g.fy * c.y / c.z + g.cy);
+            u > 10.0 && v > 10.0 && u < w - 10.0 && v < h - 10.0
+        };
         let integration = match nav {
-            Some(n) => n.map.integrate([t.x, t.y, t.z], &seen),
+            Some(n) => n.map.integrate([t.x, t.y, t.z], &seen, &in_view),
             None => Integration::default(),
         };
         self.last = Some(VisionFrame {

@@ -377,3 +377,33 @@ fn harris_finds_the_true_corners_and_little_else() {
     assert!(precision >= 0.25, "precision {precision:.2}");
     assert!(recall >= 0.45, "recall {recall:.2}");
 }
+
+/// The obstacle layer at the end of a detour run against the truth: the cells the stack holds
+/// occupied lie on the unexpected pallet (within 0.3 m of its footprint), not elsewhere.
+#[test]
+fn the_obstacle_layer_marks_the_unexpected_pallet_and_little_else() {
+    let world = common::world("pallet_in_aisle");
+    let robot = common::robot();
+    let r = agv::run::run(&world, &robot, &Default::default()).expect("run");
+    assert!(r.verdict.pass, "{}", r.verdict);
+    let pallet = &world.unexpected[0];
+    let pose = Pose2::new(pallet.center[0], pallet.center[1], pallet.yaw);
+    let near = |c: &[f64; 2]| {
+        let l = pose.inverse_transform_point(*c);
+        (l[0].abs() - pallet.half[0]).max(l[1].abs() - pallet.half[1]) < 0.3
+    };
+    let cells = &r.vision.final_cells;
+    let on = cells.iter().filter(|c| near(c)).count();
+    println!(
+        "{} occupied cells at the end, {on} on the pallet; {} at most during the run",
+        cells.len(),
+        r.vision.max_obstacle_cells
+    );
+    assert!(on >= 3, "the pallet is not in the obstacle layer");
+    assert!(
+        on * 10 >= cells.len() * 7,
+        "{} of {} cells are not near the pallet",
+        cells.len() - on,
+        cells.len()
+    );
+}

@@ -68,6 +68,8 @@ pub struct ObstacleParams {
     /// ... taken from a cell in which the floor was seen, or which a sight line crossed lower
     /// than `min_height` ...
     pub miss: i16,
+    /// ... or which the camera had in view without seeing anything in it ...
+    pub unseen: i16,
     /// ... kept within 0..=max_evidence, and occupied at or above `threshold`.
     pub max_evidence: i16,
     pub threshold: i16,
@@ -80,10 +82,11 @@ impl Default for ObstacleParams {
             max_height: 1.8,
             max_range: 8.0,
             explained_within: 0.15,
-            hit: 2,
-            miss: 1,
-            max_evidence: 10,
-            threshold: 4,
+            hit: 4,
+            miss: 2,
+            unseen: 1,
+            max_evidence: 20,
+            threshold: 8,
         }
     }
 }
@@ -96,6 +99,8 @@ pub struct ObstacleLayer {
     /// Scratch: the frame's vote per cell (+1 hit, -1 miss), reset after each frame.
     vote: Vec<i8>,
     touched: Vec<usize>,
+    /// Cells with evidence above zero, in index order.
+    active: Vec<usize>,
 }
 
 impl ObstacleLayer {
@@ -105,6 +110,7 @@ impl ObstacleLayer {
             evidence: vec![0; n],
             vote: vec![0; n],
             touched: Vec::new(),
+            active: Vec::new(),
         }
     }
 
@@ -238,7 +244,18 @@ impl Costmap {
     /// seen, or that a sight line to a point crossed below `min_height`, loses `miss` (a sight line
     /// that low would have met any obstacle standing there). Points near the factory model's
     /// solids are explained by the map and only clear.
-    pub fn integrate(&mut self, camera: [f64; 3], points: &[SeenPoint]) -> Integration {
+    ///
+    /// A cell holding evidence that the camera had in view (`in_view` of a point `min_height` +
+    /// 0.2 m above its centre) without a single point in it this frame loses `unseen`: a real
+    /// obstacle gives points in most frames, a wrong stereo match or a mover that has left does
+    /// not. Occlusion is not modelled: an obstacle hidden behind another fades, and comes back
+    /// when it is seen again.
+    pub fn integrate(
+        &mut self,
+        camera: [f64; 3],
+        points: &[SeenPoint],
+        in_view: &dyn Fn([f64; 3]) -> bool,
+    ) -> Integration {
         let p = self.obstacles.params;
         let mut out = Integration::default();
         let spec = self.spec.clone();
@@ -288,6 +305,17 @@ impl Costmap {
                 self.vote(idx, -1);
             }
         }
+        // Cells with evidence that were in view but got no point this frame.
+        let active = std::mem::take(&mut self.obstacles.active);
+        for &k in &active {
+            if self.obstacles.vote[k] == 0 {
+                let c = spec.center(k % spec.width, k / spec.width);
+                if in_view([c[0], c[1], p.min_height + 0.2]) {
+                    self.obstacles.vote[k] = -2;
+                    self.obstacles.touched.push(k);
+                }
+            }
+        }
         let mut changed = false;
         let touched = std::mem::take(&mut self.obstacles.touched);
         for &k in &touched {
@@ -295,7 +323,12 @@ impl Costmap {
             let v = self.obstacles.vote[k];
             self.obstacles.vote[k] = 0;
             let e = &mut self.obstacles.evidence[k];
-            *e = if v > 0 { *e + p.hit } else { *e - p.miss }.clamp(0, p.max_evidence);
+            *e = match v {
+                1 => *e + p.hit,
+                -2 => *e - p.unseen,
+                _ => *e - p.miss,
+            }
+            .clamp(0, p.max_evidence);
             let after = self.obstacles.occupied(k);
             if before != after {
                 changed = true;
@@ -306,6 +339,13 @@ impl Costmap {
                 }
             }
         }
+        // The active set: what was active or touched and still holds evidence.
+        let mut next = active;
+        next.extend(touched.iter().copied());
+        next.sort_unstable();
+        next.dedup();
+        next.retain(|&k| self.obstacles.evidence[k] > 0);
+        self.obstacles.active = next;
         self.obstacles.touched = touched;
         self.obstacles.touched.clear();
         if changed {
@@ -470,10 +510,10 @@ mod tests {
             })
             .collect();
         let r0 = map.revision();
-        let first = map.integrate(cam, &face);
+        let first = map.integrate(cam, &face, &|_| false);
         assert_eq!(first.obstacle_points, 45);
         assert_eq!(first.marked, 0, "one frame is not yet evidence enough");
-        let second = map.integrate(cam, &face);
+        let second = map.integrate(cam, &face, &|_| false);
         assert!(second.marked >= 9, "{second:?}");
         assert!(map.revision() > r0);
         assert_eq!(map.cost_at([5.0, 3.0]), LETHAL);
@@ -488,11 +528,37 @@ mod tests {
             .collect();
         let mut cleared = 0;
         for _ in 0..4 {
-            cleared += map.integrate(cam, &floor).cleared;
+            cleared += map.integrate(cam, &floor, &|_| false).cleared;
         }
         assert!(cleared >= 9);
         assert_eq!(map.obstacles.count(), 0);
         assert_eq!(map.cost_at([5.0, 3.0]), 1);
+    }
+
+    #[test]
+    fn an_obstacle_in_view_that_gives_no_more_points_fades() {
+        let mut map = empty_map();
+        let cam = [1.0, 3.0, 1.4];
+        let pts = [SeenPoint {
+            p: [5.0, 3.0, 0.5],
+            sigma: 0.02,
+        }];
+        for _ in 0..5 {
+            map.integrate(cam, &pts, &|_| true);
+        }
+        assert_eq!(map.obstacles.count(), 1);
+        // Out of view, it stays; in view without points, it fades.
+        for _ in 0..10 {
+            map.integrate(cam, &[], &|_| false);
+        }
+        assert_eq!(map.obstacles.count(), 1);
+        let mut frames = 0;
+        while map.obstacles.count() > 0 {
+            map.integrate(cam, &[], &|_| true);
+            frames += 1;
+            assert!(frames < 20);
+        }
+        assert!(frames >= 3, "one empty frame must not erase it ({frames})");
     }
 
     #[test]
@@ -511,9 +577,9 @@ mod tests {
             sigma: 0.01,
         }];
         for _ in 0..5 {
-            let r = map.integrate(cam, &wall);
+            let r = map.integrate(cam, &wall, &|_| false);
             assert_eq!(r.explained_points, 5);
-            map.integrate(cam, &high);
+            map.integrate(cam, &high, &|_| false);
         }
         assert_eq!(map.obstacles.count(), 0);
     }

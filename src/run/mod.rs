@@ -85,6 +85,22 @@ pub struct RunReport {
     /// Set when the run stopped early on an error; everything up to it is in the report, the
     /// recording and the trajectory.
     pub failure: Option<String>,
+    pub vision: VisionSummary,
+}
+
+/// What the vision stage did over a run (from the stack's own counts; no truth).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct VisionSummary {
+    /// Stereo pairs processed.
+    pub frames: u64,
+    /// Mean corners per left image and verified matches per pair.
+    pub mean_corners: f64,
+    pub mean_matches: f64,
+    /// Obstacle cells occupied at the end, and the most at any time.
+    pub obstacle_cells: usize,
+    pub max_obstacle_cells: usize,
+    /// Centres of the occupied cells at the end (world metres).
+    pub final_cells: Vec<[f64; 2]>,
 }
 
 /// Ticks of the physics step per period of a rate, if it divides evenly.
@@ -202,6 +218,7 @@ pub fn run_with(
     let mut traj_error: Option<FileError> = None;
     let mut interrupted_by_sink = false;
     let mut failure: Option<RunError> = None;
+    let mut vision = VisionSummary::default();
 
     while sim.step_index() < total_steps {
         sim.step();
@@ -246,6 +263,18 @@ pub fn run_with(
         obs.time = sim.time();
         let cmd = stack.tick(&obs);
         sim.set_wheel_speeds(cmd.left, cmd.right);
+        if let (Some(img), Some(v)) = (obs.stereo.as_ref(), stack.vision.last.as_ref())
+            && v.step == img.step
+        {
+            vision.frames += 1;
+            vision.mean_corners += v.frame.left_corners.len() as f64;
+            vision.mean_matches += v.frame.matches.len() as f64;
+            if v.integration.marked + v.integration.cleared > 0 {
+                vision.max_obstacle_cells = vision
+                    .max_obstacle_cells
+                    .max(stack.nav.map.obstacles.count());
+            }
+        }
         if let (Some(r), Some(img), Some(v)) = (
             recorder.as_mut(),
             obs.stereo.as_ref(),
@@ -419,7 +448,14 @@ pub fn run_with(
     if let Some(e) = traj_error {
         return Err(e.into());
     }
+    if vision.frames > 0 {
+        vision.mean_corners /= vision.frames as f64;
+        vision.mean_matches /= vision.frames as f64;
+    }
+    vision.obstacle_cells = stack.nav.map.obstacles.count();
+    vision.final_cells = stack.nav.map.obstacles.cells(&stack.nav.map.spec);
     Ok(RunReport {
+        vision,
         world: world.name.clone(),
         seed: opts.seed,
         metrics: m,
