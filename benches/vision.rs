@@ -27,7 +27,12 @@ fn bench(c: &mut Criterion) {
     let right = load(&data.join("right.png"));
     let mut harris = Harris::new(Default::default());
     c.bench_function("harris_640x480", |b| b.iter(|| harris.detect(&left)));
-    let (lc, rc) = (harris.detect(&left), harris.detect(&right));
+    // The stereo figure is for 500 corners per image: a lower threshold fills the cap.
+    let mut dense = Harris::new(agv::perception::corners::harris::HarrisParams {
+        relative_threshold: 0.001,
+        ..Default::default()
+    });
+    let (lc, rc) = (dense.detect(&left), dense.detect(&right));
     let mut matcher = StereoMatcher::new(StereoParams::default());
     let n = matcher.match_pair(&left, &right, &lc, &rc).len();
     eprintln!("{} + {} corners, {n} matches accepted", lc.len(), rc.len());
