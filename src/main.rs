@@ -93,6 +93,10 @@ enum Command {
         /// Skip the disparity-gradient verification (mutual-best matching alone).
         #[arg(long)]
         no_verify: bool,
+        /// Candidates per left corner: 1 is the seed's mutual best; more lets the neighbours'
+        /// disparity-gradient support choose among them (PMF).
+        #[arg(long, default_value_t = 1)]
+        candidates: usize,
         /// Write {"matches": [[x, y, d], ...]} here: (x, y) in the left image, d = x_left - x_right.
         #[arg(long, value_name = "FILE.json")]
         json: Option<PathBuf>,
@@ -281,14 +285,18 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             detector,
             max,
             no_verify,
+            candidates,
             json,
             repeat,
         } => stereo_cmd(
             [&left, &right],
-            max_disparity,
+            StereoChoice {
+                max_disparity,
+                verify: !no_verify,
+                candidates,
+            },
             &detector,
             max,
-            !no_verify,
             json.as_deref(),
             repeat,
         ),
@@ -460,22 +468,30 @@ fn load_gray(path: &Path) -> Result<agv::perception::image::ImageF32, String> {
         .map_err(|e| format!("{}: {e}", path.display()))
 }
 
+struct StereoChoice {
+    max_disparity: f32,
+    verify: bool,
+    candidates: usize,
+}
+
 fn stereo_cmd(
     paths: [&Path; 2],
-    max_disparity: f32,
+    choice: StereoChoice,
     detector: &str,
     max: usize,
-    verify: bool,
     json: Option<&Path>,
     repeat: usize,
 ) -> Result<ExitCode, String> {
     use agv::perception::stereo::{StereoMatcher, StereoParams};
-    if max == 0 || repeat == 0 {
-        return Err("--max and --repeat must be at least 1".into());
+    if max == 0 || repeat == 0 || choice.candidates == 0 {
+        return Err("--max, --repeat and --candidates must be at least 1".into());
     }
+    let verify = choice.verify;
+    let params_candidates = choice.candidates;
     let params = StereoParams {
-        max_disparity,
+        max_disparity: choice.max_disparity,
         verify,
+        candidates: choice.candidates,
         ..Default::default()
     };
     params
@@ -519,12 +535,17 @@ fn stereo_cmd(
     }
     let st = matcher.stats;
     eprintln!(
-        "{} + {} {} corners, {} candidate pairs, {} mutual best, {} accepted{}",
+        "{} + {} {} corners, {} candidate pairs, {} {}, {} accepted{}",
         st.left_corners,
         st.right_corners,
         det.name(),
         st.candidates,
         st.mutual,
+        if params_candidates > 1 {
+            "paired by support"
+        } else {
+            "mutual best"
+        },
         st.accepted,
         if verify {
             " by the DGL"

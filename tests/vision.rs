@@ -148,11 +148,21 @@ fn stereo_matches_are_within_a_pixel_of_the_true_disparity() {
         let world = common::world(name);
         let (k, fs) = frames(&world, &poses);
         let s = score_stereo(&k, &fs, &StereoParams::default());
+        let pmf = score_stereo(
+            &k,
+            &fs,
+            &StereoParams {
+                candidates: 3,
+                ..Default::default()
+            },
+        );
         println!(
-            "{name}: {} accepted matches over {} frames, {:.1}% within 1 px of the true disparity",
+            "{name}: {} accepted matches over {} frames, {:.1}% within 1 px of the true disparity (PMF choice among 3: {} matches, {:.1}%)",
             s.matches,
             fs.len(),
-            100.0 * (1.0 - s.wrong as f64 / s.matches.max(1) as f64)
+            100.0 * (1.0 - s.wrong as f64 / s.matches.max(1) as f64),
+            pmf.matches,
+            100.0 * (1.0 - pmf.wrong as f64 / pmf.matches.max(1) as f64)
         );
         assert!(
             s.matches >= 60 * fs.len(),
@@ -225,7 +235,21 @@ fn dgl_verification_cuts_wrong_matches_on_repetitive_racking() {
         },
     );
     let dgl = score_stereo(&k, &fs, &StereoParams::default());
+    let pmf = score_stereo(
+        &k,
+        &fs,
+        &StereoParams {
+            candidates: 3,
+            ..Default::default()
+        },
+    );
     let rate = |s: &StereoScore| s.wrong as f64 / s.matches.max(1) as f64;
+    println!(
+        "racking, PMF choice among 3 candidates + DGL: {} matches, {:.2}% wrong ({} by > 3 px)",
+        pmf.matches,
+        100.0 * rate(&pmf),
+        pmf.gross
+    );
     println!(
         "racking: mutual best {} matches, {:.2}% wrong ({} by > 3 px); with DGL {} matches, {:.2}% wrong ({} by > 3 px)",
         mutual.matches,

@@ -34,6 +34,11 @@ pub struct StereoParams {
     pub min_ncc: f32,
     /// Run the DGL verification (off: mutual-best matching alone, for comparison).
     pub verify: bool,
+    /// Candidates kept per left corner. 1 is the seed's matching: mutual best pairs only.
+    /// More (PMF's way, Pollard, Mayhew & Frisby 1985) keeps each corner's best few right
+    /// corners and lets the disparity-gradient support of its neighbours' candidates choose
+    /// among them, one to one, before the verification.
+    pub candidates: usize,
     /// The disparity-gradient limit. PMF and human stereopsis use 1; on our noisy sparse corners
     /// 0.5 halves the wrong matches that survive on repetitive racking at the cost of 5% of the
     /// right ones (tests/vision.rs), and the floor (gradient about B / h = 0.2) stays within it.
@@ -57,6 +62,7 @@ impl Default for StereoParams {
             max_disparity: 160.0,
             min_ncc: 0.8,
             verify: true,
+            candidates: 1,
             dgl_limit: 0.5,
             support_radius: 60.0,
             max_neighbours: 8,
@@ -146,7 +152,8 @@ pub struct StereoStats {
     pub right_corners: usize,
     /// Pairs scored by NCC.
     pub candidates: usize,
-    /// Mutual best pairs above `min_ncc`.
+    /// Pairs made by step 1: mutual best pairs above `min_ncc` (or, with `candidates` > 1, the
+    /// pairs chosen by support).
     pub mutual: usize,
     /// After DGL verification.
     pub accepted: usize,
@@ -277,6 +284,8 @@ impl StereoMatcher {
             .iter()
             .map(|&j| right_corners[j].y)
             .collect();
+        let keep = p.candidates.max(1);
+        let mut scored: Vec<Vec<(f32, usize)>> = vec![Vec::new(); left_corners.len()];
         let mut best_r = vec![(f32::NEG_INFINITY, usize::MAX); left_corners.len()];
         let mut best_l = vec![(f32::NEG_INFINITY, usize::MAX); right_corners.len()];
         let mut candidates = 0usize;
@@ -297,6 +306,9 @@ impl StereoMatcher {
                 }
                 candidates += 1;
                 let s = dot(lp, &self.right_patches[j * n..(j + 1) * n]);
+                if keep > 1 && s >= p.min_ncc {
+                    scored[i].push((s, j));
+                }
                 // Ties go to the lower index, so the result does not depend on scan order.
                 if s > best_r[i].0 || (s == best_r[i].0 && j < best_r[i].1) {
                     best_r[i] = (s, j);
@@ -307,12 +319,23 @@ impl StereoMatcher {
             }
         }
         self.stats.candidates = candidates;
+        let chosen: Vec<(usize, usize, f32)> = if keep > 1 {
+            for c in &mut scored {
+                c.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+                c.truncate(keep);
+            }
+            choose_by_support(p, left_corners, right_corners, &scored)
+        } else {
+            best_r
+                .iter()
+                .enumerate()
+                .filter(|&(i, &(s, j))| j != usize::MAX && best_l[j].1 == i && s >= p.min_ncc)
+                .map(|(i, &(s, j))| (i, j, s))
+                .collect()
+        };
         let mut out = Vec::new();
         let mut scratch = vec![0.0f32; n];
-        for (i, &(s, j)) in best_r.iter().enumerate() {
-            if j == usize::MAX || best_l[j].1 != i || s < p.min_ncc {
-                continue;
-            }
+        for (i, j, s) in chosen {
             let (lc, rc) = (&left_corners[i], &right_corners[j]);
             let lp = &self.left_patches[i * n..(i + 1) * n];
             let (xl, yr) = (lc.x.round(), rc.y.round() as isize);
@@ -340,6 +363,68 @@ impl StereoMatcher {
         self.stats.accepted = out.len();
         out
     }
+}
+
+/// PMF's choice among candidates: each candidate (left i, right j) is supported by the neighbours
+/// of corner i (within `support_radius` in the left image, nearest `max_neighbours`) that have at
+/// least one candidate within the disparity-gradient limit of it; the candidates are then taken
+/// best support first (NCC breaking ties), each left and right corner at most once.
+fn choose_by_support(
+    p: &StereoParams,
+    left: &[Corner],
+    right: &[Corner],
+    scored: &[Vec<(f32, usize)>],
+) -> Vec<(usize, usize, f32)> {
+    let r2 = p.support_radius * p.support_radius;
+    let with: Vec<usize> = (0..left.len()).filter(|&i| !scored[i].is_empty()).collect();
+    let mut all: Vec<(u32, f32, usize, usize)> = Vec::new();
+    let mut near: Vec<(f32, usize)> = Vec::new();
+    for &i in &with {
+        near.clear();
+        for &k in &with {
+            let (dx, dy) = (left[k].x - left[i].x, left[k].y - left[i].y);
+            let dd = dx * dx + dy * dy;
+            if k != i && dd <= r2 {
+                near.push((dd, k));
+            }
+        }
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        near.truncate(p.max_neighbours);
+        for &(s, j) in &scored[i] {
+            let d = left[i].x - right[j].x;
+            let c = [0.5 * (left[i].x + right[j].x), left[i].y];
+            let support = near
+                .iter()
+                .filter(|&&(_, k)| {
+                    scored[k].iter().any(|&(_, jk)| {
+                        let dk = left[k].x - right[jk].x;
+                        let ck = [0.5 * (left[k].x + right[jk].x), left[k].y];
+                        let sep = (c[0] - ck[0]).hypot(c[1] - ck[1]).max(1e-3);
+                        (d - dk).abs() / sep <= p.dgl_limit
+                    })
+                })
+                .count() as u32;
+            all.push((support, s, i, j));
+        }
+    }
+    all.sort_by(|a, b| {
+        b.0.cmp(&a.0)
+            .then(b.1.total_cmp(&a.1))
+            .then(a.2.cmp(&b.2))
+            .then(a.3.cmp(&b.3))
+    });
+    let mut used_l = vec![false; left.len()];
+    let mut used_r = vec![false; right.len()];
+    let mut out = Vec::new();
+    for (_, s, i, j) in all {
+        if !used_l[i] && !used_r[j] {
+            used_l[i] = true;
+            used_r[j] = true;
+            out.push((i, j, s));
+        }
+    }
+    out.sort_by_key(|&(i, _, _)| i);
+    out
 }
 
 /// Vertex of the parabola through (−1, a), (0, b), (1, c), clamped to half a pixel.
