@@ -270,6 +270,8 @@ fn dgl_verification_cuts_wrong_matches_on_repetitive_racking() {
         "the DGL must cut the wrong-match rate by at least a third"
     );
     assert!(rate(&dgl) <= 0.10);
+    // PMF's choice among candidates (measured 1212 matches, 6.3% wrong): more matches, no worse.
+    assert!(pmf.matches >= dgl.matches && rate(&pmf) <= rate(&dgl));
 }
 
 /// Boxes in flat matte paint on a matte floor: the only corners in the picture are box vertices
