@@ -2,8 +2,10 @@
 """Plot a run: the world's layout (factory model grey/blue, unexpected obstacles red, targets
 yellow), the true and estimated paths, and the localisation error over time.
 
-    agv run WORLD --trajectory run.csv
-    python3 benches/plot_run.py WORLD run.csv out.png      (needs matplotlib)
+    agv run WORLD --trajectory run.csv [--obstacles cells.csv]
+    python3 benches/plot_run.py WORLD run.csv out.png [cells.csv]     (needs matplotlib)
+
+With cells.csv, the obstacle layer the stack held at the end is drawn as dark red dots.
 """
 import csv
 import math
@@ -23,7 +25,7 @@ def box_corners(cx, cy, l, w, yaw):
     return [(cx + c * x - s * y, cy + s * x + c * y) for x, y in pts]
 
 
-def main(world_path, csv_path, out):
+def main(world_path, csv_path, out, cells_path=None):
     world = tomllib.load(open(world_path, "rb"))
     rows = list(csv.DictReader(open(csv_path)))
     t = [float(r["t"]) for r in rows]
@@ -51,6 +53,10 @@ def main(world_path, csv_path, out):
         ax.plot(*tg["position"], marker="s", color="gold", mec="k", ms=6)
     wps = world["mission"]["waypoints"]
     ax.plot([p[0] for p in wps], [p[1] for p in wps], "o", color="green", ms=8, mfc="none")
+    if cells_path:
+        cells = list(csv.DictReader(open(cells_path)))
+        ax.plot([float(c["x"]) for c in cells], [float(c["y"]) for c in cells], "s", color="#7a0000",
+                ms=2, label=f"obstacle layer at the end ({len(cells)} cells)")
     ax.plot(xt, yt, color="k", lw=1.5, label="truth")
     ax.plot(xe, ye, color="#00a0ff", lw=1, ls="--", label="estimate (EKF)")
     ax.set_aspect("equal")
@@ -69,6 +75,6 @@ def main(world_path, csv_path, out):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 4:
+    if len(sys.argv) not in (4, 5):
         sys.exit(__doc__)
     main(*sys.argv[1:])

@@ -39,6 +39,10 @@ enum Command {
         /// Write one CSV row per control tick: t,x_true,y_true,yaw_true,x_est,y_est,yaw_est.
         #[arg(long, value_name = "FILE.csv")]
         trajectory: Option<PathBuf>,
+        /// Write the obstacle layer at the end of the run: one `x,y` row (metres) per occupied
+        /// cell, what the stack believed stood in its way.
+        #[arg(long, value_name = "FILE.csv")]
+        obstacles: Option<PathBuf>,
         /// Stop after this many sim seconds.
         #[arg(long, value_name = "S")]
         max_time: Option<f64>,
@@ -213,6 +217,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             seed,
             record,
             trajectory,
+            obstacles,
             max_time,
             blind,
             ideal_cameras,
@@ -236,6 +241,15 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             };
             let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
             print_report(&report);
+            if let Some(p) = &obstacles {
+                let mut text = String::from("x,y\n");
+                for c in &report.vision.final_cells {
+                    text += &format!("{:.3},{:.3}\n", c[0], c[1]);
+                }
+                std::fs::write(p, text).map_err(|e| {
+                    format!("{}: cannot write the obstacle cells: {e}", p.display())
+                })?;
+            }
             if let Some(r) = &record
                 && report.recording_error.is_none()
             {

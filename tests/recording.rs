@@ -11,11 +11,14 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
     let dir = common::scratch("rec");
     let rrd = dir.join("a.rrd");
     let csv = dir.join("a.csv");
+    let cells = dir.join("cells.csv");
     let out = Command::new(env!("CARGO_BIN_EXE_agv"))
         .args(["run", "--seed", "4", "--max-time", "12", "--record"])
         .arg(&rrd)
         .arg("--trajectory")
         .arg(&csv)
+        .arg("--obstacles")
+        .arg(&cells)
         .output()
         .expect("agv runs");
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -43,6 +46,11 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
         .collect();
     assert_eq!(rows.len(), 240, "one row per 20 Hz control tick over 12 s");
     assert!(rows.iter().all(|r| r.len() == 7));
+    assert!(stdout.contains("vision     "), "{stdout}");
+    let cells = std::fs::read_to_string(&cells).expect("obstacle cells");
+    let mut lines = cells.lines();
+    assert_eq!(lines.next(), Some("x,y"));
+    assert!(lines.all(|l| l.split(',').all(|v| v.parse::<f64>().is_ok())));
 
     // Same seed again: the same data.
     let rrd2 = dir.join("b.rrd");
