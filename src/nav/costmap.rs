@@ -70,7 +70,7 @@ pub struct ObstacleParams {
     pub miss: i16,
     /// ... or which the camera had in view without seeing anything in it ...
     pub unseen: i16,
-    /// ... kept within 0..=max_evidence, and occupied at or above `threshold`.
+    /// ... kept within 0..=max_evidence, and occupied at or above `threshold` (at least 1).
     pub max_evidence: i16,
     pub threshold: i16,
 }
@@ -95,7 +95,7 @@ impl Default for ObstacleParams {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObstacleLayer {
     pub params: ObstacleParams,
-    pub evidence: Vec<i16>,
+    evidence: Vec<i16>,
     /// Scratch: the frame's vote per cell (+1 hit, -1 miss), reset after each frame.
     vote: Vec<i8>,
     touched: Vec<usize>,

@@ -46,21 +46,9 @@ impl ImageF32 {
 
     /// From 8-bit gray pixels (row-major, no padding), scaled to 0..255.
     pub fn from_u8(width: usize, height: usize, px: &[u8]) -> Result<ImageF32, ImageError> {
-        if width == 0 || height == 0 {
-            return Err(ImageError::Empty);
-        }
-        if px.len() != width * height {
-            return Err(ImageError::SizeMismatch {
-                expected: width * height,
-                got: px.len(),
-            });
-        }
-        Ok(ImageF32 {
-            width,
-            height,
-            stride: width,
-            data: px.iter().map(|&v| v as f32).collect(),
-        })
+        let mut img = ImageF32::new(0, 0);
+        img.fill_from_u8(width, height, px)?;
+        Ok(img)
     }
 
     /// Refill from 8-bit gray pixels, reusing this image's buffer.

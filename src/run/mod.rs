@@ -274,15 +274,10 @@ pub fn run_with(
                     .max_obstacle_cells
                     .max(stack.nav.map.obstacles.count());
             }
-        }
-        if let (Some(r), Some(img), Some(v)) = (
-            recorder.as_mut(),
-            obs.stereo.as_ref(),
-            stack.vision.last.as_ref(),
-        ) && v.step == img.step
-        {
-            let cells = stack.nav.map.obstacles.cells(&stack.nav.map.spec);
-            r.vision(obs.time, v, &cells);
+            if let Some(r) = recorder.as_mut() {
+                let cells = stack.nav.map.obstacles.cells(&stack.nav.map.spec);
+                r.vision(obs.time, v, &cells);
+            }
         }
 
         // --- evaluation and recording only below: truth is read here and nowhere upstream ---
