@@ -100,6 +100,37 @@ impl ImageF32 {
     }
 }
 
+/// The image rounded to 8 bits (clamped to 0..=255) into `dst`, reusing its buffer.
+pub fn to_u8(src: &ImageF32, dst: &mut Vec<u8>) {
+    dst.resize(src.width * src.height, 0);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { to_u8_avx2(src, dst) };
+    }
+    to_u8_impl(src, dst)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn to_u8_avx2(src: &ImageF32, dst: &mut [u8]) {
+    to_u8_impl(src, dst)
+}
+
+#[inline(always)]
+fn to_u8_impl(src: &ImageF32, dst: &mut [u8]) {
+    for y in 0..src.height {
+        let out = &mut dst[y * src.width..(y + 1) * src.width];
+        for (d, &v) in out.iter_mut().zip(src.row(y)) {
+            // max/min (not clamp) so that NaN maps to 0; the value is then in 0.5..=255.5.
+            #[allow(clippy::manual_clamp)]
+            let c = v.max(0.0).min(255.0) + 0.5;
+            // SAFETY: c is finite and within i32's range.
+            *d = unsafe { c.to_int_unchecked::<i32>() } as u8;
+        }
+    }
+}
+
 /// A normalised 1-D Gaussian, truncated at 3 sigma.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gaussian {

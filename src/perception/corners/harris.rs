@@ -4,7 +4,9 @@
 //! suppression over 3 x 3; subpixel position from a quadratic fit of the response; a cap on the
 //! count with spatial spread.
 
-use super::{Corner, CornerDetector, select_spread};
+use super::{
+    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first,
+};
 use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -245,16 +247,6 @@ fn vmax(xs: &[f32]) -> f32 {
     best
 }
 
-/// Offset of the vertex of the parabola through (-1, a), (0, b), (1, c), clamped to half a pixel.
-fn parabola_peak(a: f32, b: f32, c: f32) -> f32 {
-    let d = a - 2.0 * b + c;
-    if d.abs() < 1e-12 {
-        0.0
-    } else {
-        (0.5 * (a - c) / d).clamp(-0.5, 0.5)
-    }
-}
-
 impl CornerDetector for Harris {
     fn name(&self) -> &'static str {
         "harris"
@@ -310,93 +302,14 @@ impl CornerDetector for Harris {
                 }
             }
         }
-        cands.sort_by(|a, b| {
-            b.score
-                .total_cmp(&a.score)
-                .then(a.y.total_cmp(&b.y))
-                .then(a.x.total_cmp(&b.x))
-        });
+        sort_best_first(&mut cands);
         let (bx, by) = self.params.buckets;
         let mut out = select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1));
         if self.params.refine {
-            let radius = (2.0 * self.params.sigma_i).ceil().max(2.0) as isize;
-            for c in &mut out {
-                if let Some((x, y)) =
-                    refine_forstner(&self.gx, &self.gy, c.x, c.y, radius, self.params.sigma_i)
-                {
-                    c.x = x;
-                    c.y = y;
-                }
-            }
+            refine_corners(img, &mut out);
         }
         out
     }
-}
-
-/// The point nearest, in the least-squares sense, to the lines through each pixel of the window
-/// along its edge direction (normal = gradient), weighted by gradient² and a Gaussian of `sigma`:
-/// solve (Σ w g gᵀ) x = Σ w g gᵀ p. Iterated with the window recentred, up to three times. None
-/// when the system is ill-conditioned or the point would move more than `radius` from the start.
-fn refine_forstner(
-    gx: &ImageF32,
-    gy: &ImageF32,
-    x0: f32,
-    y0: f32,
-    radius: isize,
-    sigma: f32,
-) -> Option<(f32, f32)> {
-    let (w, h) = (gx.width as isize, gx.height as isize);
-    let (mut x, mut y) = (x0, y0);
-    // Window weights on the integer grid round the rounded centre (the half-pixel offset of the
-    // estimate changes them by little and would cost an exp per pixel).
-    let side = (2 * radius + 1) as usize;
-    let inv2s2 = 1.0 / (2.0 * sigma * sigma);
-    let mut wts = [0.0f64; 33 * 33];
-    if side > 33 {
-        return None;
-    }
-    for j in 0..side {
-        for i in 0..side {
-            let (du, dv) = (i as f32 - radius as f32, j as f32 - radius as f32);
-            wts[j * side + i] = (-(du * du + dv * dv) * inv2s2).exp() as f64;
-        }
-    }
-    for _ in 0..3 {
-        let (cx, cy) = (x.round() as isize, y.round() as isize);
-        if cx - radius < 0 || cy - radius < 0 || cx + radius >= w || cy + radius >= h {
-            return None;
-        }
-        let (mut a, mut b, mut c, mut bx, mut by) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
-        for (j, v) in (cy - radius..=cy + radius).enumerate() {
-            let start = v as usize * gx.stride + (cx - radius) as usize;
-            let (rx, ry) = (&gx.data[start..start + side], &gy.data[start..start + side]);
-            for (i, ((&p, &q), &wt)) in rx.iter().zip(ry).zip(&wts[j * side..]).enumerate() {
-                let (p, q) = (p as f64, q as f64);
-                let (xx, yy, xy) = (wt * p * p, wt * q * q, wt * p * q);
-                let (u, v) = ((cx - radius) as f64 + i as f64, v as f64);
-                a += xx;
-                b += yy;
-                c += xy;
-                bx += xx * u + xy * v;
-                by += xy * u + yy * v;
-            }
-        }
-        let det = a * b - c * c;
-        if det <= 1e-6 * (a + b) * (a + b) {
-            return None;
-        }
-        let nx = ((b * bx - c * by) / det) as f32;
-        let ny = ((a * by - c * bx) / det) as f32;
-        if (nx - x0).hypot(ny - y0) > radius as f32 {
-            return None;
-        }
-        let moved = (nx - x).hypot(ny - y);
-        (x, y) = (nx, ny);
-        if moved < 0.05 || (nx.round() as isize, ny.round() as isize) == (cx, cy) {
-            break;
-        }
-    }
-    Some((x, y))
 }
 
 #[cfg(test)]

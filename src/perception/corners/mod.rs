@@ -2,6 +2,9 @@
 //! file and the closed loop pick one by name.
 
 pub mod harris;
+pub mod susan;
+pub mod synthetic;
+pub mod wang_brady;
 
 use super::image::ImageF32;
 
@@ -21,12 +24,22 @@ pub trait CornerDetector {
 }
 
 /// The detectors there are, by name.
-pub const DETECTORS: &[&str] = &["harris"];
+pub const DETECTORS: &[&str] = &["harris", "wang-brady", "susan"];
 
 /// A detector by name, with its default parameters.
 pub fn by_name(name: &str, max_corners: usize) -> Option<Box<dyn CornerDetector>> {
     match name {
         "harris" => Some(Box::new(harris::Harris::new(harris::HarrisParams {
+            max_corners,
+            ..Default::default()
+        }))),
+        "wang-brady" => Some(Box::new(wang_brady::WangBrady::new(
+            wang_brady::WangBradyParams {
+                max_corners,
+                ..Default::default()
+            },
+        ))),
+        "susan" => Some(Box::new(susan::Susan::new(susan::SusanParams {
             max_corners,
             ..Default::default()
         }))),
@@ -71,11 +84,173 @@ pub fn select_spread(
         }
         round += 1;
     }
-    out.sort_by(|a, b| {
+    sort_best_first(&mut out);
+    out
+}
+
+/// The window of the gradient-line refinement: radius and Gaussian sigma, pixels. Measured on
+/// the synthetic junctions of `tests/corners.rs` (worst error of 154 corners, any detector's
+/// start): radius 3 / sigma 1.5 0.61 px, 4 / 2 0.43 px, 5 / 2.5 0.36 px. The larger window
+/// takes in more of the neighbouring structure in a real image; 4 / 2 is the one that meets the
+/// 0.5 px target.
+pub const REFINE_RADIUS: isize = 4;
+pub const REFINE_SIGMA: f32 = 2.0;
+/// The refinement needs gradient directions that meet: det / trace² of the window's weighted
+/// gradient matrix at least this (0.25 for two equal eigenvalues). Two edges meeting at 150°
+/// give about 0.06, a straight anti-aliased edge well under 0.01.
+pub const REFINE_MIN_ISOTROPY: f32 = 0.05;
+
+/// The point nearest, in the least-squares sense, to the lines through each pixel of the window
+/// along its edge direction (normal = gradient), weighted by gradient² and a Gaussian: solve
+/// (Σ w g gᵀ) x = Σ w g gᵀ p (Förstner 1987). Iterated with the window recentred, up to three
+/// times. The gradient is Scharr's operator on `img` itself. `wts` are the window weights
+/// ([`refine_weights`]). None when the gradient directions do not meet (det / trace² of the
+/// weighted gradient matrix below [`REFINE_MIN_ISOTROPY`]) or the point would move more than
+/// `radius` from the start.
+///
+/// Every detector here uses it (through [`refine_corners`]) as the last step of its subpixel
+/// position: the response peak of an L-junction lies inside the corner at the scales of each
+/// detector (Harris ~1.5 px, measured on rendered boxes), the gradient lines meet at the vertex.
+pub fn refine_forstner(
+    img: &ImageF32,
+    wts: &[f32],
+    radius: isize,
+    x0: f32,
+    y0: f32,
+) -> Option<(f32, f32)> {
+    let (w, h) = (img.width as isize, img.height as isize);
+    let side = (2 * radius + 1) as usize;
+    debug_assert_eq!(wts.len(), side * side);
+    let (mut x, mut y) = (x0, y0);
+    for _ in 0..3 {
+        let (cx, cy) = (x.round() as isize, y.round() as isize);
+        // The window and the Scharr operator's ring round it inside the image.
+        if cx - radius < 1 || cy - radius < 1 || cx + radius >= w - 1 || cy + radius >= h - 1 {
+            return None;
+        }
+        let (mut a, mut b, mut c, mut bx, mut by) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let x_first = (cx - radius) as usize;
+        for j in 0..side {
+            let v = (cy - radius) as usize + j;
+            // The window's row and the rows above and below, one pixel wider each side.
+            let span = x_first - 1..x_first + side + 1;
+            let (up, row, down) = (
+                &img.row(v - 1)[span.clone()],
+                &img.row(v)[span.clone()],
+                &img.row(v + 1)[span],
+            );
+            let wrow = &wts[j * side..(j + 1) * side];
+            let pv = j as f32;
+            let (mut ra, mut rb, mut rc, mut rbx, mut rby) =
+                (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
+            for i in 0..side {
+                let gx = 3.0 * (up[i + 2] - up[i])
+                    + 10.0 * (row[i + 2] - row[i])
+                    + 3.0 * (down[i + 2] - down[i]);
+                let gy = 3.0 * (down[i] - up[i])
+                    + 10.0 * (down[i + 1] - up[i + 1])
+                    + 3.0 * (down[i + 2] - up[i + 2]);
+                let wt = wrow[i];
+                let (xx, yy, xy) = (wt * gx * gx, wt * gy * gy, wt * gx * gy);
+                // Positions relative to the window's corner keep the f32 sums small.
+                let pu = i as f32;
+                ra += xx;
+                rb += yy;
+                rc += xy;
+                rbx += xx * pu + xy * pv;
+                rby += xy * pu + yy * pv;
+            }
+            a += ra as f64;
+            b += rb as f64;
+            c += rc as f64;
+            bx += rbx as f64;
+            by += rby as f64;
+        }
+        let det = a * b - c * c;
+        if det <= REFINE_MIN_ISOTROPY as f64 * (a + b) * (a + b) {
+            return None;
+        }
+        let nx = ((b * bx - c * by) / det) as f32 + x_first as f32;
+        let ny = ((a * by - c * bx) / det) as f32 + (cy - radius) as f32;
+        if (nx - x0).hypot(ny - y0) > radius as f32 {
+            return None;
+        }
+        let moved = (nx - x).hypot(ny - y);
+        (x, y) = (nx, ny);
+        if moved < 0.05 || (nx.round() as isize, ny.round() as isize) == (cx, cy) {
+            break;
+        }
+    }
+    Some((x, y))
+}
+
+/// The Gaussian window weights of [`refine_forstner`], row-major, (2 radius + 1)² of them.
+pub fn refine_weights(radius: isize, sigma: f32) -> Vec<f32> {
+    let inv2s2 = 1.0 / (2.0 * sigma * sigma);
+    let r = radius as f32;
+    let side = (2 * radius + 1) as usize;
+    (0..side * side)
+        .map(|k| {
+            let (du, dv) = ((k % side) as f32 - r, (k / side) as f32 - r);
+            (-(du * du + dv * dv) * inv2s2).exp()
+        })
+        .collect()
+}
+
+/// The gradient-line refinement of every corner in `cands` ([`refine_forstner`] with the
+/// [`REFINE_RADIUS`] window), then duplicates (two maxima of one junction refined onto one
+/// point) dropped. A corner whose refinement fails is dropped too: no two gradient directions
+/// meet in its window (a point on a straight edge or in a thin wedge's interior), or they meet
+/// farther than the window's radius from it. The gradient is Scharr's operator on the image
+/// itself, not on a smoothed copy: the line of each pixel must point along its edge, smoothing
+/// bends the edges near a junction, and the central difference misjudges the direction of thin
+/// wedges (worst error 0.64 px against Scharr's 0.43 px on the synthetic junctions).
+pub fn refine_corners(img: &ImageF32, cands: &mut Vec<Corner>) {
+    let wts = refine_weights(REFINE_RADIUS, REFINE_SIGMA);
+    cands.retain_mut(
+        |c| match refine_forstner(img, &wts, REFINE_RADIUS, c.x, c.y) {
+            Some((x, y)) => {
+                (c.x, c.y) = (x, y);
+                true
+            }
+            None => false,
+        },
+    );
+    suppress_duplicates(cands, 1.0);
+}
+
+/// Offset of the vertex of the parabola through (-1, a), (0, b), (1, c), clamped to half a pixel.
+pub fn parabola_peak(a: f32, b: f32, c: f32) -> f32 {
+    let d = a - 2.0 * b + c;
+    if d.abs() < 1e-12 {
+        0.0
+    } else {
+        (0.5 * (a - c) / d).clamp(-0.5, 0.5)
+    }
+}
+
+/// Sort best score first; ties by position, so the order is deterministic.
+pub fn sort_best_first(cands: &mut [Corner]) {
+    cands.sort_by(|a, b| {
         b.score
             .total_cmp(&a.score)
             .then(a.y.total_cmp(&b.y))
             .then(a.x.total_cmp(&b.x))
     });
-    out
+}
+
+/// Drop every corner within `min_distance` pixels of a better one (`cands` sorted best first):
+/// after refinement, two maxima of one junction's response land on the same point.
+pub fn suppress_duplicates(cands: &mut Vec<Corner>, min_distance: f32) {
+    let d2 = min_distance * min_distance;
+    let mut kept: Vec<Corner> = Vec::with_capacity(cands.len());
+    for c in cands.iter() {
+        if kept
+            .iter()
+            .all(|k| (k.x - c.x).powi(2) + (k.y - c.y).powi(2) >= d2)
+        {
+            kept.push(*c);
+        }
+    }
+    *cands = kept;
 }

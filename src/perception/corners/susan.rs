@@ -1,0 +1,453 @@
+//! SUSAN corners (Smith 1992; Smith & Brady 1997): no derivatives. Round each pixel (the
+//! nucleus) a circular mask of 37 pixels; each mask pixel is similar to the nucleus by
+//! c = exp(−((I − I₀)/t)⁶), read from a lookup table; the USAN ("univalue segment assimilating
+//! nucleus") area is n = Σ c. A corner is where n is below the geometric threshold g = n_max/2 —
+//! the nucleus sees less than half the mask like itself — with response R = g − n, after two tests
+//! against false positives at edges between regions of different brightness (Smith & Brady §5.3):
+//! the USAN's centroid must lie far enough from the nucleus, and every mask pixel on the line from
+//! the nucleus towards the centroid must belong to the USAN. Then non-maximum suppression over
+//! 5 x 5, a quadratic subpixel fit of R, and the gradient-line refinement every detector shares.
+//!
+//! The work is the USAN area of every pixel: 37 table reads each. It runs on 8-bit intensities
+//! (the image rounded) with c stored as 0..255, so a table of |I − I₀| is at most 256 entries and
+//! only the first few dozen are not zero; with AVX2 the reads are byte shuffles of 32 pixels at
+//! once. The scalar and AVX2 paths add the same integers, so they agree bit for bit.
+
+use super::{
+    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first,
+};
+use crate::perception::image::{ImageF32, to_u8};
+
+/// The 37-pixel mask: for each row offset −3..=3, the column half-width.
+const MASK: [(isize, isize); 7] = [(-3, 1), (-2, 2), (-1, 3), (0, 3), (1, 3), (2, 2), (3, 1)];
+const MASK_PIXELS: u32 = 37;
+/// The mask's second moment along any axis, Σ dx² / 37 (pixels²).
+const MASK_MOMENT: f32 = 108.0 / 37.0;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SusanParams {
+    /// Brightness threshold t, gray levels (Smith's default for 8-bit images is 20; at about
+    /// t the similarity falls from 1 to 0).
+    pub t: f32,
+    /// The geometric threshold g as a fraction of n_max (the whole mask): Smith's 1/2.
+    pub g_fraction: f32,
+    /// The USAN centroid must lie this far from the nucleus, pixels (Smith's 1/√2).
+    pub min_centroid_distance: f32,
+    /// The USAN's second moment across the direction to its centroid must be below this
+    /// fraction of the whole mask's: a half disc (the USAN beside a straight edge) has 1, a wedge
+    /// of opening α has 1 − sin α / α (0.36 at 90°, 0.70 at 135°).
+    pub max_spread: f32,
+    pub max_corners: usize,
+    pub buckets: (usize, usize),
+    /// The gradient-line refinement after the quadratic fit.
+    pub refine: bool,
+}
+
+impl Default for SusanParams {
+    fn default() -> Self {
+        SusanParams {
+            t: 20.0,
+            g_fraction: 0.5,
+            min_centroid_distance: std::f32::consts::FRAC_1_SQRT_2,
+            max_spread: 0.9,
+            max_corners: 500,
+            buckets: (8, 6),
+            refine: true,
+        }
+    }
+}
+
+/// The USAN's moments of one nucleus: n = Σ c, Σ c dx, Σ c dy, Σ c dx², Σ c dy², Σ c dx dy over
+/// the mask (c in 0..=255). Every one fits an i16 (Σ c dx² ≤ 255 · 108).
+const N: usize = 0;
+const SX: usize = 1;
+const SY: usize = 2;
+const SXX: usize = 3;
+const SYY: usize = 4;
+const SXY: usize = 5;
+
+/// A SUSAN detector with its lookup table and working buffers.
+pub struct Susan {
+    pub params: SusanParams,
+    /// c(|I − I₀|) · 255, rounded; zero from `lut_len` on.
+    lut: [u8; 256],
+    lut_len: usize,
+    gray: Vec<u8>,
+    /// The six USAN moments per pixel (`N`, `SX`, ...), one plane each.
+    moments: [Vec<i16>; 6],
+    response: ImageF32,
+}
+
+impl Susan {
+    pub fn new(params: SusanParams) -> Susan {
+        let t = params.t.max(1e-3);
+        let mut lut = [0u8; 256];
+        let mut lut_len = 1;
+        for (d, v) in lut.iter_mut().enumerate() {
+            *v = (255.0 * (-(d as f32 / t).powi(6)).exp()).round() as u8;
+            if *v > 0 {
+                lut_len = d + 1;
+            }
+        }
+        Susan {
+            params,
+            lut,
+            lut_len: lut_len.min(255),
+            gray: Vec::new(),
+            moments: Default::default(),
+            response: ImageF32::new(1, 1),
+        }
+    }
+
+    /// The response R = g − n of the last detection where both tests pass, else 0 (n in units
+    /// of mask pixels).
+    pub fn response(&self) -> &ImageF32 {
+        &self.response
+    }
+
+    #[inline]
+    fn similarity(&self, p: u8, i0: u8) -> u8 {
+        self.lut[(p.abs_diff(i0) as usize).min(self.lut_len)]
+    }
+
+    /// The USAN moments of every pixel at least 3 from the border.
+    fn compute_moments(&mut self, w: usize, h: usize) {
+        // Every pixel off the border is written below; the border stays zero.
+        for m in &mut self.moments {
+            if m.len() != w * h {
+                m.clear();
+                m.resize(w * h, 0);
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        if w >= 38 && std::arch::is_x86_feature_detected!("avx2") {
+            for y in 3..h - 3 {
+                // SAFETY: the CPU has AVX2 (checked just above); rows y-3..=y+3 exist and
+                // every block of 32 nuclei with its mask lies inside the row (w >= 38).
+                unsafe {
+                    match self.lut_len.div_ceil(16) {
+                        0 | 1 => self.moments_row_avx2::<1>(w, y),
+                        2 => self.moments_row_avx2::<2>(w, y),
+                        3 => self.moments_row_avx2::<3>(w, y),
+                        4 => self.moments_row_avx2::<4>(w, y),
+                        _ => self.moments_row_avx2::<16>(w, y),
+                    }
+                }
+            }
+            return;
+        }
+        for y in 3..h - 3 {
+            for x in 3..w - 3 {
+                let m = self.moments_at(w, x, y);
+                for (plane, v) in self.moments.iter_mut().zip(m) {
+                    plane[y * w + x] = v as i16;
+                }
+            }
+        }
+    }
+
+    /// The moments of the nucleus at (x, y), the scalar way.
+    fn moments_at(&self, w: usize, x: usize, y: usize) -> [i32; 6] {
+        let g = &self.gray;
+        let i0 = g[y * w + x];
+        let mut m = [0i32; 6];
+        for &(dy, hw) in &MASK {
+            let start = (y as isize + dy) as usize * w + x - hw as usize;
+            let dy = dy as i32;
+            let (mut r, mut sx, mut sxx) = (0i32, 0i32, 0i32);
+            for (p, dx) in g[start..start + (2 * hw + 1) as usize]
+                .iter()
+                .zip(-hw as i32..)
+            {
+                let c = self.similarity(*p, i0) as i32;
+                r += c;
+                sx += c * dx;
+                sxx += c * dx * dx;
+            }
+            m[N] += r;
+            m[SX] += sx;
+            m[SY] += r * dy;
+            m[SXX] += sxx;
+            m[SYY] += r * dy * dy;
+            m[SXY] += sx * dy;
+        }
+        m
+    }
+
+    /// One row of USAN moments, 32 nuclei at a time: |I − I₀| in bytes, capped at the table's
+    /// length, looked up by `pshufb` in K 16-entry slices of the table; then widened to i16 and
+    /// summed per mask row (Σ c, Σ c dx, Σ c dx²), the row sums weighted by dy and dy².
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn moments_row_avx2<const K: usize>(&mut self, w: usize, y: usize) {
+        use std::arch::x86_64::*;
+        let mut tables = [_mm256_setzero_si256(); K];
+        let mut starts = [_mm256_setzero_si256(); K];
+        for (k, (t, s)) in tables.iter_mut().zip(starts.iter_mut()).enumerate() {
+            let mut b = [0u8; 16];
+            for (i, v) in b.iter_mut().enumerate() {
+                *v = self.lut[(16 * k + i).min(255)];
+            }
+            // SAFETY: b is 16 bytes.
+            *t = _mm256_broadcastsi128_si256(unsafe { _mm_loadu_si128(b.as_ptr() as *const _) });
+            *s = _mm256_set1_epi8((16 * k) as u8 as i8);
+        }
+        let g = self.gray.as_ptr();
+        let zero = _mm256_setzero_si256();
+        let bias = _mm256_set1_epi8(0x70);
+        let vcap = _mm256_set1_epi8(self.lut_len as u8 as i8);
+        let (x0, x1) = (3, w - 3);
+        let mut x = x0;
+        while x < x1 {
+            // The last block is moved back to end at x1 (it repeats a few nuclei, same values).
+            let xs = if x + 32 > x1 { x1 - 32 } else { x };
+            // SAFETY (all loads): rows y-3..=y+3 exist and columns xs-3 .. xs+32+3 <= w.
+            let i0 = unsafe { _mm256_loadu_si256(g.add(y * w + xs) as *const _) };
+            let mut acc = [[zero; 2]; 6];
+            // One mask row of similarities at a time, its half-width a constant so the loop
+            // over dx unrolls and the products by dx, dx² become constants.
+            #[target_feature(enable = "avx2")]
+            #[inline]
+            unsafe fn row<const HW: isize, const K: usize>(
+                p: *const u8,
+                i0: __m256i,
+                vcap: __m256i,
+                bias: __m256i,
+                tables: &[__m256i; K],
+                starts: &[__m256i; K],
+            ) -> [[__m256i; 2]; 3] {
+                let zero = _mm256_setzero_si256();
+                let mut out = [[zero; 2]; 3];
+                let mut dx = -HW;
+                while dx <= HW {
+                    // SAFETY: the caller's block and mask lie inside the image.
+                    let v = unsafe { _mm256_loadu_si256(p.offset(dx) as *const _) };
+                    let d = _mm256_or_si256(_mm256_subs_epu8(v, i0), _mm256_subs_epu8(i0, v));
+                    let idx = _mm256_min_epu8(d, vcap);
+                    let mut c = zero;
+                    for k in 0..K {
+                        let j = _mm256_adds_epu8(_mm256_sub_epi8(idx, starts[k]), bias);
+                        c = _mm256_or_si256(c, _mm256_shuffle_epi8(tables[k], j));
+                    }
+                    let halves = [_mm256_unpacklo_epi8(c, zero), _mm256_unpackhi_epi8(c, zero)];
+                    let (fx, fxx) = (
+                        _mm256_set1_epi16(dx as i16),
+                        _mm256_set1_epi16((dx * dx) as i16),
+                    );
+                    for (i, &ch) in halves.iter().enumerate() {
+                        out[0][i] = _mm256_add_epi16(out[0][i], ch);
+                        if dx != 0 {
+                            out[1][i] = _mm256_add_epi16(out[1][i], _mm256_mullo_epi16(ch, fx));
+                            out[2][i] = _mm256_add_epi16(out[2][i], _mm256_mullo_epi16(ch, fxx));
+                        }
+                    }
+                    dx += 1;
+                }
+                out
+            }
+            for &(dy, hw) in &MASK {
+                // SAFETY: the row's block and its mask lie inside the image.
+                let p = unsafe { g.add((y as isize + dy) as usize * w + xs) };
+                let [r, sx, sxx] = unsafe {
+                    match hw {
+                        1 => row::<1, K>(p, i0, vcap, bias, &tables, &starts),
+                        2 => row::<2, K>(p, i0, vcap, bias, &tables, &starts),
+                        _ => row::<3, K>(p, i0, vcap, bias, &tables, &starts),
+                    }
+                };
+                let (fy, fyy) = (
+                    _mm256_set1_epi16(dy as i16),
+                    _mm256_set1_epi16((dy * dy) as i16),
+                );
+                for i in 0..2 {
+                    acc[N][i] = _mm256_add_epi16(acc[N][i], r[i]);
+                    acc[SX][i] = _mm256_add_epi16(acc[SX][i], sx[i]);
+                    acc[SXX][i] = _mm256_add_epi16(acc[SXX][i], sxx[i]);
+                    if dy != 0 {
+                        acc[SY][i] = _mm256_add_epi16(acc[SY][i], _mm256_mullo_epi16(r[i], fy));
+                        acc[SYY][i] = _mm256_add_epi16(acc[SYY][i], _mm256_mullo_epi16(r[i], fyy));
+                        acc[SXY][i] = _mm256_add_epi16(acc[SXY][i], _mm256_mullo_epi16(sx[i], fy));
+                    }
+                }
+            }
+            // Unpacking works within 128-bit lanes: put the nuclei back in order.
+            for (plane, [lo, hi]) in self.moments.iter_mut().zip(acc) {
+                let a = _mm256_permute2x128_si256(lo, hi, 0x20);
+                let b = _mm256_permute2x128_si256(lo, hi, 0x31);
+                let out = unsafe { plane.as_mut_ptr().add(y * w + xs) };
+                unsafe {
+                    _mm256_storeu_si256(out as *mut _, a);
+                    _mm256_storeu_si256(out.add(16) as *mut _, b);
+                }
+            }
+            x = xs + 32;
+        }
+    }
+
+    /// The tests against false positives at pixel index `i` = (x, y), whose USAN area `n` (· 255)
+    /// is below g: the USAN's centroid at least `min_centroid_distance` from the nucleus; its
+    /// spread across the direction to the centroid below `max_spread` of the mask's (a half disc,
+    /// the USAN beside a straight edge, has the mask's); and the USAN contiguous from the nucleus
+    /// to the mask's edge towards the centroid.
+    fn passes_tests(&self, w: usize, x: usize, y: usize) -> bool {
+        let i = y * w + x;
+        let m = |k: usize| self.moments[k][i] as f32;
+        let n = m(N);
+        let (cx, cy) = (m(SX) / n, m(SY) / n);
+        let dist = (cx * cx + cy * cy).sqrt();
+        if dist < self.params.min_centroid_distance {
+            return false;
+        }
+        let (vx, vy) = (-cy / dist, cx / dist);
+        let across = (vx * vx * m(SXX) + 2.0 * vx * vy * m(SXY) + vy * vy * m(SYY)) / n;
+        if across > self.params.max_spread * MASK_MOMENT {
+            return false;
+        }
+        // Along the line to the centroid, one step of the major axis at a time.
+        let i0 = self.gray[i];
+        let major = cx.abs().max(cy.abs());
+        let (ux, uy) = (cx / major, cy / major);
+        for k in 1..=3 {
+            let (u, v) = (
+                (k as f32 * ux).round() as isize,
+                (k as f32 * uy).round() as isize,
+            );
+            if u.abs() > MASK[(v + 3) as usize].1 {
+                break;
+            }
+            let p = self.gray[(y as isize + v) as usize * w + (x as isize + u) as usize];
+            if self.similarity(p, i0) < 128 {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+impl CornerDetector for Susan {
+    fn name(&self) -> &'static str {
+        "susan"
+    }
+
+    fn detect(&mut self, img: &ImageF32) -> Vec<Corner> {
+        let (w, h) = (img.width, img.height);
+        if w < 12 || h < 12 {
+            return Vec::new();
+        }
+        to_u8(img, &mut self.gray);
+        self.compute_moments(w, h);
+        let g = (self.params.g_fraction * (MASK_PIXELS * 255) as f32) as u16;
+        self.response.reshape(w, h);
+        self.response.data.fill(0.0);
+        // The pixels that respond, in raster order.
+        let mut marked = Vec::new();
+        for y in 5..h - 5 {
+            let row = &self.moments[N][y * w..(y + 1) * w];
+            for (x, &n) in row.iter().enumerate().take(w - 5).skip(5) {
+                let n = n as u16;
+                if n < g && self.passes_tests(w, x, y) {
+                    self.response.data[y * w + x] = (g - n) as f32 / 255.0;
+                    marked.push((x, y));
+                }
+            }
+        }
+        // Maxima over 5 x 5 (strict before, non-strict after: one pixel wins a plateau).
+        let r = &self.response;
+        let mut cands = Vec::new();
+        for &(x, y) in &marked {
+            let row = r.row(y);
+            {
+                let v = row[x];
+                let mut is_max = true;
+                'n: for dy in -2isize..=2 {
+                    let rr = r.row((y as isize + dy) as usize);
+                    for dx in -2isize..=2 {
+                        let o = rr[(x as isize + dx) as usize];
+                        let before = dy < 0 || (dy == 0 && dx < 0);
+                        if (dx, dy) != (0, 0) && (o > v || (before && o >= v)) {
+                            is_max = false;
+                            break 'n;
+                        }
+                    }
+                }
+                if !is_max {
+                    continue;
+                }
+                let (up, down) = (r.row(y - 1), r.row(y + 1));
+                cands.push(Corner {
+                    x: x as f32 + parabola_peak(row[x - 1], v, row[x + 1]),
+                    y: y as f32 + parabola_peak(up[x], v, down[x]),
+                    score: v,
+                });
+            }
+        }
+        sort_best_first(&mut cands);
+        let (bx, by) = self.params.buckets;
+        let mut out = select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1));
+        if self.params.refine {
+            refine_corners(img, &mut out);
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::corners::synthetic;
+
+    #[test]
+    fn the_table_is_smiths_similarity() {
+        let s = Susan::new(SusanParams::default());
+        assert_eq!(s.lut[0], 255);
+        // exp(-1) at |I - I0| = t.
+        assert_eq!(s.lut[20], (255.0 * (-1.0f32).exp()).round() as u8);
+        assert!(s.lut.windows(2).all(|w| w[0] >= w[1]));
+        assert_eq!(s.lut[s.lut_len], 0);
+        assert!(s.lut_len < 32, "t = 20: zero from |d| = {}", s.lut_len);
+    }
+
+    /// The AVX2 rows against the scalar sums on a textured image: the same integers.
+    #[test]
+    fn vector_and_scalar_usan_moments_agree() {
+        let img = synthetic::render(97, 41, |x, y| {
+            128.0
+                + 60.0 * (0.37 * x).sin() * (0.23 * y + 0.1 * x).cos()
+                + 30.0 * (1.7 * x * y).sin()
+        });
+        for t in [5.0, 20.0, 40.0, 60.0, 200.0] {
+            let mut s = Susan::new(SusanParams {
+                t,
+                ..Default::default()
+            });
+            s.detect(&img);
+            for y in 3..41 - 3 {
+                for x in 3..97 - 3 {
+                    let m = s.moments_at(97, x, y);
+                    for (plane, want) in s.moments.iter().zip(m) {
+                        assert_eq!(plane[y * 97 + x] as i32, want, "t {t} at ({x}, {y})");
+                    }
+                }
+            }
+        }
+    }
+
+    /// A flat region has the whole mask as its USAN; a pixel at the tip of a bright right-angled
+    /// wedge on dark about a quarter of it.
+    #[test]
+    fn usan_areas_of_flat_and_corner() {
+        let img = synthetic::l_junction(
+            64,
+            (32.0, 32.0),
+            std::f32::consts::FRAC_PI_2,
+            0.785,
+            200.0,
+            40.0,
+        );
+        let mut s = Susan::new(SusanParams::default());
+        s.detect(&img);
+        assert_eq!(s.moments[N][10 * 64 + 50] as i32, 37 * 255);
+        let tip = s.moments[N][33 * 64 + 33] as f32 / (37.0 * 255.0);
+        assert!((0.2..0.45).contains(&tip), "{tip}");
+    }
+}

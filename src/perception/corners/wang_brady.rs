@@ -1,0 +1,220 @@
+//! Wang–Brady corners (seed §3, Wang & Brady 1991, 1995): a corner is a point on an edge where
+//! the second derivative of intensity along the edge tangent t = n⊥ is large compared with the
+//! gradient. Like Canny's non-maximum suppression, the intensity is linearly interpolated at
+//! points along t (the seed's fig. 1) and the second derivative taken by a finite difference.
+//!
+//! **The stencil.** The seed prints D²ₜI = (1/r)(−2I_B − I_b + 6I_C + I_f + 2I_F). Its weights
+//! sum to 6, so read literally it responds to brightness itself (6 I_C / r on a flat image) and is
+//! no derivative; the zero-sum reading with the signs of the forward points restored,
+//! −2I_B − I_b + 6I_C − I_f − 2I_F, is a smoothed second difference over the five points: on a
+//! quadratic profile it gives −9 r² I''. We use it normalised, D²ₜI = (2I_B + I_b − 6I_C + I_f +
+//! 2I_F) / (9 r²), the second derivative in gray levels per pixel², so that ω is a curvature
+//! (1/px): D²ₜI = κ |∇I| where κ is the curvature of the isophote. I_b, I_f are where the tangent
+//! line crosses the next row (or column) either side of C, I_B, I_F the row after, so the step
+//! along the tangent is r = |∇I| / |I_x| when the tangent is within π/4 of the image columns
+//! (the seed's example) and |∇I| / |I_y| otherwise.
+//!
+//! **The tests.** A pixel is marked where (i) |∇I| is above `gradient_threshold`, (ii)
+//! |D²ₜI| > ω |∇I| (the magnitude: a bright corner on dark and a dark one on bright differ only in
+//! sign), and (iii) it is a 3 x 3 maximum of |D²ₜI|. The later published measure
+//! Γ = (D²ₜI)² − s |∇I|² > threshold (Wang & Brady 1995) is the option `Measure::Gamma`, maxima of
+//! Γ kept. The subpixel position is a quadratic fit of the score, then the gradient-line
+//! refinement all detectors share ([`super::refine_forstner`]).
+
+use super::{
+    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first,
+};
+use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Measure {
+    /// The seed's test, |D²ₜI| > ω |∇I|; maxima of |D²ₜI|. ω is a curvature in 1/px.
+    Seed { omega: f32 },
+    /// Γ = (D²ₜI)² − s |∇I|² > `threshold` (gray levels² / px⁴); maxima of Γ.
+    Gamma { s: f32, threshold: f32 },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct WangBradyParams {
+    /// Gaussian smoothing before differentiation and interpolation, pixels.
+    pub sigma: f32,
+    /// |∇I| of the smoothed image must exceed this, gray levels per pixel.
+    pub gradient_threshold: f32,
+    pub measure: Measure,
+    pub max_corners: usize,
+    pub buckets: (usize, usize),
+    /// The gradient-line refinement after the quadratic fit.
+    pub refine: bool,
+}
+
+impl Default for WangBradyParams {
+    fn default() -> Self {
+        WangBradyParams {
+            sigma: 1.0,
+            gradient_threshold: 4.0,
+            measure: Measure::Seed { omega: 0.25 },
+            max_corners: 500,
+            buckets: (8, 6),
+            refine: true,
+        }
+    }
+}
+
+/// A Wang–Brady detector with its working buffers.
+pub struct WangBrady {
+    pub params: WangBradyParams,
+    g: Gaussian,
+    tmp: ImageF32,
+    smooth: ImageF32,
+    gx: ImageF32,
+    gy: ImageF32,
+    score: ImageF32,
+}
+
+impl WangBrady {
+    pub fn new(params: WangBradyParams) -> WangBrady {
+        let e = || ImageF32::new(1, 1);
+        WangBrady {
+            g: Gaussian::new(params.sigma.max(0.1)),
+            params,
+            tmp: e(),
+            smooth: e(),
+            gx: e(),
+            gy: e(),
+            score: e(),
+        }
+    }
+
+    /// The score image of the last detection (|D²ₜI| or Γ where the tests pass, else 0).
+    pub fn score(&self) -> &ImageF32 {
+        &self.score
+    }
+
+    fn compute_score(&mut self, img: &ImageF32) {
+        if self.params.sigma > 0.0 {
+            gaussian_blur(img, &self.g, &mut self.tmp, &mut self.smooth);
+        } else {
+            self.smooth.clone_from(img);
+        }
+        gradients(&self.smooth, &mut self.gx, &mut self.gy);
+        let (w, h) = (img.width, img.height);
+        self.score.reshape(w, h);
+        self.score.data.fill(0.0);
+        let gt2 = self.params.gradient_threshold * self.params.gradient_threshold;
+        let measure = self.params.measure;
+        let s = &self.smooth;
+        let b = 3; // B and F lie two rows (columns) away and up to two columns (rows) aside.
+        if w <= 2 * b || h <= 2 * b {
+            return;
+        }
+        for y in b..h - b {
+            let (gxr, gyr) = (self.gx.row(y), self.gy.row(y));
+            let out = &mut self.score.data[y * w..(y + 1) * w];
+            for x in b..w - b {
+                let (ix, iy) = (gxr[x], gyr[x]);
+                let m2 = ix * ix + iy * iy;
+                if m2 <= gt2 {
+                    continue;
+                }
+                let d2 = tangential_second_derivative(s, x, y, ix, iy, m2);
+                let v = match measure {
+                    Measure::Seed { omega } => {
+                        let a = d2.abs();
+                        if a > omega * m2.sqrt() { a } else { 0.0 }
+                    }
+                    Measure::Gamma { s, threshold } => {
+                        let g = d2 * d2 - s * m2;
+                        if g > threshold { g } else { 0.0 }
+                    }
+                };
+                out[x] = v;
+            }
+        }
+    }
+}
+
+/// D²ₜI at pixel (x, y) of the smoothed image `s` with gradient (ix, iy), |∇I|² = m2 > 0: the
+/// five points C ± k r t (k = 1, 2) along the tangent, interpolated linearly between the two
+/// pixels of the row (or column) each falls on. Needs 3 pixels of border.
+#[inline]
+fn tangential_second_derivative(
+    s: &ImageF32,
+    x: usize,
+    y: usize,
+    ix: f32,
+    iy: f32,
+    m2: f32,
+) -> f32 {
+    let c = s.get(x, y);
+    let (sum, r2) = if ix.abs() >= iy.abs() {
+        // The tangent (−iy, ix) is within π/4 of the columns: step one row at a time, moving
+        // −iy/ix columns per row; the arclength per step is |∇I| / |I_x|.
+        let slope = -iy / ix;
+        let at = |k: isize| {
+            // u >= 1 here, so truncation is the floor.
+            let u = x as f32 + k as f32 * slope;
+            let v = (y as isize + k) as usize;
+            let x0 = u as usize;
+            let f = u - x0 as f32;
+            let row = s.row(v);
+            row[x0] + f * (row[x0 + 1] - row[x0])
+        };
+        (2.0 * at(-2) + at(-1) + at(1) + 2.0 * at(2), m2 / (ix * ix))
+    } else {
+        // Within π/4 of the rows: step one column at a time, moving −ix/iy rows per column;
+        // the arclength per step is |∇I| / |I_y|.
+        let slope = -ix / iy;
+        let at = |k: isize| {
+            let v = y as f32 + k as f32 * slope;
+            let u = (x as isize + k) as usize;
+            let y0 = v as usize;
+            let f = v - y0 as f32;
+            let (a, b) = (s.get(u, y0), s.get(u, y0 + 1));
+            a + f * (b - a)
+        };
+        (2.0 * at(-2) + at(-1) + at(1) + 2.0 * at(2), m2 / (iy * iy))
+    };
+    (sum - 6.0 * c) / (9.0 * r2)
+}
+
+impl CornerDetector for WangBrady {
+    fn name(&self) -> &'static str {
+        "wang-brady"
+    }
+
+    fn detect(&mut self, img: &ImageF32) -> Vec<Corner> {
+        let (w, h) = (img.width, img.height);
+        if w < 8 || h < 8 {
+            return Vec::new();
+        }
+        self.compute_score(img);
+        let r = &self.score;
+        let mut cands = Vec::new();
+        for y in 3..h - 3 {
+            let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
+            for x in 3..w - 3 {
+                let v = row[x];
+                if v <= 0.0 {
+                    continue;
+                }
+                let before = [up[x - 1], up[x], up[x + 1], row[x - 1]];
+                let after = [row[x + 1], down[x - 1], down[x], down[x + 1]];
+                if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
+                    continue;
+                }
+                cands.push(Corner {
+                    x: x as f32 + parabola_peak(row[x - 1], v, row[x + 1]),
+                    y: y as f32 + parabola_peak(up[x], v, down[x]),
+                    score: v,
+                });
+            }
+        }
+        sort_best_first(&mut cands);
+        let (bx, by) = self.params.buckets;
+        let mut out = select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1));
+        if self.params.refine {
+            refine_corners(img, &mut out);
+        }
+        out
+    }
+}
