@@ -80,6 +80,10 @@ enum Command {
         /// Detect this many times and print the median milliseconds of detection alone.
         #[arg(long, default_value_t = 1)]
         repeat: usize,
+        /// Write the image with the corners marked here (a red ring round each, its centre
+        /// pixel yellow).
+        #[arg(long, value_name = "FILE.png")]
+        draw: Option<PathBuf>,
     },
     /// Match corners between a rectified stereo pair (seed §4: NCC mutual best, then the
     /// disparity-gradient limit).
@@ -291,7 +295,15 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             max,
             json,
             repeat,
-        } => corners_cmd(&image, &detector, max, json.as_deref(), repeat),
+            draw,
+        } => corners_cmd(
+            &image,
+            &detector,
+            max,
+            json.as_deref(),
+            repeat,
+            draw.as_deref(),
+        ),
         Command::Stereo {
             left,
             right,
@@ -482,6 +494,35 @@ fn load_gray(path: &Path) -> Result<agv::perception::image::ImageF32, String> {
         .map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// The gray image in colour with a red ring of radius 3 round each corner and its nearest pixel
+/// yellow, written as PNG.
+fn draw_corners(
+    img: &agv::perception::image::ImageF32,
+    corners: &[agv::perception::corners::Corner],
+    path: &Path,
+) -> Result<(), String> {
+    let (w, h) = (img.width as u32, img.height as u32);
+    let mut out = image::RgbImage::from_fn(w, h, |x, y| {
+        let v = img.get(x as usize, y as usize).clamp(0.0, 255.0) as u8;
+        image::Rgb([v, v, v])
+    });
+    let mut put = |x: f32, y: f32, c: [u8; 3]| {
+        let (x, y) = (x.round(), y.round());
+        if x >= 0.0 && y >= 0.0 && (x as u32) < w && (y as u32) < h {
+            out.put_pixel(x as u32, y as u32, image::Rgb(c));
+        }
+    };
+    for c in corners {
+        for k in 0..24 {
+            let a = k as f32 * std::f32::consts::TAU / 24.0;
+            put(c.x + 3.0 * a.cos(), c.y + 3.0 * a.sin(), [255, 40, 40]);
+        }
+        put(c.x, c.y, [255, 230, 0]);
+    }
+    out.save(path)
+        .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
 struct StereoChoice {
     max_disparity: f32,
     verify: bool,
@@ -582,6 +623,7 @@ fn corners_cmd(
     max: usize,
     json: Option<&Path>,
     repeat: usize,
+    draw: Option<&Path>,
 ) -> Result<ExitCode, String> {
     if max == 0 || repeat == 0 {
         return Err("--max and --repeat must be at least 1".into());
@@ -605,6 +647,9 @@ fn corners_cmd(
         Some(p) => std::fs::write(p, doc.to_string())
             .map_err(|e| format!("{}: cannot write: {e}", p.display()))?,
         None => println!("{doc}"),
+    }
+    if let Some(p) = draw {
+        draw_corners(&img, &found, p)?;
     }
     eprintln!(
         "{} corners by {} in {}x{}",

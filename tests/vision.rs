@@ -276,52 +276,9 @@ fn dgl_verification_cuts_wrong_matches_on_repetitive_racking() {
 
 /// Boxes in flat matte paint on a matte floor: the only corners in the picture are box vertices
 /// and the T-junctions where one box hides another.
-const MATTE_WORLD: &str = r#"name = "matte_blocks"
-[floor]
-min = [0.0, 0.0]
-max = [12.0, 10.0]
-material = "matte_dark"
-[[factory.boxes]]
-kind = "crate"
-center = [5.0, 5.0]
-size = [1.0, 1.0, 1.0]
-material = "matte_light"
-[[factory.boxes]]
-kind = "crate"
-center = [6.5, 3.5]
-size = [0.8, 1.2, 0.6]
-yaw_deg = 30.0
-material = "matte_light"
-[[factory.boxes]]
-kind = "crate"
-center = [7.0, 6.5]
-size = [1.2, 0.8, 1.4]
-yaw_deg = -20.0
-material = "matte_light"
-[[factory.boxes]]
-kind = "crate"
-center = [4.5, 7.5]
-size = [0.6, 0.6, 0.5]
-yaw_deg = 45.0
-material = "matte_light"
-[[factory.boxes]]
-kind = "crate"
-center = [4.0, 2.8]
-size = [0.7, 0.7, 0.9]
-yaw_deg = 10.0
-material = "matte_light"
-[[factory.targets]]
-id = 1
-position = [0.3, 5.0]
-height = 1.5
-[start]
-pose = [1.0, 5.0, 0.0]
-[mission]
-waypoints = [[2.0, 5.0]]
-[expect]
-outcome = "reached"
-within_s = 30.0
-"#;
+/// Five flat-shaded boxes on a flat floor: every image corner is a box vertex or a T-junction
+/// where one box hides another or meets the far floor edge.
+const MATTE_WORLD: &str = include_str!("../benches/data/matte_blocks.toml");
 
 #[test]
 fn harris_finds_the_true_corners_and_little_else() {

@@ -126,3 +126,38 @@ pub fn corners(
     }
     out
 }
+
+/// Where the scene point seen at pixel `p` of one view appears in another: its depth read from
+/// the first view (the nearest surface in the 3 x 3 pixels round `p`, since a corner on an
+/// occluding edge belongs to the object in front), the point projected into the second camera,
+/// None where the first view sees nothing there, or the second does not see the point (outside
+/// its image or hidden). The mapping of the repeatability criterion (Schmid, Mohr & Bauckhage
+/// 2000) for a rigid scene. The cameras are camera_from_world.
+pub fn map_point(
+    k: &Intrinsics,
+    from: (&View, &Isometry3<f64>),
+    to: (&View, &Isometry3<f64>),
+    p: [f64; 2],
+) -> Option<[f64; 2]> {
+    let (w, h) = (from.0.width as i64, from.0.height as i64);
+    let (cu, cv) = (p[0].round() as i64, p[1].round() as i64);
+    let mut z = f32::INFINITY;
+    for v in cv - 1..=cv + 1 {
+        for u in cu - 1..=cu + 1 {
+            if u >= 0 && v >= 0 && u < w && v < h {
+                let d = from.0.depth[(v * w + u) as usize];
+                if d > 0.0 {
+                    z = z.min(d);
+                }
+            }
+        }
+    }
+    if !z.is_finite() {
+        return None;
+    }
+    let pc = unproject(k, p[0], p[1], z as f64);
+    let pw = from.1.inverse() * Point3::from(pc);
+    let q = (to.1 * pw).coords;
+    let uv = project(k, &q)?;
+    visible(k, to.0, uv, q.z).then_some(uv)
+}

@@ -1,6 +1,7 @@
 //! Corner detection (seed §3). One interface for every detector, so the CLI, a world or robot
 //! file and the closed loop pick one by name.
 
+pub mod eval;
 pub mod harris;
 pub mod susan;
 pub mod synthetic;
@@ -106,7 +107,8 @@ pub const REFINE_MIN_ISOTROPY: f32 = 0.05;
 /// times. The gradient is Scharr's operator on `img` itself. `wts` are the window weights
 /// ([`refine_weights`]). None when the gradient directions do not meet (det / trace² of the
 /// weighted gradient matrix below [`REFINE_MIN_ISOTROPY`]) or the point would move more than
-/// `radius` from the start.
+/// 1.5 `radius` from the start (the response of a thin wedge peaks well inside it: Wang–Brady's
+/// at σ 1.5 about 5 px inside a 45° wedge).
 ///
 /// Every detector here uses it (through [`refine_corners`]) as the last step of its subpixel
 /// position: the response peak of an L-junction lies inside the corner at the scales of each
@@ -172,7 +174,7 @@ pub fn refine_forstner(
         }
         let nx = ((b * bx - c * by) / det) as f32 + x_first as f32;
         let ny = ((a * by - c * bx) / det) as f32 + (cy - radius) as f32;
-        if (nx - x0).hypot(ny - y0) > radius as f32 {
+        if (nx - x0).hypot(ny - y0) > 1.5 * radius as f32 {
             return None;
         }
         let moved = (nx - x).hypot(ny - y);
@@ -201,7 +203,7 @@ pub fn refine_weights(radius: isize, sigma: f32) -> Vec<f32> {
 /// [`REFINE_RADIUS`] window), then duplicates (two maxima of one junction refined onto one
 /// point) dropped. A corner whose refinement fails is dropped too: no two gradient directions
 /// meet in its window (a point on a straight edge or in a thin wedge's interior), or they meet
-/// farther than the window's radius from it. The gradient is Scharr's operator on the image
+/// too far from it. The gradient is Scharr's operator on the image
 /// itself, not on a smoothed copy: the line of each pixel must point along its edge, smoothing
 /// bends the edges near a junction, and the central difference misjudges the direction of thin
 /// wedges (worst error 0.64 px against Scharr's 0.43 px on the synthetic junctions).

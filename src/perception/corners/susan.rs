@@ -35,7 +35,12 @@ pub struct SusanParams {
     pub min_centroid_distance: f32,
     /// The USAN's second moment across the direction to its centroid must be below this
     /// fraction of the whole mask's: a half disc (the USAN beside a straight edge) has 1, a wedge
-    /// of opening α has 1 − sin α / α (0.36 at 90°, 0.70 at 135°).
+    /// of opening α has 1 − sin α / α (0.36 at 90°, 0.70 at 135°). Our addition to Smith's two
+    /// tests: beside an edge of contrast well above t the partly covered pixels are unlike the
+    /// nucleus, so its USAN falls below half the mask (measured down to 0.32 n_max beside a
+    /// synthetic edge at 0.3 rad, as low as a right-angled corner's). On the `matte` sequence of
+    /// examples/corner_suite.rs it lifts precision from 52% to 57% at the same recall, and from
+    /// 12% to 28% at twice the robot's noise.
     pub max_spread: f32,
     pub max_corners: usize,
     pub buckets: (usize, usize),
@@ -217,9 +222,8 @@ impl Susan {
                 starts: &[__m256i; K],
             ) -> [[__m256i; 2]; 3] {
                 let zero = _mm256_setzero_si256();
-                let mut out = [[zero; 2]; 3];
-                let mut dx = -HW;
-                while dx <= HW {
+                // The similarities c of the 32 nuclei to their pixel at dx.
+                let sim = |dx: isize| {
                     // SAFETY: the caller's block and mask lie inside the image.
                     let v = unsafe { _mm256_loadu_si256(p.offset(dx) as *const _) };
                     let d = _mm256_or_si256(_mm256_subs_epu8(v, i0), _mm256_subs_epu8(i0, v));
@@ -229,19 +233,35 @@ impl Susan {
                         let j = _mm256_adds_epu8(_mm256_sub_epi8(idx, starts[k]), bias);
                         c = _mm256_or_si256(c, _mm256_shuffle_epi8(tables[k], j));
                     }
-                    let halves = [_mm256_unpacklo_epi8(c, zero), _mm256_unpackhi_epi8(c, zero)];
-                    let (fx, fxx) = (
-                        _mm256_set1_epi16(dx as i16),
-                        _mm256_set1_epi16((dx * dx) as i16),
-                    );
-                    for (i, &ch) in halves.iter().enumerate() {
-                        out[0][i] = _mm256_add_epi16(out[0][i], ch);
-                        if dx != 0 {
-                            out[1][i] = _mm256_add_epi16(out[1][i], _mm256_mullo_epi16(ch, fx));
-                            out[2][i] = _mm256_add_epi16(out[2][i], _mm256_mullo_epi16(ch, fxx));
+                    c
+                };
+                // dx = 0 adds to Σ c only.
+                let c0 = sim(0);
+                let mut out = [
+                    [
+                        _mm256_unpacklo_epi8(c0, zero),
+                        _mm256_unpackhi_epi8(c0, zero),
+                    ],
+                    [zero; 2],
+                    [zero; 2],
+                ];
+                // dx = ±d together: their bytes interleaved, each moment one multiply-add of
+                // byte pairs (c₋ w₋ + c₊ w₊ in i16) with the weights (1, 1), (−d, d), (d², d²).
+                let mut d = 1;
+                while d <= HW {
+                    let (cm, cp) = (sim(-d), sim(d));
+                    let pairs = [_mm256_unpacklo_epi8(cm, cp), _mm256_unpackhi_epi8(cm, cp)];
+                    let wts = [
+                        _mm256_set1_epi16(0x0101),
+                        _mm256_set1_epi16(((d as i16) << 8) | ((-d) as i16 & 0xff)),
+                        _mm256_set1_epi16((((d * d) as i16) << 8) | (d * d) as i16),
+                    ];
+                    for (i, &pr) in pairs.iter().enumerate() {
+                        for (m, &wt) in wts.iter().enumerate() {
+                            out[m][i] = _mm256_add_epi16(out[m][i], _mm256_maddubs_epi16(pr, wt));
                         }
                     }
-                    dx += 1;
+                    d += 1;
                 }
                 out
             }

@@ -36,7 +36,10 @@ pub enum Measure {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct WangBradyParams {
-    /// Gaussian smoothing before differentiation and interpolation, pixels.
+    /// Gaussian smoothing before differentiation and interpolation, pixels: the detector's scale.
+    /// At 1.0 the stair steps of rendered (not anti-aliased) edges are corners to it: 117
+    /// corners a frame at 11% precision on the `matte` sequence of examples/corner_suite.rs,
+    /// against 20 at 54% at 1.5.
     pub sigma: f32,
     /// |∇I| of the smoothed image must exceed this, gray levels per pixel.
     pub gradient_threshold: f32,
@@ -50,7 +53,7 @@ pub struct WangBradyParams {
 impl Default for WangBradyParams {
     fn default() -> Self {
         WangBradyParams {
-            sigma: 1.0,
+            sigma: 1.5,
             gradient_threshold: 4.0,
             measure: Measure::Seed { omega: 0.25 },
             max_corners: 500,
