@@ -53,6 +53,10 @@ enum Command {
         /// Cameras without noise, blur, vibration or calibration error.
         #[arg(long)]
         ideal_cameras: bool,
+        /// The corner detector of the vision stack (harris, wang-brady, susan), over the
+        /// world's `[perception] detector` and the robot file's.
+        #[arg(long, value_name = "NAME")]
+        detector: Option<String>,
     },
     /// Drive the default route with the cameras on and write every stereo frame with its truth.
     Render {
@@ -170,8 +174,13 @@ fn print_report(r: &RunReport) {
     let v = &r.vision;
     if v.frames > 0 {
         println!(
-            "vision     {} stereo pairs, {:.0} corners and {:.0} verified matches a pair; obstacle cells {} at the end ({} at most)",
-            v.frames, v.mean_corners, v.mean_matches, v.obstacle_cells, v.max_obstacle_cells
+            "vision     {} stereo pairs, {:.0} {} corners and {:.0} verified matches a pair; obstacle cells {} at the end ({} at most)",
+            v.frames,
+            v.mean_corners,
+            v.detector,
+            v.mean_matches,
+            v.obstacle_cells,
+            v.max_obstacle_cells
         );
     } else {
         println!("vision     off (--blind): the factory map only");
@@ -225,7 +234,16 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             max_time,
             blind,
             ideal_cameras,
+            detector,
         } => {
+            if let Some(d) = &detector
+                && !agv::perception::corners::DETECTORS.contains(&d.as_str())
+            {
+                return Err(format!(
+                    "--detector: unknown corner detector `{d}`; choose one of: {}",
+                    agv::perception::corners::DETECTORS.join(", ")
+                ));
+            }
             let robot = load_robot(cli.robot.as_deref())?;
             let path = world.unwrap_or_else(|| default_worlds_dir().join("aisle_loop.toml"));
             let world = World::load(&path).map_err(|e| e.to_string())?;
@@ -242,6 +260,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                 interrupt: Some(interrupt),
                 blind,
                 ideal_cameras,
+                detector,
             };
             let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
             print_report(&report);

@@ -177,6 +177,13 @@ const WORLD_CASES: &[WorldCase] = &[
         &["unexpected.movers[0].path", "two points"],
         Some(19),
     ),
+    (
+        "unknown corner detector",
+        "within_s = 30.0",
+        "within_s = 30.0\n[perception]\ndetector = \"moravec\"",
+        &["perception.detector", "moravec", "wang-brady", "susan"],
+        Some(24),
+    ),
 ];
 
 #[test]
@@ -375,6 +382,16 @@ fn cli_reports_bad_files_and_exits_non_zero() {
         );
         assert!(!err.contains("panicked"), "{err}");
     }
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["run", "--detector", "moravec", "--blind"])
+        .output()
+        .expect("agv runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--detector") && err.contains("moravec") && err.contains("susan"),
+        "{err}"
+    );
     let out = Command::new(env!("CARGO_BIN_EXE_agv"))
         .args(["run", "/nonexistent/w.toml"])
         .output()

@@ -60,3 +60,31 @@ fn every_world_meets_its_expectations() {
     }
     assert!(failed.is_empty(), "scenarios failed: {failed:?}");
 }
+
+/// The corner detector comes from the run's options, else the world's `[perception]`, else the
+/// robot file; the closed loop runs each (the worlds hold boxes_in_aisle to SUSAN and
+/// parked_trolley to Wang–Brady, the rest use the robot's Harris).
+#[test]
+fn the_detector_is_chosen_by_run_then_world_then_robot() {
+    let robot = common::robot();
+    assert_eq!(robot.perception.detector, "harris");
+    let world = common::world("boxes_in_aisle");
+    assert_eq!(world.detector.as_deref(), Some("susan"));
+    let short = |detector: Option<&str>| RunOptions {
+        max_time: Some(0.6),
+        detector: detector.map(str::to_string),
+        ..RunOptions::default()
+    };
+    let r = run(&world, &robot, &short(None)).expect("run");
+    assert_eq!(r.vision.detector, "susan");
+    assert!(
+        r.vision.frames > 0 && r.vision.mean_corners > 20.0,
+        "{:?}",
+        r.vision
+    );
+    let r = run(&world, &robot, &short(Some("wang-brady"))).expect("run");
+    assert_eq!(r.vision.detector, "wang-brady");
+    assert!(r.vision.mean_corners > 20.0, "{:?}", r.vision);
+    let r = run(&common::world("pallet_in_aisle"), &robot, &short(None)).expect("run");
+    assert_eq!(r.vision.detector, "harris");
+}

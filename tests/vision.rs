@@ -1,4 +1,4 @@
-//! The vision stage against render truth: Harris corners against the true 3-D corner projections,
+//! The vision stage against render truth: every corner detector against the true 3-D corner projections,
 //! and sparse stereo against the true disparity (depth of the left render, re-projected into the
 //! true right camera), on frames rendered at chosen poses with the robot's camera model (read and
 //! shot noise) applied. Figures are printed; the thresholds are what a wrong algorithm would fail.
@@ -8,7 +8,8 @@ mod common;
 use std::path::Path;
 
 use agv::math::Pose2;
-use agv::perception::corners::{Corner, CornerDetector, harris::Harris};
+use agv::perception::corners::eval::{Accuracy, Repeatability};
+use agv::perception::corners::{self, Corner, CornerDetector};
 use agv::perception::image::ImageF32;
 use agv::perception::stereo::{StereoMatch, StereoMatcher, StereoParams};
 use agv::render::truth::{self, project, unproject};
@@ -94,7 +95,7 @@ struct StereoScore {
 }
 
 fn score_stereo(k: &Intrinsics, fs: &[Frame], params: &StereoParams) -> StereoScore {
-    let mut det = Harris::new(Default::default());
+    let mut det = corners::harris::Harris::new(Default::default());
     let mut matcher = StereoMatcher::new(params.clone());
     let mut s = StereoScore {
         matches: 0,
@@ -280,85 +281,90 @@ fn dgl_verification_cuts_wrong_matches_on_repetitive_racking() {
 /// where one box hides another or meets the far floor edge.
 const MATTE_WORLD: &str = include_str!("../benches/data/matte_blocks.toml");
 
+/// Every detector on rendered frames of the matte blocks against the true box vertices, and
+/// repeatability between consecutive frames through the rendered depth (Schmid et al.; ε 1.5 px).
+/// The full suite with more frames, noise and blur, and OpenCV beside, is
+/// examples/corner_suite.rs (docs/BENCHMARKS.md).
 #[test]
-fn harris_finds_the_true_corners_and_little_else() {
+fn every_detector_finds_the_true_corners_and_little_else() {
     let world = World::from_str(MATTE_WORLD, Path::new("matte_blocks.toml")).expect("world");
-    let poses = [
-        Pose2::new(1.0, 5.0, 0.0),
-        Pose2::new(1.5, 4.0, 0.2),
-        Pose2::new(2.0, 6.0, -0.25),
-        Pose2::new(2.5, 5.0, 0.1),
-    ];
+    let poses: Vec<Pose2> = (0..5)
+        .map(|i| Pose2::new(0.8 + 0.2 * i as f64, 5.0, 0.06 * (0.7 * i as f64).sin()))
+        .collect();
     let (k, fs) = frames(&world, &poses);
     let solids: Vec<_> = world.factory.solids.iter().cloned().enumerate().collect();
-    let mut det = Harris::new(Default::default());
-    let (mut found, mut near_true, mut truths, mut recalled) = (0usize, 0usize, 0usize, 0usize);
-    let mut sq = 0.0;
-    for f in &fs {
-        let cs: Vec<Corner> = det.detect(&f.left);
-        let tc = truth::corners(
-            &k,
-            &solids,
-            (&f.views[0], &f.cams[0]),
-            (&f.views[1], &f.cams[1]),
-        );
-        // Only the corners a 3 x 3 detector can see: away from the border by its window.
-        let tc: Vec<[f64; 2]> = tc
+    let truths: Vec<Vec<[f64; 2]>> = fs
+        .iter()
+        .map(|f| {
+            truth::corners(
+                &k,
+                &solids,
+                (&f.views[0], &f.cams[0]),
+                (&f.views[1], &f.cams[1]),
+            )
             .iter()
             .map(|t| t.left)
+            // What a detector with a 9 x 9 refinement window can see: 6 px off the border.
             .filter(|p| {
                 p[0] > 6.0
                     && p[1] > 6.0
                     && p[0] < k.width as f64 - 7.0
                     && p[1] < k.height as f64 - 7.0
             })
-            .collect();
-        if let Some(dir) = std::env::var_os("AGV_VISION_DUMP") {
-            let n = found;
-            let g: Vec<u8> = f.left.data.iter().map(|v| *v as u8).collect();
-            image::GrayImage::from_raw(k.width, k.height, g)
-                .expect("image")
-                .save(Path::new(&dir).join(format!("matte_{n}.png")))
-                .expect("save");
-            let j = serde_json::json!({"found": cs.iter().map(|c| [c.x, c.y]).collect::<Vec<_>>(), "truth": tc});
-            std::fs::write(
-                Path::new(&dir).join(format!("matte_{n}.json")),
-                j.to_string(),
-            )
-            .expect("save");
-        }
-        let dist = |c: &Corner, t: &[f64; 2]| (c.x as f64 - t[0]).hypot(c.y as f64 - t[1]);
-        found += cs.len();
-        for c in &cs {
-            let d = tc.iter().map(|t| dist(c, t)).fold(f64::INFINITY, f64::min);
-            if d <= 1.0 {
-                near_true += 1;
-                sq += d * d;
+            .collect()
+        })
+        .collect();
+    let total: usize = truths.iter().map(Vec::len).sum();
+    assert!(total >= 40, "the scene must show enough vertices ({total})");
+    // (precision, recall, repeatability) each must reach: about 0.7 of what each measured here
+    // (harris 33% 61% 50%, wang-brady 41% 60% 65%, susan 47% 66% 72%, 2026-12-14). Marking
+    // edges instead of corners scores a few percent precision.
+    let floors = [
+        ("harris", 0.23, 0.43, 0.35),
+        ("wang-brady", 0.29, 0.42, 0.45),
+        ("susan", 0.33, 0.46, 0.50),
+    ];
+    for (name, min_p, min_r, min_rep) in floors {
+        let mut det = corners::by_name(name, 500).expect("detector");
+        let found: Vec<Vec<Corner>> = fs.iter().map(|f| det.detect(&f.left)).collect();
+        let mut acc = Accuracy::default();
+        let mut rep = Repeatability::default();
+        for (i, f) in fs.iter().enumerate() {
+            acc.add(&found[i], &truths[i], 1.0);
+            if let Some(g) = fs.get(i + 1) {
+                let (a, b) = ((&f.views[0], &f.cams[0]), (&g.views[0], &g.cams[0]));
+                rep.add(
+                    &found[i],
+                    &found[i + 1],
+                    |p| truth::map_point(&k, a, b, p),
+                    |p| truth::map_point(&k, b, a, p),
+                    1.5,
+                );
             }
         }
-        truths += tc.len();
-        recalled += tc
-            .iter()
-            .filter(|t| cs.iter().any(|c| dist(c, t) <= 1.0))
-            .count();
+        println!(
+            "{name:<10} on matte blocks: {} corners, {} true vertices; precision {:.1}%, recall {:.1}% (at 1 px), RMS {:.2} px; repeatability {:.1}% of {}",
+            acc.found,
+            acc.truths,
+            100.0 * acc.precision(),
+            100.0 * acc.recall(),
+            acc.rms(),
+            100.0 * rep.rate(),
+            rep.possible
+        );
+        assert!(
+            acc.precision() >= min_p,
+            "{name}: precision {:.2}",
+            acc.precision()
+        );
+        assert!(acc.recall() >= min_r, "{name}: recall {:.2}", acc.recall());
+        assert!(acc.rms() <= 0.7, "{name}: RMS {:.2} px", acc.rms());
+        assert!(
+            rep.rate() >= min_rep,
+            "{name}: repeatability {:.2}",
+            rep.rate()
+        );
     }
-    let precision = near_true as f64 / found.max(1) as f64;
-    let recall = recalled as f64 / truths.max(1) as f64;
-    println!(
-        "harris on matte blocks: {found} corners, {truths} true vertices; precision {:.1}%, recall {:.1}% (at 1 px), RMS error of the hits {:.2} px",
-        100.0 * precision,
-        100.0 * recall,
-        (sq / near_true.max(1) as f64).sqrt()
-    );
-    assert!(
-        truths >= 40,
-        "the scene must show enough vertices ({truths})"
-    );
-    // Measured 32% and 53% (docs/BENCHMARKS.md); marking edges instead scores 2% and 15%. The
-    // rest of the detections are real image corners that are no 3-D vertex: T-junctions where a
-    // box meets the far floor edge, and the stair steps of aliased, slightly tilted edges.
-    assert!(precision >= 0.25, "precision {precision:.2}");
-    assert!(recall >= 0.45, "recall {recall:.2}");
 }
 
 /// The obstacle layer at the end of a detour run against the truth: the cells the stack holds

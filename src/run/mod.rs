@@ -41,6 +41,9 @@ pub struct RunOptions {
     pub blind: bool,
     /// Switch the camera model off: no noise, blur, vibration or calibration error.
     pub ideal_cameras: bool,
+    /// The corner detector by name, over the world's `[perception] detector` and the robot
+    /// file's.
+    pub detector: Option<String>,
 }
 
 /// Receives every stereo frame of a run with its truth and the stack's estimate of the robot
@@ -91,6 +94,8 @@ pub struct RunReport {
 /// What the vision stage did over a run (from the stack's own counts; no truth).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct VisionSummary {
+    /// The corner detector, by name.
+    pub detector: String,
     /// Stereo pairs processed.
     pub frames: u64,
     /// Mean corners per left image and verified matches per pair.
@@ -123,6 +128,23 @@ pub fn run_with(
     opts: &RunOptions,
     mut sink: Option<&mut dyn FrameSink>,
 ) -> Result<RunReport, RunError> {
+    // The detector: the run's choice, else the world's, else the robot file's.
+    let tuned;
+    let robot = match opts.detector.as_ref().or(world.detector.as_ref()) {
+        Some(d) if *d != robot.perception.detector => {
+            if !crate::perception::corners::DETECTORS.contains(&d.as_str()) {
+                return Err(RunError::Config(format!(
+                    "unknown corner detector `{d}`; use one of: {}",
+                    crate::perception::corners::DETECTORS.join(", ")
+                )));
+            }
+            let mut r = robot.clone();
+            r.perception.detector = d.clone();
+            tuned = r;
+            &tuned
+        }
+        _ => robot,
+    };
     let control_every = steps_per(world.step_hz, robot.control.rate_hz).ok_or_else(|| {
         RunError::Config(format!(
             "the control rate {} Hz of {} does not divide the physics rate {} Hz of {}: choose rates whose ratio is a whole number",
@@ -218,7 +240,10 @@ pub fn run_with(
     let mut traj_error: Option<FileError> = None;
     let mut interrupted_by_sink = false;
     let mut failure: Option<RunError> = None;
-    let mut vision = VisionSummary::default();
+    let mut vision = VisionSummary {
+        detector: robot.perception.detector.clone(),
+        ..VisionSummary::default()
+    };
 
     while sim.step_index() < total_steps {
         sim.step();

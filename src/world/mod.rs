@@ -208,6 +208,9 @@ pub struct World {
     pub guess_sigma: [f64; 2],
     pub mission: Mission,
     pub expect: Expectations,
+    /// The corner detector this world asks for (`[perception] detector`), over the robot
+    /// file's; `agv run --detector` overrides both.
+    pub detector: Option<String>,
 }
 
 impl World {
@@ -583,7 +586,24 @@ impl Builder<'_> {
             ));
         }
 
+        let detector = match &f.perception {
+            Some(p) => match &p.get_ref().detector {
+                Some(d) if !crate::perception::corners::DETECTORS.contains(&d.as_str()) => {
+                    return Err(self.err(
+                        p,
+                        "perception.detector".into(),
+                        format!(
+                            "unknown corner detector `{d}`; use one of: {}",
+                            crate::perception::corners::DETECTORS.join(", ")
+                        ),
+                    ));
+                }
+                d => d.clone(),
+            },
+            None => None,
+        };
         Ok(World {
+            detector,
             name: f.name,
             description: f.description,
             path: self.path.to_path_buf(),

@@ -20,6 +20,17 @@ pub struct WorldFile {
     pub start: Spanned<StartSpec>,
     pub mission: Spanned<MissionSpec>,
     pub expect: Spanned<ExpectSpec>,
+    /// Choices of the vision stack that this world makes over the robot file's.
+    #[serde(default)]
+    pub perception: Option<Spanned<WorldPerceptionSpec>>,
+}
+
+/// `[perception]` in a world file: what a scenario needs of the vision stack, over the robot's.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldPerceptionSpec {
+    /// The corner detector, by name.
+    pub detector: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -98,7 +98,10 @@ pub const REFINE_RADIUS: isize = 4;
 pub const REFINE_SIGMA: f32 = 2.0;
 /// The refinement needs gradient directions that meet: det / trace² of the window's weighted
 /// gradient matrix at least this (0.25 for two equal eigenvalues). Two edges meeting at 150°
-/// give about 0.06, a straight anti-aliased edge well under 0.01.
+/// give about 0.06, a straight anti-aliased edge well under 0.01. It is also a test of the
+/// corner: Harris on the bench frame (benches/data/left.png) keeps 319 corners at 0.05, 354 at
+/// 0.02, 394 at 0.01 (438 when no corner was dropped); on the `matte` sequence of
+/// examples/corner_suite.rs 0.05 has the best precision and repeatability of the three.
 pub const REFINE_MIN_ISOTROPY: f32 = 0.05;
 
 /// The point nearest, in the least-squares sense, to the lines through each pixel of the window
