@@ -1,16 +1,18 @@
 //! The vision stage on a rendered 640 x 480 stereo pair of the default world (with the robot's
-//! camera noise), stored in `benches/data/` so no GPU is needed: Harris corners on one image, and
-//! stereo matching (NCC mutual best + DGL verification) of 500 corners per image.
+//! camera noise), stored in `benches/data/` so no GPU is needed: each corner detector (Harris,
+//! Wang–Brady, SUSAN) on one image, and stereo matching (NCC mutual best + DGL verification) of
+//! 500 corners per image.
 //!
-//!     cargo bench --bench vision
+//!     cargo bench --profile dev --bench vision
 //!
-//! `python3 benches/opencv_compare.py` times OpenCV's cornerHarris on the same image.
+//! `python3 benches/opencv_compare.py` times OpenCV's cornerHarris, goodFeaturesToTrack and FAST
+//! on the same image beside agv's detectors.
 
 use std::path::{Path, PathBuf};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
-use agv::perception::corners::{CornerDetector, harris::Harris};
+use agv::perception::corners::{self, CornerDetector, DETECTORS, harris::Harris};
 use agv::perception::image::ImageF32;
 use agv::perception::stereo::{StereoMatcher, StereoParams};
 
@@ -25,8 +27,12 @@ fn bench(c: &mut Criterion) {
     let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("benches/data");
     let left = load(&data.join("left.png"));
     let right = load(&data.join("right.png"));
-    let mut harris = Harris::new(Default::default());
-    c.bench_function("harris_640x480", |b| b.iter(|| harris.detect(&left)));
+    for name in DETECTORS {
+        let mut det = corners::by_name(name, 500).expect("a listed detector");
+        c.bench_function(&format!("{}_640x480", name.replace('-', "_")), |b| {
+            b.iter(|| det.detect(&left))
+        });
+    }
     // The stereo figure is for 500 corners per image: a lower threshold fills the cap.
     let mut dense = Harris::new(agv::perception::corners::harris::HarrisParams {
         relative_threshold: 0.001,

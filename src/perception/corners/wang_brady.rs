@@ -148,36 +148,33 @@ fn tangential_second_derivative(
     iy: f32,
     m2: f32,
 ) -> f32 {
-    let c = s.get(x, y);
-    let (sum, r2) = if ix.abs() >= iy.abs() {
-        // The tangent (−iy, ix) is within π/4 of the columns: step one row at a time, moving
-        // −iy/ix columns per row; the arclength per step is |∇I| / |I_x|.
-        let slope = -iy / ix;
-        let at = |k: isize| {
-            // u >= 1 here, so truncation is the floor.
-            let u = x as f32 + k as f32 * slope;
-            let v = (y as isize + k) as usize;
-            let x0 = u as usize;
-            let f = u - x0 as f32;
-            let row = s.row(v);
-            row[x0] + f * (row[x0 + 1] - row[x0])
-        };
-        (2.0 * at(-2) + at(-1) + at(1) + 2.0 * at(2), m2 / (ix * ix))
+    // The tangent (−iy, ix). Within π/4 of the columns (|ix| >= |iy|), step one row at a time
+    // (the major axis) and −iy/ix columns per row (the minor), the arclength per step
+    // |∇I| / |I_x|; else one column at a time and −ix/iy rows per column. Each sample lies
+    // between two pixels one step of the minor axis apart.
+    let w = s.stride as isize;
+    let (major, minor, slope, r2) = if ix.abs() >= iy.abs() {
+        (w, 1, -iy / ix, m2 / (ix * ix))
     } else {
-        // Within π/4 of the rows: step one column at a time, moving −ix/iy rows per column;
-        // the arclength per step is |∇I| / |I_y|.
-        let slope = -ix / iy;
-        let at = |k: isize| {
-            let v = y as f32 + k as f32 * slope;
-            let u = (x as isize + k) as usize;
-            let y0 = v as usize;
-            let f = v - y0 as f32;
-            let (a, b) = (s.get(u, y0), s.get(u, y0 + 1));
-            a + f * (b - a)
-        };
-        (2.0 * at(-2) + at(-1) + at(1) + 2.0 * at(2), m2 / (iy * iy))
+        (1, w, -ix / iy, m2 / (iy * iy))
     };
-    (sum - 6.0 * c) / (9.0 * r2)
+    let d = &s.data;
+    let c = (y as isize) * w + x as isize;
+    let at = |k: isize| sample(d, c, k, major, minor, slope);
+    (2.0 * at(-2) + at(-1) + at(1) + 2.0 * at(2) - 6.0 * d[c as usize]) / (9.0 * r2)
+}
+
+/// I at step k along the tangent from pixel index c: between the two pixels one step of the
+/// minor axis apart that the tangent line passes, linearly interpolated.
+#[inline(always)]
+fn sample(d: &[f32], c: isize, k: isize, major: isize, minor: isize, slope: f32) -> f32 {
+    let off = k as f32 * slope;
+    // off >= -2, so truncation after adding 4 is the floor.
+    let fl = (off + 4.0) as isize - 4;
+    let f = off - fl as f32;
+    let i = (c + k * major + fl * minor) as usize;
+    let (a, b) = (d[i], d[i + minor as usize]);
+    a + f * (b - a)
 }
 
 impl CornerDetector for WangBrady {
