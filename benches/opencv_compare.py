@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
-"""Time agv's Harris against OpenCV's cornerHarris + 3x3 non-maximum suppression on one image,
-single-threaded, in one run (the same machine state for both).
+"""Time agv's corner detectors (Harris, Wang–Brady, SUSAN) against OpenCV's cornerHarris + 3x3
+non-maximum suppression, goodFeaturesToTrack (Shi–Tomasi) and FAST on one image, single-threaded,
+in one run (the same machine state for all), the rounds interleaved and the best median kept.
 
-    python3 benches/opencv_compare.py [IMAGE] [--repeat N] [--agv PATH]
+    python3 benches/opencv_compare.py [IMAGE] [--repeat N] [--rounds R] [--agv PATH]
 
 IMAGE defaults to benches/data/left.png; the agv binary to $CARGO_TARGET_DIR/debug/agv (else
 /var/tmp/agv-target/debug/agv, where scripts/env.sh builds, else target/debug/agv). Needs opencv-python-headless and numpy (scripts/setup.sh --bench installs
-them into /var/tmp/agv-venv). Prints both medians and the ratio agv / OpenCV.
+them into /var/tmp/agv-venv). Prints every median and the ratios of each agv detector to our
+Harris and to OpenCV's cornerHarris.
 """
 import argparse
 import os
@@ -31,10 +33,41 @@ def opencv_harris(img, block=5, ksize=3, k=0.04):
     return np.count_nonzero(keep)
 
 
+def shi_tomasi(img):
+    pts = cv2.goodFeaturesToTrack(img, 500, 0.01, 3)
+    return 0 if pts is None else len(pts)
+
+
+def fast(img):
+    return len(cv2.FastFeatureDetector_create(threshold=20, nonmaxSuppression=True).detect(img))
+
+
+def time_cv(fn, img, repeat):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        n = fn(img)
+        times.append((time.perf_counter() - t) * 1e3)
+    return statistics.median(times), n
+
+
+def time_agv(exe, image, detector, repeat):
+    out = subprocess.run(
+        [exe, "corners", image, "--detector", detector, "--repeat", str(repeat),
+         "--json", os.devnull],
+        capture_output=True, text=True, check=True,
+    )
+    m = re.search(r"median ([0-9.]+) ms", out.stdout)
+    if not m:
+        sys.exit(f"no median in agv's output: {out.stdout} {out.stderr}")
+    return float(m.group(1)), out.stderr.strip()
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("image", nargs="?", default=os.path.join(ROOT, "benches/data/left.png"))
-    ap.add_argument("--repeat", type=int, default=200)
+    ap.add_argument("--repeat", type=int, default=100)
+    ap.add_argument("--rounds", type=int, default=5)
     # scripts/env.sh builds into /var/tmp/agv-target unless CARGO_TARGET_DIR says otherwise.
     target = os.environ.get("CARGO_TARGET_DIR") or (
         "/var/tmp/agv-target" if os.path.isdir("/var/tmp/agv-target") else os.path.join(ROOT, "target")
@@ -46,24 +79,29 @@ def main():
     if img is None:
         sys.exit(f"{a.image}: cannot read the image")
     f = img.astype(np.float32)
-    times = []
-    for _ in range(a.repeat):
-        t = time.perf_counter()
-        n = opencv_harris(f)
-        times.append((time.perf_counter() - t) * 1e3)
-    cv_ms = statistics.median(times)
-    out = subprocess.run(
-        [a.agv, "corners", a.image, "--repeat", str(a.repeat), "--json", os.devnull],
-        capture_output=True, text=True, check=True,
-    )
-    m = re.search(r"median ([0-9.]+) ms", out.stdout)
-    if not m:
-        sys.exit(f"no median in agv's output: {out.stdout} {out.stderr}")
-    agv_ms = float(m.group(1))
-    print(f"image            {a.image} ({img.shape[1]}x{img.shape[0]})")
-    print(f"opencv {cv2.__version__:<9} cornerHarris + 3x3 NMS: median {cv_ms:.3f} ms ({n} maxima), 1 thread")
-    print(f"agv harris       median {agv_ms:.3f} ms ({out.stderr.strip()})")
-    print(f"ratio agv/opencv {agv_ms / cv_ms:.2f}")
+    cv = {"cornerHarris + 3x3 NMS": (opencv_harris, f), "goodFeaturesToTrack": (shi_tomasi, img),
+          "FAST-9": (fast, img)}
+    ours = ["harris", "wang-brady", "susan"]
+    best = {}
+    info = {}
+    # Interleaved rounds: a slow spell of the machine hits every detector alike.
+    for _ in range(a.rounds):
+        for name, (fn, im) in cv.items():
+            ms, n = time_cv(fn, im, a.repeat)
+            best[name] = min(best.get(name, ms), ms)
+            info[name] = f"{n} corners"
+        for d in ours:
+            ms, note = time_agv(a.agv, a.image, d, a.repeat)
+            best[d] = min(best.get(d, ms), ms)
+            info[d] = note
+    print(f"image  {a.image} ({img.shape[1]}x{img.shape[0]}), opencv {cv2.__version__}, 1 thread, "
+          f"best of {a.rounds} medians of {a.repeat}")
+    for name in list(cv) + ours:
+        extra = ""
+        if name in ours:
+            extra = (f"  {best[name] / best['harris']:.2f}x agv harris, "
+                     f"{best[name] / best['cornerHarris + 3x3 NMS']:.2f}x cornerHarris")
+        print(f"{name:<24} {best[name]:7.3f} ms  ({info[name]}){extra}")
 
 
 if __name__ == "__main__":
