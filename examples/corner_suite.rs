@@ -217,9 +217,17 @@ fn run() -> Result<(), String> {
         );
     }
     println!(
-        "\n(truth: {} visible box vertices in the {} `matte` frames)\n",
+        "\n(truth: {} visible box vertices in the {} `matte` frames; mean offset of the hits, x and y, px:{})\n",
         table[&(DETECTORS[0].to_string(), robot_ci)].0.truths,
-        scenes[0].frames.len()
+        scenes[0].frames.len(),
+        detections
+            .keys()
+            .map(|n| {
+                let b = table[&(n.clone(), robot_ci)].0.bias();
+                format!(" {n} {:+.2} {:+.2}", b[0], b[1])
+            })
+            .collect::<Vec<_>>()
+            .join(",")
     );
     println!(
         "How each degrades: precision / recall / RMS px on `matte`, repeatability on `aisle`:\n"

@@ -19,6 +19,8 @@ pub struct Accuracy {
     pub recalled: usize,
     /// Sum of the squared distances of the hits to their nearest true corner, px².
     pub sq_error: f64,
+    /// Sum of the hits' offsets (detection − truth), px: a systematic bias shows here.
+    pub sum_offset: [f64; 2],
 }
 
 impl Accuracy {
@@ -27,13 +29,15 @@ impl Accuracy {
         let dist = |c: &Corner, t: &[f64; 2]| (c.x as f64 - t[0]).hypot(c.y as f64 - t[1]);
         self.found += found.len();
         for c in found {
-            let d = truth
+            let nearest = truth
                 .iter()
-                .map(|t| dist(c, t))
-                .fold(f64::INFINITY, f64::min);
-            if d <= tol {
+                .map(|t| (dist(c, t), t))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            if let Some((d, t)) = nearest.filter(|(d, _)| *d <= tol) {
                 self.hits += 1;
                 self.sq_error += d * d;
+                self.sum_offset[0] += c.x as f64 - t[0];
+                self.sum_offset[1] += c.y as f64 - t[1];
             }
         }
         self.truths += truth.len();
@@ -49,6 +53,12 @@ impl Accuracy {
 
     pub fn recall(&self) -> f64 {
         self.recalled as f64 / self.truths.max(1) as f64
+    }
+
+    /// Mean offset of the hits from their true corners (x, y), px.
+    pub fn bias(&self) -> [f64; 2] {
+        let n = self.hits.max(1) as f64;
+        [self.sum_offset[0] / n, self.sum_offset[1] / n]
     }
 
     /// RMS distance of the hits from their true corners, px.

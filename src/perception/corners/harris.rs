@@ -5,7 +5,7 @@
 //! count with spatial spread.
 
 use super::{
-    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first,
+    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first, vmax,
 };
 use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
 
@@ -225,26 +225,6 @@ impl Harris {
             }
         }
     }
-}
-
-/// The largest value of `xs` (f32::MIN if empty), in eight independent lanes so that it
-/// vectorises (a single running maximum is a serial dependency chain). The response has no NaN.
-#[inline(always)]
-fn vmax(xs: &[f32]) -> f32 {
-    let mut m = [f32::MIN; 8];
-    let mut chunks = xs.chunks_exact(8);
-    for c in &mut chunks {
-        for i in 0..8 {
-            m[i] = if c[i] > m[i] { c[i] } else { m[i] };
-        }
-    }
-    let mut best = f32::MIN;
-    for &v in m.iter().chain(chunks.remainder()) {
-        if v > best {
-            best = v;
-        }
-    }
-    best
 }
 
 impl CornerDetector for Harris {

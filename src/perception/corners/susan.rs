@@ -361,13 +361,20 @@ impl CornerDetector for Susan {
         self.response.data.fill(0.0);
         // The pixels that respond, in raster order.
         let mut marked = Vec::new();
+        let gi = g as i16;
         for y in 5..h - 5 {
-            let row = &self.moments[N][y * w..(y + 1) * w];
-            for (x, &n) in row.iter().enumerate().take(w - 5).skip(5) {
-                let n = n as u16;
-                if n < g && self.passes_tests(w, x, y) {
-                    self.response.data[y * w + x] = (g - n) as f32 / 255.0;
-                    marked.push((x, y));
+            let row = &self.moments[N][y * w + 5..(y + 1) * w - 5];
+            // Most pixels are far above g: skip runs of 16 whose smallest area is not below.
+            for (c, chunk) in row.chunks(16).enumerate() {
+                if chunk.iter().fold(i16::MAX, |m, &v| m.min(v)) >= gi {
+                    continue;
+                }
+                for (i, &n) in chunk.iter().enumerate() {
+                    let x = 5 + 16 * c + i;
+                    if n < gi && self.passes_tests(w, x, y) {
+                        self.response.data[y * w + x] = (g - n as u16) as f32 / 255.0;
+                        marked.push((x, y));
+                    }
                 }
             }
         }

@@ -22,7 +22,7 @@
 //! refinement all detectors share ([`super::refine_forstner`]).
 
 use super::{
-    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first,
+    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first, vmax,
 };
 use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
 
@@ -192,21 +192,31 @@ impl CornerDetector for WangBrady {
         let mut cands = Vec::new();
         for y in 3..h - 3 {
             let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
-            for x in 3..w - 3 {
-                let v = row[x];
-                if v <= 0.0 {
+            let mut start = 3;
+            while start < w - 3 {
+                let end = (start + 16).min(w - 3);
+                let run = start..end;
+                start = end;
+                // Most of the score is zero: skip runs of 16 with nothing in them.
+                if vmax(&row[run.clone()]) <= 0.0 {
                     continue;
                 }
-                let before = [up[x - 1], up[x], up[x + 1], row[x - 1]];
-                let after = [row[x + 1], down[x - 1], down[x], down[x + 1]];
-                if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
-                    continue;
+                for x in run {
+                    let v = row[x];
+                    if v <= 0.0 {
+                        continue;
+                    }
+                    let before = [up[x - 1], up[x], up[x + 1], row[x - 1]];
+                    let after = [row[x + 1], down[x - 1], down[x], down[x + 1]];
+                    if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
+                        continue;
+                    }
+                    cands.push(Corner {
+                        x: x as f32 + parabola_peak(row[x - 1], v, row[x + 1]),
+                        y: y as f32 + parabola_peak(up[x], v, down[x]),
+                        score: v,
+                    });
                 }
-                cands.push(Corner {
-                    x: x as f32 + parabola_peak(row[x - 1], v, row[x + 1]),
-                    y: y as f32 + parabola_peak(up[x], v, down[x]),
-                    score: v,
-                });
             }
         }
         sort_best_first(&mut cands);
