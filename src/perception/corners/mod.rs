@@ -126,6 +126,9 @@ pub fn refine_forstner(
     let (w, h) = (img.width as isize, img.height as isize);
     let side = (2 * radius + 1) as usize;
     debug_assert_eq!(wts.len(), side * side);
+    if side > 16 {
+        return None;
+    }
     let (mut x, mut y) = (x0, y0);
     for _ in 0..3 {
         let (cx, cy) = (x.round() as isize, y.round() as isize);
@@ -133,44 +136,40 @@ pub fn refine_forstner(
         if cx - radius < 1 || cy - radius < 1 || cx + radius >= w - 1 || cy + radius >= h - 1 {
             return None;
         }
-        let (mut a, mut b, mut c, mut bx, mut by) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
         let x_first = (cx - radius) as usize;
+        // Per-lane sums over the window's columns (16 lanes, the unused ones weighted 0), so
+        // the loop is element-wise and vectorises; the lanes are added up at the end.
+        const L: usize = 16;
+        let mut acc = [[0.0f32; L]; 5];
+        let pu: [f32; L] = std::array::from_fn(|i| i as f32);
         for j in 0..side {
             let v = (cy - radius) as usize + j;
             // The window's row and the rows above and below, one pixel wider each side.
             let span = x_first - 1..x_first + side + 1;
-            let (up, row, down) = (
-                &img.row(v - 1)[span.clone()],
-                &img.row(v)[span.clone()],
-                &img.row(v + 1)[span],
-            );
-            let wrow = &wts[j * side..(j + 1) * side];
+            let (mut up, mut row, mut down) = ([0.0f32; L + 2], [0.0f32; L + 2], [0.0f32; L + 2]);
+            up[..side + 2].copy_from_slice(&img.row(v - 1)[span.clone()]);
+            row[..side + 2].copy_from_slice(&img.row(v)[span.clone()]);
+            down[..side + 2].copy_from_slice(&img.row(v + 1)[span]);
+            let mut wt = [0.0f32; L];
+            wt[..side].copy_from_slice(&wts[j * side..(j + 1) * side]);
             let pv = j as f32;
-            let (mut ra, mut rb, mut rc, mut rbx, mut rby) =
-                (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
-            for i in 0..side {
+            for i in 0..L {
                 let gx = 3.0 * (up[i + 2] - up[i])
                     + 10.0 * (row[i + 2] - row[i])
                     + 3.0 * (down[i + 2] - down[i]);
                 let gy = 3.0 * (down[i] - up[i])
                     + 10.0 * (down[i + 1] - up[i + 1])
                     + 3.0 * (down[i + 2] - up[i + 2]);
-                let wt = wrow[i];
-                let (xx, yy, xy) = (wt * gx * gx, wt * gy * gy, wt * gx * gy);
+                let (xx, yy, xy) = (wt[i] * gx * gx, wt[i] * gy * gy, wt[i] * gx * gy);
                 // Positions relative to the window's corner keep the f32 sums small.
-                let pu = i as f32;
-                ra += xx;
-                rb += yy;
-                rc += xy;
-                rbx += xx * pu + xy * pv;
-                rby += xy * pu + yy * pv;
+                acc[0][i] += xx;
+                acc[1][i] += yy;
+                acc[2][i] += xy;
+                acc[3][i] += xx * pu[i] + xy * pv;
+                acc[4][i] += xy * pu[i] + yy * pv;
             }
-            a += ra as f64;
-            b += rb as f64;
-            c += rc as f64;
-            bx += rbx as f64;
-            by += rby as f64;
         }
+        let [a, b, c, bx, by] = acc.map(|lanes| lanes.iter().map(|&v| v as f64).sum::<f64>());
         let det = a * b - c * c;
         if det <= REFINE_MIN_ISOTROPY as f64 * (a + b) * (a + b) {
             return None;

@@ -187,20 +187,17 @@ impl Susan {
     unsafe fn moments_row_avx2<const K: usize>(&mut self, w: usize, y: usize) {
         use std::arch::x86_64::*;
         let mut tables = [_mm256_setzero_si256(); K];
-        let mut starts = [_mm256_setzero_si256(); K];
-        for (k, (t, s)) in tables.iter_mut().zip(starts.iter_mut()).enumerate() {
+        for (k, t) in tables.iter_mut().enumerate() {
             let mut b = [0u8; 16];
             for (i, v) in b.iter_mut().enumerate() {
                 *v = self.lut[(16 * k + i).min(255)];
             }
             // SAFETY: b is 16 bytes.
             *t = _mm256_broadcastsi128_si256(unsafe { _mm_loadu_si128(b.as_ptr() as *const _) });
-            *s = _mm256_set1_epi8((16 * k) as u8 as i8);
         }
         let g = self.gray.as_ptr();
         let zero = _mm256_setzero_si256();
         let bias = _mm256_set1_epi8(0x70);
-        let vcap = _mm256_set1_epi8(self.lut_len as u8 as i8);
         let (x0, x1) = (3, w - 3);
         let mut x = x0;
         while x < x1 {
@@ -216,10 +213,8 @@ impl Susan {
             unsafe fn row<const HW: isize, const K: usize>(
                 p: *const u8,
                 i0: __m256i,
-                vcap: __m256i,
                 bias: __m256i,
                 tables: &[__m256i; K],
-                starts: &[__m256i; K],
             ) -> [[__m256i; 2]; 3] {
                 let zero = _mm256_setzero_si256();
                 // The similarities c of the 32 nuclei to their pixel at dx.
@@ -227,10 +222,15 @@ impl Susan {
                     // SAFETY: the caller's block and mask lie inside the image.
                     let v = unsafe { _mm256_loadu_si256(p.offset(dx) as *const _) };
                     let d = _mm256_or_si256(_mm256_subs_epu8(v, i0), _mm256_subs_epu8(i0, v));
-                    let idx = _mm256_min_epu8(d, vcap);
-                    let mut c = zero;
-                    for k in 0..K {
-                        let j = _mm256_adds_epu8(_mm256_sub_epi8(idx, starts[k]), bias);
+                    // Slice k serves d in 16k..16k+16: d - 16k + 0x70 (saturating) keeps the low
+                    // nibble there and sets bit 7 (pshufb's zero) everywhere else, also where
+                    // the subtraction wrapped; every d past the last slice has c = 0.
+                    let mut c = _mm256_shuffle_epi8(tables[0], _mm256_adds_epu8(d, bias));
+                    // A plain index loop: iterator adapters are not inlined into this AVX2 code.
+                    #[allow(clippy::needless_range_loop)]
+                    for k in 1..K {
+                        let j = _mm256_sub_epi8(d, _mm256_set1_epi8((16 * k) as u8 as i8));
+                        let j = _mm256_adds_epu8(j, bias);
                         c = _mm256_or_si256(c, _mm256_shuffle_epi8(tables[k], j));
                     }
                     c
@@ -270,9 +270,9 @@ impl Susan {
                 let p = unsafe { g.add((y as isize + dy) as usize * w + xs) };
                 let [r, sx, sxx] = unsafe {
                     match hw {
-                        1 => row::<1, K>(p, i0, vcap, bias, &tables, &starts),
-                        2 => row::<2, K>(p, i0, vcap, bias, &tables, &starts),
-                        _ => row::<3, K>(p, i0, vcap, bias, &tables, &starts),
+                        1 => row::<1, K>(p, i0, bias, &tables),
+                        2 => row::<2, K>(p, i0, bias, &tables),
+                        _ => row::<3, K>(p, i0, bias, &tables),
                     }
                 };
                 let (fy, fyy) = (
