@@ -35,13 +35,15 @@ if ! command -v python3 >/dev/null || ! python3 -c 'import venv, ensurepip' 2>/d
     apt_install python3 python3-venv python3-pip
 fi
 
-if ! "$VENV/bin/rerun" --version 2>/dev/null | grep -q "rerun-cli $RERUN_VERSION"; then
+# The version is read whole before grep: `grep -q` closing the pipe early makes rerun panic on
+# a broken pipe (harmless, but it prints a backtrace into the log).
+if ! "$VENV/bin/rerun" --version 2>/dev/null | grep "rerun-cli $RERUN_VERSION" >/dev/null; then
     echo "setup: installing rerun-sdk $RERUN_VERSION into $VENV"
     python3 -m venv "$VENV"
     "$VENV/bin/pip" install -q --disable-pip-version-check "rerun-sdk==$RERUN_VERSION"
 fi
 "$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
-echo "setup: $("$VENV/bin/rerun" --version | head -n 1 | cut -d" " -f1-2) at $VENV/bin/rerun"
+echo "setup: $("$VENV/bin/rerun" --version | sed -n 1p | cut -d" " -f1-2) at $VENV/bin/rerun"
 
 # `scripts/setup.sh --bench`: OpenCV and matplotlib for the comparison scripts under benches/.
 if [[ "${1:-}" == "--bench" ]] && ! "$VENV/bin/python" -c 'import cv2, numpy, matplotlib' 2>/dev/null; then
