@@ -72,6 +72,8 @@ pub struct Harris {
     yy: ImageF32,
     xy: ImageF32,
     response: ImageF32,
+    /// The largest response of the last image, found while it was computed.
+    max_response: f32,
     /// Padded product rows and column accumulators of the integration passes.
     rows: Vec<f32>,
     acc: Vec<f32>,
@@ -94,6 +96,7 @@ impl Harris {
             yy: e(),
             xy: e(),
             response: e(),
+            max_response: f32::MIN,
             rows: Vec::new(),
             acc: Vec::new(),
             edge_ok: Vec::new(),
@@ -187,6 +190,7 @@ impl Harris {
         let (sb, sc) = rest.split_at_mut(w);
         let resp = self.params.response;
         let iso = self.params.min_isotropy;
+        let mut max = f32::MIN;
         for y in 0..h {
             for (acc, src) in [
                 (&mut *sa, &self.xx),
@@ -223,7 +227,76 @@ impl Harris {
                 // The edge test, applied to the maxima after suppression.
                 *f = (det >= iso * tr * tr) as u8;
             }
+            max = max.max(vmax(out));
         }
+        self.max_response = max;
+    }
+
+    /// The 3 x 3 maxima above `thresh` that pass the edge test, with their quadratic subpixel
+    /// offsets, `border` pixels off the image's edge.
+    fn maxima(&self, thresh: f32, border: usize) -> Vec<Corner> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.maxima_avx2(thresh, border) };
+        }
+        self.maxima_impl(thresh, border)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn maxima_avx2(&self, thresh: f32, border: usize) -> Vec<Corner> {
+        self.maxima_impl(thresh, border)
+    }
+
+    #[inline(always)]
+    fn maxima_impl(&self, thresh: f32, border: usize) -> Vec<Corner> {
+        let r = &self.response;
+        let (w, h) = (r.width, r.height);
+        let mut cands = Vec::new();
+        let n = w - 2 * border;
+        let mut mask = vec![0u8; n];
+        for y in border..h - border {
+            let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
+            // Element-wise over the row, so it vectorises: above the threshold, a strict maximum
+            // against the neighbours before it and non-strict against those after (one pixel
+            // wins a plateau, deterministically), and through the edge test.
+            let x0 = border;
+            let ok = &self.edge_ok[y * w + x0..y * w + x0 + n];
+            for (i, m) in mask.iter_mut().enumerate() {
+                let x = x0 + i;
+                let v = row[x];
+                let keep = (v > thresh)
+                    & (up[x - 1] < v)
+                    & (up[x] < v)
+                    & (up[x + 1] < v)
+                    & (row[x - 1] < v)
+                    & (row[x + 1] <= v)
+                    & (down[x - 1] <= v)
+                    & (down[x] <= v)
+                    & (down[x + 1] <= v);
+                *m = keep as u8 & ok[i];
+            }
+            // The few survivors, eight flags at a time.
+            for (c, chunk) in mask.chunks(8).enumerate() {
+                if chunk.iter().all(|&m| m == 0) {
+                    continue;
+                }
+                for (j, &m) in chunk.iter().enumerate() {
+                    if m == 0 {
+                        continue;
+                    }
+                    let x = x0 + 8 * c + j;
+                    let v = row[x];
+                    cands.push(Corner {
+                        x: x as f32 + parabola_peak(row[x - 1], v, row[x + 1]),
+                        y: y as f32 + parabola_peak(up[x], v, down[x]),
+                        score: v,
+                    });
+                }
+            }
+        }
+        cands
     }
 }
 
@@ -238,50 +311,11 @@ impl CornerDetector for Harris {
             return Vec::new();
         }
         self.compute_response(img);
-        let r = &self.response;
-        let max = vmax(&r.data);
-        let thresh = (self.params.relative_threshold * max).max(self.params.absolute_threshold);
+        let thresh = (self.params.relative_threshold * self.max_response)
+            .max(self.params.absolute_threshold);
         // Skip a border where the smoothing saw clamped pixels.
-        let border = (self.gi.radius / 2 + 1).max(1).min(w / 2).min(h / 2);
-        let mut cands = Vec::new();
-        for y in border.max(1)..h - border.max(1) {
-            let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
-            let (x0, x1) = (border.max(1), w - border.max(1));
-            // Most pixels are far below the threshold: skip runs of 32 whose maximum is.
-            let mut chunk = x0;
-            while chunk < x1 {
-                let end = (chunk + 32).min(x1);
-                if vmax(&row[chunk..end]) <= thresh {
-                    chunk = end;
-                    continue;
-                }
-                let start = chunk;
-                chunk = end;
-                for x in start..end {
-                    let v = row[x];
-                    if v <= thresh {
-                        continue;
-                    }
-                    // Strict maximum against the neighbours before it, non-strict after: one pixel
-                    // wins a plateau, deterministically.
-                    let before = [up[x - 1], up[x], up[x + 1], row[x - 1]];
-                    let after = [row[x + 1], down[x - 1], down[x], down[x + 1]];
-                    if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
-                        continue;
-                    }
-                    if self.edge_ok[y * w + x] == 0 {
-                        continue;
-                    }
-                    let dx = parabola_peak(row[x - 1], v, row[x + 1]);
-                    let dy = parabola_peak(up[x], v, down[x]);
-                    cands.push(Corner {
-                        x: x as f32 + dx,
-                        y: y as f32 + dy,
-                        score: v,
-                    });
-                }
-            }
-        }
+        let border = (self.gi.radius / 2 + 1).max(1).min(w / 2).min(h / 2).max(1);
+        let mut cands = self.maxima(thresh, border);
         sort_best_first(&mut cands);
         let (bx, by) = self.params.buckets;
         let mut out = select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1));
