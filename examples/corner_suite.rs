@@ -27,7 +27,8 @@ use std::path::{Path, PathBuf};
 
 use agv::math::Pose2;
 use agv::perception::corners::eval::{Accuracy, Repeatability};
-use agv::perception::corners::{self, Corner, DETECTORS};
+use agv::perception::corners::wang_brady::{WangBrady, WangBradyParams};
+use agv::perception::corners::{self, Corner, CornerDetector, DETECTORS};
 use agv::perception::image::ImageF32;
 use agv::render::truth;
 use agv::render::{Renderer, View};
@@ -153,13 +154,26 @@ fn run() -> Result<(), String> {
 
     // Detections per detector name.
     let mut detections: BTreeMap<String, Detections> = BTreeMap::new();
-    for name in DETECTORS {
-        let mut det = corners::by_name(name, 500).expect("a listed detector");
+    // Every detector by name, and Wang–Brady with the later published measure Γ.
+    let mut detectors: Vec<(String, Box<dyn CornerDetector>)> = DETECTORS
+        .iter()
+        .map(|n| {
+            (
+                n.to_string(),
+                corners::by_name(n, 500).expect("a listed detector"),
+            )
+        })
+        .collect();
+    detectors.push((
+        "wang-brady gamma".into(),
+        Box::new(WangBrady::new(WangBradyParams::gamma())),
+    ));
+    for (name, det) in &mut detectors {
         let out = images
             .iter()
             .map(|(key, img)| (*key, det.detect(img)))
             .collect();
-        detections.insert(name.to_string(), out);
+        detections.insert(name.clone(), out);
     }
     if let Some(dir) = &opencv {
         for (name, out) in run_opencv(dir, &root, &conditions, &scenes, &images)? {

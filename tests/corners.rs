@@ -6,7 +6,7 @@
 
 use std::f32::consts::PI;
 
-use agv::perception::corners::{self, Corner, DETECTORS, synthetic};
+use agv::perception::corners::{self, Corner, CornerDetector, DETECTORS, synthetic, wang_brady};
 use agv::perception::image::ImageF32;
 
 struct Case {
@@ -126,8 +126,18 @@ fn score(found: &[Corner], truth: &[(f32, f32)]) -> (f32, Vec<Corner>) {
 fn every_detector_finds_the_synthetic_corners_within_half_a_pixel_and_nothing_else() {
     let cases = cases();
     let mut failures = Vec::new();
-    for name in DETECTORS {
-        let mut det = corners::by_name(name, 500).expect("detector");
+    // Every detector by name, and Wang–Brady with the later published measure Γ.
+    let mut detectors: Vec<(String, Box<dyn CornerDetector>)> = DETECTORS
+        .iter()
+        .map(|n| (n.to_string(), corners::by_name(n, 500).expect("detector")))
+        .collect();
+    detectors.push((
+        "wang-brady Γ".into(),
+        Box::new(wang_brady::WangBrady::new(
+            wang_brady::WangBradyParams::gamma(),
+        )),
+    ));
+    for (name, det) in &mut detectors {
         let (mut worst_all, mut sq, mut n) = (0.0f32, 0.0f64, 0usize);
         for case in &cases {
             let found = det.detect(&case.img);
@@ -157,7 +167,7 @@ fn every_detector_finds_the_synthetic_corners_within_half_a_pixel_and_nothing_el
             }
         }
         println!(
-            "{name:<11} {} cases: worst error {worst_all:.3} px, RMS {:.3} px over {n} corners",
+            "{name:<13} {} cases: worst error {worst_all:.3} px, RMS {:.3} px over {n} corners",
             cases.len(),
             (sq / n.max(1) as f64).sqrt()
         );

@@ -63,6 +63,22 @@ impl Default for WangBradyParams {
     }
 }
 
+impl WangBradyParams {
+    /// The defaults with the measure Γ = (D²ₜI)² − s |∇I|² in place of the seed's test: s = ω²
+    /// of the default ω and no floor, so the same pixels pass as with the seed's test and Γ
+    /// decides the maxima. (A floor of 0.25 gray level² / px⁴ already loses the 135° corners of
+    /// contrast 40 in `tests/corners.rs`.)
+    pub fn gamma() -> WangBradyParams {
+        WangBradyParams {
+            measure: Measure::Gamma {
+                s: 0.0625,
+                threshold: 0.0,
+            },
+            ..Default::default()
+        }
+    }
+}
+
 /// A Wang–Brady detector with its working buffers.
 pub struct WangBrady {
     pub params: WangBradyParams,
