@@ -174,3 +174,31 @@ fn every_detector_finds_the_synthetic_corners_within_half_a_pixel_and_nothing_el
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// A detector keeps its buffers between frames, never its results: after frames of other sizes
+/// and content (the same pixel count in another shape among them), the same image gives the
+/// same corners, bit for bit, as a fresh detector gives.
+#[test]
+fn detectors_reuse_buffers_without_carrying_state() {
+    let a = synthetic::checkerboard(96, 64, 12.0, (5.3, 4.8), 30.0, 220.0);
+    let (b, _) = synthetic::rotated_squares(64, 96, &[(32.0, 48.0)], 30.0, 0.4, 180.0, 50.0);
+    let c = synthetic::l_junction(80, (40.2, 39.7), 1.2, 0.5, 60.0, 190.0);
+    let bits = |cs: &[Corner]| {
+        cs.iter()
+            .map(|c| (c.x.to_bits(), c.y.to_bits(), c.score.to_bits()))
+            .collect::<Vec<_>>()
+    };
+    for name in DETECTORS {
+        let fresh = bits(&corners::by_name(name, 500).expect("detector").detect(&a));
+        assert!(
+            fresh.len() >= 20,
+            "{name}: {} corners on the checkerboard",
+            fresh.len()
+        );
+        let mut det = corners::by_name(name, 500).expect("detector");
+        for img in [&a, &b, &c, &b, &a] {
+            det.detect(img);
+        }
+        assert_eq!(bits(&det.detect(&a)), fresh, "{name}");
+    }
+}
