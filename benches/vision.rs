@@ -1,7 +1,7 @@
 //! The vision stage on a rendered 640 x 480 stereo pair of the default world (with the robot's
 //! camera noise), stored in `benches/data/` so no GPU is needed: each corner detector (Harris,
-//! Wang–Brady, SUSAN) on one image, and stereo matching (NCC mutual best + DGL verification) of
-//! 500 corners per image.
+//! Wang–Brady, SUSAN) on one image, Canny edges linked into contours on it, and stereo matching
+//! (NCC mutual best + DGL verification) of 500 corners per image.
 //!
 //!     cargo bench --profile dev --bench vision
 //!
@@ -33,6 +33,12 @@ fn bench(c: &mut Criterion) {
             b.iter(|| det.detect(&left))
         });
     }
+    let mut canny = agv::perception::edges::Canny::new(Default::default());
+    let n = canny.contours(&left).len();
+    eprintln!("{n} contours");
+    c.bench_function("canny_contours_640x480", |b| {
+        b.iter(|| canny.contours(&left))
+    });
     // The stereo figure is for 500 corners per image: a lower threshold fills the cap.
     let mut dense = Harris::new(agv::perception::corners::harris::HarrisParams {
         relative_threshold: 0.001,

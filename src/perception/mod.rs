@@ -1,9 +1,12 @@
 //! The vision code of Brady & Wang, on plain image buffers: no simulator, GPU or window. Usable on
-//! a user's own images (`agv corners`).
+//! a user's own images (`agv corners`, `agv stereo`).
 //!
-//! So far: the image core (`image`), Harris corners (`corners::harris`) and sparse stereo with
-//! DGL verification (`stereo`). DROID, optic flow and time to contact follow (see the open issues).
+//! So far: the image core (`image`), corners by Harris, Wang–Brady and SUSAN behind one interface
+//! (`corners`), sparse stereo with DGL verification (`stereo`), and Canny edges linked into
+//! contours broken at junctions (`edges`, the first step of the seed's edge-based optic flow).
+//! The flow itself, DROID and time to contact follow (see the open issues).
 
 pub mod corners;
+pub mod edges;
 pub mod image;
 pub mod stereo;
