@@ -11,7 +11,7 @@
 //! three or more is a junction: every contour that reaches it ends there. Chains without ends are
 //! closed contours.
 
-use super::image::{Gaussian, ImageF32, gaussian_blur, gradients};
+use super::image::{Gaussian, ImageF32, gaussian_blur, gradients, vmax};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct CannyParams {
@@ -114,6 +114,10 @@ pub struct Canny {
     state: Vec<u8>,
     /// Index into the edgels of each kept pixel.
     index: Vec<u32>,
+    /// The pixel of each edgel (raster order).
+    cand: Vec<usize>,
+    /// Per pixel, its place among the linked pixels (NONE elsewhere; reset after each frame).
+    slot: Vec<u32>,
 }
 
 const NONE: u32 = u32::MAX;
@@ -131,6 +135,8 @@ impl Canny {
             mag: e(),
             state: Vec::new(),
             index: Vec::new(),
+            cand: Vec::new(),
+            slot: Vec::new(),
         }
     }
 
@@ -178,6 +184,7 @@ impl Canny {
         self.state.resize(w * h, 0);
         self.index.clear();
         self.index.resize(w * h, NONE);
+        self.cand.clear();
         let m = &self.mag;
         let mut edgels = Vec::new();
         // Off the border by the smoothing's radius and the two pixels of the gradient and the
@@ -193,8 +200,21 @@ impl Canny {
         // tan(22.5°): beyond it the gradient is nearer a diagonal than an axis.
         const T: f32 = 0.414_213_56;
         for y in b..h - b {
+            let mrow = m.row(y);
+            let mut skip_to = 0;
             for x in b..w - b {
-                let v = m.get(x, y);
+                // Most of the image is below `low`: skip runs of 16 that are all below.
+                if x < skip_to {
+                    continue;
+                }
+                if (x - b) % 16 == 0 {
+                    let end = (x + 16).min(w - b);
+                    if vmax(&mrow[x..end]) < self.params.low {
+                        skip_to = end;
+                        continue;
+                    }
+                }
+                let v = mrow[x];
                 if v < self.params.low {
                     continue;
                 }
@@ -231,6 +251,7 @@ impl Canny {
                 };
                 self.state[y * w + x] = 1;
                 self.index[y * w + x] = edgels.len() as u32;
+                self.cand.push(y * w + x);
                 edgels.push(Edgel {
                     x: x as f32 + t * dx as f32,
                     y: y as f32 + t * dy as f32,
@@ -246,7 +267,8 @@ impl Canny {
     /// Keep the maxima 8-connected to one above `high`.
     fn hysteresis(&mut self, w: usize, h: usize) {
         let mut stack = Vec::new();
-        for i in 0..w * h {
+        for k in 0..self.cand.len() {
+            let i = self.cand[k];
             if self.state[i] == 1 && self.mag.data[i] >= self.params.high {
                 self.state[i] = 2;
                 stack.push(i);
@@ -342,11 +364,21 @@ impl Canny {
         out
     }
 
-    fn link(&self, w: usize, h: usize, edgels: &[Edgel]) -> Vec<Contour> {
+    fn link(&mut self, w: usize, h: usize, edgels: &[Edgel]) -> Vec<Contour> {
         let n = w * h;
+        let mut slot = std::mem::take(&mut self.slot);
+        if slot.len() != n {
+            slot.clear();
+            slot.resize(n, NONE);
+        }
         let mut g = Graph {
-            pixels: (0..n).filter(|&i| self.state[i] == 2).collect(),
-            slot: vec![NONE; n],
+            pixels: self
+                .cand
+                .iter()
+                .copied()
+                .filter(|&i| self.state[i] == 2)
+                .collect(),
+            slot,
             lists: Vec::new(),
         };
         let mut links = Vec::with_capacity(8);
@@ -413,6 +445,11 @@ impl Canny {
             }
             out.push((c, closed, [End::Free, End::Free]));
         }
+        // Give the slot buffer back, cleared where it was set.
+        for &p in &g.pixels {
+            g.slot[p] = NONE;
+        }
+        self.slot = g.slot;
         out.into_iter()
             .filter(|(c, _, _)| c.len() >= self.params.min_edgels)
             .map(|(c, closed, ends)| {

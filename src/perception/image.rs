@@ -131,6 +131,26 @@ fn to_u8_impl(src: &ImageF32, dst: &mut [u8]) {
     }
 }
 
+/// The largest value of `xs` (f32::MIN if empty), in eight independent lanes so that it
+/// vectorises (a single running maximum is a serial dependency chain). The response has no NaN.
+#[inline(always)]
+pub fn vmax(xs: &[f32]) -> f32 {
+    let mut m = [f32::MIN; 8];
+    let mut chunks = xs.chunks_exact(8);
+    for c in &mut chunks {
+        for i in 0..8 {
+            m[i] = if c[i] > m[i] { c[i] } else { m[i] };
+        }
+    }
+    let mut best = f32::MIN;
+    for &v in m.iter().chain(chunks.remainder()) {
+        if v > best {
+            best = v;
+        }
+    }
+    best
+}
+
 /// A normalised 1-D Gaussian, truncated at 3 sigma.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gaussian {

@@ -8,6 +8,7 @@ pub mod synthetic;
 pub mod wang_brady;
 
 use super::image::ImageF32;
+pub(crate) use super::image::vmax;
 
 /// A detected corner: subpixel position (pixel centres at integers) and the detector's score.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -221,26 +222,6 @@ pub fn refine_corners(img: &ImageF32, cands: &mut Vec<Corner>) {
         },
     );
     suppress_duplicates(cands, 1.0);
-}
-
-/// The largest value of `xs` (f32::MIN if empty), in eight independent lanes so that it
-/// vectorises (a single running maximum is a serial dependency chain). The response has no NaN.
-#[inline(always)]
-pub(crate) fn vmax(xs: &[f32]) -> f32 {
-    let mut m = [f32::MIN; 8];
-    let mut chunks = xs.chunks_exact(8);
-    for c in &mut chunks {
-        for i in 0..8 {
-            m[i] = if c[i] > m[i] { c[i] } else { m[i] };
-        }
-    }
-    let mut best = f32::MIN;
-    for &v in m.iter().chain(chunks.remainder()) {
-        if v > best {
-            best = v;
-        }
-    }
-    best
 }
 
 /// Offset of the vertex of the parabola through (-1, a), (0, b), (1, c), clamped to half a pixel.
