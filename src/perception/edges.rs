@@ -145,6 +145,11 @@ impl Canny {
         (&self.gx, &self.gy)
     }
 
+    /// The smoothed image of the last call (the image itself when sigma is 0).
+    pub fn smoothed(&self) -> &ImageF32 {
+        &self.smooth
+    }
+
     /// The contours of `img`.
     pub fn contours(&mut self, img: &ImageF32) -> Vec<Contour> {
         let (w, h) = (img.width, img.height);
@@ -155,6 +160,7 @@ impl Canny {
             gaussian_blur(img, &self.g, &mut self.tmp, &mut self.smooth);
             gradients(&self.smooth, &mut self.gx, &mut self.gy);
         } else {
+            self.smooth.clone_from(img);
             gradients(img, &mut self.gx, &mut self.gy);
         }
         self.mag.reshape(w, h);

@@ -249,6 +249,101 @@ fn blur_impl(src: &ImageF32, g: &Gaussian, tmp: &mut ImageF32, dst: &mut ImageF3
     }
 }
 
+/// Buffers of [`gaussian_gradient`].
+#[derive(Debug, Clone, Default)]
+pub struct GradientBuffers {
+    smooth_rows: Vec<f32>,
+    deriv_rows: Vec<f32>,
+    padded: Vec<f32>,
+}
+
+/// The image smoothed by `g` and the exact gradient of that smoothing: convolution with the
+/// Gaussian's derivative, G'(t) = −t G(t) / σ², normalised so that a unit ramp gives 1. Unlike
+/// central differences of the smoothed image, which underestimate the gradient where it peaks
+/// (across an edge smoothed at sigma 1, by about 15 %), this is the derivative at the same scale
+/// as the smoothing. Borders are clamped.
+pub fn gaussian_gradient(
+    src: &ImageF32,
+    g: &Gaussian,
+    buf: &mut GradientBuffers,
+    smooth: &mut ImageF32,
+    gx: &mut ImageF32,
+    gy: &mut ImageF32,
+) {
+    let (w, h, r) = (src.width, src.height, g.radius);
+    let wts = &g.weights;
+    let norm: f32 = (1..=r).map(|k| 2.0 * (k * k) as f32 * wts[r + k]).sum();
+    let dw: Vec<f32> = (0..=r).map(|k| k as f32 * wts[r + k] / norm).collect();
+    buf.smooth_rows.resize(w * h, 0.0);
+    buf.deriv_rows.resize(w * h, 0.0);
+    buf.padded.resize(w + 2 * r, 0.0);
+    for y in 0..h {
+        let row = src.row(y);
+        let p = &mut buf.padded;
+        p[r..r + w].copy_from_slice(row);
+        let (first, last) = (row[0], row[w - 1]);
+        p[..r].fill(first);
+        p[r + w..].fill(last);
+        let (so, do_) = (
+            &mut buf.smooth_rows[y * w..(y + 1) * w],
+            &mut buf.deriv_rows[y * w..(y + 1) * w],
+        );
+        for (o, &c) in so.iter_mut().zip(row) {
+            *o = wts[r] * c;
+        }
+        do_.fill(0.0);
+        for k in 1..=r {
+            let (wk, dk) = (wts[r + k], dw[k]);
+            for (((s, d), &a), &b) in so
+                .iter_mut()
+                .zip(do_.iter_mut())
+                .zip(&p[r + k..r + k + w])
+                .zip(&p[r - k..r - k + w])
+            {
+                *s += wk * (a + b);
+                *d += dk * (a - b);
+            }
+        }
+    }
+    for img in [&mut *smooth, &mut *gx, &mut *gy] {
+        img.reshape(w, h);
+    }
+    for y in 0..h {
+        let o = y * w..(y + 1) * w;
+        let (sm, dx, dy) = (
+            &mut smooth.data[o.clone()],
+            &mut gx.data[o.clone()],
+            &mut gy.data[o],
+        );
+        let (s0, d0) = (
+            &buf.smooth_rows[y * w..(y + 1) * w],
+            &buf.deriv_rows[y * w..(y + 1) * w],
+        );
+        for i in 0..w {
+            sm[i] = wts[r] * s0[i];
+            dx[i] = wts[r] * d0[i];
+            dy[i] = 0.0;
+        }
+        for k in 1..=r {
+            let (ya, yb) = (y.saturating_sub(k), (y + k).min(h - 1));
+            let (sa, sb) = (
+                &buf.smooth_rows[ya * w..(ya + 1) * w],
+                &buf.smooth_rows[yb * w..(yb + 1) * w],
+            );
+            let (da, db) = (
+                &buf.deriv_rows[ya * w..(ya + 1) * w],
+                &buf.deriv_rows[yb * w..(yb + 1) * w],
+            );
+            let (wk, dk) = (wts[r + k], dw[k]);
+            for i in 0..w {
+                sm[i] += wk * (sa[i] + sb[i]);
+                dx[i] += wk * (da[i] + db[i]);
+                dy[i] += dk * (sb[i] - sa[i]);
+            }
+        }
+    }
+}
+
 /// Central-difference gradients (I(x+1) - I(x-1)) / 2; one-sided at the borders.
 pub fn gradients(src: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
     #[cfg(target_arch = "x86_64")]
@@ -336,6 +431,58 @@ mod tests {
         gradients(&img, &mut gx, &mut gy);
         assert!(gx.data.iter().all(|v| (v - 3.0).abs() < 1e-5));
         assert!(gy.data.iter().all(|v| (v + 2.0).abs() < 1e-5));
+    }
+
+    #[test]
+    fn gaussian_gradient_of_a_ramp_and_a_sine() {
+        let (w, h) = (40, 30);
+        let mut ramp = ImageF32::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                ramp.data[y * w + x] = 3.0 * x as f32 - 2.0 * y as f32;
+            }
+        }
+        let g = Gaussian::new(1.0);
+        let mut buf = GradientBuffers::default();
+        let (mut s, mut gx, mut gy) = (
+            ImageF32::new(1, 1),
+            ImageF32::new(1, 1),
+            ImageF32::new(1, 1),
+        );
+        gaussian_gradient(&ramp, &g, &mut buf, &mut s, &mut gx, &mut gy);
+        for y in 4..h - 4 {
+            for x in 4..w - 4 {
+                assert!((gx.get(x, y) - 3.0).abs() < 1e-3 && (gy.get(x, y) + 2.0).abs() < 1e-3);
+                assert!((s.get(x, y) - ramp.get(x, y)).abs() < 1e-3);
+            }
+        }
+        // A sine of period 6 px smoothed at sigma 1: amplitude 100 exp(−ω²σ²/2), slope that
+        // times ω. The derivative of Gaussian finds the slope within 2 %; central differences of
+        // the smoothed image are sin(ω)/ω = 0.83 of it.
+        let omega = 2.0 * std::f32::consts::PI / 6.0;
+        let mut wave = ImageF32::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                wave.data[y * w + x] = 100.0 * (omega * x as f32).sin();
+            }
+        }
+        gaussian_gradient(&wave, &g, &mut buf, &mut s, &mut gx, &mut gy);
+        let amp = 100.0 * (-omega * omega / 2.0).exp();
+        let (mut cx, mut cy) = (ImageF32::new(1, 1), ImageF32::new(1, 1));
+        gradients(&s, &mut cx, &mut cy);
+        for x in 8..w - 8 {
+            let want = amp * omega * (omega * x as f32).cos();
+            assert!(
+                (gx.get(x, 15) - want).abs() < 0.02 * amp * omega,
+                "x {x}: {} against {want}",
+                gx.get(x, 15)
+            );
+            let cd = cx.get(x, 15);
+            assert!(
+                (cd - want * omega.sin() / omega).abs() < 0.02 * amp * omega,
+                "x {x}: central {cd}"
+            );
+        }
     }
 
     #[test]
