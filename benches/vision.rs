@@ -39,6 +39,43 @@ fn bench(c: &mut Criterion) {
     c.bench_function("canny_contours_640x480", |b| {
         b.iter(|| canny.contours(&left))
     });
+    // Lucas–Kanade for 500 corners of the left image into a copy of it moved by (2.3, -1.4) px
+    // (bilinear resampling), 21 x 21 window, 3 levels.
+    let moved = {
+        let mut m = ImageF32::new(left.width, left.height);
+        let (dx, dy) = (2.3f32, -1.4f32);
+        for y in 0..left.height {
+            for x in 0..left.width {
+                let (u, v) = (
+                    (x as f32 - dx).clamp(0.0, left.width as f32 - 1.001),
+                    (y as f32 - dy).clamp(0.0, left.height as f32 - 1.001),
+                );
+                let (u0, v0) = (u as usize, v as usize);
+                let (fu, fv) = (u - u0 as f32, v - v0 as f32);
+                let a = left.get(u0, v0) + fu * (left.get(u0 + 1, v0) - left.get(u0, v0));
+                let b =
+                    left.get(u0, v0 + 1) + fu * (left.get(u0 + 1, v0 + 1) - left.get(u0, v0 + 1));
+                m.data[y * left.width + x] = a + fv * (b - a);
+            }
+        }
+        m
+    };
+    let mut dense0 = Harris::new(agv::perception::corners::harris::HarrisParams {
+        relative_threshold: 0.001,
+        ..Default::default()
+    });
+    let pts: Vec<(f32, f32)> = dense0.detect(&left).iter().map(|c| (c.x, c.y)).collect();
+    let mut lk = agv::perception::flow::PyramidLk::new(Default::default());
+    let tracked = lk
+        .track(&left, &moved, &pts)
+        .expect("same size")
+        .iter()
+        .filter(|p| p.is_some())
+        .count();
+    eprintln!("{} corners, {tracked} tracked", pts.len());
+    c.bench_function("lk_track_corners_640x480", |b| {
+        b.iter(|| lk.track(&left, &moved, &pts))
+    });
     // The stereo figure is for 500 corners per image: a lower threshold fills the cap.
     let mut dense = Harris::new(agv::perception::corners::harris::HarrisParams {
         relative_threshold: 0.001,

@@ -180,6 +180,7 @@ impl PyramidLk {
         let mut patch = vec![0.0f32; side * side];
         let mut pgx = vec![0.0f32; side * side];
         let mut pgy = vec![0.0f32; side * side];
+        let mut moved = vec![0.0f32; side * side];
         for l in (0..levels).rev() {
             let scale = (1u32 << l) as f32;
             let [i0, ix, iy] = &self.pyr[0][l];
@@ -196,18 +197,15 @@ impl PyramidLk {
                 gy *= 2.0;
                 continue;
             }
+            // Every sample of a window shares one fractional offset: interpolate whole rows.
+            sample_window(i0, px - r as f32, py - r as f32, side, &mut patch);
+            sample_window(ix, px - r as f32, py - r as f32, side, &mut pgx);
+            sample_window(iy, px - r as f32, py - r as f32, side, &mut pgy);
             let (mut a, mut b, mut c) = (0.0f32, 0.0f32, 0.0f32);
-            for dy in -r..=r {
-                for dx in -r..=r {
-                    let k = ((dy + r) as usize) * side + (dx + r) as usize;
-                    let (x, y) = (px + dx as f32, py + dy as f32);
-                    patch[k] = bilinear(i0, x, y);
-                    pgx[k] = bilinear(ix, x, y);
-                    pgy[k] = bilinear(iy, x, y);
-                    a += pgx[k] * pgx[k];
-                    b += pgx[k] * pgy[k];
-                    c += pgy[k] * pgy[k];
-                }
+            for (&u, &v) in pgx.iter().zip(&pgy) {
+                a += u * u;
+                b += u * v;
+                c += v * v;
             }
             let n = (side * side) as f32;
             let det = a * c - b * b;
@@ -231,14 +229,12 @@ impl PyramidLk {
                     }
                     break;
                 }
+                sample_window(j, qx - r as f32, qy - r as f32, side, &mut moved);
                 let (mut bx, mut by) = (0.0f32, 0.0f32);
-                for dy in -r..=r {
-                    for dx in -r..=r {
-                        let k = ((dy + r) as usize) * side + (dx + r) as usize;
-                        let diff = patch[k] - bilinear(j, qx + dx as f32, qy + dy as f32);
-                        bx += diff * pgx[k];
-                        by += diff * pgy[k];
-                    }
+                for (((&p0, &p1), &u), &v) in patch.iter().zip(&moved).zip(&pgx).zip(&pgy) {
+                    let diff = p0 - p1;
+                    bx += diff * u;
+                    by += diff * v;
                 }
                 let ex = (c * bx - b * by) / det;
                 let ey = (a * by - b * bx) / det;
@@ -277,22 +273,33 @@ fn build_pyramid(img: &ImageF32, levels: usize, pyr: &mut Vec<[ImageF32; 3]>) {
         let (w, h) = (src.width.div_ceil(2).max(1), src.height.div_ceil(2).max(1));
         let dst = &mut rest[0][0];
         dst.reshape(w, h);
-        let at = |x: isize, y: isize| {
-            let x = x.clamp(0, src.width as isize - 1) as usize;
-            let y = y.clamp(0, src.height as isize - 1) as usize;
-            src.get(x, y)
-        };
-        const K: [f32; 5] = [1.0, 4.0, 6.0, 4.0, 1.0];
+        // Separable: [1 4 6 4 1] / 16 along each row at the even columns, then down the
+        // columns at the even rows; borders clamped.
+        let (sw, sh) = (src.width, src.height);
+        let mut rows = vec![0.0f32; w * sh];
+        let mut padded = vec![0.0f32; sw + 4];
+        for y in 0..sh {
+            let row = src.row(y);
+            padded[2..2 + sw].copy_from_slice(row);
+            padded[..2].fill(row[0]);
+            padded[2 + sw..].fill(row[sw - 1]);
+            for (x, o) in rows[y * w..(y + 1) * w].iter_mut().enumerate() {
+                let c = 2 * x + 2;
+                *o = (padded[c - 2]
+                    + padded[c + 2]
+                    + 4.0 * (padded[c - 1] + padded[c + 1])
+                    + 6.0 * padded[c])
+                    / 16.0;
+            }
+        }
         for y in 0..h {
-            for x in 0..w {
-                let (cx, cy) = (2 * x as isize, 2 * y as isize);
-                let mut acc = 0.0;
-                for (j, kj) in K.iter().enumerate() {
-                    for (i, ki) in K.iter().enumerate() {
-                        acc += kj * ki * at(cx + i as isize - 2, cy + j as isize - 2);
-                    }
-                }
-                dst.data[y * w + x] = acc / 256.0;
+            let at = |k: isize| {
+                let v = (2 * y as isize + k).clamp(0, sh as isize - 1) as usize;
+                &rows[v * w..(v + 1) * w]
+            };
+            let (a, b, c, d, e) = (at(-2), at(-1), at(0), at(1), at(2));
+            for (x, o) in dst.data[y * w..(y + 1) * w].iter_mut().enumerate() {
+                *o = (a[x] + e[x] + 4.0 * (b[x] + d[x]) + 6.0 * c[x]) / 16.0;
             }
         }
     }
@@ -324,15 +331,25 @@ fn scharr(img: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
     }
 }
 
-/// Bilinear interpolation at (x, y), 0 <= x < width - 1, 0 <= y < height - 1.
-fn bilinear(img: &ImageF32, x: f32, y: f32) -> f32 {
-    let (x0, y0) = (x as usize, y as usize);
-    let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-    let i = y0 * img.stride + x0;
-    let d = &img.data;
-    let a = d[i] + fx * (d[i + 1] - d[i]);
-    let b = d[i + img.stride] + fx * (d[i + img.stride + 1] - d[i + img.stride]);
-    a + fy * (b - a)
+/// The `side` x `side` window of `img` whose first sample is at (x0, y0) (inside, with a pixel
+/// to spare right and below), bilinearly interpolated into `out`: the four weights are the same
+/// for every sample, so each row is one vectorised pass.
+fn sample_window(img: &ImageF32, x0: f32, y0: f32, side: usize, out: &mut [f32]) {
+    let (ix, iy) = (x0 as usize, y0 as usize);
+    let (fx, fy) = (x0 - ix as f32, y0 - iy as f32);
+    let (w00, w01, w10, w11) = (
+        (1.0 - fx) * (1.0 - fy),
+        fx * (1.0 - fy),
+        (1.0 - fx) * fy,
+        fx * fy,
+    );
+    for (j, o) in out.chunks_exact_mut(side).enumerate() {
+        let r0 = &img.data[(iy + j) * img.stride + ix..][..side + 1];
+        let r1 = &img.data[(iy + j + 1) * img.stride + ix..][..side + 1];
+        for (i, v) in o.iter_mut().enumerate() {
+            *v = w00 * r0[i] + w01 * r0[i + 1] + w10 * r1[i] + w11 * r1[i + 1];
+        }
+    }
 }
 
 #[cfg(test)]
