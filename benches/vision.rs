@@ -66,13 +66,19 @@ fn bench(c: &mut Criterion) {
     });
     let pts: Vec<(f32, f32)> = dense0.detect(&left).iter().map(|c| (c.x, c.y)).collect();
     let mut lk = agv::perception::flow::PyramidLk::new(Default::default());
-    let tracked = lk
-        .track(&left, &moved, &pts)
-        .expect("same size")
+    let out = lk.track(&left, &moved, &pts).expect("same size");
+    let mut errs: Vec<f32> = pts
         .iter()
-        .filter(|p| p.is_some())
-        .count();
-    eprintln!("{} corners, {tracked} tracked", pts.len());
+        .zip(&out)
+        .filter_map(|(p, q)| q.map(|q| (q.0 - p.0 - 2.3).hypot(q.1 - p.1 + 1.4)))
+        .collect();
+    errs.sort_by(f32::total_cmp);
+    eprintln!(
+        "{} corners, {} tracked, end-point error median {:.4} px (benches/opencv_flow.py: OpenCV's)",
+        pts.len(),
+        errs.len(),
+        errs[errs.len() / 2]
+    );
     c.bench_function("lk_track_corners_640x480", |b| {
         b.iter(|| lk.track(&left, &moved, &pts))
     });
