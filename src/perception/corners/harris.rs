@@ -4,9 +4,7 @@
 //! suppression over 3 x 3; subpixel position from a quadratic fit of the response; a cap on the
 //! count with spatial spread.
 
-use super::{
-    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first, vmax,
-};
+use super::{Corner, CornerDetector, finish, peak_corner, vmax};
 use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -287,12 +285,7 @@ impl Harris {
                         continue;
                     }
                     let x = x0 + 8 * c + j;
-                    let v = row[x];
-                    cands.push(Corner {
-                        x: x as f32 + parabola_peak(row[x - 1], v, row[x + 1]),
-                        y: y as f32 + parabola_peak(up[x], v, down[x]),
-                        score: v,
-                    });
+                    cands.push(peak_corner(up, row, down, x, y));
                 }
             }
         }
@@ -315,14 +308,14 @@ impl CornerDetector for Harris {
             .max(self.params.absolute_threshold);
         // Skip a border where the smoothing saw clamped pixels.
         let border = (self.gi.radius / 2 + 1).max(1).min(w / 2).min(h / 2).max(1);
-        let mut cands = self.maxima(thresh, border);
-        sort_best_first(&mut cands);
-        let (bx, by) = self.params.buckets;
-        let mut out = select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1));
-        if self.params.refine {
-            refine_corners(img, &mut out);
-        }
-        out
+        let cands = self.maxima(thresh, border);
+        finish(
+            img,
+            cands,
+            self.params.max_corners,
+            self.params.buckets,
+            self.params.refine,
+        )
     }
 }
 

@@ -224,6 +224,37 @@ pub fn refine_corners(img: &ImageF32, cands: &mut Vec<Corner>) {
     suppress_duplicates(cands, 1.0);
 }
 
+/// The last steps every detector shares: its candidates (any order) best first, at most
+/// `max` of them kept with spatial spread over `buckets`, and the gradient-line refinement if
+/// `refine`.
+pub fn finish(
+    img: &ImageF32,
+    mut cands: Vec<Corner>,
+    max: usize,
+    buckets: (usize, usize),
+    refine: bool,
+) -> Vec<Corner> {
+    sort_best_first(&mut cands);
+    let (bx, by) = buckets;
+    let mut out = select_spread(&cands, img.width, img.height, max, bx.max(1), by.max(1));
+    if refine {
+        refine_corners(img, &mut out);
+    }
+    out
+}
+
+/// The corner at the maximum `v` of a score image at (x, y), placed by a parabola through it
+/// and its neighbours along the row and the column (`up`, `row`, `down`: rows y − 1, y, y + 1).
+#[inline]
+pub fn peak_corner(up: &[f32], row: &[f32], down: &[f32], x: usize, y: usize) -> Corner {
+    let v = row[x];
+    Corner {
+        x: x as f32 + parabola_peak(row[x - 1], v, row[x + 1]),
+        y: y as f32 + parabola_peak(up[x], v, down[x]),
+        score: v,
+    }
+}
+
 /// Offset of the vertex of the parabola through (-1, a), (0, b), (1, c), clamped to half a pixel.
 pub fn parabola_peak(a: f32, b: f32, c: f32) -> f32 {
     let d = a - 2.0 * b + c;

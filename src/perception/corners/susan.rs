@@ -13,9 +13,7 @@
 //! only the first few dozen are not zero; with AVX2 the reads are byte shuffles of 32 pixels at
 //! once. The scalar and AVX2 paths add the same integers, so they agree bit for bit.
 
-use super::{
-    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first,
-};
+use super::{Corner, CornerDetector, finish, peak_corner};
 use crate::perception::image::{ImageF32, to_u8};
 
 /// The 37-pixel mask: for each row offset −3..=3, the column half-width.
@@ -400,21 +398,16 @@ impl CornerDetector for Susan {
                 if !is_max {
                     continue;
                 }
-                let (up, down) = (r.row(y - 1), r.row(y + 1));
-                cands.push(Corner {
-                    x: x as f32 + parabola_peak(row[x - 1], v, row[x + 1]),
-                    y: y as f32 + parabola_peak(up[x], v, down[x]),
-                    score: v,
-                });
+                cands.push(peak_corner(r.row(y - 1), row, r.row(y + 1), x, y));
             }
         }
-        sort_best_first(&mut cands);
-        let (bx, by) = self.params.buckets;
-        let mut out = select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1));
-        if self.params.refine {
-            refine_corners(img, &mut out);
-        }
-        out
+        finish(
+            img,
+            cands,
+            self.params.max_corners,
+            self.params.buckets,
+            self.params.refine,
+        )
     }
 }
 

@@ -21,9 +21,7 @@
 //! Γ kept. The subpixel position is a quadratic fit of the score, then the gradient-line
 //! refinement all detectors share ([`super::refine_forstner`]).
 
-use super::{
-    Corner, CornerDetector, parabola_peak, refine_corners, select_spread, sort_best_first, vmax,
-};
+use super::{Corner, CornerDetector, finish, peak_corner, vmax};
 use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -227,20 +225,16 @@ impl CornerDetector for WangBrady {
                     if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
                         continue;
                     }
-                    cands.push(Corner {
-                        x: x as f32 + parabola_peak(row[x - 1], v, row[x + 1]),
-                        y: y as f32 + parabola_peak(up[x], v, down[x]),
-                        score: v,
-                    });
+                    cands.push(peak_corner(up, row, down, x, y));
                 }
             }
         }
-        sort_best_first(&mut cands);
-        let (bx, by) = self.params.buckets;
-        let mut out = select_spread(&cands, w, h, self.params.max_corners, bx.max(1), by.max(1));
-        if self.params.refine {
-            refine_corners(img, &mut out);
-        }
-        out
+        finish(
+            img,
+            cands,
+            self.params.max_corners,
+            self.params.buckets,
+            self.params.refine,
+        )
     }
 }
