@@ -352,11 +352,147 @@ fn sample_window(img: &ImageF32, x0: f32, y0: f32, side: usize, out: &mut [f32])
     }
 }
 
+/// Full flow along a contour from its normal flow and the full flow known at some of its points
+/// (the corners on it): the second step of the seed's edge-based flow. One interface for the
+/// schemes (Hildreth's, and the Gong–Brady and wave–diffusion ones to come).
+pub trait Propagation {
+    /// The flow (u, v) at every edgel of `contour`, given `normal` (the normal flow along each
+    /// edgel's unit gradient, NaN where unknown) and `fixed` (edgel index, full flow) pairs.
+    /// Returns the flow and the iterations used.
+    fn propagate(
+        &self,
+        contour: &Contour,
+        normal: &[f32],
+        fixed: &[(usize, (f32, f32))],
+    ) -> (Vec<(f32, f32)>, usize);
+}
+
+/// Hildreth (1984): the flow μ(s) minimising ∮ (∂μₓ/∂s)² + (∂μᵧ/∂s)² + λ (μ·n − μ⊥)² ds,
+/// discretised on the edgels (the arclength between neighbours as ds) and solved by Gauss–Seidel
+/// sweeps, each edgel's 2 x 2 system at a time, from the normal flow alone until no edgel moves
+/// by more than `tolerance`. The seed's point: the constraint spreads by diffusion, so the sweeps
+/// needed grow with the square of the contour's length.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hildreth {
+    /// Weight of the normal-flow term against smoothness (per px²).
+    pub lambda: f32,
+    pub tolerance: f32,
+    pub max_iterations: usize,
+}
+
+impl Default for Hildreth {
+    fn default() -> Self {
+        Hildreth {
+            lambda: 1.0,
+            tolerance: 1e-4,
+            max_iterations: 1_000_000,
+        }
+    }
+}
+
+impl Propagation for Hildreth {
+    fn propagate(
+        &self,
+        contour: &Contour,
+        normal: &[f32],
+        fixed: &[(usize, (f32, f32))],
+    ) -> (Vec<(f32, f32)>, usize) {
+        self.sweep(contour, normal, fixed, |_, moved| moved < self.tolerance)
+    }
+}
+
+impl Hildreth {
+    /// The Gauss–Seidel sweeps until `stop(flow, largest change of the sweep)` says so (or
+    /// `max_iterations`): `propagate` stops when nothing moves by `tolerance`; a study of the
+    /// convergence can stop on the error against a known flow instead.
+    pub fn sweep(
+        &self,
+        contour: &Contour,
+        normal: &[f32],
+        fixed: &[(usize, (f32, f32))],
+        mut stop: impl FnMut(&[(f32, f32)], f32) -> bool,
+    ) -> (Vec<(f32, f32)>, usize) {
+        let es = &contour.edgels;
+        let n = es.len();
+        let mut mu: Vec<(f32, f32)> = es
+            .iter()
+            .zip(normal)
+            .map(|(e, &m)| {
+                if m.is_finite() {
+                    (m * e.nx, m * e.ny)
+                } else {
+                    (0.0, 0.0)
+                }
+            })
+            .collect();
+        let mut is_fixed = vec![false; n];
+        for &(i, f) in fixed {
+            if i < n {
+                mu[i] = f;
+                is_fixed[i] = true;
+            }
+        }
+        if n < 2 {
+            return (mu, 0);
+        }
+        // The spacing to the next edgel (the closing one for a closed contour).
+        let gap = |i: usize, j: usize| (es[i].x - es[j].x).hypot(es[i].y - es[j].y).max(1e-3);
+        let next = |i: usize| {
+            if i + 1 < n {
+                Some(i + 1)
+            } else if contour.closed {
+                Some(0)
+            } else {
+                None
+            }
+        };
+        let prev = |i: usize| {
+            if i > 0 {
+                Some(i - 1)
+            } else if contour.closed {
+                Some(n - 1)
+            } else {
+                None
+            }
+        };
+        for it in 1..=self.max_iterations {
+            let mut moved = 0.0f32;
+            for i in 0..n {
+                if is_fixed[i] {
+                    continue;
+                }
+                // (Σ 1/ds_j I + λ ds̄ n nᵀ) μ_i = Σ μ_j / ds_j + λ ds̄ m n, over the neighbours j.
+                let (mut a, mut rx, mut ry, mut ds) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+                for j in [prev(i), next(i)].into_iter().flatten() {
+                    let d = gap(i, j);
+                    a += 1.0 / d;
+                    rx += mu[j].0 / d;
+                    ry += mu[j].1 / d;
+                    ds += 0.5 * d;
+                }
+                let (nx, ny) = (es[i].nx, es[i].ny);
+                let m = normal[i];
+                let l = if m.is_finite() { self.lambda * ds } else { 0.0 };
+                let (bx, by) = (rx + l * m * nx, ry + l * m * ny);
+                let (sxx, sxy, syy) = (a + l * nx * nx, l * nx * ny, a + l * ny * ny);
+                let det = sxx * syy - sxy * sxy;
+                let new = ((syy * bx - sxy * by) / det, (sxx * by - sxy * bx) / det);
+                moved = moved.max((new.0 - mu[i].0).hypot(new.1 - mu[i].1));
+                mu[i] = new;
+            }
+            if stop(&mu, moved) {
+                return (mu, it);
+            }
+        }
+        (mu, self.max_iterations)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::perception::corners::synthetic;
-    use crate::perception::edges::{Canny, CannyParams};
+    use crate::perception::edges::{Canny, CannyParams, Edgel};
 
     /// A scene translated by (u, v): every edgel's normal flow is n·(u, v).
     #[test]
@@ -488,5 +624,96 @@ mod tests {
             "{good} of {} without the pyramid",
             pts.len()
         );
+    }
+
+    /// A contour made directly: `n` edgels on a circle of radius `r`, closed.
+    fn circle(n: usize, r: f32) -> Contour {
+        let edgels: Vec<Edgel> = (0..n)
+            .map(|i| {
+                let a = i as f32 * std::f32::consts::TAU / n as f32;
+                Edgel {
+                    x: 100.0 + r * a.cos(),
+                    y: 100.0 + r * a.sin(),
+                    nx: a.cos(),
+                    ny: a.sin(),
+                    strength: 50.0,
+                }
+            })
+            .collect();
+        let mut arclength = vec![0.0];
+        for w in edgels.windows(2) {
+            arclength
+                .push(arclength.last().expect("one") + (w[1].x - w[0].x).hypot(w[1].y - w[0].y));
+        }
+        Contour {
+            edgels,
+            arclength,
+            closed: true,
+            ends: [crate::perception::edges::End::Free; 2],
+        }
+    }
+
+    /// A translating disc: the smoothest flow along its closed contour is the translation
+    /// itself, from the normal flow measured on rendered frames.
+    #[test]
+    fn hildreth_recovers_a_translation_along_a_closed_contour() {
+        let (u, v) = (0.4f32, -0.3f32);
+        let scene = |dx: f32, dy: f32| {
+            synthetic::render(96, 96, move |x, y| {
+                if (x - dx - 47.3).hypot(y - dy - 45.8) <= 20.0 {
+                    190.0
+                } else {
+                    60.0
+                }
+            })
+        };
+        let (f0, f1) = (scene(0.0, 0.0), scene(u, v));
+        let mut canny = Canny::new(CannyParams::default());
+        let contours = canny.contours(&f0);
+        assert_eq!(contours.len(), 1);
+        let normal = NormalFlow::new(NormalFlowParams::default())
+            .compute(&f0, &f1, canny.params.sigma, &contours)
+            .expect("same size");
+        let (mu, iterations) = Hildreth::default().propagate(&contours[0], &normal[0], &[]);
+        let mut errs: Vec<f32> = mu.iter().map(|m| (m.0 - u).hypot(m.1 - v)).collect();
+        errs.sort_by(f32::total_cmp);
+        let med = errs[errs.len() / 2];
+        println!(
+            "hildreth on a translating disc: {} edgels, {iterations} sweeps, end-point error median {med:.4} px, worst {:.4} px",
+            errs.len(),
+            errs.last().expect("errors")
+        );
+        assert!(med < 0.03, "median {med}");
+    }
+
+    /// The seed's claim about Hildreth's scheme: the sweeps to converge grow with the square of
+    /// the contour's length. Circles of 50 to 800 edgels, the normal flow of a translation.
+    #[test]
+    fn hildreth_sweeps_grow_with_the_square_of_the_length() {
+        let (u, v) = (0.5f32, 0.2f32);
+        let mut pts = Vec::new();
+        for n in [50usize, 100, 200, 400, 800] {
+            let c = circle(n, n as f32 / std::f32::consts::TAU);
+            let normal: Vec<f32> = c.edgels.iter().map(|e| e.nx * u + e.ny * v).collect();
+            // Sweeps until every edgel is within 0.01 px of the true flow: the update-size test
+            // of `propagate` stops long contours early, their slow modes change little a sweep.
+            let err = |mu: &[(f32, f32)]| {
+                mu.iter()
+                    .map(|m| (m.0 - u).hypot(m.1 - v))
+                    .fold(0.0f32, f32::max)
+            };
+            let (mu, it) = Hildreth::default().sweep(&c, &normal, &[], |mu, _| err(mu) < 0.01);
+            let worst = err(&mu);
+            println!("hildreth, {n} edgels: {it} sweeps, worst error {worst:.4} px");
+            pts.push(((n as f64).ln(), (it as f64).ln()));
+        }
+        // Least-squares slope of log sweeps against log length.
+        let k = pts.len() as f64;
+        let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+        let (mx, my) = (sx / k, sy / k);
+        let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+            / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+        println!("hildreth: sweeps grow as length^{slope:.2}");
+        assert!(slope > 1.7 && slope < 2.3, "exponent {slope:.2}");
     }
 }
