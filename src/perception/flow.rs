@@ -488,6 +488,158 @@ impl Hildreth {
     }
 }
 
+/// Gong, Brady & Wang's wave–diffusion (after Scott et al. 1988): each corner's full flow is
+/// sent along the contour both ways at one edgel a step, half its strength each way; each step
+/// the two travelling fields are smoothed by a small Gaussian ([1 2 1] / 4, the coupled
+/// diffusion) and damped by `decay` (the wave does not conserve its value, so nearer corners
+/// weigh more); a wave stops at the next corner or the contour's end. Every edgel keeps the
+/// strength-weighted sum of what passes it; its flow is then its normal flow plus the tangential
+/// component of that weighted corner flow. The steps needed are the arclength between adjacent
+/// corners (and the diffusion's tail), not its square as Hildreth's sweeps; each step visits
+/// every edgel, so serially the cost is edgels x steps, and on one processor an edgel (the
+/// Transputer implementation the seed cites) it is the steps. Edgels that no wave reaches (a
+/// contour without corners) keep the normal flow alone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WaveDiffusion {
+    /// Damping a step: a corner's weight at d edgels is about decay^d.
+    pub decay: f32,
+}
+
+impl Default for WaveDiffusion {
+    fn default() -> Self {
+        WaveDiffusion { decay: 0.97 }
+    }
+}
+
+impl Propagation for WaveDiffusion {
+    fn propagate(
+        &self,
+        contour: &Contour,
+        normal: &[f32],
+        fixed: &[(usize, (f32, f32))],
+    ) -> (Vec<(f32, f32)>, usize) {
+        let es = &contour.edgels;
+        let n = es.len();
+        let mut is_corner = vec![false; n];
+        for &(i, _) in fixed {
+            if i < n {
+                is_corner[i] = true;
+            }
+        }
+        // Per direction (towards higher, towards lower index): the travelling field of
+        // (strength, strength · u, strength · v), and what each edgel has received.
+        let mut received = vec![[0.0f32; 3]; n];
+        let mut steps = 0usize;
+        for dir in [1isize, -1] {
+            let mut field = vec![[0.0f32; 3]; n];
+            for &(i, (u, v)) in fixed {
+                if i < n {
+                    field[i] = [0.5, 0.5 * u, 0.5 * v];
+                }
+            }
+            let step = |i: usize| -> Option<usize> {
+                let j = i as isize + dir;
+                if j >= 0 && (j as usize) < n {
+                    Some(j as usize)
+                } else if contour.closed {
+                    Some(if dir > 0 { 0 } else { n - 1 })
+                } else {
+                    None
+                }
+            };
+            let mut t = 0;
+            let mut next = vec![[0.0f32; 3]; n];
+            loop {
+                // Advect one edgel; absorbed on arriving at a corner or falling off an end.
+                next.iter_mut().for_each(|f| *f = [0.0; 3]);
+                let mut alive = false;
+                for (i, f) in field.iter().enumerate() {
+                    if f[0] <= 1e-6 {
+                        continue;
+                    }
+                    if let Some(j) = step(i) {
+                        if is_corner[j] {
+                            continue;
+                        }
+                        for k in 0..3 {
+                            next[j][k] += f[k] * self.decay;
+                        }
+                        alive = true;
+                    }
+                }
+                if !alive || t > 4 * n {
+                    break;
+                }
+                // The coupled diffusion: [1 2 1] / 4 along the contour, not across corners.
+                for (i, f) in field.iter_mut().enumerate() {
+                    let nb = |j: Option<usize>| j.filter(|&j| !is_corner[j]).map(|j| next[j]);
+                    let (a, b) = (nb(step_back(i, dir, n, contour.closed)), nb(step(i)));
+                    let c = next[i];
+                    *f = [0.0; 3];
+                    if is_corner[i] {
+                        continue;
+                    }
+                    let mut wsum = 0.5;
+                    for k in 0..3 {
+                        f[k] = 0.5 * c[k];
+                    }
+                    for x in [a, b].into_iter().flatten() {
+                        wsum += 0.25;
+                        for k in 0..3 {
+                            f[k] += 0.25 * x[k];
+                        }
+                    }
+                    for v in f.iter_mut() {
+                        *v /= wsum;
+                    }
+                }
+                for (r, f) in received.iter_mut().zip(&field) {
+                    for k in 0..3 {
+                        r[k] += f[k];
+                    }
+                }
+                t += 1;
+            }
+            steps = steps.max(t);
+        }
+        let flow = es
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let m = if normal[i].is_finite() {
+                    normal[i]
+                } else {
+                    0.0
+                };
+                if let Some(&(_, f)) = fixed.iter().find(|(j, _)| *j == i) {
+                    return f;
+                }
+                let (tx, ty) = (-e.ny, e.nx);
+                let r = received[i];
+                let tau = if r[0] > 1e-9 {
+                    (r[1] * tx + r[2] * ty) / r[0]
+                } else {
+                    0.0
+                };
+                (m * e.nx + tau * tx, m * e.ny + tau * ty)
+            })
+            .collect();
+        (flow, steps)
+    }
+}
+
+/// The edgel one step against `dir` from `i`.
+fn step_back(i: usize, dir: isize, n: usize, closed: bool) -> Option<usize> {
+    let j = i as isize - dir;
+    if j >= 0 && (j as usize) < n {
+        Some(j as usize)
+    } else if closed {
+        Some(if dir > 0 { n - 1 } else { 0 })
+    } else {
+        None
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -715,5 +867,116 @@ mod tests {
             / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
         println!("hildreth: sweeps grow as length^{slope:.2}");
         assert!(slope > 1.7 && slope < 2.3, "exponent {slope:.2}");
+    }
+
+    /// Wave–diffusion on a translating square, its four corners tracked by Lucas–Kanade: the
+    /// full flow along the contour between them against the translation; and the steps needed
+    /// stay within the arclength between corners.
+    #[test]
+    fn wave_diffusion_propagates_corner_flow_along_the_contour() {
+        let (u, v) = (0.6f32, -0.35f32);
+        let scene = |dx: f32, dy: f32| {
+            synthetic::render(96, 96, move |x, y| {
+                let (s, c) = 0.3f32.sin_cos();
+                let (px, py) = (x - dx - 48.2, y - dy - 47.6);
+                if (c * px + s * py).abs() <= 22.0 && (-s * px + c * py).abs() <= 22.0 {
+                    180.0
+                } else {
+                    60.0
+                }
+            })
+        };
+        let (f0, f1) = (scene(0.0, 0.0), scene(u, v));
+        let mut canny = Canny::new(CannyParams::default());
+        let contours = canny.contours(&f0);
+        let longest = contours
+            .iter()
+            .max_by_key(|c| c.edgels.len())
+            .expect("a contour");
+        let normal = NormalFlow::new(NormalFlowParams::default())
+            .compute(&f0, &f1, canny.params.sigma, std::slice::from_ref(longest))
+            .expect("same size");
+        let cs: Vec<(f32, f32)> = crate::perception::corners::by_name("harris", 50)
+            .expect("harris")
+            .detect(&f0)
+            .iter()
+            .map(|c| (c.x, c.y))
+            .collect();
+        let tracked = PyramidLk::new(LkParams::default())
+            .track(&f0, &f1, &cs)
+            .expect("same size");
+        // Each tracked corner onto the nearest edgel within 2 px.
+        let mut fixed = Vec::new();
+        for (c, t) in cs.iter().zip(&tracked) {
+            let Some(t) = t else { continue };
+            let (k, d) = longest
+                .edgels
+                .iter()
+                .enumerate()
+                .map(|(k, e)| (k, (e.x - c.0).hypot(e.y - c.1)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("edgels");
+            if d < 2.0 {
+                fixed.push((k, (t.0 - c.0, t.1 - c.1)));
+            }
+        }
+        assert!(fixed.len() >= 4, "{} corners on the contour", fixed.len());
+        let (flow, steps) = WaveDiffusion::default().propagate(longest, &normal[0], &fixed);
+        let mut errs: Vec<f32> = flow.iter().map(|f| (f.0 - u).hypot(f.1 - v)).collect();
+        errs.sort_by(f32::total_cmp);
+        let med = errs[errs.len() / 2];
+        let (hflow, sweeps) = Hildreth::default().propagate(longest, &normal[0], &fixed);
+        let mut herrs: Vec<f32> = hflow.iter().map(|f| (f.0 - u).hypot(f.1 - v)).collect();
+        herrs.sort_by(f32::total_cmp);
+        println!(
+            "square: {} edgels, {} corners; wave-diffusion {steps} steps, median error {med:.4} px; hildreth {sweeps} sweeps, median {:.4} px",
+            flow.len(),
+            fixed.len(),
+            herrs[herrs.len() / 2]
+        );
+        assert!(med < 0.05, "median {med}");
+        // Cost: a straight contour with corners every L edgels; the steps grow linearly with L
+        // (the seed's claim), against Hildreth's square.
+        let mut pts = Vec::new();
+        for l in [25usize, 50, 100, 200, 400] {
+            let c = {
+                let edgels: Vec<Edgel> = (0..4 * l)
+                    .map(|i| Edgel {
+                        x: i as f32,
+                        y: 10.0,
+                        nx: 0.0,
+                        ny: 1.0,
+                        strength: 50.0,
+                    })
+                    .collect();
+                let arclength = (0..4 * l).map(|i| i as f32).collect();
+                Contour {
+                    edgels,
+                    arclength,
+                    closed: false,
+                    ends: [crate::perception::edges::End::Free; 2],
+                }
+            };
+            let normal: Vec<f32> = vec![v; 4 * l];
+            let fixed: Vec<(usize, (f32, f32))> =
+                (0..=4).map(|k| ((k * l).min(4 * l - 1), (u, v))).collect();
+            let (flow, steps) = WaveDiffusion::default().propagate(&c, &normal, &fixed);
+            let worst = flow
+                .iter()
+                .map(|f| (f.0 - u).hypot(f.1 - v))
+                .fold(0.0f32, f32::max);
+            println!(
+                "wave-diffusion, corners {l} edgels apart: {steps} steps, worst error {worst:.5} px"
+            );
+            assert!(worst < 1e-3);
+            pts.push(((l as f64).ln(), (steps as f64).ln()));
+        }
+        // At most the arclength between corners and the diffusion's tail (measured 42, 70,
+        // 123, 221 steps for 25-200 edgels; 308 at 400, where the damping ends the waves first),
+        // where Hildreth's sweeps grow as the square.
+        for (l, (_, ls)) in [25usize, 50, 100, 200, 400].iter().zip(&pts) {
+            let steps = ls.exp().round() as usize;
+            assert!(steps <= l + 25, "{steps} steps for corners {l} apart");
+        }
     }
 }
