@@ -4,7 +4,7 @@
 //! suppression over 3 x 3; subpixel position from a quadratic fit of the response; a cap on the
 //! count with spatial spread.
 
-use super::{Corner, CornerDetector, finish, peak_corner, vmax};
+use super::{Corner, CornerDetector, finish, maxima_3x3, vmax};
 use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -229,68 +229,6 @@ impl Harris {
         }
         self.max_response = max;
     }
-
-    /// The 3 x 3 maxima above `thresh` that pass the edge test, with their quadratic subpixel
-    /// offsets, `border` pixels off the image's edge.
-    fn maxima(&self, thresh: f32, border: usize) -> Vec<Corner> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.maxima_avx2(thresh, border) };
-        }
-        self.maxima_impl(thresh, border)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn maxima_avx2(&self, thresh: f32, border: usize) -> Vec<Corner> {
-        self.maxima_impl(thresh, border)
-    }
-
-    #[inline(always)]
-    fn maxima_impl(&self, thresh: f32, border: usize) -> Vec<Corner> {
-        let r = &self.response;
-        let (w, h) = (r.width, r.height);
-        let mut cands = Vec::new();
-        let n = w - 2 * border;
-        let mut mask = vec![0u8; n];
-        for y in border..h - border {
-            let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
-            // Element-wise over the row, so it vectorises: above the threshold, a strict maximum
-            // against the neighbours before it and non-strict against those after (one pixel
-            // wins a plateau, deterministically), and through the edge test.
-            let x0 = border;
-            let ok = &self.edge_ok[y * w + x0..y * w + x0 + n];
-            for (i, m) in mask.iter_mut().enumerate() {
-                let x = x0 + i;
-                let v = row[x];
-                let keep = (v > thresh)
-                    & (up[x - 1] < v)
-                    & (up[x] < v)
-                    & (up[x + 1] < v)
-                    & (row[x - 1] < v)
-                    & (row[x + 1] <= v)
-                    & (down[x - 1] <= v)
-                    & (down[x] <= v)
-                    & (down[x + 1] <= v);
-                *m = keep as u8 & ok[i];
-            }
-            // The few survivors, eight flags at a time.
-            for (c, chunk) in mask.chunks(8).enumerate() {
-                if chunk.iter().all(|&m| m == 0) {
-                    continue;
-                }
-                for (j, &m) in chunk.iter().enumerate() {
-                    if m == 0 {
-                        continue;
-                    }
-                    let x = x0 + 8 * c + j;
-                    cands.push(peak_corner(up, row, down, x, y));
-                }
-            }
-        }
-        cands
-    }
 }
 
 impl CornerDetector for Harris {
@@ -308,7 +246,7 @@ impl CornerDetector for Harris {
             .max(self.params.absolute_threshold);
         // Skip a border where the smoothing saw clamped pixels.
         let border = (self.gi.radius / 2 + 1).max(1).min(w / 2).min(h / 2).max(1);
-        let cands = self.maxima(thresh, border);
+        let cands = maxima_3x3(&self.response, thresh, border, Some(&self.edge_ok));
         finish(
             img,
             cands,
@@ -323,27 +261,17 @@ impl CornerDetector for Harris {
 mod tests {
     use super::*;
 
-    /// An anti-aliased checkerboard of `cell`-pixel squares, offset by (ox, oy) pixels: its
-    /// X-junctions lie at ox + i * cell - 0.5 (pixel centres at integers).
+    /// The synthetic checkerboard of dark 40 and light 210 whose X-junctions lie at
+    /// ox + i * cell - 0.5 (pixel centres at integers).
     fn checkerboard(w: usize, h: usize, cell: f32, ox: f32, oy: f32) -> ImageF32 {
-        let mut img = ImageF32::new(w, h);
-        let ss = 8;
-        for y in 0..h {
-            for x in 0..w {
-                let mut acc = 0.0;
-                for sy in 0..ss {
-                    for sx in 0..ss {
-                        let px = x as f32 - 0.5 + (sx as f32 + 0.5) / ss as f32 - ox + 0.5;
-                        let py = y as f32 - 0.5 + (sy as f32 + 0.5) / ss as f32 - oy + 0.5;
-                        let c =
-                            ((px / cell).floor() as i64 + (py / cell).floor() as i64).rem_euclid(2);
-                        acc += if c == 0 { 40.0 } else { 210.0 };
-                    }
-                }
-                img.data[y * w + x] = acc / (ss * ss) as f32;
-            }
-        }
-        img
+        crate::perception::corners::synthetic::checkerboard(
+            w,
+            h,
+            cell,
+            (ox - 0.5, oy - 0.5),
+            40.0,
+            210.0,
+        )
     }
 
     #[test]

@@ -243,6 +243,83 @@ pub fn finish(
     out
 }
 
+/// The 3 x 3 maxima of `score` above `thresh`, `border` pixels off the image's edge, where
+/// `keep` (one flag a pixel, if given) is not zero, placed by [`peak_corner`]. A maximum is
+/// strict against the neighbours before it and not less than those after, so one pixel wins a
+/// plateau, deterministically. Every detector's suppression.
+pub fn maxima_3x3(
+    score: &ImageF32,
+    thresh: f32,
+    border: usize,
+    keep: Option<&[u8]>,
+) -> Vec<Corner> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { maxima_3x3_avx2(score, thresh, border, keep) };
+    }
+    maxima_3x3_impl(score, thresh, border, keep)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn maxima_3x3_avx2(
+    score: &ImageF32,
+    thresh: f32,
+    border: usize,
+    keep: Option<&[u8]>,
+) -> Vec<Corner> {
+    maxima_3x3_impl(score, thresh, border, keep)
+}
+
+#[inline(always)]
+fn maxima_3x3_impl(r: &ImageF32, thresh: f32, border: usize, keep: Option<&[u8]>) -> Vec<Corner> {
+    let (w, h) = (r.width, r.height);
+    let border = border.max(1);
+    let mut cands = Vec::new();
+    if w <= 2 * border || h <= 2 * border {
+        return cands;
+    }
+    let n = w - 2 * border;
+    let mut mask = vec![0u8; n];
+    for y in border..h - border {
+        let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
+        // Element-wise over the row, so it vectorises.
+        let x0 = border;
+        for (i, m) in mask.iter_mut().enumerate() {
+            let x = x0 + i;
+            let v = row[x];
+            let max = (v > thresh)
+                & (up[x - 1] < v)
+                & (up[x] < v)
+                & (up[x + 1] < v)
+                & (row[x - 1] < v)
+                & (row[x + 1] <= v)
+                & (down[x - 1] <= v)
+                & (down[x] <= v)
+                & (down[x + 1] <= v);
+            *m = max as u8;
+        }
+        if let Some(k) = keep {
+            for (m, &f) in mask.iter_mut().zip(&k[y * w + x0..y * w + x0 + n]) {
+                *m &= f;
+            }
+        }
+        // The few survivors, eight flags at a time.
+        for (c, chunk) in mask.chunks(8).enumerate() {
+            if chunk.iter().all(|&m| m == 0) {
+                continue;
+            }
+            for (j, &m) in chunk.iter().enumerate() {
+                if m != 0 {
+                    cands.push(peak_corner(up, row, down, x0 + 8 * c + j, y));
+                }
+            }
+        }
+    }
+    cands
+}
+
 /// The corner at the maximum `v` of a score image at (x, y), placed by a parabola through it
 /// and its neighbours along the row and the column (`up`, `row`, `down`: rows y − 1, y, y + 1).
 #[inline]

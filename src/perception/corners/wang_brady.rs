@@ -21,7 +21,7 @@
 //! Γ kept. The subpixel position is a quadratic fit of the score, then the gradient-line
 //! refinement all detectors share ([`super::refine_forstner`]).
 
-use super::{Corner, CornerDetector, finish, peak_corner, vmax};
+use super::{Corner, CornerDetector, finish, maxima_3x3};
 use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -202,33 +202,8 @@ impl CornerDetector for WangBrady {
             return Vec::new();
         }
         self.compute_score(img);
-        let r = &self.score;
-        let mut cands = Vec::new();
-        for y in 3..h - 3 {
-            let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
-            let mut start = 3;
-            while start < w - 3 {
-                let end = (start + 16).min(w - 3);
-                let run = start..end;
-                start = end;
-                // Most of the score is zero: skip runs of 16 with nothing in them.
-                if vmax(&row[run.clone()]) <= 0.0 {
-                    continue;
-                }
-                for x in run {
-                    let v = row[x];
-                    if v <= 0.0 {
-                        continue;
-                    }
-                    let before = [up[x - 1], up[x], up[x + 1], row[x - 1]];
-                    let after = [row[x + 1], down[x - 1], down[x], down[x + 1]];
-                    if before.iter().any(|&n| n >= v) || after.iter().any(|&n| n > v) {
-                        continue;
-                    }
-                    cands.push(peak_corner(up, row, down, x, y));
-                }
-            }
-        }
+        // The score is positive only where both tests pass.
+        let cands = maxima_3x3(&self.score, 0.0, 3, None);
         finish(
             img,
             cands,
