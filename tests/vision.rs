@@ -30,6 +30,15 @@ struct Frame {
 /// Render `poses` in `world` through the robot's calibrated (here also true) rig and degrade
 /// both images with the robot's camera model.
 fn frames(world: &World, poses: &[Pose2]) -> (Intrinsics, Vec<Frame>) {
+    frames_with(world, poses, &vec![Vec::new(); poses.len()])
+}
+
+/// As [`frames`], with the world's movers placed at `movers[i]` (solid, pose) in frame i.
+fn frames_with(
+    world: &World,
+    poses: &[Pose2],
+    movers: &[Vec<(agv::world::Solid, Pose2)>],
+) -> (Intrinsics, Vec<Frame>) {
     let robot = common::robot();
     let model = robot.camera_model.clone();
     let (k, l, r) = agv::sensors::camera::CameraModel::ideal().true_rig(&robot.cameras);
@@ -39,10 +48,11 @@ fn frames(world: &World, poses: &[Pose2]) -> (Intrinsics, Vec<Frame>) {
     let mut nr = Noise::new(7, stream::CAMERA_RIGHT);
     let out = poses
         .iter()
-        .map(|p| {
+        .zip(movers)
+        .map(|(p, m)| {
             let w = p.to_isometry3(0.0);
             let cams = [(w * l).inverse(), (w * r).inverse()];
-            let views = rd.render(&cams, &[]).expect("render");
+            let views = rd.render(&cams, m).expect("render");
             let (wd, ht) = (k.width as usize, k.height as usize);
             let mut gl = views[0].gray.clone();
             let mut gr = views[1].gray.clone();
@@ -479,4 +489,262 @@ fn lucas_kanade_follows_the_true_motion_of_rendered_corners() {
     );
     assert!(errs.len() >= 100, "{} tracked corners", errs.len());
     assert!(med <= 0.2, "median end-point error {med:.3} px");
+}
+
+/// The true flow of the left camera at (x, y) of frame 0 into frame 1: of the 3 x 3 pixels
+/// round it, the nearest surface's (an edge on an occluding boundary moves with the occluder),
+/// from the dense render truth `flow`. None where those pixels see nothing.
+fn true_flow_at(
+    k: &Intrinsics,
+    view: &View,
+    flow: &[[f32; 2]],
+    x: f32,
+    y: f32,
+) -> Option<[f32; 2]> {
+    let (w, h) = (k.width as i64, k.height as i64);
+    let (cu, cv) = (x.round() as i64, y.round() as i64);
+    let mut best: Option<(f32, [f32; 2])> = None;
+    for v in cv - 1..=cv + 1 {
+        for u in cu - 1..=cu + 1 {
+            if u < 0 || v < 0 || u >= w || v >= h {
+                continue;
+            }
+            let i = (v * w + u) as usize;
+            let (z, f) = (view.depth[i], flow[i]);
+            if z > 0.0 && f[0].is_finite() && best.is_none_or(|b| z < b.0) {
+                best = Some((z, f));
+            }
+        }
+    }
+    best.map(|b| b.1)
+}
+
+fn median_p90(mut e: Vec<f32>) -> (f32, f32) {
+    e.sort_by(f32::total_cmp);
+    (e[e.len() / 2], e[e.len() * 9 / 10])
+}
+
+/// Writes both left images as PNGs into $AGV_FLOW_FRAMES/NAME_{0,1}.png when that is set, to
+/// look at them (`agv flow A B --draw OUT.png`).
+fn dump_frames(name: &str, fs: &[Frame]) {
+    let Ok(dir) = std::env::var("AGV_FLOW_FRAMES") else {
+        return;
+    };
+    for (i, f) in fs.iter().take(2).enumerate() {
+        let px: Vec<u8> = f
+            .left
+            .data
+            .iter()
+            .map(|v| v.clamp(0.0, 255.0) as u8)
+            .collect();
+        image::GrayImage::from_raw(f.left.width as u32, f.left.height as u32, px)
+            .expect("size")
+            .save(Path::new(&dir).join(format!("{name}_{i}.png")))
+            .expect("write frame");
+    }
+}
+
+/// The seed's edge-based flow (§6), all its steps, between two rendered frames of the robot
+/// driving, against the render's true flow: the full flow at the corners on contours, and along
+/// the contours after propagation by each of the three schemes (the edgels a corner's flow
+/// reached; those of contours without a tracked corner have the normal flow alone and are
+/// reported apart). Two motions a frame at 10 Hz: 0.5 m/s with 3°/s (median image motion
+/// 3.1 px), where issue 6's targets hold for every scheme (corners ≤ 0.15 px, wave–diffusion
+/// ≤ 0.3 px median; measured 0.095 and 0.194 px, Hildreth 0.254, Gong–Brady 0.247); and
+/// 1 m/s with 6°/s (6.25 px), where the corners hold 0.129 px but wave–diffusion is 0.311 px
+/// (asserted ≤ 0.35): the tangential flow varies along the edges more than a blend of the
+/// corners' can follow.
+#[test]
+fn edge_flow_follows_the_true_motion_of_a_driving_robot() {
+    use agv::perception::flow::{self, EdgeFlow, FlowParams};
+    let world = common::world("aisle_loop");
+    let s = world.start;
+    let mut results = Vec::new();
+    for (step, target) in [(0.05, [0.3, 0.3, 0.3]), (0.1, [0.35, 0.5, 0.5])] {
+        let poses = [s, Pose2::new(s.x + step, s.y, s.yaw + step / 10.0)];
+        let (k, fs) = frames(&world, &poses);
+        dump_frames(&format!("driving_{step}"), &fs);
+        let truth = truth::flow(
+            &k,
+            &fs[0].views[0],
+            &fs[0].cams[0],
+            &fs[1].cams[0],
+            &[],
+            &[],
+        );
+        for (method, target) in flow::METHODS.into_iter().zip(target) {
+            let mut ef = EdgeFlow::new(
+                FlowParams::default(),
+                corners::by_name("harris", 500).expect("harris"),
+                flow::method_by_name(method).expect("method"),
+            );
+            let field = ef.compute(&fs[0].left, &fs[1].left).expect("same size");
+            let cerr: Vec<f32> = field
+                .corners
+                .iter()
+                .filter_map(|c| {
+                    let t = true_flow_at(&k, &fs[0].views[0], &truth, c.x, c.y)?;
+                    Some((c.u - t[0]).hypot(c.v - t[1]))
+                })
+                .collect();
+            // Edgels a corner's flow reached (its stretch of contour anchored), and the rest,
+            // which have the normal flow alone.
+            let (mut eerr, mut free_err, mut nerr, mut speed) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            for (c, fl) in field.contours.iter().zip(&field.edgels) {
+                for (e, f) in c.edgels.iter().zip(fl) {
+                    let Some(t) = true_flow_at(&k, &fs[0].views[0], &truth, e.x, e.y) else {
+                        continue;
+                    };
+                    let err = (f.u - t[0]).hypot(f.v - t[1]);
+                    if f.anchored {
+                        eerr.push(err);
+                    } else {
+                        free_err.push(err);
+                    }
+                    speed.push(t[0].hypot(t[1]));
+                    if f.normal.is_finite() {
+                        nerr.push((f.normal - (t[0] * e.nx + t[1] * e.ny)).abs());
+                    }
+                }
+            }
+            let (cmed, cp90) = median_p90(cerr.clone());
+            let (emed, ep90) = median_p90(eerr.clone());
+            let (fmed, _) = median_p90(free_err.clone());
+            let (nmed, np90) = median_p90(nerr);
+            println!(
+                "edge flow ({method}) on aisle_loop, robot driving {step} m a frame (true motion median {:.2} px): {} corners, median {cmed:.3} px (90th {cp90:.3}); {} edgels reached by a corner's flow, median {emed:.3} px (90th {ep90:.3}); {} not, median {fmed:.3} px; normal flow median {nmed:.3} px (90th {np90:.3}); {} iterations at most",
+                median_p90(speed).0,
+                cerr.len(),
+                eerr.len(),
+                free_err.len(),
+                field.max_iterations
+            );
+            results.push((
+                method,
+                step,
+                target,
+                cerr.len(),
+                eerr.len(),
+                cmed,
+                nmed,
+                emed,
+            ));
+        }
+    }
+    for (method, step, target, nc, ne, cmed, nmed, emed) in results {
+        assert!(nc >= 150, "{nc} corners with truth");
+        assert!(ne >= 8000, "{ne} edgels reached");
+        assert!(cmed <= 0.15, "{step} m a frame: corner median {cmed:.3} px");
+        assert!(
+            nmed <= 0.15,
+            "{step} m a frame: normal flow median {nmed:.3} px"
+        );
+        assert!(
+            emed <= target,
+            "{method}, {step} m a frame: edgel median {emed:.3} px"
+        );
+    }
+}
+
+/// The seed's point against Hildreth's closed contours (§6): a box (the trolley) moving 1.5 px
+/// across a static background, the robot still. Contours broken at the occlusion junctions,
+/// and the T-junctions' stems not given the occluder's corner flow, keep the two motions apart:
+/// edgels of the background within 12 px of the box keep the background's (zero) flow, edgels
+/// of the box move with it. Before the stems were told apart, the floor line behind the box
+/// took its motion (90th percentile 1.4 px).
+#[test]
+fn flow_does_not_bleed_across_the_occlusion_junctions_of_a_moving_box() {
+    use agv::perception::flow::{self, EdgeFlow, FlowParams};
+    let world = common::world("aisle_loop");
+    let robot = Pose2::new(6.0, 6.2, std::f64::consts::PI);
+    let trolley = world.movers[0].solid.clone();
+    let at = |y: f64| vec![(trolley.clone(), Pose2::new(1.3, y, 0.0))];
+    let (y0, y1) = (6.0, 6.012);
+    let (k, fs) = frames_with(&world, &[robot, robot], &[at(y0), at(y1)]);
+    dump_frames("moving_box", &fs);
+    let id = agv::render::mesh::thing_id(world.factory.solids.len() + world.unexpected.len());
+    let truth = truth::flow(
+        &k,
+        &fs[0].views[0],
+        &fs[0].cams[0],
+        &fs[1].cams[0],
+        &[(id, Pose2::new(1.3, y0, 0.0))],
+        &[(id, Pose2::new(1.3, y1, 0.0))],
+    );
+    let view = &fs[0].views[0];
+    let (w, h) = (k.width as usize, k.height as usize);
+    // Distance (in pixels, Chebyshev, up to 12) from each pixel to the box's silhouette.
+    let on_box = |u: usize, v: usize| view.ids[v * w + u] == id;
+    let near_box = |x: f32, y: f32, r: i64| {
+        let (cu, cv) = (x.round() as i64, y.round() as i64);
+        (cv - r..=cv + r).any(|v| {
+            (cu - r..=cu + r).any(|u| {
+                u >= 0
+                    && v >= 0
+                    && (u as usize) < w
+                    && (v as usize) < h
+                    && on_box(u as usize, v as usize)
+            })
+        })
+    };
+    let box_px = view.ids.iter().filter(|&&i| i == id).count();
+    assert!(box_px > 5000, "the box covers {box_px} pixels");
+    let mut results = Vec::new();
+    for method in flow::METHODS {
+        let mut ef = EdgeFlow::new(
+            FlowParams::default(),
+            corners::by_name("harris", 500).expect("harris"),
+            flow::method_by_name(method).expect("method"),
+        );
+        let field = ef.compute(&fs[0].left, &fs[1].left).expect("same size");
+        let (mut box_err, mut beside) = (Vec::new(), Vec::new());
+        let mut box_speed = Vec::new();
+        for (c, fl) in field.contours.iter().zip(&field.edgels) {
+            for (e, f) in c.edgels.iter().zip(fl) {
+                let Some(t) = true_flow_at(&k, view, &truth, e.x, e.y) else {
+                    continue;
+                };
+                if near_box(e.x, e.y, 1) {
+                    // On the box or its outline: the box's motion.
+                    if t[0].hypot(t[1]) > 0.5 {
+                        box_err.push((f.u - t[0]).hypot(f.v - t[1]));
+                        box_speed.push(t[0].hypot(t[1]));
+                    }
+                } else if near_box(e.x, e.y, 12) {
+                    // The background within 12 px of the box: still.
+                    beside.push(f.u.hypot(f.v));
+                }
+            }
+        }
+        let (bmed, bp90) = median_p90(box_err.clone());
+        let (smed, sp90) = median_p90(beside.clone());
+        println!(
+            "moving box ({method}): box edgels {} moving {:.2} px, error median {bmed:.3} px (90th {bp90:.3}); background edgels beside it {}, flow median {smed:.3} px (90th {sp90:.3})",
+            box_err.len(),
+            median_p90(box_speed).0,
+            beside.len()
+        );
+        results.push((method, box_err.len(), beside.len(), bmed, smed, sp90));
+    }
+    // The wave–diffusion (the default, the seed's scheme) is held to it. Hildreth's and
+    // Gong–Brady's smoothness carries what the normal flow measured beside the occluding edge
+    // along the background stretches that no corner holds (measured: 90th percentile 2.0 px
+    // for both, Gong–Brady's median 0.5 px from its coarser second-order scale).
+    for (method, nb, ns, bmed, smed, sp90) in results {
+        assert!(
+            nb >= 200 && ns >= 100,
+            "{nb} box and {ns} background edgels"
+        );
+        assert!(
+            bmed <= 0.3,
+            "{method}: box edgels median error {bmed:.3} px"
+        );
+        if method == "wave" {
+            assert!(
+                smed <= 0.05 && sp90 <= 0.2,
+                "{method}: background beside the box moves {smed:.3} px (90th {sp90:.3})"
+            );
+        }
+    }
 }

@@ -2,10 +2,11 @@
 //! a user's own images (`agv corners`, `agv stereo`).
 //!
 //! So far: the image core (`image`), corners by Harris, Wang–Brady and SUSAN behind one interface
-//! (`corners`), sparse stereo with DGL verification (`stereo`), and Canny edges linked into
-//! contours broken at junctions (`edges`), and the normal flow along them (`flow`): the first
-//! steps of the seed's edge-based optic flow. Corner flow, its propagation, DROID and time to
-//! contact follow (see the open issues).
+//! (`corners`), sparse stereo with DGL verification (`stereo`), Canny edges linked into contours
+//! broken at junctions (`edges`), and the edge-based optic flow (`flow`: corner flow by
+//! Lucas–Kanade, normal flow along the contours, and its propagation by Hildreth's, Gong–Brady's
+//! or the wave–diffusion scheme; `agv flow`). DROID and time to contact follow (see the open
+//! issues).
 
 pub mod corners;
 pub mod edges;

@@ -1,0 +1,339 @@
+//! Pyramidal Lucas–Kanade: the full flow at corners (seed §6, the first step).
+
+use crate::perception::image::ImageF32;
+
+/// Parameters of the pyramidal Lucas–Kanade tracker (Bouguet's formulation, as OpenCV's
+/// `calcOpticalFlowPyrLK`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LkParams {
+    /// Half the side of the square window: 10 is OpenCV's 21 x 21.
+    pub half_window: usize,
+    /// Pyramid levels above the image (3 as OpenCV's maxLevel 3: four images in all).
+    pub levels: usize,
+    pub max_iterations: usize,
+    /// Stop iterating when the update is smaller than this, pixels.
+    pub epsilon: f32,
+    /// A point is lost where the window's gradient matrix has a smallest eigenvalue below this
+    /// (per pixel of the window, gray levels² / px²).
+    pub min_eigenvalue: f32,
+}
+
+impl Default for LkParams {
+    fn default() -> Self {
+        LkParams {
+            half_window: 10,
+            levels: 3,
+            max_iterations: 30,
+            epsilon: 0.01,
+            min_eigenvalue: 1e-2,
+        }
+    }
+}
+
+/// Pyramidal Lucas–Kanade: the full flow at chosen points (the seed's corners), coarse to fine,
+/// with its pyramids kept between calls.
+pub struct PyramidLk {
+    pub params: LkParams,
+    /// Per frame, per level: image, x and y gradient (Scharr, divided by 32).
+    pyr: [Vec<[ImageF32; 3]>; 2],
+}
+
+impl PyramidLk {
+    pub fn new(params: LkParams) -> PyramidLk {
+        PyramidLk {
+            params,
+            pyr: [Vec::new(), Vec::new()],
+        }
+    }
+
+    /// Where each of `points` (pixel centres at integers) of `frame0` moved to in `frame1`;
+    /// None where it was lost (a window without two gradient directions, or it left the image).
+    pub fn track(
+        &mut self,
+        frame0: &ImageF32,
+        frame1: &ImageF32,
+        points: &[(f32, f32)],
+    ) -> Result<Vec<Option<(f32, f32)>>, String> {
+        if (frame0.width, frame0.height) != (frame1.width, frame1.height) {
+            return Err(format!(
+                "the frames differ in size: {}x{} and {}x{}",
+                frame0.width, frame0.height, frame1.width, frame1.height
+            ));
+        }
+        let levels = self.params.levels;
+        for (img, pyr) in [frame0, frame1].into_iter().zip(self.pyr.iter_mut()) {
+            build_pyramid(img, levels, pyr);
+        }
+        Ok(points.iter().map(|&p| self.track_one(p)).collect())
+    }
+
+    /// The pyramids of the last [`PyramidLk::track`]'s two frames: per level image, x and y
+    /// gradient (Scharr / 32), level l at 1/2^l of the size (x_l = x / 2^l).
+    pub fn pyramids(&self) -> [&[[ImageF32; 3]]; 2] {
+        [&self.pyr[0], &self.pyr[1]]
+    }
+
+    fn track_one(&self, p: (f32, f32)) -> Option<(f32, f32)> {
+        let r = self.params.half_window as isize;
+        let side = (2 * r + 1) as usize;
+        let levels = self.pyr[0].len();
+        let (mut gx, mut gy) = (0.0f32, 0.0f32);
+        let mut patch = vec![0.0f32; side * side];
+        let mut pgx = vec![0.0f32; side * side];
+        let mut pgy = vec![0.0f32; side * side];
+        let mut moved = vec![0.0f32; side * side];
+        for l in (0..levels).rev() {
+            let scale = (1u32 << l) as f32;
+            let [i0, ix, iy] = &self.pyr[0][l];
+            let j = &self.pyr[1][l][0];
+            let (px, py) = (p.0 / scale, p.1 / scale);
+            // The window of frame 0 round the point, with its gradient, sampled once.
+            let (w, h) = (i0.width as f32, i0.height as f32);
+            let m = r as f32 + 1.0;
+            if px - m < 0.0 || py - m < 0.0 || px + m >= w - 1.0 || py + m >= h - 1.0 {
+                if l == 0 {
+                    return None;
+                }
+                gx *= 2.0;
+                gy *= 2.0;
+                continue;
+            }
+            // Every sample of a window shares one fractional offset: interpolate whole rows.
+            sample_window(i0, px - r as f32, py - r as f32, side, &mut patch);
+            sample_window(ix, px - r as f32, py - r as f32, side, &mut pgx);
+            sample_window(iy, px - r as f32, py - r as f32, side, &mut pgy);
+            let (mut a, mut b, mut c) = (0.0f32, 0.0f32, 0.0f32);
+            for (&u, &v) in pgx.iter().zip(&pgy) {
+                a += u * u;
+                b += u * v;
+                c += v * v;
+            }
+            let n = (side * side) as f32;
+            let det = a * c - b * b;
+            let min_eig = 0.5 * (a + c - ((a - c) * (a - c) + 4.0 * b * b).sqrt()) / n;
+            if min_eig < self.params.min_eigenvalue || det.abs() < 1e-12 {
+                // A coarse level may have smoothed the texture away: keep the guess from above.
+                if l == 0 {
+                    return None;
+                }
+                gx *= 2.0;
+                gy *= 2.0;
+                continue;
+            }
+            let (mut vx, mut vy) = (0.0f32, 0.0f32);
+            for _ in 0..self.params.max_iterations {
+                let (qx, qy) = (px + gx + vx, py + gy + vy);
+                if qx - m < 0.0 || qy - m < 0.0 || qx + m >= w - 1.0 || qy + m >= h - 1.0 {
+                    // Off a coarse level's small image: go on with what this level has found.
+                    if l == 0 {
+                        return None;
+                    }
+                    break;
+                }
+                sample_window(j, qx - r as f32, qy - r as f32, side, &mut moved);
+                let (mut bx, mut by) = (0.0f32, 0.0f32);
+                for (((&p0, &p1), &u), &v) in patch.iter().zip(&moved).zip(&pgx).zip(&pgy) {
+                    let diff = p0 - p1;
+                    bx += diff * u;
+                    by += diff * v;
+                }
+                let ex = (c * bx - b * by) / det;
+                let ey = (a * by - b * bx) / det;
+                vx += ex;
+                vy += ey;
+                if ex * ex + ey * ey < self.params.epsilon * self.params.epsilon {
+                    break;
+                }
+            }
+            gx += vx;
+            gy += vy;
+            if l > 0 {
+                gx *= 2.0;
+                gy *= 2.0;
+            }
+        }
+        Some((p.0 + gx, p.1 + gy))
+    }
+}
+
+/// `pyr[l]` = (image, Scharr x, Scharr y) at level l: level 0 the image, each next one the last
+/// smoothed by the 5-tap binomial [1 4 6 4 1] / 16 and taken at every other pixel (pixel
+/// centres map as x_l = x / 2^l).
+fn build_pyramid(img: &ImageF32, levels: usize, pyr: &mut Vec<[ImageF32; 3]>) {
+    pyr.resize_with(levels + 1, || {
+        [
+            ImageF32::new(1, 1),
+            ImageF32::new(1, 1),
+            ImageF32::new(1, 1),
+        ]
+    });
+    pyr[0][0].clone_from(img);
+    for l in 1..=levels {
+        let (prev, rest) = pyr.split_at_mut(l);
+        let src = &prev[l - 1][0];
+        let (w, h) = (src.width.div_ceil(2).max(1), src.height.div_ceil(2).max(1));
+        let dst = &mut rest[0][0];
+        dst.reshape(w, h);
+        // Separable: [1 4 6 4 1] / 16 along each row at the even columns, then down the
+        // columns at the even rows; borders clamped.
+        let (sw, sh) = (src.width, src.height);
+        let mut rows = vec![0.0f32; w * sh];
+        let mut padded = vec![0.0f32; sw + 4];
+        for y in 0..sh {
+            let row = src.row(y);
+            padded[2..2 + sw].copy_from_slice(row);
+            padded[..2].fill(row[0]);
+            padded[2 + sw..].fill(row[sw - 1]);
+            for (x, o) in rows[y * w..(y + 1) * w].iter_mut().enumerate() {
+                let c = 2 * x + 2;
+                *o = (padded[c - 2]
+                    + padded[c + 2]
+                    + 4.0 * (padded[c - 1] + padded[c + 1])
+                    + 6.0 * padded[c])
+                    / 16.0;
+            }
+        }
+        for y in 0..h {
+            let at = |k: isize| {
+                let v = (2 * y as isize + k).clamp(0, sh as isize - 1) as usize;
+                &rows[v * w..(v + 1) * w]
+            };
+            let (a, b, c, d, e) = (at(-2), at(-1), at(0), at(1), at(2));
+            for (x, o) in dst.data[y * w..(y + 1) * w].iter_mut().enumerate() {
+                *o = (a[x] + e[x] + 4.0 * (b[x] + d[x]) + 6.0 * c[x]) / 16.0;
+            }
+        }
+    }
+    for level in pyr.iter_mut() {
+        let [img, gx, gy] = level;
+        scharr(img, gx, gy);
+    }
+}
+
+/// Scharr's gradient / 32 (a unit ramp gives 1), clamped at the borders.
+fn scharr(img: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
+    let (w, h) = (img.width, img.height);
+    gx.reshape(w, h);
+    gy.reshape(w, h);
+    for y in 0..h {
+        let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        for x in 0..w {
+            let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            let p = |u: usize, v: usize| img.get(u, v);
+            gx.data[y * w + x] = (3.0 * (p(xb, ya) - p(xa, ya))
+                + 10.0 * (p(xb, y) - p(xa, y))
+                + 3.0 * (p(xb, yb) - p(xa, yb)))
+                / 32.0;
+            gy.data[y * w + x] = (3.0 * (p(xa, yb) - p(xa, ya))
+                + 10.0 * (p(x, yb) - p(x, ya))
+                + 3.0 * (p(xb, yb) - p(xb, ya)))
+                / 32.0;
+        }
+    }
+}
+
+/// The `side` x `side` window of `img` whose first sample is at (x0, y0) (inside, with a pixel
+/// to spare right and below), bilinearly interpolated into `out`: the four weights are the same
+/// for every sample, so each row is one vectorised pass.
+fn sample_window(img: &ImageF32, x0: f32, y0: f32, side: usize, out: &mut [f32]) {
+    let (ix, iy) = (x0 as usize, y0 as usize);
+    let (fx, fy) = (x0 - ix as f32, y0 - iy as f32);
+    let (w00, w01, w10, w11) = (
+        (1.0 - fx) * (1.0 - fy),
+        fx * (1.0 - fy),
+        (1.0 - fx) * fy,
+        fx * fy,
+    );
+    for (j, o) in out.chunks_exact_mut(side).enumerate() {
+        let r0 = &img.data[(iy + j) * img.stride + ix..][..side + 1];
+        let r1 = &img.data[(iy + j + 1) * img.stride + ix..][..side + 1];
+        for (i, v) in o.iter_mut().enumerate() {
+            *v = w00 * r0[i] + w01 * r0[i + 1] + w10 * r1[i] + w11 * r1[i + 1];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::corners::synthetic;
+
+    /// A textured scene translated by known motions, small and large: every trackable corner
+    /// lands within a few hundredths of a pixel of its true position.
+    #[test]
+    fn lucas_kanade_tracks_a_translation_coarse_to_fine() {
+        use crate::perception::corners;
+        let scene = |dx: f32, dy: f32| {
+            synthetic::render(160, 120, move |x, y| {
+                let (x, y) = (x - dx, y - dy);
+                let mut v = 120.0;
+                // Periods of 5 to 12 px, which trap a single level at a motion of 9 px, over
+                // periods of 14 to 90 px, which the pyramid's coarse levels still see.
+                for (k, (a, b, c)) in [
+                    (0.21f32, 0.13f32, 40.0f32),
+                    (0.07, -0.31, 30.0),
+                    (0.43, 0.29, 20.0),
+                    (0.62, 0.35, 25.0),
+                    (0.21, -0.74, 20.0),
+                    (0.93, 0.55, 15.0),
+                ]
+                .iter()
+                .enumerate()
+                {
+                    v += c * ((a * x + b * y) + k as f32).sin();
+                }
+                let blob = (x - 80.0).hypot(y - 60.0) < 18.0;
+                if blob { v + 50.0 } else { v }
+            })
+        };
+        let f0 = scene(0.0, 0.0);
+        let pts: Vec<(f32, f32)> = corners::by_name("harris", 200)
+            .expect("harris")
+            .detect(&f0)
+            .iter()
+            .filter(|c| c.x > 20.0 && c.y > 20.0 && c.x < 140.0 && c.y < 100.0)
+            .map(|c| (c.x, c.y))
+            .collect();
+        assert!(pts.len() >= 20, "{} corners to track", pts.len());
+        let mut lk = PyramidLk::new(LkParams::default());
+        for (u, v) in [(0.3f32, -0.2f32), (3.7, -2.2), (-7.4, 5.1)] {
+            let f1 = scene(u, v);
+            let out = lk.track(&f0, &f1, &pts).expect("same size");
+            let mut errs: Vec<f32> = pts
+                .iter()
+                .zip(&out)
+                .filter_map(|(p, q)| q.map(|q| (q.0 - p.0 - u).hypot(q.1 - p.1 - v)))
+                .collect();
+            errs.sort_by(f32::total_cmp);
+            let med = errs[errs.len() / 2];
+            println!(
+                "motion ({u}, {v}): {} of {} tracked, end-point error median {med:.4} px, worst {:.4} px",
+                errs.len(),
+                pts.len(),
+                errs.last().expect("errors")
+            );
+            assert!(errs.len() * 10 >= pts.len() * 9, "lost too many");
+            assert!(med < 0.05, "median error {med}");
+        }
+        // Without the pyramid a motion of 9 px is beyond the window's reach.
+        let mut flat = PyramidLk::new(LkParams {
+            levels: 0,
+            ..Default::default()
+        });
+        let out = flat.track(&f0, &scene(-7.4, 5.1), &pts).expect("same size");
+        let good = pts
+            .iter()
+            .zip(&out)
+            .filter(|(p, q)| q.is_some_and(|q| (q.0 - p.0 + 7.4).hypot(q.1 - p.1 - 5.1) < 0.1))
+            .count();
+        println!(
+            "one level only, motion (-7.4, 5.1): {good} of {} within 0.1 px",
+            pts.len()
+        );
+        assert!(
+            good * 2 < pts.len(),
+            "{good} of {} without the pyramid",
+            pts.len()
+        );
+    }
+}

@@ -1,0 +1,697 @@
+//! Optic flow along edges, the seed's way (§6), all its steps in [`EdgeFlow`]:
+//!
+//! 1. Canny contours of frame 0, broken at junctions ([`crate::perception::edges`]);
+//! 2. corners (any detector) lying on them, their full flow by pyramidal Lucas–Kanade
+//!    ([`PyramidLk`]);
+//! 3. the normal flow along the contours ([`NormalFlow`]): at each edgel, the component of the
+//!    image motion along the gradient from the motion constraint n·μ = −I_t / ‖∇I‖, the only
+//!    component an edge alone determines (the aperture problem);
+//! 4. the corners' flow propagated along each stretch of contour between them
+//!    ([`Propagation`]: Hildreth's scheme, Gong & Brady's second-order one, Gong, Brady &
+//!    Wang's wave–diffusion), not across the stems of T-junctions ([`stretches`]).
+//!
+//! The temporal derivative and the gradient are taken consistently: both frames smoothed by the
+//! same Gaussian as the edges were found on, I_t the difference of the smoothed frames at the
+//! edgel's pixel, the gradient the derivative of that Gaussian (not central differences of the
+//! smoothed image, which are 15 % low where an edge's gradient peaks), averaged over the two
+//! frames (so the constraint is the first-order one about the midpoint of the motion, accurate
+//! to second order in the displacement). It holds for displacements well under the smoothing
+//! scale; larger ones are measured from a start (the corners' flow carried along the contour, or
+//! coarse to fine on the tracker's pyramids) and corrected there.
+
+mod lk;
+mod propagate;
+mod stretches;
+
+pub use lk::{LkParams, PyramidLk};
+pub use propagate::{
+    GongBrady, Hildreth, METHODS, Measured, Propagation, Tangential, WaveDiffusion, method_by_name,
+};
+
+use super::corners::CornerDetector;
+use super::edges::{Canny, CannyParams, Contour};
+use super::image::{Gaussian, GradientBuffers, ImageF32, gaussian_gradient};
+use stretches::{Stretch, on_contours, stretches};
+
+/// Per edgel of a contour, a flow to start measuring from (None where there is none).
+pub type PriorFlow = Vec<Option<(f32, f32)>>;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct NormalFlowParams {
+    /// Edgels whose mean gradient magnitude is below this get no normal flow (NaN), gray
+    /// levels per pixel.
+    pub min_gradient: f32,
+    /// Steps of the constraint at the edge scale, each from where the last put the edgel in
+    /// frame 1 (Newton's method along the normal), where the first is beyond `linear_range`.
+    pub iterations: usize,
+    /// A first step up to this (pixels) is final: within it the single midpoint step is more
+    /// accurate than steps from interpolated positions (0.010 px against 0.032 px median on a
+    /// translation of 0.5 px).
+    pub linear_range: f32,
+    /// An edgel whose last step is larger than this (pixels) gets no normal flow.
+    pub converged: f32,
+    /// For the second-order measurement at a coarser scale: the largest difference, pixels,
+    /// between the normal flow there and at the edges' scale.
+    pub scale_agreement: f32,
+}
+
+impl Default for NormalFlowParams {
+    fn default() -> Self {
+        NormalFlowParams {
+            min_gradient: 4.0,
+            iterations: 3,
+            linear_range: 0.5,
+            converged: 0.1,
+            scale_agreement: 0.2,
+        }
+    }
+}
+
+/// The normal flow of the contours of one frame into the next, with its working buffers.
+pub struct NormalFlow {
+    pub params: NormalFlowParams,
+    g: Option<Gaussian>,
+    buf: GradientBuffers,
+    /// Smoothed image and gradient of frame 0 and frame 1.
+    frames: [[ImageF32; 3]; 2],
+}
+
+impl NormalFlow {
+    pub fn new(params: NormalFlowParams) -> NormalFlow {
+        let e = || ImageF32::new(1, 1);
+        NormalFlow {
+            params,
+            g: None,
+            buf: GradientBuffers::default(),
+            frames: [[e(), e(), e()], [e(), e(), e()]],
+        }
+    }
+
+    /// For each of `contours` (edges of `frame0`), the normal flow of each edgel into `frame1`:
+    /// pixels a frame along the edgel's unit gradient (nx, ny); NaN where the gradient is too
+    /// weak or the edgel lies outside the image. Both frames are smoothed at `sigma` (that of
+    /// the edge detector) and differentiated by the derivative of that Gaussian. Valid for
+    /// motions well under `sigma`; [`NormalFlow::compute_coarse_to_fine`] for larger ones.
+    pub fn compute(
+        &mut self,
+        frame0: &ImageF32,
+        frame1: &ImageF32,
+        sigma: f32,
+        contours: &[Contour],
+    ) -> Result<Vec<Vec<f32>>, String> {
+        self.compute_coarse_to_fine(frame0, frame1, sigma, contours, None, None)
+    }
+
+    /// As [`NormalFlow::compute`], first estimating each edgel's normal displacement coarse to
+    /// fine on `pyramids` (of frame 0 and frame 1, as [`PyramidLk::pyramids`]: image and
+    /// gradients per level, level l at 1/2^l scale): at each level from the top, two steps of
+    /// the same constraint along the edgel's normal, frame 1 sampled where the estimate so far
+    /// puts the edgel (each step at most a pixel of that level). The last step at `sigma` is
+    /// then only a correction, within the constraint's linear range even where the edge moved
+    /// several pixels. Without pyramids the estimate starts at zero.
+    ///
+    /// Where `prior` (per contour, per edgel) has a flow, the estimate starts from its normal
+    /// component and only the finest pyramid level is used before the last step: on repetitive
+    /// structure (racking), the coarse levels alone can settle on the neighbouring edge, and the
+    /// corners' tracked flow carried along the contour ([`WaveDiffusion::spread`]) does not.
+    pub fn compute_coarse_to_fine(
+        &mut self,
+        frame0: &ImageF32,
+        frame1: &ImageF32,
+        sigma: f32,
+        contours: &[Contour],
+        pyramids: Option<[&[[ImageF32; 3]]; 2]>,
+        prior: Option<&[PriorFlow]>,
+    ) -> Result<Vec<Vec<f32>>, String> {
+        if (frame0.width, frame0.height) != (frame1.width, frame1.height) {
+            return Err(format!(
+                "the frames differ in size: {}x{} and {}x{}",
+                frame0.width, frame0.height, frame1.width, frame1.height
+            ));
+        }
+        let sigma = sigma.max(0.3);
+        if self.g.as_ref().is_none_or(|g| g.sigma != sigma) {
+            self.g = Some(Gaussian::new(sigma));
+        }
+        let g = self.g.as_ref().expect("set just above");
+        for (img, [s, gx, gy]) in [frame0, frame1].into_iter().zip(self.frames.iter_mut()) {
+            gaussian_gradient(img, g, &mut self.buf, s, gx, gy);
+        }
+        let [[s0, g0x, g0y], [s1, g1x, g1y]] = &self.frames;
+        let (w, h) = (frame0.width, frame0.height);
+        let min_g = self.params.min_gradient;
+        let min2 = min_g * min_g;
+        Ok(contours
+            .iter()
+            .enumerate()
+            .map(|(ci, c)| {
+                c.edgels
+                    .iter()
+                    .enumerate()
+                    .map(|(ei, e)| {
+                        // At the edgel's pixel: the midpoint form below holds to second order
+                        // anywhere, not only on the edge's centre line, and needs no
+                        // interpolation of a gradient that peaks across the edge.
+                        let (x, y) = (e.x.round(), e.y.round());
+                        if x < 0.0 || y < 0.0 || x as usize >= w || y as usize >= h {
+                            return f32::NAN;
+                        }
+                        let (nx, ny) = (e.nx, e.ny);
+                        let start = prior.and_then(|p| p.get(ci)?.get(ei).copied().flatten());
+                        let mut d = start.map_or(0.0, |(u, v)| u * nx + v * ny);
+                        if let Some([p0, p1]) = pyramids {
+                            let top = p0.len().min(p1.len());
+                            let top = if start.is_some() { top.min(2) } else { top };
+                            for l in (1..top).rev() {
+                                let sc = 1.0 / (1u32 << l) as f32;
+                                for _ in 0..2 {
+                                    let at0 = (x * sc, y * sc);
+                                    let at1 = ((x + d * nx) * sc, (y + d * ny) * sc);
+                                    let (Some([a, ax, ay]), Some([b, bx, by])) =
+                                        (sample3(&p0[l], at0), sample3(&p1[l], at1))
+                                    else {
+                                        break;
+                                    };
+                                    let gn = 0.5 * ((ax + bx) * nx + (ay + by) * ny);
+                                    if gn.abs() < min_g {
+                                        break;
+                                    }
+                                    d += (-(b - a) / gn).clamp(-1.0, 1.0) / sc;
+                                }
+                            }
+                        }
+                        let (x, y) = (x as usize, y as usize);
+                        // The last steps at `sigma`. A first step within `linear_range` is
+                        // taken as it is (the midpoint form is accurate to second order in it);
+                        // a larger one is repeated from where it put the edgel in frame 1, until
+                        // the correction is small, and an edgel still moving by more than
+                        // `converged` after `iterations` is not measured (the constraint has
+                        // settled on no edge, or oscillates between two).
+                        let mut step = f32::INFINITY;
+                        for k in 0..self.params.iterations.max(1) {
+                            let at1 = (x as f32 + d * nx, y as f32 + d * ny);
+                            let (Some(i1), Some(h1x), Some(h1y)) = (
+                                bilinear(s1, at1.0, at1.1),
+                                bilinear(g1x, at1.0, at1.1),
+                                bilinear(g1y, at1.0, at1.1),
+                            ) else {
+                                return f32::NAN;
+                            };
+                            let it = i1 - s0.get(x, y);
+                            let ix = 0.5 * (g0x.get(x, y) + h1x);
+                            let iy = 0.5 * (g0y.get(x, y) + h1y);
+                            let m2 = ix * ix + iy * iy;
+                            if m2 < min2 {
+                                return f32::NAN;
+                            }
+                            // μ·∇I = −I_t: along the unit gradient n·μ = −I_t/‖∇I‖, reported
+                            // along the edgel's own normal (the same direction up to a small
+                            // angle).
+                            let m = m2.sqrt();
+                            let along = (ix * nx + iy * ny) / m;
+                            step = -it / m * along.signum();
+                            d += step;
+                            if step.abs() < 0.01
+                                || (k == 0 && step.abs() <= self.params.linear_range)
+                            {
+                                step = 0.0;
+                                break;
+                            }
+                        }
+                        if step.abs() > self.params.converged {
+                            return f32::NAN;
+                        }
+                        d
+                    })
+                    .collect()
+            })
+            .collect())
+    }
+}
+
+/// `img` at (x, y) by bilinear interpolation; None outside the pixel centres.
+fn bilinear(img: &ImageF32, x: f32, y: f32) -> Option<f32> {
+    if !(x >= 0.0 && y >= 0.0) {
+        return None;
+    }
+    let (ix, iy) = (x as usize, y as usize);
+    if ix + 1 >= img.width || iy + 1 >= img.height {
+        // On the last row or column exactly: no neighbour needed.
+        return (ix < img.width && iy < img.height && x == ix as f32 && y == iy as f32)
+            .then(|| img.get(ix, iy));
+    }
+    let (fx, fy) = (x - ix as f32, y - iy as f32);
+    let r0 = &img.data[iy * img.stride + ix..];
+    let r1 = &img.data[(iy + 1) * img.stride + ix..];
+    Some((1.0 - fy) * ((1.0 - fx) * r0[0] + fx * r0[1]) + fy * ((1.0 - fx) * r1[0] + fx * r1[1]))
+}
+
+/// Image and both gradients of a pyramid level at (x, y).
+fn sample3(level: &[ImageF32; 3], at: (f32, f32)) -> Option<[f32; 3]> {
+    Some([
+        bilinear(&level[0], at.0, at.1)?,
+        bilinear(&level[1], at.0, at.1)?,
+        bilinear(&level[2], at.0, at.1)?,
+    ])
+}
+
+impl NormalFlow {
+    /// Gong & Brady's second-order measurement ([`Tangential`]) at each edgel of `contours`,
+    /// from the frames of the last [`NormalFlow::compute`] and its `normal` flow. The Hessian
+    /// is the central difference of the (frame-averaged) Gaussian-derivative gradients, and
+    /// ∇I_t the central difference of the smoothed frames' difference: the same operator on
+    /// both sides of tᵀHμ = −∇I_t·t, so the discretisation's attenuation cancels.
+    pub fn tangential(
+        &self,
+        contours: &[Contour],
+        normal: &[Vec<f32>],
+        prior: Option<&[PriorFlow]>,
+    ) -> Vec<Vec<Tangential>> {
+        let [[s0, g0x, g0y], [s1, g1x, g1y]] = &self.frames;
+        let (w, h) = (s0.width, s0.height);
+        let unknown = Tangential {
+            value: f32::NAN,
+            bend: 0.0,
+        };
+        contours
+            .iter()
+            .zip(normal)
+            .enumerate()
+            .map(|(ci, (c, nf))| {
+                c.edgels
+                    .iter()
+                    .zip(nf)
+                    .enumerate()
+                    .map(|(ei, (e, &m))| {
+                        let (x, y) = (e.x.round() as usize, e.y.round() as usize);
+                        if !m.is_finite() || x < 1 || y < 1 || x + 1 >= w || y + 1 >= h {
+                            return unknown;
+                        }
+                        // Frame 1 is sampled displaced by the prior flow p (or the normal flow
+                        // alone), and the constraints solved for the rest μ − p.
+                        let p = prior
+                            .and_then(|p| p.get(ci)?.get(ei).copied().flatten())
+                            .unwrap_or((m * e.nx, m * e.ny));
+                        let at1 = |x: usize, y: usize, img: &ImageF32| {
+                            bilinear(img, x as f32 + p.0, y as f32 + p.1)
+                        };
+                        let mut px = [[0.0f32; 3]; 5];
+                        for (slot, (u, v)) in px.iter_mut().zip([
+                            (x, y),
+                            (x + 1, y),
+                            (x - 1, y),
+                            (x, y + 1),
+                            (x, y - 1),
+                        ]) {
+                            let (Some(a), Some(b), Some(i1)) =
+                                (at1(u, v, g1x), at1(u, v, g1y), at1(u, v, s1))
+                            else {
+                                return unknown;
+                            };
+                            *slot = [
+                                0.5 * (g0x.get(u, v) + a),
+                                0.5 * (g0y.get(u, v) + b),
+                                i1 - s0.get(u, v),
+                            ];
+                        }
+                        let [c0, xp, xm, yp, ym] = px;
+                        let hxx = 0.5 * (xp[0] - xm[0]);
+                        let hyy = 0.5 * (yp[1] - ym[1]);
+                        let hxy = 0.25 * (yp[0] - ym[0] + xp[1] - xm[1]);
+                        let itx = 0.5 * (xp[2] - xm[2]);
+                        let ity = 0.5 * (yp[2] - ym[2]);
+                        // The two constraints at this pixel in its own gradient direction ĝ
+                        // (that of the normal flow m): ĝ·μ = m and (Ht̂)·μ = −∇I_t·t̂, t̂ = ĝ
+                        // turned a right angle; their determinant is t̂ᵀHt̂. The tangential
+                        // component is then taken along the edgel's own tangent.
+                        let (ix, iy) = (c0[0], c0[1]);
+                        let g = ix.hypot(iy).max(1e-6);
+                        let along = (ix * e.nx + iy * e.ny).signum();
+                        let (nx, ny) = (along * ix / g, along * iy / g);
+                        let (tx, ty) = (-ny, nx);
+                        let (htx, hty) = (hxx * tx + hxy * ty, hxy * tx + hyy * ty);
+                        let tht = tx * htx + ty * hty;
+                        if tht.abs() < 1e-6 {
+                            return Tangential {
+                                value: f32::NAN,
+                                bend: tht,
+                            };
+                        }
+                        let rhs = -(itx * tx + ity * ty);
+                        let mr = m - (p.0 * nx + p.1 * ny);
+                        // The first-order constraint at this scale must agree with the normal
+                        // flow measured at the edges' scale: where it does not, the coarser
+                        // kernel sees another motion too (an occluding edge near), and its
+                        // second derivatives are no measurement of this edge's.
+                        let coarse = -c0[2] / g;
+                        if (coarse - mr).abs() > self.params.scale_agreement {
+                            return unknown;
+                        }
+                        // Cramer's rule on [n; Ht] (μ − p) = [m − n·p; rhs].
+                        let ux = p.0 + (mr * hty - ny * rhs) / tht;
+                        let uy = p.1 + (nx * rhs - mr * htx) / tht;
+                        Tangential {
+                            value: -e.ny * ux + e.nx * uy,
+                            bend: tht,
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
+
+/// Parameters of the whole edge-based flow ([`EdgeFlow`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlowParams {
+    pub canny: CannyParams,
+    pub normal: NormalFlowParams,
+    pub lk: LkParams,
+    /// A corner lies on a contour when an edgel of it is this close, pixels.
+    pub on_contour: f32,
+    /// Arclength from a junction (a contour's end there, or the stem's end at a T) within which
+    /// the normal flow is not used by the propagation, pixels.
+    pub junction_margin: f32,
+}
+
+impl Default for FlowParams {
+    fn default() -> Self {
+        FlowParams {
+            canny: CannyParams::default(),
+            normal: NormalFlowParams::default(),
+            // 15 x 15 rather than OpenCV's 21 x 21, and iterated to a thousandth of a pixel:
+            // on rendered frames of the robot driving, the corners' median error is 0.129 px
+            // against 0.153 px (a window that spans less of the surfaces' perspective warp).
+            lk: LkParams {
+                half_window: 7,
+                epsilon: 0.001,
+                ..LkParams::default()
+            },
+            on_contour: 2.0,
+            junction_margin: 5.0,
+        }
+    }
+}
+
+/// The full flow at a corner lying on a contour: where it is in frame 0 and its displacement
+/// into frame 1, pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CornerFlow {
+    pub x: f32,
+    pub y: f32,
+    pub u: f32,
+    pub v: f32,
+}
+
+/// The flow at an edgel after propagation, and the normal flow measured there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgelFlow {
+    pub u: f32,
+    pub v: f32,
+    /// The measured normal component along the edgel's (nx, ny), NaN where the gradient was
+    /// too weak.
+    pub normal: f32,
+    /// Whether a corner's flow reached it: its stretch of contour has a tracked corner at an
+    /// end. Where not, the flow is the normal flow alone (the aperture problem unsolved).
+    pub anchored: bool,
+}
+
+/// The edge-based flow of one frame into the next.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FlowField {
+    /// The contours of frame 0.
+    pub contours: Vec<Contour>,
+    /// Per contour, per edgel.
+    pub edgels: Vec<Vec<EdgelFlow>>,
+    /// The tracked corners that lie on a contour.
+    pub corners: Vec<CornerFlow>,
+    /// Corners detected, and those lying on a contour that the tracker lost.
+    pub detected: usize,
+    pub lost: usize,
+    /// The most iterations (sweeps or wave steps) any contour took, and their sum.
+    pub max_iterations: usize,
+    pub total_iterations: usize,
+}
+
+/// The seed's edge-based optic flow, all its steps: Canny contours of frame 0; corners (any
+/// detector) lying on them, their full flow by pyramidal Lucas–Kanade; the normal flow along
+/// the contours (and the second-order measurement for Gong–Brady); the corners' flow
+/// propagated along each contour by the chosen scheme. Buffers are kept between calls.
+pub struct EdgeFlow {
+    pub params: FlowParams,
+    canny: Canny,
+    normal: NormalFlow,
+    /// The frames at the second-order scale, for a scheme that wants one.
+    second: NormalFlow,
+    lk: PyramidLk,
+    detector: Box<dyn CornerDetector>,
+    method: Box<dyn Propagation>,
+    /// Milliseconds of the last call's stages: edges, normal flow, corners, tracking,
+    /// propagation (for the figures `agv flow --repeat` prints; not part of the result).
+    pub stage_ms: [f64; 5],
+}
+
+impl EdgeFlow {
+    pub fn new(
+        params: FlowParams,
+        detector: Box<dyn CornerDetector>,
+        method: Box<dyn Propagation>,
+    ) -> EdgeFlow {
+        EdgeFlow {
+            canny: Canny::new(params.canny.clone()),
+            normal: NormalFlow::new(params.normal.clone()),
+            second: NormalFlow::new(params.normal.clone()),
+            lk: PyramidLk::new(params.lk.clone()),
+            detector,
+            method,
+            params,
+            stage_ms: [0.0; 5],
+        }
+    }
+
+    pub fn detector(&self) -> &str {
+        self.detector.name()
+    }
+
+    pub fn method(&self) -> &str {
+        self.method.name()
+    }
+
+    /// The flow from `frame0` to `frame1` (same size).
+    pub fn compute(&mut self, frame0: &ImageF32, frame1: &ImageF32) -> Result<FlowField, String> {
+        if (frame0.width, frame0.height) != (frame1.width, frame1.height) {
+            return Err(format!(
+                "the frames differ in size: {}x{} and {}x{}",
+                frame0.width, frame0.height, frame1.width, frame1.height
+            ));
+        }
+        let mut clock = Clock::start();
+        let contours = self.canny.contours(frame0);
+        self.stage_ms[0] = clock.lap();
+        let detected = self.detector.detect(frame0);
+        self.stage_ms[2] = clock.lap();
+        let on = on_contours(&contours, &detected, self.params.on_contour);
+        // Track the corners that lie on some contour.
+        let keep: Vec<usize> = (0..detected.len())
+            .filter(|&k| on.iter().any(|c| c.iter().any(|&(j, _)| j == k)))
+            .collect();
+        let pts: Vec<(f32, f32)> = keep
+            .iter()
+            .map(|&k| (detected[k].x, detected[k].y))
+            .collect();
+        let tracked = self.lk.track(frame0, frame1, &pts)?;
+        self.stage_ms[3] = clock.lap();
+        let mut flow_of = vec![None; detected.len()];
+        let mut corners = Vec::new();
+        for ((&k, p), t) in keep.iter().zip(&pts).zip(&tracked) {
+            if let Some(t) = t {
+                let f = (t.0 - p.0, t.1 - p.1);
+                flow_of[k] = Some(f);
+                corners.push(CornerFlow {
+                    x: p.0,
+                    y: p.1,
+                    u: f.0,
+                    v: f.1,
+                });
+            }
+        }
+        // The stretches of contour between tracked corners, each with the corner flows it may
+        // take at its ends (not at the stems of T-junctions).
+        let parts = stretches(&contours, &on, &flow_of, self.params.on_contour);
+        // The normal flow coarse to fine on the tracker's pyramids, from the corners' flow
+        // carried along each stretch where there is one.
+        let wave = WaveDiffusion::default();
+        let mut prior: Vec<PriorFlow> = contours
+            .iter()
+            .map(|c| vec![None; c.edgels.len()])
+            .collect();
+        for p in &parts {
+            for (&i, f) in p.idx.iter().zip(wave.spread(&p.contour, &p.fixed)) {
+                prior[p.of][i] = f;
+            }
+        }
+        let normal = self.normal.compute_coarse_to_fine(
+            frame0,
+            frame1,
+            self.params.canny.sigma,
+            &contours,
+            Some(self.lk.pyramids()),
+            Some(&prior),
+        )?;
+        let tangential = match self.method.second_order_scale() {
+            Some(sigma) => {
+                // The frames at the coarser scale; the normal flow and the prior from above.
+                self.second.compute(frame0, frame1, sigma, &[])?;
+                self.second.tangential(&contours, &normal, Some(&prior))
+            }
+            None => Vec::new(),
+        };
+        self.stage_ms[1] = clock.lap();
+        let mut field = FlowField {
+            detected: detected.len(),
+            lost: pts.len() - corners.len(),
+            corners,
+            edgels: contours
+                .iter()
+                .zip(&normal)
+                .map(|(c, n)| {
+                    c.edgels
+                        .iter()
+                        .zip(n)
+                        .map(|(_, &normal)| EdgelFlow {
+                            u: 0.0,
+                            v: 0.0,
+                            normal,
+                            anchored: false,
+                        })
+                        .collect()
+                })
+                .collect(),
+            ..Default::default()
+        };
+        let (mut nb, mut tb) = (Vec::new(), Vec::new());
+        for p in &parts {
+            let Stretch { of, idx, .. } = p;
+            nb.clear();
+            nb.extend(idx.iter().map(|&i| normal[*of][i]));
+            // Near a junction the smoothing sees the other edges too, and the normal flow there
+            // is partly theirs (the occluder's, at a T): not used within `junction_margin` of
+            // an end at a junction or the stem of a T.
+            let al = &p.contour.arclength;
+            let len = al.last().copied().unwrap_or(0.0);
+            for (j, v) in nb.iter_mut().enumerate() {
+                if (p.junction[0] && al[j] < self.params.junction_margin)
+                    || (p.junction[1] && len - al[j] < self.params.junction_margin)
+                {
+                    *v = f32::NAN;
+                }
+            }
+            tb.clear();
+            if let Some(t) = tangential.get(*of) {
+                tb.extend(idx.iter().map(|&i| t[i]));
+            }
+            let measured = Measured {
+                normal: &nb,
+                tangential: &tb,
+            };
+            let (mu, it) = self.method.propagate(&p.contour, measured, &p.fixed);
+            field.max_iterations = field.max_iterations.max(it);
+            field.total_iterations += it;
+            let anchored = !p.fixed.is_empty();
+            for (&i, &(u, v)) in idx.iter().zip(&mu) {
+                let e = &mut field.edgels[*of][i];
+                (e.u, e.v) = (u, v);
+                e.anchored |= anchored;
+            }
+        }
+        // The corners' own edgels: their tracked flow.
+        for (ci, list) in on.iter().enumerate() {
+            for &(k, i) in list {
+                if let Some((u, v)) = flow_of[k] {
+                    let e = &mut field.edgels[ci][i];
+                    (e.u, e.v) = (u, v);
+                    e.anchored = true;
+                }
+            }
+        }
+        self.stage_ms[4] = clock.lap();
+        field.contours = contours;
+        Ok(field)
+    }
+}
+
+/// Lap times in milliseconds.
+struct Clock(std::time::Instant);
+
+impl Clock {
+    fn start() -> Clock {
+        Clock(std::time::Instant::now())
+    }
+
+    fn lap(&mut self) -> f64 {
+        let now = std::time::Instant::now();
+        let ms = (now - self.0).as_secs_f64() * 1e3;
+        self.0 = now;
+        ms
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::corners::synthetic;
+    use crate::perception::edges::{Canny, CannyParams};
+
+    /// A scene translated by (u, v): every edgel's normal flow is n·(u, v).
+    #[test]
+    fn normal_flow_of_a_translation_is_the_normal_component() {
+        let scene = |dx: f32, dy: f32| {
+            synthetic::render(96, 96, move |x, y| {
+                let (x, y) = (x - dx, y - dy);
+                let disc = (x - 34.3).hypot(y - 40.6) <= 14.0;
+                // A square rotated by 0.4 rad.
+                let (s, c) = 0.4f32.sin_cos();
+                let (px, py) = (x - 66.0, y - 58.0);
+                let square = (c * px + s * py).abs() <= 11.0 && (-s * px + c * py).abs() <= 11.0;
+                if disc {
+                    190.0
+                } else if square {
+                    140.0
+                } else {
+                    60.0
+                }
+            })
+        };
+        for (u, v) in [(0.4f32, -0.3f32), (-0.8, 0.5), (0.1, 0.05)] {
+            let (f0, f1) = (scene(0.0, 0.0), scene(u, v));
+            let mut canny = Canny::new(CannyParams::default());
+            let contours = canny.contours(&f0);
+            let flows = NormalFlow::new(NormalFlowParams::default())
+                .compute(&f0, &f1, canny.params.sigma, &contours)
+                .expect("same size");
+            let mut errs = Vec::new();
+            for (c, fl) in contours.iter().zip(&flows) {
+                for (e, &n) in c.edgels.iter().zip(fl) {
+                    if n.is_finite() {
+                        errs.push((n - (e.nx * u + e.ny * v)).abs());
+                    }
+                }
+            }
+            errs.sort_by(f32::total_cmp);
+            let (med, p90) = (errs[errs.len() / 2], errs[errs.len() * 9 / 10]);
+            println!(
+                "translation ({u}, {v}): {} edgels, normal-flow error median {med:.4} px, 90th percentile {p90:.4} px",
+                errs.len()
+            );
+            assert!(errs.len() > 150, "{} edgels with normal flow", errs.len());
+            assert!(
+                med < 0.03 * (u.hypot(v) / 0.5).max(1.0),
+                "median error {med}"
+            );
+            assert!(
+                p90 < 0.08 * (u.hypot(v) / 0.5).max(1.0),
+                "90th percentile {p90}"
+            );
+        }
+    }
+}

@@ -1,0 +1,806 @@
+//! Propagation of the corners' full flow along the contours between them (seed §6): Hildreth's
+//! scheme, Gong & Brady's second-order one and Gong, Brady & Wang's wave–diffusion, behind one
+//! interface.
+
+use crate::perception::edges::Contour;
+
+/// What two frames measured at the edgels of one contour: the normal flow (the first-order
+/// motion constraint) and, for the second-order scheme, the tangential component where the
+/// contour bends. Both from [`super::NormalFlow`].
+#[derive(Debug, Clone, Copy)]
+pub struct Measured<'a> {
+    /// The normal flow along each edgel's unit gradient (pixels a frame), NaN where unknown.
+    pub normal: &'a [f32],
+    /// Gong & Brady's second-order measurement at each edgel, or empty where not computed.
+    pub tangential: &'a [Tangential],
+}
+
+impl<'a> Measured<'a> {
+    /// The normal flow alone.
+    pub fn normal(normal: &'a [f32]) -> Measured<'a> {
+        Measured {
+            normal,
+            tangential: &[],
+        }
+    }
+}
+
+/// The second-order constraint of Gong & Brady (1990) at an edgel. Differentiating the motion
+/// constraint ∇I·μ + I_t = 0 along the unit tangent t (μ locally constant) gives
+/// tᵀHμ + ∇I_t·t = 0, H the image's Hessian; with μ = μ⊥n + μᵀt that is
+/// μᵀ (tᵀHt) = −(∇I_t·t + μ⊥ tᵀHn). Where the contour bends, tᵀHt (−curvature x gradient) is
+/// large and this fixes the tangential component the first-order constraint cannot see; on a
+/// straight edge it is zero and says nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tangential {
+    /// μᵀ, the flow along the tangent t = (−ny, nx), pixels a frame (NaN where unknown).
+    pub value: f32,
+    /// tᵀHt, gray levels / px²: the constraint's conditioning.
+    pub bend: f32,
+}
+
+/// Full flow along a contour from what the frames measured there and the full flow known at
+/// some of its points (the corners on it): the second step of the seed's edge-based flow. One
+/// interface for the three schemes.
+pub trait Propagation {
+    /// The scheme's name, as `agv flow --method` spells it.
+    fn name(&self) -> &'static str;
+
+    /// The Gaussian scale at which the scheme wants the second-order measurement
+    /// ([`Measured::tangential`]), if it uses one.
+    fn second_order_scale(&self) -> Option<f32> {
+        None
+    }
+
+    /// The flow (u, v) at every edgel of `contour`, given the measurements and `fixed`
+    /// (edgel index, full flow) pairs. Returns the flow and the iterations used (sweeps or wave
+    /// steps).
+    fn propagate(
+        &self,
+        contour: &Contour,
+        measured: Measured<'_>,
+        fixed: &[(usize, (f32, f32))],
+    ) -> (Vec<(f32, f32)>, usize);
+}
+
+/// The names of the schemes, for `--method` and world files.
+pub const METHODS: [&str; 3] = ["wave", "hildreth", "gong-brady"];
+
+/// A scheme by name (one of [`METHODS`]) with its default parameters.
+pub fn method_by_name(name: &str) -> Option<Box<dyn Propagation + Send>> {
+    match name {
+        "wave" => Some(Box::new(WaveDiffusion::default())),
+        "hildreth" => Some(Box::new(Hildreth::default())),
+        "gong-brady" => Some(Box::new(GongBrady::default())),
+        _ => None,
+    }
+}
+
+/// Hildreth (1984): the flow μ(s) minimising ∮ (∂μₓ/∂s)² + (∂μᵧ/∂s)² + λ (μ·n − μ⊥)² ds,
+/// discretised on the edgels (the arclength between neighbours as ds) and solved by Gauss–Seidel
+/// sweeps, each edgel's 2 x 2 system at a time, from the normal flow alone until no edgel moves
+/// by more than `tolerance`. The seed's point: the constraint spreads by diffusion, so the sweeps
+/// needed grow with the square of the contour's length.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hildreth {
+    /// Weight of the normal-flow term against smoothness (per px²).
+    pub lambda: f32,
+    pub tolerance: f32,
+    pub max_iterations: usize,
+}
+
+impl Default for Hildreth {
+    fn default() -> Self {
+        Hildreth {
+            lambda: 1.0,
+            tolerance: 1e-4,
+            max_iterations: 100_000,
+        }
+    }
+}
+
+impl Propagation for Hildreth {
+    fn name(&self) -> &'static str {
+        "hildreth"
+    }
+
+    fn propagate(
+        &self,
+        contour: &Contour,
+        measured: Measured<'_>,
+        fixed: &[(usize, (f32, f32))],
+    ) -> (Vec<(f32, f32)>, usize) {
+        self.sweep(contour, measured.normal, fixed, |_, moved| {
+            moved < self.tolerance
+        })
+    }
+}
+
+impl Hildreth {
+    /// The Gauss–Seidel sweeps until `stop(flow, largest change of the sweep)` says so (or
+    /// `max_iterations`): `propagate` stops when nothing moves by `tolerance`; a study of the
+    /// convergence can stop on the error against a known flow instead.
+    pub fn sweep(
+        &self,
+        contour: &Contour,
+        normal: &[f32],
+        fixed: &[(usize, (f32, f32))],
+        stop: impl FnMut(&[(f32, f32)], f32) -> bool,
+    ) -> (Vec<(f32, f32)>, usize) {
+        gauss_seidel(
+            contour,
+            Measured::normal(normal),
+            fixed,
+            [self.lambda, 0.0, 1.0],
+            self.max_iterations,
+            stop,
+        )
+    }
+}
+
+/// Gong & Brady (1990): Hildreth's functional with the second-order constraint added,
+/// ∮ (∂μₓ/∂s)² + (∂μᵧ/∂s)² + λ (μ·n − μ⊥)² + β w(s) (μ·t − μᵀ)² ds, μᵀ from [`Tangential`].
+/// The seed prints the weight garbled ("det H / ε"); read here as the constraint's conditioning,
+/// w = b² / (b² + ε²) with b = tᵀHt, so it is near 1 where the contour bends clearly above the
+/// noise of the second derivatives and near 0 on straight stretches. Each bend then anchors the
+/// tangential flow as a corner does, and the distance the smoothness has to carry it (hence the
+/// sweeps) shrinks: the seed's "reduce substantially the computation time of Hildreth's
+/// algorithm". Solved by the same Gauss–Seidel sweeps as [`Hildreth`]. The measurement itself
+/// ([`super::NormalFlow::tangential`]) is taken at the coarser scale `sigma`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GongBrady {
+    pub lambda: f32,
+    /// The Gaussian scale of the second-order measurement, pixels. Coarser than the edges'
+    /// (1): its Taylor expansion is in the displacement against the scale, and at σ 1 the
+    /// neglected terms leave the tangential component 0.14 px out on a translating disc, at
+    /// σ 2 0.024 px and at σ 3 0.017 px
+    /// (`gong_brady_measures_the_tangential_flow_where_the_contour_bends`). On rendered frames
+    /// the error of a measurement is about 0.25 / |tᵀHt| px at σ 2 (aliasing and texture, not
+    /// sensor noise), so σ 3 with `epsilon` 2 gave the best flow (docs/BENCHMARKS.md).
+    pub sigma: f32,
+    /// Weight of the second-order term (per px²).
+    pub beta: f32,
+    /// The |tᵀHt| (gray levels / px²) at which the second-order term has half its weight: below
+    /// it the measurement's error grows as 1/|tᵀHt|.
+    pub epsilon: f32,
+    pub tolerance: f32,
+    pub max_iterations: usize,
+}
+
+impl Default for GongBrady {
+    fn default() -> Self {
+        GongBrady {
+            lambda: 1.0,
+            sigma: 3.0,
+            beta: 1.0,
+            epsilon: 2.0,
+            tolerance: 1e-4,
+            max_iterations: 100_000,
+        }
+    }
+}
+
+impl Propagation for GongBrady {
+    fn name(&self) -> &'static str {
+        "gong-brady"
+    }
+
+    fn second_order_scale(&self) -> Option<f32> {
+        Some(self.sigma)
+    }
+
+    fn propagate(
+        &self,
+        contour: &Contour,
+        measured: Measured<'_>,
+        fixed: &[(usize, (f32, f32))],
+    ) -> (Vec<(f32, f32)>, usize) {
+        self.sweep(contour, measured, fixed, |_, moved| moved < self.tolerance)
+    }
+}
+
+impl GongBrady {
+    /// As [`Hildreth::sweep`], with the second-order term.
+    pub fn sweep(
+        &self,
+        contour: &Contour,
+        measured: Measured<'_>,
+        fixed: &[(usize, (f32, f32))],
+        stop: impl FnMut(&[(f32, f32)], f32) -> bool,
+    ) -> (Vec<(f32, f32)>, usize) {
+        gauss_seidel(
+            contour,
+            measured,
+            fixed,
+            [self.lambda, self.beta, self.epsilon],
+            self.max_iterations,
+            stop,
+        )
+    }
+}
+
+/// Gauss–Seidel on the discretised functional of Hildreth (`weights` [λ, 0, _]) or Gong & Brady
+/// ([λ, β, ε]): each edgel's 2 x 2 system (Σ 1/ds_j I + λ ds̄ n nᵀ + β w ds̄ t tᵀ) μ_i =
+/// Σ μ_j / ds_j + λ ds̄ μ⊥ n + β w ds̄ μᵀ t over its neighbours j, from the normal flow alone
+/// (and the fixed corners), until `stop` or `max_iterations`.
+fn gauss_seidel(
+    contour: &Contour,
+    measured: Measured<'_>,
+    fixed: &[(usize, (f32, f32))],
+    [lambda, beta, epsilon]: [f32; 3],
+    max_iterations: usize,
+    mut stop: impl FnMut(&[(f32, f32)], f32) -> bool,
+) -> (Vec<(f32, f32)>, usize) {
+    let es = &contour.edgels;
+    let n = es.len();
+    let normal = measured.normal;
+    let mut mu: Vec<(f32, f32)> = es
+        .iter()
+        .zip(normal)
+        .map(|(e, &m)| {
+            if m.is_finite() {
+                (m * e.nx, m * e.ny)
+            } else {
+                (0.0, 0.0)
+            }
+        })
+        .collect();
+    let mut is_fixed = vec![false; n];
+    for &(i, f) in fixed {
+        if i < n {
+            mu[i] = f;
+            is_fixed[i] = true;
+        }
+    }
+    if n < 2 {
+        return (mu, 0);
+    }
+    // The second-order data per edgel: (weight β w, μᵀ), zero weight where absent.
+    let second: Vec<(f32, f32)> = (0..n)
+        .map(|i| match measured.tangential.get(i) {
+            Some(t) if beta > 0.0 && t.value.is_finite() => {
+                let b2 = t.bend * t.bend;
+                (beta * b2 / (b2 + epsilon * epsilon), t.value)
+            }
+            _ => (0.0, 0.0),
+        })
+        .collect();
+    // The spacing to the next edgel (the closing one for a closed contour).
+    let gap = |i: usize, j: usize| (es[i].x - es[j].x).hypot(es[i].y - es[j].y).max(1e-3);
+    let next = |i: usize| {
+        if i + 1 < n {
+            Some(i + 1)
+        } else if contour.closed {
+            Some(0)
+        } else {
+            None
+        }
+    };
+    let prev = |i: usize| {
+        if i > 0 {
+            Some(i - 1)
+        } else if contour.closed {
+            Some(n - 1)
+        } else {
+            None
+        }
+    };
+    for it in 1..=max_iterations {
+        let mut moved = 0.0f32;
+        for i in 0..n {
+            if is_fixed[i] {
+                continue;
+            }
+            let (mut a, mut rx, mut ry, mut ds) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+            for j in [prev(i), next(i)].into_iter().flatten() {
+                let d = gap(i, j);
+                a += 1.0 / d;
+                rx += mu[j].0 / d;
+                ry += mu[j].1 / d;
+                ds += 0.5 * d;
+            }
+            let (nx, ny) = (es[i].nx, es[i].ny);
+            let (tx, ty) = (-ny, nx);
+            let m = normal[i];
+            let l = if m.is_finite() { lambda * ds } else { 0.0 };
+            let m = if m.is_finite() { m } else { 0.0 };
+            let (g, tau) = (second[i].0 * ds, second[i].1);
+            let (bx, by) = (
+                rx + l * m * nx + g * tau * tx,
+                ry + l * m * ny + g * tau * ty,
+            );
+            let (sxx, sxy, syy) = (
+                a + l * nx * nx + g * tx * tx,
+                l * nx * ny + g * tx * ty,
+                a + l * ny * ny + g * ty * ty,
+            );
+            let det = sxx * syy - sxy * sxy;
+            let new = ((syy * bx - sxy * by) / det, (sxx * by - sxy * bx) / det);
+            moved = moved.max((new.0 - mu[i].0).hypot(new.1 - mu[i].1));
+            mu[i] = new;
+        }
+        if stop(&mu, moved) {
+            return (mu, it);
+        }
+    }
+    (mu, max_iterations)
+}
+
+/// Gong, Brady & Wang's wave–diffusion (after Scott et al. 1988): each corner's full flow is
+/// sent along the contour both ways at one edgel a step, half its strength each way; each step
+/// the two travelling fields are smoothed by a small Gaussian ([1 2 1] / 4, the coupled
+/// diffusion) and damped by `decay` (the wave does not conserve its value, so nearer corners
+/// weigh more); a wave stops at the next corner or the contour's end. Every edgel keeps the
+/// strength-weighted sum of what passes it; its flow is then its normal flow plus the tangential
+/// component of that weighted corner flow (the whole weighted corner flow where no normal flow
+/// was measured). The steps needed are the arclength between adjacent corners (and the
+/// diffusion's tail), not its square as Hildreth's sweeps. Since no wave crosses a corner, the
+/// stretches between corners are independent: each is run on its own for as long as its waves
+/// live, so serially the cost is the sum over stretches of length x steps, and on one processor
+/// an edgel (the Transputer implementation the seed cites) it is the steps. Edgels that no wave
+/// reaches (a contour without corners) keep the normal flow alone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WaveDiffusion {
+    /// Damping a step: a corner's weight at d edgels is about decay^d.
+    pub decay: f32,
+}
+
+impl Default for WaveDiffusion {
+    fn default() -> Self {
+        WaveDiffusion { decay: 0.97 }
+    }
+}
+
+impl Propagation for WaveDiffusion {
+    fn name(&self) -> &'static str {
+        "wave"
+    }
+
+    fn propagate(
+        &self,
+        contour: &Contour,
+        measured: Measured<'_>,
+        fixed: &[(usize, (f32, f32))],
+    ) -> (Vec<(f32, f32)>, usize) {
+        let normal = measured.normal;
+        let (received, steps) = self.waves(contour, fixed);
+        let flow = contour
+            .edgels
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                if let Some(&(_, f)) = fixed.iter().find(|(j, _)| *j == i) {
+                    return f;
+                }
+                let r = received[i];
+                let m = normal[i];
+                if r[0] <= 1e-9 {
+                    // No wave here: the normal flow alone.
+                    let m = if m.is_finite() { m } else { 0.0 };
+                    return (m * e.nx, m * e.ny);
+                }
+                let (u, v) = (r[1] / r[0], r[2] / r[0]);
+                if !m.is_finite() {
+                    return (u, v);
+                }
+                let (tx, ty) = (-e.ny, e.nx);
+                let tau = u * tx + v * ty;
+                (m * e.nx + tau * tx, m * e.ny + tau * ty)
+            })
+            .collect();
+        (flow, steps)
+    }
+}
+
+impl WaveDiffusion {
+    /// The corners' full flow as the waves carry it: at each edgel the strength-weighted mean of
+    /// the corner flows that reached it, None where none did. A prior for measuring the normal
+    /// flow where edges moved further than its linear range.
+    pub fn spread(
+        &self,
+        contour: &Contour,
+        fixed: &[(usize, (f32, f32))],
+    ) -> Vec<Option<(f32, f32)>> {
+        let (received, _) = self.waves(contour, fixed);
+        received
+            .iter()
+            .map(|r| (r[0] > 1e-9).then(|| (r[1] / r[0], r[2] / r[0])))
+            .collect()
+    }
+
+    /// What each edgel received, (Σ strength, Σ strength·u, Σ strength·v), and the steps the
+    /// longest-lived wave took.
+    fn waves(&self, contour: &Contour, fixed: &[(usize, (f32, f32))]) -> (Vec<[f32; 3]>, usize) {
+        let n = contour.edgels.len();
+        let mut received = vec![[0.0f32; 3]; n];
+        let mut corners: Vec<(usize, (f32, f32))> =
+            fixed.iter().copied().filter(|&(i, _)| i < n).collect();
+        corners.sort_by_key(|c| c.0);
+        corners.dedup_by_key(|c| c.0);
+        if corners.is_empty() {
+            return (received, 0);
+        }
+        let mut bufs = (Vec::new(), Vec::new());
+        let mut steps = 0;
+        let mut run = |idx: &[usize], emit: (f32, f32), received: &mut [[f32; 3]]| {
+            steps = steps.max(self.wave(idx, emit, received, &mut bufs));
+        };
+        let m = corners.len();
+        for k in 0..m {
+            let (a, fa) = corners[k];
+            // The stretch after corner a: up to the next corner (wrapping on a closed contour),
+            // or the contour's end.
+            let (idx, far): (Vec<usize>, Option<(f32, f32)>) = if k + 1 < m {
+                ((a + 1..corners[k + 1].0).collect(), Some(corners[k + 1].1))
+            } else if contour.closed {
+                let b = corners[0].0;
+                ((a + 1..n).chain(0..b).collect(), Some(corners[0].1))
+            } else {
+                ((a + 1..n).collect(), None)
+            };
+            run(&idx, fa, &mut received);
+            if let Some(fb) = far {
+                let back: Vec<usize> = idx.iter().rev().copied().collect();
+                run(&back, fb, &mut received);
+            }
+        }
+        if !contour.closed {
+            // The stretch before the first corner: its wave runs towards the start.
+            let back: Vec<usize> = (0..corners[0].0).rev().collect();
+            run(&back, corners[0].1, &mut received);
+        }
+        (received, steps)
+    }
+
+    /// One wave sent from a corner just before `idx[0]` along the stretch `idx` (the edgels in
+    /// the order it travels, the next corner or the contour's end after the last): advected an
+    /// edgel a step and damped, then diffused by [1 2 1] / 4 within the stretch (renormalised at
+    /// its ends); added into `received` every step. Returns the steps it lived.
+    fn wave(
+        &self,
+        idx: &[usize],
+        (u, v): (f32, f32),
+        received: &mut [[f32; 3]],
+        (field, next): &mut (Vec<[f32; 3]>, Vec<[f32; 3]>),
+    ) -> usize {
+        let len = idx.len();
+        if len == 0 {
+            return 0;
+        }
+        field.clear();
+        field.resize(len, [0.0; 3]);
+        next.clear();
+        next.resize(len, [0.0; 3]);
+        let mut emit = Some([0.5, 0.5 * u, 0.5 * v]);
+        let mut t = 0;
+        loop {
+            // Advect one edgel; the last falls off into the next corner or the end.
+            let mut alive = false;
+            for j in (1..len).rev() {
+                let f = field[j - 1];
+                if f[0] > 1e-6 {
+                    next[j] = [f[0] * self.decay, f[1] * self.decay, f[2] * self.decay];
+                    alive = true;
+                } else {
+                    next[j] = [0.0; 3];
+                }
+            }
+            next[0] = match emit.take() {
+                Some(f) => {
+                    alive = true;
+                    [f[0] * self.decay, f[1] * self.decay, f[2] * self.decay]
+                }
+                None => [0.0; 3],
+            };
+            if !alive || t > 4 * len + 64 {
+                break;
+            }
+            // The coupled diffusion within the stretch.
+            for j in 0..len {
+                let c = next[j];
+                let mut f = [0.5 * c[0], 0.5 * c[1], 0.5 * c[2]];
+                let mut wsum = 0.5;
+                for nb in [j.checked_sub(1), (j + 1 < len).then_some(j + 1)]
+                    .into_iter()
+                    .flatten()
+                {
+                    wsum += 0.25;
+                    for q in 0..3 {
+                        f[q] += 0.25 * next[nb][q];
+                    }
+                }
+                field[j] = [f[0] / wsum, f[1] / wsum, f[2] / wsum];
+            }
+            for (j, f) in field.iter().enumerate() {
+                let r = &mut received[idx[j]];
+                for q in 0..3 {
+                    r[q] += f[q];
+                }
+            }
+            t += 1;
+        }
+        t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::corners::synthetic;
+    use crate::perception::edges::{Canny, CannyParams, Edgel};
+    use crate::perception::flow::{LkParams, NormalFlow, NormalFlowParams, PyramidLk};
+
+    /// A contour made directly: `n` edgels on a circle of radius `r`, closed.
+    fn circle(n: usize, r: f32) -> Contour {
+        let edgels: Vec<Edgel> = (0..n)
+            .map(|i| {
+                let a = i as f32 * std::f32::consts::TAU / n as f32;
+                Edgel {
+                    x: 100.0 + r * a.cos(),
+                    y: 100.0 + r * a.sin(),
+                    nx: a.cos(),
+                    ny: a.sin(),
+                    strength: 50.0,
+                }
+            })
+            .collect();
+        let mut arclength = vec![0.0];
+        for w in edgels.windows(2) {
+            arclength
+                .push(arclength.last().expect("one") + (w[1].x - w[0].x).hypot(w[1].y - w[0].y));
+        }
+        Contour {
+            edgels,
+            arclength,
+            closed: true,
+            ends: [crate::perception::edges::End::Free; 2],
+        }
+    }
+
+    /// A translating disc: the smoothest flow along its closed contour is the translation
+    /// itself, from the normal flow measured on rendered frames.
+    #[test]
+    fn hildreth_recovers_a_translation_along_a_closed_contour() {
+        let (u, v) = (0.4f32, -0.3f32);
+        let scene = |dx: f32, dy: f32| {
+            synthetic::render(96, 96, move |x, y| {
+                if (x - dx - 47.3).hypot(y - dy - 45.8) <= 20.0 {
+                    190.0
+                } else {
+                    60.0
+                }
+            })
+        };
+        let (f0, f1) = (scene(0.0, 0.0), scene(u, v));
+        let mut canny = Canny::new(CannyParams::default());
+        let contours = canny.contours(&f0);
+        assert_eq!(contours.len(), 1);
+        let normal = NormalFlow::new(NormalFlowParams::default())
+            .compute(&f0, &f1, canny.params.sigma, &contours)
+            .expect("same size");
+        let (mu, iterations) =
+            Hildreth::default().propagate(&contours[0], Measured::normal(&normal[0]), &[]);
+        let mut errs: Vec<f32> = mu.iter().map(|m| (m.0 - u).hypot(m.1 - v)).collect();
+        errs.sort_by(f32::total_cmp);
+        let med = errs[errs.len() / 2];
+        println!(
+            "hildreth on a translating disc: {} edgels, {iterations} sweeps, end-point error median {med:.4} px, worst {:.4} px",
+            errs.len(),
+            errs.last().expect("errors")
+        );
+        assert!(med < 0.03, "median {med}");
+    }
+
+    /// Gong & Brady's second-order constraint on a translating disc: where the contour bends
+    /// it measures the tangential flow, so the full flow follows from the measurements along
+    /// the contour alone, in far fewer sweeps than Hildreth's smoothness needs to carry it.
+    #[test]
+    fn gong_brady_measures_the_tangential_flow_where_the_contour_bends() {
+        for (radius, u, v) in [
+            (20.0f32, 0.4f32, -0.3f32),
+            (12.0, -0.25, 0.6),
+            (30.0, 0.7, 0.1),
+        ] {
+            let scene = |dx: f32, dy: f32| {
+                synthetic::render(112, 112, move |x, y| {
+                    if (x - dx - 55.3).hypot(y - dy - 53.8) <= radius {
+                        190.0
+                    } else {
+                        60.0
+                    }
+                })
+            };
+            let (f0, f1) = (scene(0.0, 0.0), scene(u, v));
+            let mut canny = Canny::new(CannyParams::default());
+            let contours = canny.contours(&f0);
+            assert_eq!(contours.len(), 1);
+            let mut nf = NormalFlow::new(NormalFlowParams::default());
+            let normal = nf
+                .compute(&f0, &f1, canny.params.sigma, &contours)
+                .expect("same size");
+            // The second-order measurement at its own, coarser scale.
+            let gb = GongBrady::default();
+            let mut coarse = NormalFlow::new(NormalFlowParams::default());
+            let at_scale = coarse
+                .compute(&f0, &f1, gb.sigma, &contours)
+                .expect("same size");
+            let tangential = coarse.tangential(&contours, &at_scale, None);
+            let c = &contours[0];
+            let mut terr: Vec<f32> = c
+                .edgels
+                .iter()
+                .zip(&tangential[0])
+                .filter(|(_, t)| t.value.is_finite())
+                .map(|(e, t)| (t.value - (-e.ny * u + e.nx * v)).abs())
+                .collect();
+            terr.sort_by(f32::total_cmp);
+            let tmed = terr[terr.len() / 2];
+            let measured = Measured {
+                normal: &normal[0],
+                tangential: &tangential[0],
+            };
+            let (mu, sweeps) = gb.propagate(c, measured, &[]);
+            let (_, hsweeps) = Hildreth::default().propagate(c, measured, &[]);
+            let mut errs: Vec<f32> = mu.iter().map(|m| (m.0 - u).hypot(m.1 - v)).collect();
+            errs.sort_by(f32::total_cmp);
+            let med = errs[errs.len() / 2];
+            println!(
+                "gong-brady, disc of radius {radius} moving ({u}, {v}): {} edgels, tangential measurement error median {tmed:.3} px; full flow median {med:.4} px in {sweeps} sweeps (hildreth {hsweeps})",
+                c.edgels.len()
+            );
+            assert!(
+                terr.len() * 10 >= c.edgels.len() * 9,
+                "{} measured",
+                terr.len()
+            );
+            assert!(tmed < 0.06, "tangential median {tmed}");
+            assert!(med < 0.05, "median {med}");
+            assert!(sweeps * 3 < hsweeps, "{sweeps} sweeps against {hsweeps}");
+        }
+    }
+
+    /// The seed's claim about Hildreth's scheme: the sweeps to converge grow with the square of
+    /// the contour's length. Circles of 50 to 800 edgels, the normal flow of a translation.
+    #[test]
+    fn hildreth_sweeps_grow_with_the_square_of_the_length() {
+        let (u, v) = (0.5f32, 0.2f32);
+        let mut pts = Vec::new();
+        for n in [50usize, 100, 200, 400, 800] {
+            let c = circle(n, n as f32 / std::f32::consts::TAU);
+            let normal: Vec<f32> = c.edgels.iter().map(|e| e.nx * u + e.ny * v).collect();
+            // Sweeps until every edgel is within 0.01 px of the true flow: the update-size test
+            // of `propagate` stops long contours early, their slow modes change little a sweep.
+            let err = |mu: &[(f32, f32)]| {
+                mu.iter()
+                    .map(|m| (m.0 - u).hypot(m.1 - v))
+                    .fold(0.0f32, f32::max)
+            };
+            let (mu, it) = Hildreth::default().sweep(&c, &normal, &[], |mu, _| err(mu) < 0.01);
+            let worst = err(&mu);
+            println!("hildreth, {n} edgels: {it} sweeps, worst error {worst:.4} px");
+            pts.push(((n as f64).ln(), (it as f64).ln()));
+        }
+        // Least-squares slope of log sweeps against log length.
+        let k = pts.len() as f64;
+        let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+        let (mx, my) = (sx / k, sy / k);
+        let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+            / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+        println!("hildreth: sweeps grow as length^{slope:.2}");
+        assert!(slope > 1.7 && slope < 2.3, "exponent {slope:.2}");
+    }
+
+    /// Wave–diffusion on a translating square, its four corners tracked by Lucas–Kanade: the
+    /// full flow along the contour between them against the translation; and the steps needed
+    /// stay within the arclength between corners.
+    #[test]
+    fn wave_diffusion_propagates_corner_flow_along_the_contour() {
+        let (u, v) = (0.6f32, -0.35f32);
+        let scene = |dx: f32, dy: f32| {
+            synthetic::render(96, 96, move |x, y| {
+                let (s, c) = 0.3f32.sin_cos();
+                let (px, py) = (x - dx - 48.2, y - dy - 47.6);
+                if (c * px + s * py).abs() <= 22.0 && (-s * px + c * py).abs() <= 22.0 {
+                    180.0
+                } else {
+                    60.0
+                }
+            })
+        };
+        let (f0, f1) = (scene(0.0, 0.0), scene(u, v));
+        let mut canny = Canny::new(CannyParams::default());
+        let contours = canny.contours(&f0);
+        let longest = contours
+            .iter()
+            .max_by_key(|c| c.edgels.len())
+            .expect("a contour");
+        let normal = NormalFlow::new(NormalFlowParams::default())
+            .compute(&f0, &f1, canny.params.sigma, std::slice::from_ref(longest))
+            .expect("same size");
+        let cs: Vec<(f32, f32)> = crate::perception::corners::by_name("harris", 50)
+            .expect("harris")
+            .detect(&f0)
+            .iter()
+            .map(|c| (c.x, c.y))
+            .collect();
+        let tracked = PyramidLk::new(LkParams::default())
+            .track(&f0, &f1, &cs)
+            .expect("same size");
+        // Each tracked corner onto the nearest edgel within 2 px.
+        let mut fixed = Vec::new();
+        for (c, t) in cs.iter().zip(&tracked) {
+            let Some(t) = t else { continue };
+            let (k, d) = longest
+                .edgels
+                .iter()
+                .enumerate()
+                .map(|(k, e)| (k, (e.x - c.0).hypot(e.y - c.1)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("edgels");
+            if d < 2.0 {
+                fixed.push((k, (t.0 - c.0, t.1 - c.1)));
+            }
+        }
+        assert!(fixed.len() >= 4, "{} corners on the contour", fixed.len());
+        let (flow, steps) =
+            WaveDiffusion::default().propagate(longest, Measured::normal(&normal[0]), &fixed);
+        let mut errs: Vec<f32> = flow.iter().map(|f| (f.0 - u).hypot(f.1 - v)).collect();
+        errs.sort_by(f32::total_cmp);
+        let med = errs[errs.len() / 2];
+        let (hflow, sweeps) =
+            Hildreth::default().propagate(longest, Measured::normal(&normal[0]), &fixed);
+        let mut herrs: Vec<f32> = hflow.iter().map(|f| (f.0 - u).hypot(f.1 - v)).collect();
+        herrs.sort_by(f32::total_cmp);
+        println!(
+            "square: {} edgels, {} corners; wave-diffusion {steps} steps, median error {med:.4} px; hildreth {sweeps} sweeps, median {:.4} px",
+            flow.len(),
+            fixed.len(),
+            herrs[herrs.len() / 2]
+        );
+        assert!(med < 0.05, "median {med}");
+        // Cost: a straight contour with corners every L edgels; the steps grow linearly with L
+        // (the seed's claim), against Hildreth's square.
+        let mut pts = Vec::new();
+        for l in [25usize, 50, 100, 200, 400] {
+            let c = {
+                let edgels: Vec<Edgel> = (0..4 * l)
+                    .map(|i| Edgel {
+                        x: i as f32,
+                        y: 10.0,
+                        nx: 0.0,
+                        ny: 1.0,
+                        strength: 50.0,
+                    })
+                    .collect();
+                let arclength = (0..4 * l).map(|i| i as f32).collect();
+                Contour {
+                    edgels,
+                    arclength,
+                    closed: false,
+                    ends: [crate::perception::edges::End::Free; 2],
+                }
+            };
+            let normal: Vec<f32> = vec![v; 4 * l];
+            let fixed: Vec<(usize, (f32, f32))> =
+                (0..=4).map(|k| ((k * l).min(4 * l - 1), (u, v))).collect();
+            let (flow, steps) =
+                WaveDiffusion::default().propagate(&c, Measured::normal(&normal), &fixed);
+            let worst = flow
+                .iter()
+                .map(|f| (f.0 - u).hypot(f.1 - v))
+                .fold(0.0f32, f32::max);
+            println!(
+                "wave-diffusion, corners {l} edgels apart: {steps} steps, worst error {worst:.5} px"
+            );
+            assert!(worst < 1e-3);
+            pts.push(((l as f64).ln(), (steps as f64).ln()));
+        }
+        // At most the arclength between corners and the diffusion's tail (measured 42, 70,
+        // 123, 221 steps for 25-200 edgels; 308 at 400, where the damping ends the waves first),
+        // where Hildreth's sweeps grow as the square.
+        for (l, (_, ls)) in [25usize, 50, 100, 200, 400].iter().zip(&pts) {
+            let steps = ls.exp().round() as usize;
+            assert!(steps <= l + 25, "{steps} steps for corners {l} apart");
+        }
+    }
+}
