@@ -57,6 +57,10 @@ enum Command {
         /// world's `[perception] detector` and the robot file's.
         #[arg(long, value_name = "NAME")]
         detector: Option<String>,
+        /// The optic flow of the left camera (wave, hildreth, gong-brady, or off), over the
+        /// robot file's `[perception] flow`.
+        #[arg(long, value_name = "METHOD")]
+        flow: Option<String>,
     },
     /// Drive the default route with the cameras on and write every stereo frame with its truth.
     Render {
@@ -215,6 +219,34 @@ fn print_report(r: &RunReport) {
             v.obstacle_cells,
             v.max_obstacle_cells
         );
+        if v.flow_frames > 0 {
+            println!(
+                "flow       {} on {} frames: {:.0} corners tracked and {:.0} edgels a frame, {:.0} % of them reached by a corner's flow",
+                v.flow,
+                v.flow_frames,
+                v.mean_flow_corners,
+                v.mean_flow_edgels,
+                100.0 * v.flow_reached
+            );
+        }
+        let budget = 1e3 / v.camera_hz / 3.0;
+        println!(
+            "stages     stereo {:.1} ms a pair (at most {:.1}), flow {:.1} ms a frame (at most {:.1}): {:.0} % and {:.0} % of the {:.1} ms a frame has at 3x real time",
+            v.stereo_ms[0],
+            v.stereo_ms[1],
+            v.flow_ms[0],
+            v.flow_ms[1],
+            100.0 * v.stereo_ms[0] / budget,
+            100.0 * v.flow_ms[0] / budget,
+            budget
+        );
+        if v.flow_frames > 0 {
+            let s = v.flow_steps_ms;
+            println!(
+                "flow steps edges {:.1} ms, normal flow {:.1}, corners {:.1}, tracking {:.1}, propagation {:.1}",
+                s[0], s[1], s[2], s[3], s[4]
+            );
+        }
     } else {
         println!("vision     off (--blind): the factory map only");
     }
@@ -268,7 +300,17 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             blind,
             ideal_cameras,
             detector,
+            flow,
         } => {
+            if let Some(f) = &flow
+                && f != "off"
+                && !agv::perception::flow::METHODS.contains(&f.as_str())
+            {
+                return Err(format!(
+                    "--flow: unknown optic-flow method `{f}`; choose one of: {}, or off",
+                    agv::perception::flow::METHODS.join(", ")
+                ));
+            }
             if let Some(d) = &detector
                 && !agv::perception::corners::DETECTORS.contains(&d.as_str())
             {
@@ -294,6 +336,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                 blind,
                 ideal_cameras,
                 detector,
+                flow,
             };
             let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
             print_report(&report);

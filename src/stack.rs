@@ -9,6 +9,7 @@ use crate::math::Pose2;
 use crate::nav::costmap::{Integration, SeenPoint};
 use crate::nav::{NavStatus, Navigator};
 use crate::perception::corners;
+use crate::perception::flow::{self, EdgeFlow, FlowField, FlowParams};
 use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame};
 use crate::robot::RobotModel;
 use crate::sensors::{Observation, StereoImages};
@@ -33,9 +34,15 @@ pub struct Command {
 }
 
 /// The vision stage of the stack: sparse stereo on each pair, placed in the world with the
-/// localiser's pose and folded into the navigator's obstacle layer.
+/// localiser's pose and folded into the navigator's obstacle layer; and the edge-based optic
+/// flow of the left camera from one pair to the next (seed §6), for the recording so far (time
+/// to contact will use it).
 pub struct Vision {
     pub stereo: SparseStereo,
+    /// The optic flow, if the robot file asks for it.
+    pub flow: Option<EdgeFlow>,
+    /// Milliseconds of the last frame's stereo and flow stages.
+    pub stage_ms: [f64; 2],
     robot_from_left: Isometry3<f64>,
     /// The last frame processed, for the recorder.
     pub last: Option<VisionFrame>,
@@ -54,6 +61,9 @@ pub struct VisionFrame {
     pub world_points: Vec<[f64; 3]>,
     /// What they did to the obstacle layer (nothing while the robot is not localised).
     pub integration: Integration,
+    /// The left camera's optic flow from the previous pair to this one (None for the first, or
+    /// with flow off).
+    pub flow: Option<FlowField>,
 }
 
 impl Vision {
@@ -64,7 +74,16 @@ impl Vision {
         let detector = corners::by_name(&p.detector, p.max_corners)
             .or_else(|| corners::by_name("harris", p.max_corners))
             .unwrap_or_else(|| unreachable!("harris is always a detector"));
+        let flow = p.flow.as_deref().and_then(|m| {
+            Some(EdgeFlow::new(
+                FlowParams::default(),
+                corners::by_name(&p.detector, p.max_corners)?,
+                flow::method_by_name(m)?,
+            ))
+        });
         Vision {
+            flow,
+            stage_ms: [0.0; 2],
             stereo: SparseStereo::new(
                 detector,
                 p.stereo.clone(),
@@ -83,6 +102,7 @@ impl Vision {
     }
 
     fn process(&mut self, img: &StereoImages, pose: &Pose2, nav: Option<&mut Navigator>) {
+        let t0 = std::time::Instant::now();
         let Ok(frame) = self.stereo.process_u8(
             img.width as usize,
             img.height as usize,
@@ -90,8 +110,27 @@ impl Vision {
             &img.right,
         ) else {
             // A camera that delivers a malformed pair gives no evidence this frame.
+            if let Some(f) = self.flow.as_mut() {
+                f.reset();
+            }
             return;
         };
+        let t1 = std::time::Instant::now();
+        // The flow from the last pair's left image, with this one's corners from the stereo
+        // stage. A frame the flow cannot take (a size change) restarts its sequence.
+        let flow = self.flow.as_mut().and_then(|f| {
+            match f.push(self.stereo.left_image(), Some(frame.left_corners.clone())) {
+                Ok(field) => field,
+                Err(_) => {
+                    f.reset();
+                    None
+                }
+            }
+        });
+        self.stage_ms = [
+            (t1 - t0).as_secs_f64() * 1e3,
+            t1.elapsed().as_secs_f64() * 1e3,
+        ];
         self.frames += 1;
         let world_from_robot = Isometry3::new(
             Vector3::new(pose.x, pose.y, 0.0),
@@ -139,6 +178,7 @@ impl Vision {
             world_from_left,
             world_points,
             integration,
+            flow,
         });
     }
 }

@@ -1,11 +1,13 @@
-//! Same world, same seed, same build: the same run, bit for bit. A different seed must differ
+//! Same world, same seed, same build: the same run, bit for bit (the trajectory, and the optic
+//! flow of every frame). A different seed must differ
 //! (otherwise the noise is not reaching the run and the first check proves nothing).
 
 mod common;
 
 use agv::run::{RunOptions, run};
 
-fn trajectory_bits(seed: u64) -> Vec<[u64; 7]> {
+/// The trajectory's bits, and the digest of every optic-flow vector of the run.
+fn trajectory_bits(seed: u64) -> (Vec<[u64; 7]>, u64) {
     let world = common::world("aisle_loop");
     let robot = common::robot();
     let opts = RunOptions {
@@ -19,7 +21,13 @@ fn trajectory_bits(seed: u64) -> Vec<[u64; 7]> {
         "the run must be long enough to drive ({} ticks)",
         r.trajectory.len()
     );
-    r.trajectory
+    assert!(
+        r.vision.flow_frames > 100 && r.vision.mean_flow_edgels > 1000.0,
+        "the flow ran ({} frames)",
+        r.vision.flow_frames
+    );
+    let bits = r
+        .trajectory
         .iter()
         .map(|row| {
             [
@@ -32,17 +40,23 @@ fn trajectory_bits(seed: u64) -> Vec<[u64; 7]> {
                 row.estimate.yaw.to_bits(),
             ]
         })
-        .collect()
+        .collect();
+    (bits, r.vision.flow_digest)
 }
 
 #[test]
 fn same_seed_same_trajectory_bit_for_bit() {
-    let a = trajectory_bits(7);
-    let b = trajectory_bits(7);
+    let (a, fa) = trajectory_bits(7);
+    let (b, fb) = trajectory_bits(7);
     assert_eq!(a.len(), b.len());
     let first_diff = a.iter().zip(&b).position(|(x, y)| x != y);
     assert_eq!(first_diff, None, "runs diverge at tick {first_diff:?}");
-    let c = trajectory_bits(8);
+    assert_eq!(
+        fa, fb,
+        "the optic flow differs between two runs of one seed"
+    );
+    let (c, fc) = trajectory_bits(8);
+    assert_ne!(fa, fc, "a different seed gave the identical flow");
     assert_ne!(
         a, c,
         "a different seed gave the identical run: the seed does not reach the noise"

@@ -581,6 +581,11 @@ impl SparseStereo {
     }
 
     /// Process a pair of 8-bit gray images of `width` x `height`.
+    /// The left image of the last pair processed.
+    pub fn left_image(&self) -> &ImageF32 {
+        &self.left
+    }
+
     pub fn process_u8(
         &mut self,
         width: usize,

@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 use image::ImageEncoder;
 use re_sdk::{RecordingStream, RecordingStreamBuilder, log::ChunkBatcherConfig};
 use re_sdk_types::archetypes::{
-    Arrows2D, Boxes3D, EncodedDepthImage, EncodedImage, LineStrips3D, Pinhole, Points2D, Points3D,
-    Scalars, TextLog, Transform3D, ViewCoordinates,
+    Arrows2D, Boxes3D, EncodedDepthImage, EncodedImage, LineStrips2D, LineStrips3D, Pinhole,
+    Points2D, Points3D, Scalars, TextLog, Transform3D, ViewCoordinates,
 };
 use re_sdk_types::components::{FillMode, MediaType, PinholeProjection, TextLogLevel};
 use re_sdk_types::datatypes::Quaternion;
@@ -495,6 +495,82 @@ impl Recorder {
             rec.log(
                 "metrics/obstacle_cells",
                 &Scalars::single(obstacle_cells.len() as f64),
+            ),
+        ];
+        for x in res {
+            self.note(x);
+        }
+        if let Some(fl) = &v.flow {
+            self.flow(fl);
+        }
+    }
+
+    /// The left camera's optic flow from the previous pair to this one (the seed's fig. 10), on
+    /// this pair's left image: each contour of the previous image drawn where its propagated
+    /// flow puts it now (so it lies on this image's edges where the flow is right; blue where a
+    /// corner's flow reached it, grey where only the normal flow is known); the propagated flow
+    /// of every fourth edgel (green) and the normal flow (white) as arrows ending there, and the
+    /// corners' tracked flow (red). Arrows are the displacement itself, in pixels.
+    fn flow(&mut self, fl: &crate::perception::flow::FlowField) {
+        let rec = self.rec.clone();
+        let mut strips: Vec<Vec<[f32; 2]>> = Vec::with_capacity(fl.contours.len());
+        let mut strip_colours = Vec::with_capacity(fl.contours.len());
+        let (mut o, mut d, mut no, mut nd) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for (c, f) in fl.contours.iter().zip(&fl.edgels) {
+            strips.push(
+                c.edgels
+                    .iter()
+                    .zip(f)
+                    .map(|(e, m)| [e.x + m.u + 0.5, e.y + m.v + 0.5])
+                    .collect(),
+            );
+            let reached = f.iter().any(|m| m.anchored);
+            strip_colours.push(if reached {
+                [80u8, 150, 255, 255]
+            } else {
+                [150, 150, 150, 255]
+            });
+            for (e, m) in c.edgels.iter().zip(f).step_by(4) {
+                o.push([e.x + 0.5, e.y + 0.5]);
+                d.push([m.u, m.v]);
+                if m.normal.is_finite() {
+                    no.push([e.x + 0.5, e.y + 0.5]);
+                    nd.push([m.normal * e.nx, m.normal * e.ny]);
+                }
+            }
+        }
+        let (co, cd): (Vec<[f32; 2]>, Vec<[f32; 2]>) = fl
+            .corners
+            .iter()
+            .map(|c| ([c.x + 0.5, c.y + 0.5], [c.u, c.v]))
+            .unzip();
+        let base = "world/robot/truth/left/flow";
+        let res = [
+            rec.log(
+                format!("{base}/contours"),
+                &LineStrips2D::new(strips).with_colors(strip_colours),
+            ),
+            rec.log(
+                format!("{base}/normal"),
+                &Arrows2D::from_vectors(nd)
+                    .with_origins(no)
+                    .with_colors([[235u8, 235, 235, 255]]),
+            ),
+            rec.log(
+                format!("{base}/propagated"),
+                &Arrows2D::from_vectors(d)
+                    .with_origins(o)
+                    .with_colors([[60u8, 220, 60, 255]]),
+            ),
+            rec.log(
+                format!("{base}/corners"),
+                &Arrows2D::from_vectors(cd)
+                    .with_origins(co)
+                    .with_colors([[255u8, 60, 60, 255]]),
+            ),
+            rec.log(
+                "metrics/flow_corners",
+                &Scalars::single(fl.corners.len() as f64),
             ),
         ];
         for x in res {

@@ -122,6 +122,9 @@ pub struct RobotModel {
 pub struct Perception {
     /// Corner detector by name (`perception::corners::DETECTORS`).
     pub detector: String,
+    /// The optic-flow propagation scheme on the left camera by name
+    /// (`perception::flow::METHODS`), None for no flow.
+    pub flow: Option<String>,
     pub max_corners: usize,
     pub stereo: crate::perception::stereo::StereoParams,
     pub obstacles: crate::nav::costmap::ObstacleParams,
@@ -663,6 +666,16 @@ fn build(
             ),
         ));
     }
+    if ps.flow != "off" && !crate::perception::flow::METHODS.contains(&ps.flow.as_str()) {
+        return Err(perr(
+            "perception.flow",
+            format!(
+                "unknown optic-flow method `{}`; use one of: {}, or off",
+                ps.flow,
+                crate::perception::flow::METHODS.join(", ")
+            ),
+        ));
+    }
     if !(10..=5000).contains(&ps.max_corners) {
         return Err(perr(
             "perception.max_corners",
@@ -687,6 +700,7 @@ fn build(
     }
     let perception = Perception {
         detector: ps.detector.clone(),
+        flow: (ps.flow != "off").then(|| ps.flow.clone()),
         max_corners: ps.max_corners,
         stereo,
         obstacles: crate::nav::costmap::ObstacleParams {

@@ -21,6 +21,8 @@ pub struct RobotFile {
 #[serde(deny_unknown_fields, default)]
 pub struct PerceptionSpec {
     pub detector: String,
+    /// Edge-based optic flow on the left camera: a propagation scheme by name, or "off".
+    pub flow: String,
     pub max_corners: usize,
     pub max_disparity: f64,
     pub min_ncc: f64,
@@ -33,6 +35,7 @@ impl Default for PerceptionSpec {
         let s = crate::perception::stereo::StereoParams::default();
         PerceptionSpec {
             detector: "harris".into(),
+            flow: "wave".into(),
             max_corners: 500,
             max_disparity: s.max_disparity as f64,
             min_ncc: s.min_ncc as f64,

@@ -44,6 +44,8 @@ pub struct RunOptions {
     /// The corner detector by name, over the world's `[perception] detector` and the robot
     /// file's.
     pub detector: Option<String>,
+    /// The optic-flow scheme by name, or "off", over the robot file's `[perception] flow`.
+    pub flow: Option<String>,
 }
 
 /// Receives every stereo frame of a run with its truth and the stack's estimate of the robot
@@ -106,6 +108,24 @@ pub struct VisionSummary {
     pub max_obstacle_cells: usize,
     /// Centres of the occupied cells at the end (world metres).
     pub final_cells: Vec<[f64; 2]>,
+    /// The optic-flow scheme ("off" without), the frames with a flow, and per frame the mean
+    /// corners tracked, edgels, and share of edgels a corner's flow reached.
+    pub flow: String,
+    pub flow_frames: u64,
+    pub mean_flow_corners: f64,
+    pub mean_flow_edgels: f64,
+    pub flow_reached: f64,
+    /// A digest of every flow vector of the run (FNV-1a over their bits), for determinism.
+    pub flow_digest: u64,
+    /// Wall milliseconds per frame of the stereo stage (corners of both images, matching,
+    /// triangulation) and of the flow stage, mean and largest: figures, not results.
+    pub stereo_ms: [f64; 2],
+    pub flow_ms: [f64; 2],
+    /// Stereo pairs a second.
+    pub camera_hz: f64,
+    /// Mean wall milliseconds of the flow's steps: edges, normal flow, corners, tracking,
+    /// propagation.
+    pub flow_steps_ms: [f64; 5],
 }
 
 /// Ticks of the physics step per period of a rate, if it divides evenly.
@@ -144,6 +164,22 @@ pub fn run_with(
             &tuned
         }
         _ => robot,
+    };
+    let tuned_flow;
+    let robot = match &opts.flow {
+        Some(f) => {
+            if f != "off" && !crate::perception::flow::METHODS.contains(&f.as_str()) {
+                return Err(RunError::Config(format!(
+                    "unknown optic-flow method `{f}`; use one of: {}, or off",
+                    crate::perception::flow::METHODS.join(", ")
+                )));
+            }
+            let mut r = robot.clone();
+            r.perception.flow = (f != "off").then(|| f.clone());
+            tuned_flow = r;
+            &tuned_flow
+        }
+        None => robot,
     };
     let control_every = steps_per(world.step_hz, robot.control.rate_hz).ok_or_else(|| {
         RunError::Config(format!(
@@ -242,8 +278,16 @@ pub fn run_with(
     let mut failure: Option<RunError> = None;
     let mut vision = VisionSummary {
         detector: robot.perception.detector.clone(),
+        flow: robot
+            .perception
+            .flow
+            .clone()
+            .unwrap_or_else(|| "off".into()),
+        flow_digest: 0xcbf2_9ce4_8422_2325,
+        camera_hz: robot.cameras.rate_hz,
         ..VisionSummary::default()
     };
+    let mut reached = (0usize, 0usize);
 
     while sim.step_index() < total_steps {
         sim.step();
@@ -294,6 +338,36 @@ pub fn run_with(
             vision.frames += 1;
             vision.mean_corners += v.frame.left_corners.len() as f64;
             vision.mean_matches += v.frame.matches.len() as f64;
+            let ms = stack.vision.stage_ms;
+            vision.stereo_ms[0] += ms[0];
+            vision.stereo_ms[1] = vision.stereo_ms[1].max(ms[0]);
+            if let Some(f) = &v.flow {
+                vision.flow_frames += 1;
+                vision.flow_ms[0] += ms[1];
+                vision.flow_ms[1] = vision.flow_ms[1].max(ms[1]);
+                vision.mean_flow_corners += f.corners.len() as f64;
+                if let Some(ef) = &stack.vision.flow {
+                    for (a, b) in vision.flow_steps_ms.iter_mut().zip(ef.stage_ms) {
+                        *a += b;
+                    }
+                }
+                let mut digest = |x: f32| {
+                    for b in x.to_bits().to_le_bytes() {
+                        vision.flow_digest =
+                            (vision.flow_digest ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+                    }
+                };
+                for c in &f.corners {
+                    digest(c.u);
+                    digest(c.v);
+                }
+                for e in f.edgels.iter().flatten() {
+                    digest(e.u);
+                    digest(e.v);
+                    reached.0 += usize::from(e.anchored);
+                    reached.1 += 1;
+                }
+            }
             if v.integration.marked + v.integration.cleared > 0 {
                 vision.max_obstacle_cells = vision
                     .max_obstacle_cells
@@ -471,6 +545,17 @@ pub fn run_with(
     if vision.frames > 0 {
         vision.mean_corners /= vision.frames as f64;
         vision.mean_matches /= vision.frames as f64;
+        vision.stereo_ms[0] /= vision.frames as f64;
+    }
+    if vision.flow_frames > 0 {
+        let n = vision.flow_frames as f64;
+        vision.mean_flow_corners /= n;
+        vision.mean_flow_edgels = reached.1 as f64 / n;
+        vision.flow_reached = reached.0 as f64 / reached.1.max(1) as f64;
+        vision.flow_ms[0] /= n;
+        for a in &mut vision.flow_steps_ms {
+            *a /= n;
+        }
     }
     vision.obstacle_cells = stack.nav.map.obstacles.count();
     vision.final_cells = stack.nav.map.obstacles.cells(&stack.nav.map.spec);

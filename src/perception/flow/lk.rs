@@ -36,6 +36,9 @@ pub struct PyramidLk {
     pub params: LkParams,
     /// Per frame, per level: image, x and y gradient (Scharr, divided by 32).
     pyr: [Vec<[ImageF32; 3]>; 2],
+    /// Set by a caller that knows the next call's frame0 is this call's frame1 (a sequence):
+    /// its pyramid is then kept instead of built again. Cleared by each call.
+    pub(super) reuse_first: bool,
 }
 
 impl PyramidLk {
@@ -43,6 +46,7 @@ impl PyramidLk {
         PyramidLk {
             params,
             pyr: [Vec::new(), Vec::new()],
+            reuse_first: false,
         }
     }
 
@@ -61,8 +65,14 @@ impl PyramidLk {
             ));
         }
         let levels = self.params.levels;
-        for (img, pyr) in [frame0, frame1].into_iter().zip(self.pyr.iter_mut()) {
-            build_pyramid(img, levels, pyr);
+        if std::mem::take(&mut self.reuse_first) && self.pyr[1].len() == levels + 1 {
+            // frame0 is the last call's frame1: its pyramid is built already.
+            self.pyr.swap(0, 1);
+            build_pyramid(frame1, levels, &mut self.pyr[1]);
+        } else {
+            for (img, pyr) in [frame0, frame1].into_iter().zip(self.pyr.iter_mut()) {
+                build_pyramid(img, levels, pyr);
+            }
         }
         Ok(points.iter().map(|&p| self.track_one(p)).collect())
     }
@@ -217,17 +227,32 @@ fn scharr(img: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
     gy.reshape(w, h);
     for y in 0..h {
         let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        for x in 0..w {
+        let (r0, r1, r2) = (img.row(ya), img.row(y), img.row(yb));
+        let ox = &mut gx.data[y * w..(y + 1) * w];
+        let oy = &mut gy.data[y * w..(y + 1) * w];
+        // The borders, clamped.
+        for x in [0, w - 1] {
             let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            let p = |u: usize, v: usize| img.get(u, v);
-            gx.data[y * w + x] = (3.0 * (p(xb, ya) - p(xa, ya))
-                + 10.0 * (p(xb, y) - p(xa, y))
-                + 3.0 * (p(xb, yb) - p(xa, yb)))
+            ox[x] = (3.0 * (r0[xb] - r0[xa]) + 10.0 * (r1[xb] - r1[xa]) + 3.0 * (r2[xb] - r2[xa]))
                 / 32.0;
-            gy.data[y * w + x] = (3.0 * (p(xa, yb) - p(xa, ya))
-                + 10.0 * (p(x, yb) - p(x, ya))
-                + 3.0 * (p(xb, yb) - p(xb, ya)))
-                / 32.0;
+            oy[x] =
+                (3.0 * (r2[xa] - r0[xa]) + 10.0 * (r2[x] - r0[x]) + 3.0 * (r2[xb] - r0[xb])) / 32.0;
+        }
+        if w < 3 {
+            continue;
+        }
+        // The interior as whole-row passes over shifted slices, which vectorise.
+        let n = w - 2;
+        let (l0, c0, q0) = (&r0[..n], &r0[1..n + 1], &r0[2..n + 2]);
+        let (l1, q1) = (&r1[..n], &r1[2..n + 2]);
+        let (l2, c2, q2) = (&r2[..n], &r2[1..n + 1], &r2[2..n + 2]);
+        let ox = &mut ox[1..n + 1];
+        let oy = &mut oy[1..n + 1];
+        for i in 0..n {
+            ox[i] = (3.0 * (q0[i] - l0[i]) + 10.0 * (q1[i] - l1[i]) + 3.0 * (q2[i] - l2[i]))
+                * (1.0 / 32.0);
+            oy[i] = (3.0 * (l2[i] - l0[i]) + 10.0 * (c2[i] - c0[i]) + 3.0 * (q2[i] - q0[i]))
+                * (1.0 / 32.0);
         }
     }
 }

@@ -8,7 +8,7 @@
 //!    component an edge alone determines (the aperture problem);
 //! 4. the corners' flow propagated along each stretch of contour between them
 //!    ([`Propagation`]: Hildreth's scheme, Gong & Brady's second-order one, Gong, Brady &
-//!    Wang's wave–diffusion), not across the stems of T-junctions ([`stretches`]).
+//!    Wang's wave–diffusion), not across the stems of T-junctions (see `stretches.rs`).
 //!
 //! The temporal derivative and the gradient are taken consistently: both frames smoothed by the
 //! same Gaussian as the edges were found on, I_t the difference of the smoothed frames at the
@@ -28,7 +28,7 @@ pub use propagate::{
     GongBrady, Hildreth, METHODS, Measured, Propagation, Tangential, WaveDiffusion, method_by_name,
 };
 
-use super::corners::CornerDetector;
+use super::corners::{Corner, CornerDetector};
 use super::edges::{Canny, CannyParams, Contour};
 use super::image::{Gaussian, GradientBuffers, ImageF32, gaussian_gradient};
 use stretches::{Stretch, on_contours, stretches};
@@ -74,6 +74,9 @@ pub struct NormalFlow {
     buf: GradientBuffers,
     /// Smoothed image and gradient of frame 0 and frame 1.
     frames: [[ImageF32; 3]; 2],
+    /// Set by a caller that knows the next call's frame0 is this call's frame1, at the same
+    /// sigma (a sequence): its smoothing is then kept. Cleared by each call.
+    pub(super) reuse_first: bool,
 }
 
 impl NormalFlow {
@@ -84,6 +87,7 @@ impl NormalFlow {
             g: None,
             buf: GradientBuffers::default(),
             frames: [[e(), e(), e()], [e(), e(), e()]],
+            reuse_first: false,
         }
     }
 
@@ -111,9 +115,10 @@ impl NormalFlow {
     /// several pixels. Without pyramids the estimate starts at zero.
     ///
     /// Where `prior` (per contour, per edgel) has a flow, the estimate starts from its normal
-    /// component and only the finest pyramid level is used before the last step: on repetitive
-    /// structure (racking), the coarse levels alone can settle on the neighbouring edge, and the
-    /// corners' tracked flow carried along the contour ([`WaveDiffusion::spread`]) does not.
+    /// component and goes straight to the last steps: on repetitive structure (racking), the
+    /// pyramid's levels can settle on the neighbouring edge (even the finest one, 0.294 px
+    /// median against 0.311 px with it at 6 px of motion), and the
+    /// corners' tracked flow interpolated along the contour between them does not.
     pub fn compute_coarse_to_fine(
         &mut self,
         frame0: &ImageF32,
@@ -132,10 +137,20 @@ impl NormalFlow {
         let sigma = sigma.max(0.3);
         if self.g.as_ref().is_none_or(|g| g.sigma != sigma) {
             self.g = Some(Gaussian::new(sigma));
+            self.reuse_first = false;
         }
         let g = self.g.as_ref().expect("set just above");
-        for (img, [s, gx, gy]) in [frame0, frame1].into_iter().zip(self.frames.iter_mut()) {
-            gaussian_gradient(img, g, &mut self.buf, s, gx, gy);
+        let reuse = std::mem::take(&mut self.reuse_first)
+            && (self.frames[1][0].width, self.frames[1][0].height) == (frame1.width, frame1.height);
+        if reuse {
+            // frame0 is the last call's frame1, at the same sigma: its smoothing is done.
+            self.frames.swap(0, 1);
+            let [s, gx, gy] = &mut self.frames[1];
+            gaussian_gradient(frame1, g, &mut self.buf, s, gx, gy);
+        } else {
+            for (img, [s, gx, gy]) in [frame0, frame1].into_iter().zip(self.frames.iter_mut()) {
+                gaussian_gradient(img, g, &mut self.buf, s, gx, gy);
+            }
         }
         let [[s0, g0x, g0y], [s1, g1x, g1y]] = &self.frames;
         let (w, h) = (frame0.width, frame0.height);
@@ -161,7 +176,7 @@ impl NormalFlow {
                         let mut d = start.map_or(0.0, |(u, v)| u * nx + v * ny);
                         if let Some([p0, p1]) = pyramids {
                             let top = p0.len().min(p1.len());
-                            let top = if start.is_some() { top.min(2) } else { top };
+                            let top = if start.is_some() { 1 } else { top };
                             for l in (1..top).rev() {
                                 let sc = 1.0 / (1u32 << l) as f32;
                                 for _ in 0..2 {
@@ -190,11 +205,8 @@ impl NormalFlow {
                         let mut step = f32::INFINITY;
                         for k in 0..self.params.iterations.max(1) {
                             let at1 = (x as f32 + d * nx, y as f32 + d * ny);
-                            let (Some(i1), Some(h1x), Some(h1y)) = (
-                                bilinear(s1, at1.0, at1.1),
-                                bilinear(g1x, at1.0, at1.1),
-                                bilinear(g1y, at1.0, at1.1),
-                            ) else {
+                            let Some([i1, h1x, h1y]) = bilinear3([s1, g1x, g1y], at1.0, at1.1)
+                            else {
                                 return f32::NAN;
                             };
                             let it = i1 - s0.get(x, y);
@@ -241,18 +253,47 @@ fn bilinear(img: &ImageF32, x: f32, y: f32) -> Option<f32> {
             .then(|| img.get(ix, iy));
     }
     let (fx, fy) = (x - ix as f32, y - iy as f32);
-    let r0 = &img.data[iy * img.stride + ix..];
-    let r1 = &img.data[(iy + 1) * img.stride + ix..];
-    Some((1.0 - fy) * ((1.0 - fx) * r0[0] + fx * r0[1]) + fy * ((1.0 - fx) * r1[0] + fx * r1[1]))
+    let r0 = &img.data[iy * img.stride + ix..][..2];
+    let r1 = &img.data[(iy + 1) * img.stride + ix..][..2];
+    Some(
+        (1.0 - fx) * (1.0 - fy) * r0[0]
+            + fx * (1.0 - fy) * r0[1]
+            + (1.0 - fx) * fy * r1[0]
+            + fx * fy * r1[1],
+    )
 }
 
 /// Image and both gradients of a pyramid level at (x, y).
 fn sample3(level: &[ImageF32; 3], at: (f32, f32)) -> Option<[f32; 3]> {
-    Some([
-        bilinear(&level[0], at.0, at.1)?,
-        bilinear(&level[1], at.0, at.1)?,
-        bilinear(&level[2], at.0, at.1)?,
-    ])
+    bilinear3([&level[0], &level[1], &level[2]], at.0, at.1)
+}
+
+/// Three images of one size at (x, y), sharing the interpolation weights.
+fn bilinear3(imgs: [&ImageF32; 3], x: f32, y: f32) -> Option<[f32; 3]> {
+    let img = imgs[0];
+    if !(x >= 0.0 && y >= 0.0) {
+        return None;
+    }
+    let (ix, iy) = (x as usize, y as usize);
+    if ix + 1 >= img.width || iy + 1 >= img.height {
+        return Some([
+            bilinear(imgs[0], x, y)?,
+            bilinear(imgs[1], x, y)?,
+            bilinear(imgs[2], x, y)?,
+        ]);
+    }
+    let (fx, fy) = (x - ix as f32, y - iy as f32);
+    let w = [
+        (1.0 - fx) * (1.0 - fy),
+        fx * (1.0 - fy),
+        (1.0 - fx) * fy,
+        fx * fy,
+    ];
+    Some(imgs.map(|m| {
+        let r0 = &m.data[iy * m.stride + ix..][..2];
+        let r1 = &m.data[(iy + 1) * m.stride + ix..][..2];
+        w[0] * r0[0] + w[1] * r0[1] + w[2] * r1[0] + w[3] * r1[1]
+    }))
 }
 
 impl NormalFlow {
@@ -449,6 +490,11 @@ pub struct EdgeFlow {
     /// Milliseconds of the last call's stages: edges, normal flow, corners, tracking,
     /// propagation (for the figures `agv flow --repeat` prints; not part of the result).
     pub stage_ms: [f64; 5],
+    /// The last frame pushed and its corners, if given; a spare buffer for the next.
+    previous: Option<(ImageF32, Option<Vec<Corner>>)>,
+    spare: Option<ImageF32>,
+    /// Whether the trackers hold the last pushed frame's smoothing and pyramid.
+    sequence: bool,
 }
 
 impl EdgeFlow {
@@ -466,6 +512,9 @@ impl EdgeFlow {
             method,
             params,
             stage_ms: [0.0; 5],
+            previous: None,
+            spare: None,
+            sequence: false,
         }
     }
 
@@ -479,6 +528,62 @@ impl EdgeFlow {
 
     /// The flow from `frame0` to `frame1` (same size).
     pub fn compute(&mut self, frame0: &ImageF32, frame1: &ImageF32) -> Result<FlowField, String> {
+        // The trackers now hold these frames, not the sequence's.
+        self.sequence = false;
+        self.compute_with(frame0, frame1, None)
+    }
+
+    /// One frame of a sequence: the flow from the frame pushed last to `frame` (None for the
+    /// first), with `corners` of `frame` if the caller has them (the stereo stage's), else the
+    /// detector runs on it. The last frame's smoothing and pyramid are kept, so each frame is
+    /// smoothed and its pyramid built once.
+    pub fn push(
+        &mut self,
+        frame: &ImageF32,
+        corners: Option<Vec<Corner>>,
+    ) -> Result<Option<FlowField>, String> {
+        let out = match self.previous.take() {
+            Some((f0, c0)) => {
+                if (f0.width, f0.height) != (frame.width, frame.height) {
+                    return Err(format!(
+                        "a frame of {}x{} in a sequence of {}x{}",
+                        frame.width, frame.height, f0.width, f0.height
+                    ));
+                }
+                self.lk.reuse_first = self.sequence;
+                self.normal.reuse_first = self.sequence;
+                let field = self.compute_with(&f0, frame, c0);
+                self.spare = Some(f0);
+                Some(field?)
+            }
+            None => {
+                // The first frame: smooth it and build its pyramid as a frame1 would be, so the
+                // next push finds them.
+                self.lk.track(frame, frame, &[])?;
+                self.normal
+                    .compute(frame, frame, self.params.canny.sigma, &[])?;
+                None
+            }
+        };
+        let mut keep = self.spare.take().unwrap_or_else(|| ImageF32::new(1, 1));
+        keep.clone_from(frame);
+        self.previous = Some((keep, corners));
+        self.sequence = true;
+        Ok(out)
+    }
+
+    /// Forget the sequence: the next [`EdgeFlow::push`] starts a new one.
+    pub fn reset(&mut self) {
+        self.previous = None;
+        self.sequence = false;
+    }
+
+    fn compute_with(
+        &mut self,
+        frame0: &ImageF32,
+        frame1: &ImageF32,
+        corners0: Option<Vec<Corner>>,
+    ) -> Result<FlowField, String> {
         if (frame0.width, frame0.height) != (frame1.width, frame1.height) {
             return Err(format!(
                 "the frames differ in size: {}x{} and {}x{}",
@@ -488,7 +593,10 @@ impl EdgeFlow {
         let mut clock = Clock::start();
         let contours = self.canny.contours(frame0);
         self.stage_ms[0] = clock.lap();
-        let detected = self.detector.detect(frame0);
+        let detected = match corners0 {
+            Some(c) => c,
+            None => self.detector.detect(frame0),
+        };
         self.stage_ms[2] = clock.lap();
         let on = on_contours(&contours, &detected, self.params.on_contour);
         // Track the corners that lie on some contour.
@@ -519,14 +627,13 @@ impl EdgeFlow {
         // take at its ends (not at the stems of T-junctions).
         let parts = stretches(&contours, &on, &flow_of, self.params.on_contour);
         // The normal flow coarse to fine on the tracker's pyramids, from the corners' flow
-        // carried along each stretch where there is one.
-        let wave = WaveDiffusion::default();
+        // interpolated along each stretch where there is one.
         let mut prior: Vec<PriorFlow> = contours
             .iter()
             .map(|c| vec![None; c.edgels.len()])
             .collect();
         for p in &parts {
-            for (&i, f) in p.idx.iter().zip(wave.spread(&p.contour, &p.fixed)) {
+            for (&i, f) in p.idx.iter().zip(p.interpolated()) {
                 prior[p.of][i] = f;
             }
         }
@@ -692,6 +799,54 @@ mod tests {
                 p90 < 0.08 * (u.hypot(v) / 0.5).max(1.0),
                 "90th percentile {p90}"
             );
+        }
+    }
+
+    /// A sequence pushed frame by frame (each frame smoothed and its pyramid built once) gives
+    /// the same flow, bit for bit, as each pair computed on its own; a pair computed in between
+    /// does not disturb it.
+    #[test]
+    fn a_pushed_sequence_gives_the_flow_of_each_pair() {
+        use crate::perception::corners;
+        let scene = |t: f32| {
+            synthetic::render(128, 96, move |x, y| {
+                let (s, c) = (0.3 + 0.02 * t).sin_cos();
+                let (px, py) = (x - 60.0 - 0.7 * t, y - 45.0 + 0.4 * t);
+                let square = (c * px + s * py).abs() <= 18.0 && (-s * px + c * py).abs() <= 14.0;
+                let disc = (x - 100.0).hypot(y - 30.0 - 0.5 * t) <= 9.0;
+                if square {
+                    170.0
+                } else if disc {
+                    210.0
+                } else {
+                    60.0 + 0.2 * x
+                }
+            })
+        };
+        let frames: Vec<ImageF32> = (0..4).map(|t| scene(t as f32)).collect();
+        let make = || {
+            EdgeFlow::new(
+                FlowParams::default(),
+                corners::by_name("harris", 100).expect("harris"),
+                method_by_name("wave").expect("wave"),
+            )
+        };
+        let mut alone = make();
+        let pairs: Vec<FlowField> = frames
+            .windows(2)
+            .map(|w| alone.compute(&w[0], &w[1]).expect("same size"))
+            .collect();
+        for interleave in [false, true] {
+            let mut seq = make();
+            assert!(seq.push(&frames[0], None).expect("first").is_none());
+            for (k, f) in frames.iter().enumerate().skip(1) {
+                let got = seq.push(f, None).expect("same size").expect("a flow");
+                assert_eq!(got, pairs[k - 1], "pair {k}");
+                assert!(got.corners.len() >= 4 && !got.edgels.is_empty());
+                if interleave {
+                    seq.compute(&frames[0], &frames[3]).expect("same size");
+                }
+            }
         }
     }
 }

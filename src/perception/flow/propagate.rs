@@ -393,21 +393,6 @@ impl Propagation for WaveDiffusion {
 }
 
 impl WaveDiffusion {
-    /// The corners' full flow as the waves carry it: at each edgel the strength-weighted mean of
-    /// the corner flows that reached it, None where none did. A prior for measuring the normal
-    /// flow where edges moved further than its linear range.
-    pub fn spread(
-        &self,
-        contour: &Contour,
-        fixed: &[(usize, (f32, f32))],
-    ) -> Vec<Option<(f32, f32)>> {
-        let (received, _) = self.waves(contour, fixed);
-        received
-            .iter()
-            .map(|r| (r[0] > 1e-9).then(|| (r[1] / r[0], r[2] / r[0])))
-            .collect()
-    }
-
     /// What each edgel received, (Σ strength, Σ strength·u, Σ strength·v), and the steps the
     /// longest-lived wave took.
     fn waves(&self, contour: &Contour, fixed: &[(usize, (f32, f32))]) -> (Vec<[f32; 3]>, usize) {
@@ -472,31 +457,43 @@ impl WaveDiffusion {
         next.clear();
         next.resize(len, [0.0; 3]);
         let mut emit = Some([0.5, 0.5 * u, 0.5 * v]);
+        // The cells that may hold a value: the wave is a compact pulse (cells at or under 1e-6
+        // do not advect), so each step touches only its span, not the whole stretch.
+        let (mut lo, mut hi) = (0usize, 0usize);
         let mut t = 0;
         loop {
             // Advect one edgel; the last falls off into the next corner or the end.
             let mut alive = false;
-            for j in (1..len).rev() {
+            let (mut nlo, mut nhi) = (usize::MAX, 0usize);
+            for j in (lo + 1..(hi + 1).min(len)).rev() {
                 let f = field[j - 1];
                 if f[0] > 1e-6 {
                     next[j] = [f[0] * self.decay, f[1] * self.decay, f[2] * self.decay];
                     alive = true;
+                    nlo = nlo.min(j);
+                    nhi = nhi.max(j + 1);
                 } else {
                     next[j] = [0.0; 3];
                 }
             }
-            next[0] = match emit.take() {
-                Some(f) => {
-                    alive = true;
-                    [f[0] * self.decay, f[1] * self.decay, f[2] * self.decay]
-                }
-                None => [0.0; 3],
-            };
+            next[lo] = [0.0; 3];
+            if let Some(f) = emit.take() {
+                next[0] = [f[0] * self.decay, f[1] * self.decay, f[2] * self.decay];
+                alive = true;
+                nlo = 0;
+                nhi = nhi.max(1);
+            }
             if !alive || t > 4 * len + 64 {
                 break;
             }
+            // The cells [lo, hi) of `field` were the old span; the new values lie in
+            // [nlo, nhi) and the diffusion spreads them a cell each way.
+            for f in &mut field[lo..hi.min(len)] {
+                *f = [0.0; 3];
+            }
+            let (dlo, dhi) = (nlo.saturating_sub(1), (nhi + 1).min(len));
             // The coupled diffusion within the stretch.
-            for j in 0..len {
+            for j in dlo..dhi {
                 let c = next[j];
                 let mut f = [0.5 * c[0], 0.5 * c[1], 0.5 * c[2]];
                 let mut wsum = 0.5;
@@ -511,12 +508,17 @@ impl WaveDiffusion {
                 }
                 field[j] = [f[0] / wsum, f[1] / wsum, f[2] / wsum];
             }
-            for (j, f) in field.iter().enumerate() {
+            for (j, f) in field.iter().enumerate().take(dhi).skip(dlo) {
                 let r = &mut received[idx[j]];
                 for q in 0..3 {
                     r[q] += f[q];
                 }
             }
+            // `next` outside [nlo, nhi) is zero already; clear the span for the next step.
+            for f in &mut next[nlo..nhi] {
+                *f = [0.0; 3];
+            }
+            (lo, hi) = (dlo, dhi);
             t += 1;
         }
         t

@@ -14,11 +14,48 @@ pub(super) fn on_contours(
     radius: f32,
 ) -> Vec<Vec<(usize, usize)>> {
     let cell = radius.max(0.5);
-    let key = |x: f32, y: f32| ((x / cell).floor() as i64, (y / cell).floor() as i64);
-    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = Default::default();
-    for (k, c) in corners.iter().enumerate() {
-        grid.entry(key(c.x, c.y)).or_default().push(k);
+    // Corners binned on a grid of cells (a flat table over the corners' bounding box).
+    let (mut x0, mut y0, mut x1, mut y1) = (f32::INFINITY, f32::INFINITY, 0.0f32, 0.0f32);
+    for c in corners {
+        (x0, y0, x1, y1) = (x0.min(c.x), y0.min(c.y), x1.max(c.x), y1.max(c.y));
     }
+    let (gw, gh) = if corners.is_empty() {
+        (0, 0)
+    } else {
+        (
+            ((x1 - x0) / cell) as usize + 1,
+            ((y1 - y0) / cell) as usize + 1,
+        )
+    };
+    let cell_of = |x: f32, y: f32| -> (i64, i64) {
+        (
+            ((x - x0) / cell).floor() as i64,
+            ((y - y0) / cell).floor() as i64,
+        )
+    };
+    let mut start = vec![0u32; gw * gh + 1];
+    for c in corners {
+        let (i, j) = cell_of(c.x, c.y);
+        start[j as usize * gw + i as usize + 1] += 1;
+    }
+    for k in 1..start.len() {
+        start[k] += start[k - 1];
+    }
+    let mut fill = start.clone();
+    let mut order = vec![0u32; corners.len()];
+    for (k, c) in corners.iter().enumerate() {
+        let (i, j) = cell_of(c.x, c.y);
+        let slot = &mut fill[j as usize * gw + i as usize];
+        order[*slot as usize] = k as u32;
+        *slot += 1;
+    }
+    let in_cell = |i: i64, j: i64| -> &[u32] {
+        if i < 0 || j < 0 || i as usize >= gw || j as usize >= gh {
+            return &[];
+        }
+        let c = j as usize * gw + i as usize;
+        &order[start[c] as usize..start[c + 1] as usize]
+    };
     let r2 = radius * radius;
     contours
         .iter()
@@ -26,13 +63,11 @@ pub(super) fn on_contours(
             // Nearest edgel per corner, in the order corners are first met.
             let mut best: Vec<(usize, usize, f32)> = Vec::new();
             for (i, e) in c.edgels.iter().enumerate() {
-                let (gx, gy) = key(e.x, e.y);
+                let (gx, gy) = cell_of(e.x, e.y);
                 for dy in -1..=1 {
                     for dx in -1..=1 {
-                        let Some(ks) = grid.get(&(gx + dx, gy + dy)) else {
-                            continue;
-                        };
-                        for &k in ks {
+                        for &k in in_cell(gx + dx, gy + dy) {
+                            let k = k as usize;
                             let d2 = (corners[k].x - e.x).powi(2) + (corners[k].y - e.y).powi(2);
                             if d2 > r2 {
                                 continue;
@@ -66,6 +101,28 @@ pub(super) struct Stretch {
     /// Whether its start and end are at a junction where it does not take the corner's flow:
     /// the contour's own end at a junction without a tracked corner, or the stem of a T.
     pub junction: [bool; 2],
+}
+
+impl Stretch {
+    /// The corners' flow interpolated along the stretch by arclength (constant from a single
+    /// corner; None without one): where to start measuring the normal flow.
+    pub fn interpolated(&self) -> Vec<Option<(f32, f32)>> {
+        let al = &self.contour.arclength;
+        let len = al.last().copied().unwrap_or(0.0).max(1e-6);
+        let at = |i: usize| self.fixed.iter().find(|f| f.0 == i).map(|f| f.1);
+        let last = al.len().saturating_sub(1);
+        match (at(0), at(last)) {
+            (Some(a), Some(b)) => al
+                .iter()
+                .map(|&s| {
+                    let t = s / len;
+                    Some((a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1)))
+                })
+                .collect(),
+            (Some(a), None) | (None, Some(a)) => vec![Some(a); al.len()],
+            (None, None) => vec![None; al.len()],
+        }
+    }
 }
 
 /// The stretches of `contours` between the tracked corners on them (`on` from [`on_contours`],
