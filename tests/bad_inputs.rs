@@ -342,6 +342,13 @@ fn malformed_robots_give_located_errors() {
             "agv.toml",
             &["localiser.dropout"],
         ),
+        (
+            "unknown flow method",
+            ("flow = \"wave\"", "flow = \"lucas\""),
+            unone,
+            "agv.toml",
+            &["perception.flow", "lucas", "gong-brady", "off"],
+        ),
     ];
     for (name, t, u, file, needles) in cases {
         let p = robot_dir(&name.replace(' ', "-"), *t, *u);
@@ -475,4 +482,200 @@ fn stereo_on_a_bad_pair_is_a_clear_error() {
     ]);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("max_disparity"), "{err}");
+}
+
+#[test]
+fn flow_and_track_on_bad_inputs_are_clear_errors() {
+    let dir = common::scratch("flow-bad");
+    let small = dir.join("small.png");
+    image::GrayImage::new(32, 24).save(&small).expect("png");
+    let big = dir.join("big.png");
+    image::GrayImage::new(64, 48).save(&big).expect("png");
+    let text = dir.join("text.png");
+    std::fs::write(&text, b"not a png").expect("write");
+    let pts = dir.join("points.json");
+    std::fs::write(&pts, r#"{"points": [[10, 12], [20.5, 8]]}"#).expect("write");
+    let bad_pts = dir.join("bad_points.json");
+    std::fs::write(&bad_pts, "{\"points\": [[10, 12],\n [\"x\", 8]]}").expect("write");
+    let not_json = dir.join("not.json");
+    std::fs::write(&not_json, "{\"points\": [[10, 12]\n").expect("write");
+    let run = |args: &[&std::ffi::OsStr]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+            .args(args)
+            .output()
+            .expect("agv runs");
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        )
+    };
+    let os = |s: &'static str| std::ffi::OsStr::new(s);
+    for cmd in ["flow", "track"] {
+        let extra: &[&std::ffi::OsStr] = if cmd == "track" {
+            &[os("--points"), pts.as_os_str()]
+        } else {
+            &[]
+        };
+        let mut args = vec![os(cmd), small.as_os_str(), big.as_os_str()];
+        args.extend_from_slice(extra);
+        let (code, err) = run(&args);
+        assert_eq!(code, Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("small.png is 32x24 but") && err.contains("of one size"),
+            "{cmd}: {err}"
+        );
+        let mut args = vec![os(cmd), small.as_os_str(), text.as_os_str()];
+        args.extend_from_slice(extra);
+        let (code, err) = run(&args);
+        assert_eq!(code, Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("text.png") && err.contains("cannot read the image"),
+            "{cmd}: {err}"
+        );
+    }
+    let (code, err) = run(&[
+        os("flow"),
+        small.as_os_str(),
+        small.as_os_str(),
+        os("--method"),
+        os("horn-schunck"),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("--method") && err.contains("horn-schunck") && err.contains("gong-brady"),
+        "{err}"
+    );
+    let (code, err) = run(&[
+        os("flow"),
+        small.as_os_str(),
+        small.as_os_str(),
+        os("--draw"),
+        dir.join("d.png").as_os_str(),
+        os("--scale=-1"),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--scale"), "{err}");
+    let (code, err) = run(&[
+        os("track"),
+        small.as_os_str(),
+        small.as_os_str(),
+        os("--points"),
+        bad_pts.as_os_str(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("bad_points.json") && err.contains("point 1"),
+        "{err}"
+    );
+    let (code, err) = run(&[
+        os("track"),
+        small.as_os_str(),
+        small.as_os_str(),
+        os("--points"),
+        not_json.as_os_str(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("not.json:") && err.contains("not JSON"),
+        "{err}"
+    );
+    let (code, err) = run(&[
+        os("track"),
+        small.as_os_str(),
+        small.as_os_str(),
+        os("--points"),
+        pts.as_os_str(),
+        os("--window"),
+        os("20"),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--window 20") && err.contains("odd"), "{err}");
+    let (code, err) = run(&[os("run"), os("--flow"), os("fast")]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--flow") && err.contains("fast"), "{err}");
+}
+
+/// A pair that works: `agv flow` and `agv track` write what they promise.
+#[test]
+fn flow_and_track_write_their_json() {
+    let dir = common::scratch("flow-ok");
+    // A bright square on a dark ground (4 x 4 samples a pixel), moved by (1, 0.5) px.
+    let frame = |dx: f32, dy: f32| {
+        image::GrayImage::from_fn(96, 80, |x, y| {
+            let mut acc = 0.0;
+            for k in 0..16 {
+                let sx = x as f32 - 0.375 + 0.25 * (k % 4) as f32 - dx;
+                let sy = y as f32 - 0.375 + 0.25 * (k / 4) as f32 - dy;
+                let inside = (30.0..=62.0).contains(&sx) && (24.0..=52.0).contains(&sy);
+                acc += if inside { 200.0 } else { 50.0 };
+            }
+            image::Luma([(acc / 16.0) as u8])
+        })
+    };
+    let (a, b) = (dir.join("a.png"), dir.join("b.png"));
+    frame(0.0, 0.0).save(&a).expect("png");
+    frame(1.0, 0.5).save(&b).expect("png");
+    let out_flow = dir.join("flow.json");
+    let st = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .arg("flow")
+        .args([&a, &b])
+        .arg("--json")
+        .arg(&out_flow)
+        .output()
+        .expect("agv runs");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out_flow).expect("json")).expect("parses");
+    let corners = doc["corners"].as_array().expect("corners");
+    let edges = doc["edges"].as_array().expect("edges");
+    assert!(corners.len() >= 4, "{} corners", corners.len());
+    assert!(edges.len() >= 80, "{} edgels", edges.len());
+    for c in corners {
+        let (u, v) = (c[2].as_f64().expect("u"), c[3].as_f64().expect("v"));
+        assert!((u - 1.0).hypot(v - 0.5) < 0.15, "corner flow ({u}, {v})");
+    }
+    let mut errs: Vec<f64> = edges
+        .iter()
+        .map(|e| {
+            assert_eq!(e.as_array().expect("row").len(), 7);
+            (e[2].as_f64().expect("u") - 1.0).hypot(e[3].as_f64().expect("v") - 0.5)
+        })
+        .collect();
+    errs.sort_by(f64::total_cmp);
+    assert!(
+        errs[errs.len() / 2] < 0.15,
+        "edge flow median {}",
+        errs[errs.len() / 2]
+    );
+    let pts = dir.join("pts.json");
+    std::fs::write(&pts, r#"{"points": [[30, 24], [62, 52], [5, 5]]}"#).expect("write");
+    let out_track = dir.join("track.json");
+    let st = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .arg("track")
+        .args([&a, &b])
+        .arg("--points")
+        .arg(&pts)
+        .arg("--json")
+        .arg(&out_track)
+        .output()
+        .expect("agv runs");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out_track).expect("json")).expect("parses");
+    let tracks = doc["tracks"].as_array().expect("tracks");
+    assert_eq!(tracks.len(), 3);
+    for t in &tracks[..2] {
+        let (u, v) = (t[2].as_f64().expect("u"), t[3].as_f64().expect("v"));
+        assert!((u - 1.0).hypot(v - 0.5) < 0.1, "track ({u}, {v})");
+    }
+    // The flat corner of the ground has no texture to track.
+    assert!(tracks[2].is_null(), "{}", tracks[2]);
 }

@@ -112,12 +112,7 @@ impl PyramidLk {
             sample_window(i0, px - r as f32, py - r as f32, side, &mut patch);
             sample_window(ix, px - r as f32, py - r as f32, side, &mut pgx);
             sample_window(iy, px - r as f32, py - r as f32, side, &mut pgy);
-            let (mut a, mut b, mut c) = (0.0f32, 0.0f32, 0.0f32);
-            for (&u, &v) in pgx.iter().zip(&pgy) {
-                a += u * u;
-                b += u * v;
-                c += v * v;
-            }
+            let (a, b, c) = gradient_sums(&pgx, &pgy);
             let n = (side * side) as f32;
             let det = a * c - b * b;
             let min_eig = 0.5 * (a + c - ((a - c) * (a - c) + 4.0 * b * b).sqrt()) / n;
@@ -141,12 +136,7 @@ impl PyramidLk {
                     break;
                 }
                 sample_window(j, qx - r as f32, qy - r as f32, side, &mut moved);
-                let (mut bx, mut by) = (0.0f32, 0.0f32);
-                for (((&p0, &p1), &u), &v) in patch.iter().zip(&moved).zip(&pgx).zip(&pgy) {
-                    let diff = p0 - p1;
-                    bx += diff * u;
-                    by += diff * v;
-                }
+                let (bx, by) = mismatch_sums(&patch, &moved, &pgx, &pgy);
                 let ex = (c * bx - b * by) / det;
                 let ey = (a * by - b * bx) / det;
                 vx += ex;
@@ -255,6 +245,53 @@ fn scharr(img: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
                 * (1.0 / 32.0);
         }
     }
+}
+
+/// Σ gx², Σ gx gy, Σ gy² over a window, in eight lanes (so the loop vectorises; the lanes are
+/// summed in a fixed order, so the result is the same on every machine).
+fn gradient_sums(gx: &[f32], gy: &[f32]) -> (f32, f32, f32) {
+    let mut acc = [[0.0f32; 8]; 3];
+    let (cx, cy) = (gx.chunks_exact(8), gy.chunks_exact(8));
+    let (rx, ry) = (cx.remainder(), cy.remainder());
+    for (u, v) in cx.zip(cy) {
+        for k in 0..8 {
+            acc[0][k] += u[k] * u[k];
+            acc[1][k] += u[k] * v[k];
+            acc[2][k] += v[k] * v[k];
+        }
+    }
+    for (k, (&u, &v)) in rx.iter().zip(ry).enumerate() {
+        acc[0][k] += u * u;
+        acc[1][k] += u * v;
+        acc[2][k] += v * v;
+    }
+    let sum = |a: &[f32; 8]| a.iter().sum::<f32>();
+    (sum(&acc[0]), sum(&acc[1]), sum(&acc[2]))
+}
+
+/// Σ (I₀ − I₁) gx and Σ (I₀ − I₁) gy over a window, in eight lanes as [`gradient_sums`].
+fn mismatch_sums(i0: &[f32], i1: &[f32], gx: &[f32], gy: &[f32]) -> (f32, f32) {
+    let mut acc = [[0.0f32; 8]; 2];
+    let n = i0.len() / 8 * 8;
+    for (((a, b), u), v) in i0[..n]
+        .chunks_exact(8)
+        .zip(i1[..n].chunks_exact(8))
+        .zip(gx[..n].chunks_exact(8))
+        .zip(gy[..n].chunks_exact(8))
+    {
+        for k in 0..8 {
+            let d = a[k] - b[k];
+            acc[0][k] += d * u[k];
+            acc[1][k] += d * v[k];
+        }
+    }
+    for k in n..i0.len() {
+        let d = i0[k] - i1[k];
+        acc[0][k - n] += d * gx[k];
+        acc[1][k - n] += d * gy[k];
+    }
+    let sum = |a: &[f32; 8]| a.iter().sum::<f32>();
+    (sum(&acc[0]), sum(&acc[1]))
 }
 
 /// The `side` x `side` window of `img` whose first sample is at (x0, y0) (inside, with a pixel

@@ -125,7 +125,7 @@ impl Hildreth {
         contour: &Contour,
         normal: &[f32],
         fixed: &[(usize, (f32, f32))],
-        stop: impl FnMut(&[(f32, f32)], f32) -> bool,
+        stop: impl FnMut(&[(f64, f64)], f32) -> bool,
     ) -> (Vec<(f32, f32)>, usize) {
         gauss_seidel(
             contour,
@@ -206,7 +206,7 @@ impl GongBrady {
         contour: &Contour,
         measured: Measured<'_>,
         fixed: &[(usize, (f32, f32))],
-        stop: impl FnMut(&[(f32, f32)], f32) -> bool,
+        stop: impl FnMut(&[(f64, f64)], f32) -> bool,
     ) -> (Vec<(f32, f32)>, usize) {
         gauss_seidel(
             contour,
@@ -229,17 +229,19 @@ fn gauss_seidel(
     fixed: &[(usize, (f32, f32))],
     [lambda, beta, epsilon]: [f32; 3],
     max_iterations: usize,
-    mut stop: impl FnMut(&[(f32, f32)], f32) -> bool,
+    mut stop: impl FnMut(&[(f64, f64)], f32) -> bool,
 ) -> (Vec<(f32, f32)>, usize) {
     let es = &contour.edgels;
     let n = es.len();
     let normal = measured.normal;
-    let mut mu: Vec<(f32, f32)> = es
+    // In f64: on a contour of thousands of edgels a sweep changes the slow modes by less than
+    // an f32's resolution, and f32 sweeps stall short of convergence.
+    let mut mu: Vec<(f64, f64)> = es
         .iter()
         .zip(normal)
         .map(|(e, &m)| {
             if m.is_finite() {
-                (m * e.nx, m * e.ny)
+                ((m * e.nx) as f64, (m * e.ny) as f64)
             } else {
                 (0.0, 0.0)
             }
@@ -248,12 +250,15 @@ fn gauss_seidel(
     let mut is_fixed = vec![false; n];
     for &(i, f) in fixed {
         if i < n {
-            mu[i] = f;
+            mu[i] = (f.0 as f64, f.1 as f64);
             is_fixed[i] = true;
         }
     }
+    let out = |mu: &[(f64, f64)]| -> Vec<(f32, f32)> {
+        mu.iter().map(|m| (m.0 as f32, m.1 as f32)).collect()
+    };
     if n < 2 {
-        return (mu, 0);
+        return (out(&mu), 0);
     }
     // The second-order data per edgel: (weight β w, μᵀ), zero weight where absent.
     let second: Vec<(f32, f32)> = (0..n)
@@ -265,65 +270,93 @@ fn gauss_seidel(
             _ => (0.0, 0.0),
         })
         .collect();
-    // The spacing to the next edgel (the closing one for a closed contour).
-    let gap = |i: usize, j: usize| (es[i].x - es[j].x).hypot(es[i].y - es[j].y).max(1e-3);
-    let next = |i: usize| {
-        if i + 1 < n {
-            Some(i + 1)
-        } else if contour.closed {
-            Some(0)
-        } else {
-            None
-        }
+    // Per edgel, what does not change between sweeps: its neighbours with their weights
+    // 1/ds, and the inverse of its 2 x 2 matrix and the data part of its right-hand side.
+    let gap = |i: usize, j: usize| {
+        ((es[i].x - es[j].x) as f64)
+            .hypot((es[i].y - es[j].y) as f64)
+            .max(1e-3)
     };
-    let prev = |i: usize| {
-        if i > 0 {
-            Some(i - 1)
-        } else if contour.closed {
-            Some(n - 1)
-        } else {
-            None
-        }
-    };
-    for it in 1..=max_iterations {
-        let mut moved = 0.0f32;
-        for i in 0..n {
-            if is_fixed[i] {
-                continue;
+    let none = usize::MAX;
+    struct Row {
+        nb: [(usize, f64); 2],
+        inv: [f64; 3],
+        b0: (f64, f64),
+    }
+    let rows: Vec<Row> = (0..n)
+        .map(|i| {
+            let prev = if i > 0 {
+                i - 1
+            } else if contour.closed {
+                n - 1
+            } else {
+                none
+            };
+            let next = if i + 1 < n {
+                i + 1
+            } else if contour.closed {
+                0
+            } else {
+                none
+            };
+            let mut nb = [(0usize, 0.0f64); 2];
+            let (mut a, mut ds) = (0.0f64, 0.0f64);
+            for (slot, j) in nb.iter_mut().zip([prev, next]) {
+                if j != none {
+                    let d = gap(i, j);
+                    *slot = (j, 1.0 / d);
+                    a += 1.0 / d;
+                    ds += 0.5 * d;
+                }
             }
-            let (mut a, mut rx, mut ry, mut ds) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
-            for j in [prev(i), next(i)].into_iter().flatten() {
-                let d = gap(i, j);
-                a += 1.0 / d;
-                rx += mu[j].0 / d;
-                ry += mu[j].1 / d;
-                ds += 0.5 * d;
-            }
-            let (nx, ny) = (es[i].nx, es[i].ny);
+            let (nx, ny) = (es[i].nx as f64, es[i].ny as f64);
             let (tx, ty) = (-ny, nx);
             let m = normal[i];
-            let l = if m.is_finite() { lambda * ds } else { 0.0 };
-            let m = if m.is_finite() { m } else { 0.0 };
-            let (g, tau) = (second[i].0 * ds, second[i].1);
-            let (bx, by) = (
-                rx + l * m * nx + g * tau * tx,
-                ry + l * m * ny + g * tau * ty,
-            );
+            let l = if m.is_finite() {
+                lambda as f64 * ds
+            } else {
+                0.0
+            };
+            let m = if m.is_finite() { m as f64 } else { 0.0 };
+            let (g, tau) = (second[i].0 as f64 * ds, second[i].1 as f64);
             let (sxx, sxy, syy) = (
                 a + l * nx * nx + g * tx * tx,
                 l * nx * ny + g * tx * ty,
                 a + l * ny * ny + g * ty * ty,
             );
             let det = sxx * syy - sxy * sxy;
-            let new = ((syy * bx - sxy * by) / det, (sxx * by - sxy * bx) / det);
-            moved = moved.max((new.0 - mu[i].0).hypot(new.1 - mu[i].1));
+            Row {
+                nb,
+                inv: [syy / det, -sxy / det, sxx / det],
+                b0: (l * m * nx + g * tau * tx, l * m * ny + g * tau * ty),
+            }
+        })
+        .collect();
+    for it in 1..=max_iterations {
+        let mut moved = 0.0f64;
+        for (i, row) in rows.iter().enumerate() {
+            if is_fixed[i] {
+                continue;
+            }
+            // (Σ 1/ds_j I + data) μ_i = Σ μ_j / ds_j + data, over the neighbours j.
+            let (mut bx, mut by) = row.b0;
+            for &(j, w) in &row.nb {
+                if w > 0.0 {
+                    bx += w * mu[j].0;
+                    by += w * mu[j].1;
+                }
+            }
+            let [ixx, ixy, iyy] = row.inv;
+            let new = (ixx * bx + ixy * by, ixy * bx + iyy * by);
+            let (dx, dy) = (new.0 - mu[i].0, new.1 - mu[i].1);
+            moved = moved.max(dx * dx + dy * dy);
             mu[i] = new;
         }
-        if stop(&mu, moved) {
-            return (mu, it);
+        if stop(&mu, moved.sqrt() as f32) {
+            return (out(&mu), it);
         }
     }
-    (mu, max_iterations)
+    (out(&mu), max_iterations)
 }
 
 /// Gong, Brady & Wang's wave–diffusion (after Scott et al. 1988): each corner's full flow is
@@ -374,12 +407,12 @@ impl Propagation for WaveDiffusion {
                 }
                 let r = received[i];
                 let m = normal[i];
-                if r[0] <= 1e-9 {
+                if r[0] <= 0.0 {
                     // No wave here: the normal flow alone.
                     let m = if m.is_finite() { m } else { 0.0 };
                     return (m * e.nx, m * e.ny);
                 }
-                let (u, v) = (r[1] / r[0], r[2] / r[0]);
+                let (u, v) = ((r[1] / r[0]) as f32, (r[2] / r[0]) as f32);
                 if !m.is_finite() {
                     return (u, v);
                 }
@@ -395,9 +428,9 @@ impl Propagation for WaveDiffusion {
 impl WaveDiffusion {
     /// What each edgel received, (Σ strength, Σ strength·u, Σ strength·v), and the steps the
     /// longest-lived wave took.
-    fn waves(&self, contour: &Contour, fixed: &[(usize, (f32, f32))]) -> (Vec<[f32; 3]>, usize) {
+    fn waves(&self, contour: &Contour, fixed: &[(usize, (f32, f32))]) -> (Vec<[f64; 3]>, usize) {
         let n = contour.edgels.len();
-        let mut received = vec![[0.0f32; 3]; n];
+        let mut received = vec![[0.0f64; 3]; n];
         let mut corners: Vec<(usize, (f32, f32))> =
             fixed.iter().copied().filter(|&(i, _)| i < n).collect();
         corners.sort_by_key(|c| c.0);
@@ -407,7 +440,7 @@ impl WaveDiffusion {
         }
         let mut bufs = (Vec::new(), Vec::new());
         let mut steps = 0;
-        let mut run = |idx: &[usize], emit: (f32, f32), received: &mut [[f32; 3]]| {
+        let mut run = |idx: &[usize], emit: (f32, f32), received: &mut [[f64; 3]]| {
             steps = steps.max(self.wave(idx, emit, received, &mut bufs));
         };
         let m = corners.len();
@@ -445,8 +478,8 @@ impl WaveDiffusion {
         &self,
         idx: &[usize],
         (u, v): (f32, f32),
-        received: &mut [[f32; 3]],
-        (field, next): &mut (Vec<[f32; 3]>, Vec<[f32; 3]>),
+        received: &mut [[f64; 3]],
+        (field, next): &mut (Vec<[f64; 3]>, Vec<[f64; 3]>),
     ) -> usize {
         let len = idx.len();
         if len == 0 {
@@ -456,19 +489,27 @@ impl WaveDiffusion {
         field.resize(len, [0.0; 3]);
         next.clear();
         next.resize(len, [0.0; 3]);
+        let (u, v) = (u as f64, v as f64);
         let mut emit = Some([0.5, 0.5 * u, 0.5 * v]);
-        // The cells that may hold a value: the wave is a compact pulse (cells at or under 1e-6
-        // do not advect), so each step touches only its span, not the whole stretch.
+        let decay = self.decay as f64;
+        // The cells that may hold a value: the wave is a compact pulse (cells under 1e-9 of the
+        // strength an undiffused pulse would have now do not advect), so each step touches only
+        // its span, not the whole stretch. The threshold is relative, so a wave crosses any
+        // length however much it has decayed (0.97^5000 is 1e-66: hence f64).
         let (mut lo, mut hi) = (0usize, 0usize);
+        let mut peak = 0.5f64;
         let mut t = 0;
         loop {
             // Advect one edgel; the last falls off into the next corner or the end.
             let mut alive = false;
             let (mut nlo, mut nhi) = (usize::MAX, 0usize);
+            // Relative to what the undiffused pulse would carry now.
+            let floor = 1e-9 * peak;
+            peak *= decay;
             for j in (lo + 1..(hi + 1).min(len)).rev() {
                 let f = field[j - 1];
-                if f[0] > 1e-6 {
-                    next[j] = [f[0] * self.decay, f[1] * self.decay, f[2] * self.decay];
+                if f[0] > floor {
+                    next[j] = [f[0] * decay, f[1] * decay, f[2] * decay];
                     alive = true;
                     nlo = nlo.min(j);
                     nhi = nhi.max(j + 1);
@@ -478,7 +519,7 @@ impl WaveDiffusion {
             }
             next[lo] = [0.0; 3];
             if let Some(f) = emit.take() {
-                next[0] = [f[0] * self.decay, f[1] * self.decay, f[2] * self.decay];
+                next[0] = [f[0] * decay, f[1] * decay, f[2] * decay];
                 alive = true;
                 nlo = 0;
                 nhi = nhi.max(1);
@@ -672,13 +713,16 @@ mod tests {
             let normal: Vec<f32> = c.edgels.iter().map(|e| e.nx * u + e.ny * v).collect();
             // Sweeps until every edgel is within 0.01 px of the true flow: the update-size test
             // of `propagate` stops long contours early, their slow modes change little a sweep.
-            let err = |mu: &[(f32, f32)]| {
+            let err = |mu: &[(f64, f64)]| {
                 mu.iter()
-                    .map(|m| (m.0 - u).hypot(m.1 - v))
-                    .fold(0.0f32, f32::max)
+                    .map(|m| (m.0 - u as f64).hypot(m.1 - v as f64))
+                    .fold(0.0f64, f64::max)
             };
             let (mu, it) = Hildreth::default().sweep(&c, &normal, &[], |mu, _| err(mu) < 0.01);
-            let worst = err(&mu);
+            let worst = mu
+                .iter()
+                .map(|m| (m.0 - u).hypot(m.1 - v))
+                .fold(0.0f32, f32::max);
             println!("hildreth, {n} edgels: {it} sweeps, worst error {worst:.4} px");
             pts.push(((n as f64).ln(), (it as f64).ln()));
         }
@@ -797,12 +841,16 @@ mod tests {
             assert!(worst < 1e-3);
             pts.push(((l as f64).ln(), (steps as f64).ln()));
         }
-        // At most the arclength between corners and the diffusion's tail (measured 42, 70,
-        // 123, 221 steps for 25-200 edgels; 308 at 400, where the damping ends the waves first),
-        // where Hildreth's sweeps grow as the square.
+        // The arclength between corners and the diffusion's tail, which grows as its square
+        // root (measured 53, 86, 147, 262, 483 steps for 25 to 400 edgels), where Hildreth's
+        // sweeps grow as the square.
         for (l, (_, ls)) in [25usize, 50, 100, 200, 400].iter().zip(&pts) {
             let steps = ls.exp().round() as usize;
-            assert!(steps <= l + 25, "{steps} steps for corners {l} apart");
+            let tail = 5.0 * (*l as f64).sqrt() + 10.0;
+            assert!(
+                steps as f64 <= *l as f64 + tail,
+                "{steps} steps for corners {l} apart"
+            );
         }
     }
 }
