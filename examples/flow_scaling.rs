@@ -18,6 +18,9 @@ use std::time::Instant;
 use agv::perception::edges::{Contour, Edgel, End};
 use agv::perception::flow::{Hildreth, Measured, Propagation, WaveDiffusion};
 
+/// One row of the table: edgels, Hildreth's sweeps and ms (if run), wave steps, ms, worst error.
+type Row = (usize, Option<usize>, Option<f64>, usize, f64, f32);
+
 fn contour(n: usize) -> Contour {
     let edgels: Vec<Edgel> = (0..n)
         .map(|i| Edgel {
@@ -66,7 +69,7 @@ fn main() -> Result<(), String> {
     }
     let (u, v) = (0.6f32, -0.35f32);
     let lengths = [50usize, 100, 200, 500, 1000, 2000, 5000];
-    let mut rows = Vec::new();
+    let mut rows: Vec<Row> = Vec::new();
     println!(
         "| edgels | Hildreth sweeps | Hildreth ms | wave steps | wave ms | wave worst error px |"
     );
@@ -119,7 +122,7 @@ fn main() -> Result<(), String> {
         );
         rows.push((n, sweeps, hms, steps, wave_ms[2], wworst));
     }
-    let fit = |f: &dyn Fn(&(usize, Option<usize>, Option<f64>, usize, f64, f32)) -> Option<f64>| {
+    let fit = |f: &dyn Fn(&Row) -> Option<f64>| {
         let pts: Vec<(f64, f64)> = rows
             .iter()
             .filter_map(|r| Some((r.0 as f64, f(r)?)))
