@@ -8,9 +8,10 @@ Without frames: the bench image and its copy moved by (2.3, -1.4) px (bilinear, 
 replicated), as in the criterion bench `lk_track_corners_640x480`. The points: N from
 goodFeaturesToTrack on FRAME0 (quality 0.001, 3 px apart). Both trackers: 21 x 21 window,
 3 levels above the image, at most 30 iterations or a step under 0.01 px; the time is the whole
-call, both pyramids included. Each round times agv (the median of --repeat runs inside one
-process) and then OpenCV (the median of --repeat calls); the ratio is reported per round and
-as the median over rounds. Also the end-point error of both against the known motion (without
+call, both pyramids included. Each round times agv (the median and the fastest of --repeat
+runs inside one process) and then OpenCV (the same of --repeat calls); the ratios are reported
+per round and as the median over rounds (the fastest runs are the steadier figure on a shared
+machine whose clock drifts). Also the end-point error of both against the known motion (without
 frames). Needs opencv-python-headless and numpy (scripts/setup.sh --bench) and a release build
 of agv (cargo build --release; $AGV_BIN overrides its path).
 """
@@ -71,12 +72,13 @@ def main():
     cmd = [AGV, "track", f0, f1, "--points", pfile, "--window", "21", "--levels", "3",
            "--json", out, "--repeat", str(a.repeat)]
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)
-    ratios, ours, theirs = [], [], []
+    ratios, ours, theirs, fastest = [], [], [], []
     for r in range(a.rounds):
         run = subprocess.run(cmd, capture_output=True, text=True)
         if run.returncode != 0:
             sys.exit(f"agv track failed: {run.stderr}")
         ms = float(re.search(r"median ([0-9.]+) ms", run.stdout).group(1))
+        ms_min = float(re.search(r"fastest ([0-9.]+) ms", run.stdout).group(1))
         times = []
         for _ in range(a.repeat):
             t = time.perf_counter()
@@ -87,12 +89,15 @@ def main():
         ours.append(ms)
         theirs.append(cv)
         ratios.append(ms / cv)
-        print(f"round {r + 1}: agv {ms:.2f} ms, opencv {cv:.2f} ms, ratio {ms / cv:.2f}")
+        fastest.append(ms_min / min(times))
+        print(f"round {r + 1}: agv {ms:.2f} ms (fastest {ms_min:.2f}), opencv {cv:.2f} ms "
+              f"(fastest {min(times):.2f}), ratio {ms / cv:.2f} (fastest {ms_min / min(times):.2f})")
     tracks = json.load(open(out))["tracks"]
     line = (f"{len(pts)} points; agv median {statistics.median(ours):.2f} ms "
             f"({sum(t is not None for t in tracks)} tracked), opencv {cv2.__version__} median "
             f"{statistics.median(theirs):.2f} ms ({int(st.sum())} tracked); "
-            f"ratio median {statistics.median(ratios):.2f} (rounds {min(ratios):.2f}-{max(ratios):.2f})")
+            f"ratio median {statistics.median(ratios):.2f} (rounds {min(ratios):.2f}-{max(ratios):.2f}), "
+            f"of the fastest runs {statistics.median(fastest):.2f}")
     if known:
         e_cv = np.hypot(p1[:, 0, 0] - pts[:, 0, 0] - known[0],
                         p1[:, 0, 1] - pts[:, 0, 1] - known[1])[st[:, 0] == 1]

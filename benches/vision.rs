@@ -82,6 +82,44 @@ fn bench(c: &mut Criterion) {
     c.bench_function("lk_track_corners_640x480", |b| {
         b.iter(|| lk.track(&left, &moved, &pts))
     });
+    // The whole edge flow (wave–diffusion) of the bench frame into its moved copy, and one
+    // frame of a sequence (the last frame's smoothing and pyramid kept, corners given), as the
+    // loop runs it.
+    let mut ef = agv::perception::flow::EdgeFlow::new(
+        agv::perception::flow::FlowParams::default(),
+        agv::perception::corners::by_name("harris", 500).expect("harris"),
+        agv::perception::flow::method_by_name("wave").expect("wave"),
+    );
+    let field = ef.compute(&left, &moved).expect("same size");
+    eprintln!(
+        "edge flow: {} contours, {} edgels, {} corners tracked",
+        field.contours.len(),
+        field.edgels.iter().map(Vec::len).sum::<usize>(),
+        field.corners.len()
+    );
+    c.bench_function("edge_flow_640x480", |b| {
+        b.iter(|| ef.compute(&left, &moved))
+    });
+    let mut det = agv::perception::corners::by_name("harris", 500).expect("harris");
+    let (corners_left, corners_moved) = (det.detect(&left), det.detect(&moved));
+    let mut seq = agv::perception::flow::EdgeFlow::new(
+        agv::perception::flow::FlowParams::default(),
+        agv::perception::corners::by_name("harris", 500).expect("harris"),
+        agv::perception::flow::method_by_name("wave").expect("wave"),
+    );
+    let mut flip = false;
+    c.bench_function("edge_flow_sequence_frame_640x480", |b| {
+        b.iter(|| {
+            // Alternate the two frames: each push is one frame of a sequence.
+            flip = !flip;
+            let (f, c) = if flip {
+                (&moved, &corners_moved)
+            } else {
+                (&left, &corners_left)
+            };
+            seq.push(f, Some(c.clone()))
+        })
+    });
     // The stereo figure is for 500 corners per image: a lower threshold fills the cap.
     let mut dense = Harris::new(agv::perception::corners::harris::HarrisParams {
         relative_threshold: 0.001,

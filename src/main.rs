@@ -873,8 +873,9 @@ fn track_cmd(
         pts.len()
     );
     if repeat > 1 {
+        let fastest = ms.iter().copied().fold(f64::INFINITY, f64::min);
         println!(
-            "median {:.3} ms over {repeat} runs (tracking {} points)",
+            "median {:.3} ms over {repeat} runs, fastest {fastest:.3} ms (tracking {} points)",
             median(ms),
             pts.len()
         );

@@ -13,6 +13,9 @@ pub struct LkParams {
     pub max_iterations: usize,
     /// Stop iterating when the update is smaller than this, pixels.
     pub epsilon: f32,
+    /// The same on the levels above the image, in that level's pixels (their estimate is only
+    /// a start for the next level down); None: `epsilon` there too, as OpenCV.
+    pub coarse_epsilon: Option<f32>,
     /// A point is lost where the window's gradient matrix has a smallest eigenvalue below this
     /// (per pixel of the window, gray levels² / px²).
     pub min_eigenvalue: f32,
@@ -25,6 +28,7 @@ impl Default for LkParams {
             levels: 3,
             max_iterations: 30,
             epsilon: 0.01,
+            coarse_epsilon: None,
             min_eigenvalue: 1e-2,
         }
     }
@@ -39,6 +43,8 @@ pub struct PyramidLk {
     /// Set by a caller that knows the next call's frame0 is this call's frame1 (a sequence):
     /// its pyramid is then kept instead of built again. Cleared by each call.
     pub(super) reuse_first: bool,
+    /// Whether frame 1's pyramid has its gradients.
+    second_gradients: bool,
 }
 
 impl PyramidLk {
@@ -47,6 +53,7 @@ impl PyramidLk {
             params,
             pyr: [Vec::new(), Vec::new()],
             reuse_first: false,
+            second_gradients: false,
         }
     }
 
@@ -65,24 +72,59 @@ impl PyramidLk {
             ));
         }
         let levels = self.params.levels;
+        // Only frame 0's gradients take part in tracking: frame 1's are made when asked for
+        // ([`PyramidLk::pyramids`]) or when it becomes the next frame 0.
         if std::mem::take(&mut self.reuse_first) && self.pyr[1].len() == levels + 1 {
             // frame0 is the last call's frame1: its pyramid is built already.
             self.pyr.swap(0, 1);
-            build_pyramid(frame1, levels, &mut self.pyr[1]);
-        } else {
-            for (img, pyr) in [frame0, frame1].into_iter().zip(self.pyr.iter_mut()) {
-                build_pyramid(img, levels, pyr);
+            if !self.second_gradients {
+                gradients_of(&mut self.pyr[0]);
             }
+        } else {
+            build_pyramid(frame0, levels, &mut self.pyr[0], true);
         }
-        Ok(points.iter().map(|&p| self.track_one(p)).collect())
+        build_pyramid(frame1, levels, &mut self.pyr[1], false);
+        self.second_gradients = false;
+        Ok(self.track_all(points))
+    }
+
+    /// Make the gradients of the last call's frame 1 (for [`PyramidLk::pyramids`]).
+    pub fn complete(&mut self) {
+        if !self.second_gradients {
+            gradients_of(&mut self.pyr[1]);
+            self.second_gradients = true;
+        }
     }
 
     /// The pyramids of the last [`PyramidLk::track`]'s two frames: per level image, x and y
-    /// gradient (Scharr / 32), level l at 1/2^l of the size (x_l = x / 2^l).
+    /// gradient (Scharr / 32), level l at 1/2^l of the size (x_l = x / 2^l). Frame 1's
+    /// gradients are there only after [`PyramidLk::complete`].
     pub fn pyramids(&self) -> [&[[ImageF32; 3]]; 2] {
         [&self.pyr[0], &self.pyr[1]]
     }
 
+    /// Every point, with AVX2 where the CPU has it: the same operations in the same order
+    /// (no fused multiply-add), so both paths give the same bits.
+    fn track_all(&self, points: &[(f32, f32)]) -> Vec<Option<(f32, f32)>> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.track_all_avx2(points) };
+        }
+        points.iter().map(|&p| self.track_one(p)).collect()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn track_all_avx2(&self, points: &[(f32, f32)]) -> Vec<Option<(f32, f32)>> {
+        let mut out = Vec::with_capacity(points.len());
+        for &p in points {
+            out.push(self.track_one(p));
+        }
+        out
+    }
+
+    #[inline(always)]
     fn track_one(&self, p: (f32, f32)) -> Option<(f32, f32)> {
         let r = self.params.half_window as isize;
         let side = (2 * r + 1) as usize;
@@ -141,7 +183,12 @@ impl PyramidLk {
                 let ey = (a * by - b * bx) / det;
                 vx += ex;
                 vy += ey;
-                if ex * ex + ey * ey < self.params.epsilon * self.params.epsilon {
+                let eps = if l > 0 {
+                    self.params.coarse_epsilon.unwrap_or(self.params.epsilon)
+                } else {
+                    self.params.epsilon
+                };
+                if ex * ex + ey * ey < eps * eps {
                     break;
                 }
             }
@@ -159,7 +206,49 @@ impl PyramidLk {
 /// `pyr[l]` = (image, Scharr x, Scharr y) at level l: level 0 the image, each next one the last
 /// smoothed by the 5-tap binomial [1 4 6 4 1] / 16 and taken at every other pixel (pixel
 /// centres map as x_l = x / 2^l).
-fn build_pyramid(img: &ImageF32, levels: usize, pyr: &mut Vec<[ImageF32; 3]>) {
+fn build_pyramid(img: &ImageF32, levels: usize, pyr: &mut Vec<[ImageF32; 3]>, grads: bool) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { build_pyramid_avx2(img, levels, pyr, grads) };
+    }
+    build_pyramid_impl(img, levels, pyr, grads)
+}
+
+/// The gradients of every level of a pyramid.
+fn gradients_of(pyr: &mut [[ImageF32; 3]]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { gradients_avx2(pyr) };
+    }
+    for [img, gx, gy] in pyr.iter_mut() {
+        scharr(img, gx, gy);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gradients_avx2(pyr: &mut [[ImageF32; 3]]) {
+    for [img, gx, gy] in pyr.iter_mut() {
+        scharr(img, gx, gy);
+    }
+}
+
+/// [`build_pyramid`] compiled for AVX2 (the same operations, so the same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn build_pyramid_avx2(
+    img: &ImageF32,
+    levels: usize,
+    pyr: &mut Vec<[ImageF32; 3]>,
+    grads: bool,
+) {
+    build_pyramid_impl(img, levels, pyr, grads)
+}
+
+#[inline(always)]
+fn build_pyramid_impl(img: &ImageF32, levels: usize, pyr: &mut Vec<[ImageF32; 3]>, grads: bool) {
     pyr.resize_with(levels + 1, || {
         [
             ImageF32::new(1, 1),
@@ -204,13 +293,16 @@ fn build_pyramid(img: &ImageF32, levels: usize, pyr: &mut Vec<[ImageF32; 3]>) {
             }
         }
     }
-    for level in pyr.iter_mut() {
-        let [img, gx, gy] = level;
-        scharr(img, gx, gy);
+    if grads {
+        for level in pyr.iter_mut() {
+            let [img, gx, gy] = level;
+            scharr(img, gx, gy);
+        }
     }
 }
 
 /// Scharr's gradient / 32 (a unit ramp gives 1), clamped at the borders.
+#[inline(always)]
 fn scharr(img: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
     let (w, h) = (img.width, img.height);
     gx.reshape(w, h);
@@ -249,6 +341,7 @@ fn scharr(img: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
 
 /// Σ gx², Σ gx gy, Σ gy² over a window, in eight lanes (so the loop vectorises; the lanes are
 /// summed in a fixed order, so the result is the same on every machine).
+#[inline(always)]
 fn gradient_sums(gx: &[f32], gy: &[f32]) -> (f32, f32, f32) {
     let mut acc = [[0.0f32; 8]; 3];
     let (cx, cy) = (gx.chunks_exact(8), gy.chunks_exact(8));
@@ -270,6 +363,7 @@ fn gradient_sums(gx: &[f32], gy: &[f32]) -> (f32, f32, f32) {
 }
 
 /// Σ (I₀ − I₁) gx and Σ (I₀ − I₁) gy over a window, in eight lanes as [`gradient_sums`].
+#[inline(always)]
 fn mismatch_sums(i0: &[f32], i1: &[f32], gx: &[f32], gy: &[f32]) -> (f32, f32) {
     let mut acc = [[0.0f32; 8]; 2];
     let n = i0.len() / 8 * 8;
@@ -297,6 +391,7 @@ fn mismatch_sums(i0: &[f32], i1: &[f32], gx: &[f32], gy: &[f32]) -> (f32, f32) {
 /// The `side` x `side` window of `img` whose first sample is at (x0, y0) (inside, with a pixel
 /// to spare right and below), bilinearly interpolated into `out`: the four weights are the same
 /// for every sample, so each row is one vectorised pass.
+#[inline(always)]
 fn sample_window(img: &ImageF32, x0: f32, y0: f32, side: usize, out: &mut [f32]) {
     let (ix, iy) = (x0 as usize, y0 as usize);
     let (fx, fy) = (x0 - ix as f32, y0 - iy as f32);
@@ -397,5 +492,49 @@ mod tests {
             "{good} of {} without the pyramid",
             pts.len()
         );
+    }
+
+    /// The AVX2 path (where the CPU has it) and the plain one give the same bits.
+    #[test]
+    fn both_paths_give_the_same_bits() {
+        use crate::perception::corners;
+        let scene = |dx: f32| {
+            synthetic::render(120, 90, move |x, y| {
+                let x = x - dx;
+                100.0 + 40.0 * (0.31 * x + 0.17 * y).sin() + 30.0 * (0.11 * x - 0.43 * y).cos()
+            })
+        };
+        let (f0, f1) = (scene(0.0), scene(1.7));
+        let pts: Vec<(f32, f32)> = corners::by_name("harris", 100)
+            .expect("harris")
+            .detect(&f0)
+            .iter()
+            .map(|c| (c.x, c.y))
+            .collect();
+        assert!(pts.len() >= 10);
+        let mut lk = PyramidLk::new(LkParams::default());
+        let fast = lk.track(&f0, &f1, &pts).expect("same size");
+        let plain: Vec<Option<(f32, f32)>> = pts.iter().map(|&p| lk.track_one(p)).collect();
+        let bits = |v: &[Option<(f32, f32)>]| -> Vec<Option<(u32, u32)>> {
+            v.iter()
+                .map(|q| q.map(|q| (q.0.to_bits(), q.1.to_bits())))
+                .collect()
+        };
+        assert_eq!(bits(&fast), bits(&plain));
+        // The pyramid too.
+        let mut a = Vec::new();
+        build_pyramid_impl(&f1, 3, &mut a, true);
+        lk.complete();
+        for (l, (x, y)) in a.iter().zip(lk.pyramids()[1]).enumerate() {
+            for k in 0..3 {
+                assert!(
+                    x[k].data
+                        .iter()
+                        .zip(&y[k].data)
+                        .all(|(p, q)| p.to_bits() == q.to_bits()),
+                    "level {l}, image {k}"
+                );
+            }
+        }
     }
 }

@@ -420,12 +420,14 @@ impl Default for FlowParams {
         FlowParams {
             canny: CannyParams::default(),
             normal: NormalFlowParams::default(),
-            // 15 x 15 rather than OpenCV's 21 x 21, and iterated to a thousandth of a pixel:
-            // on rendered frames of the robot driving, the corners' median error is 0.129 px
+            // 15 x 15 rather than OpenCV's 21 x 21, and iterated to a thousandth of a pixel on
+            // the image (to 0.05 px of a coarse level, whose estimate only starts the next): on
+            // rendered frames of the robot driving, the corners' median error is 0.129 px
             // against 0.153 px (a window that spans less of the surfaces' perspective warp).
             lk: LkParams {
                 half_window: 7,
                 epsilon: 0.001,
+                coarse_epsilon: Some(0.05),
                 ..LkParams::default()
             },
             on_contour: 2.0,
@@ -560,6 +562,7 @@ impl EdgeFlow {
                 // The first frame: smooth it and build its pyramid as a frame1 would be, so the
                 // next push finds them.
                 self.lk.track(frame, frame, &[])?;
+                self.lk.complete();
                 self.normal
                     .compute(frame, frame, self.params.canny.sigma, &[])?;
                 None
@@ -608,6 +611,8 @@ impl EdgeFlow {
             .map(|&k| (detected[k].x, detected[k].y))
             .collect();
         let tracked = self.lk.track(frame0, frame1, &pts)?;
+        // Frame 1's gradients: for the normal flow's coarse-to-fine steps, and the next frame.
+        self.lk.complete();
         self.stage_ms[3] = clock.lap();
         let mut flow_of = vec![None; detected.len()];
         let mut corners = Vec::new();
