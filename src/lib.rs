@@ -4,8 +4,8 @@
 //! [`sim`] is the physics and holds the truth, [`sensors`] turn the simulation into measurements,
 //! the [`stack`] ([`localise`] + [`nav`]) turns measurements into wheel commands, [`run`] closes
 //! the loop and scores it, [`record`] writes rerun recordings.
-//! The vision stages of Brady & Wang (`perception`) are the next to come; they will depend on
-//! nothing but plain image buffers.
+//! The vision of Brady & Wang (`perception`: corners, stereo, edges and optic flow) depends on
+//! nothing but plain image buffers; the stack runs it on the cameras' images.
 
 pub mod error;
 pub mod localise;

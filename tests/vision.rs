@@ -549,11 +549,11 @@ fn dump_frames(name: &str, fs: &[Frame]) {
 /// the contours after propagation by each of the three schemes (the edgels a corner's flow
 /// reached; those of contours without a tracked corner have the normal flow alone and are
 /// reported apart). Two motions a frame at 10 Hz: 0.5 m/s with 3°/s (median image motion
-/// 3.1 px), where issue 6's targets hold for every scheme (corners ≤ 0.15 px, wave–diffusion
-/// ≤ 0.3 px median; measured 0.095 and 0.194 px, Hildreth 0.254, Gong–Brady 0.247); and
-/// 1 m/s with 6°/s (6.25 px), where the corners hold 0.129 px but wave–diffusion is 0.311 px
-/// (asserted ≤ 0.35): the tangential flow varies along the edges more than a blend of the
-/// corners' can follow.
+/// 3.1 px), where issue 6's targets are asserted for every scheme (corners ≤ 0.15 px,
+/// propagated ≤ 0.3 px median; measured 0.095 px, wave–diffusion 0.186, Hildreth 0.223,
+/// Gong–Brady 0.194); and 1 m/s with 6°/s (6.25 px): corners 0.129 px, wave–diffusion 0.294
+/// (asserted ≤ 0.35, a margin for the machine-independent but tuning-sensitive figure),
+/// Hildreth 0.356 and Gong–Brady 0.300 (asserted ≤ 0.5).
 #[test]
 fn edge_flow_follows_the_true_motion_of_a_driving_robot() {
     use agv::perception::flow::{self, EdgeFlow, FlowParams};
