@@ -710,19 +710,7 @@ fn stereo_cmd(
             agv::perception::corners::DETECTORS.join(", ")
         )
     })?;
-    let l = load_gray(paths[0])?;
-    let r = load_gray(paths[1])?;
-    if (l.width, l.height) != (r.width, r.height) {
-        return Err(format!(
-            "{} is {}x{} but {} is {}x{}: a rectified pair has two images of one size",
-            paths[0].display(),
-            l.width,
-            l.height,
-            paths[1].display(),
-            r.width,
-            r.height
-        ));
-    }
+    let [l, r] = load_pair(paths, "a rectified pair has two images of one size")?;
     let (lc, rc) = (det.detect(&l), det.detect(&r));
     let mut matcher = StereoMatcher::new(params);
     let mut ms = Vec::with_capacity(repeat);
@@ -767,6 +755,27 @@ fn stereo_cmd(
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Two images that must be of one size (`why` says so in the error).
+fn load_pair(
+    paths: [&Path; 2],
+    why: &str,
+) -> Result<[agv::perception::image::ImageF32; 2], String> {
+    let a = load_gray(paths[0])?;
+    let b = load_gray(paths[1])?;
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(format!(
+            "{} is {}x{} but {} is {}x{}: {why}",
+            paths[0].display(),
+            a.width,
+            a.height,
+            paths[1].display(),
+            b.width,
+            b.height
+        ));
+    }
+    Ok([a, b])
 }
 
 /// The points of a JSON file: {"points": [[x, y], ...]} or {"corners": [[x, y, ...], ...]}.
@@ -827,19 +836,7 @@ fn track_cmd(
     if levels > 8 {
         return Err(format!("--levels {levels}: at most 8"));
     }
-    let f0 = load_gray(paths[0])?;
-    let f1 = load_gray(paths[1])?;
-    if (f0.width, f0.height) != (f1.width, f1.height) {
-        return Err(format!(
-            "{} is {}x{} but {} is {}x{}: the two frames must be of one size",
-            paths[0].display(),
-            f0.width,
-            f0.height,
-            paths[1].display(),
-            f1.width,
-            f1.height
-        ));
-    }
+    let [f0, f1] = load_pair(paths, "the two frames must be of one size")?;
     let pts = load_points(points)?;
     let mut lk = PyramidLk::new(LkParams {
         half_window: window / 2,
@@ -913,19 +910,7 @@ fn flow_cmd(
             agv::perception::corners::DETECTORS.join(", ")
         )
     })?;
-    let f0 = load_gray(paths[0])?;
-    let f1 = load_gray(paths[1])?;
-    if (f0.width, f0.height) != (f1.width, f1.height) {
-        return Err(format!(
-            "{} is {}x{} but {} is {}x{}: the two frames must be of one size",
-            paths[0].display(),
-            f0.width,
-            f0.height,
-            paths[1].display(),
-            f1.width,
-            f1.height
-        ));
-    }
+    let [f0, f1] = load_pair(paths, "the two frames must be of one size")?;
     let mut ef = EdgeFlow::new(FlowParams::default(), det, propagation);
     let mut ms = Vec::with_capacity(repeat);
     let mut stages: Vec<[f64; 5]> = Vec::with_capacity(repeat);

@@ -551,9 +551,9 @@ fn dump_frames(name: &str, fs: &[Frame]) {
 /// reported apart). Two motions a frame at 10 Hz: 0.5 m/s with 3°/s (median image motion
 /// 3.1 px), where issue 6's targets are asserted for every scheme (corners ≤ 0.15 px,
 /// propagated ≤ 0.3 px median; measured 0.095 px, wave–diffusion 0.186, Hildreth 0.223,
-/// Gong–Brady 0.194); and 1 m/s with 6°/s (6.25 px): corners 0.129 px, wave–diffusion 0.294
+/// Gong–Brady 0.194); and 1 m/s with 6°/s (6.25 px): corners 0.129 px, wave–diffusion 0.297
 /// (asserted ≤ 0.35, a margin for the machine-independent but tuning-sensitive figure),
-/// Hildreth 0.356 and Gong–Brady 0.300 (asserted ≤ 0.5).
+/// Hildreth 0.357 and Gong–Brady 0.301 (asserted ≤ 0.5).
 #[test]
 fn edge_flow_follows_the_true_motion_of_a_driving_robot() {
     use agv::perception::flow::{self, EdgeFlow, FlowParams};

@@ -43,8 +43,8 @@ pub struct PyramidLk {
     /// Set by a caller that knows the next call's frame0 is this call's frame1 (a sequence):
     /// its pyramid is then kept instead of built again. Cleared by each call.
     pub(super) reuse_first: bool,
-    /// Whether frame 1's pyramid has its gradients.
-    second_gradients: bool,
+    /// Whether each pyramid has its gradients.
+    gradients: [bool; 2],
 }
 
 impl PyramidLk {
@@ -53,7 +53,7 @@ impl PyramidLk {
             params,
             pyr: [Vec::new(), Vec::new()],
             reuse_first: false,
-            second_gradients: false,
+            gradients: [false; 2],
         }
     }
 
@@ -72,33 +72,34 @@ impl PyramidLk {
             ));
         }
         let levels = self.params.levels;
-        // Only frame 0's gradients take part in tracking: frame 1's are made when asked for
-        // ([`PyramidLk::pyramids`]) or when it becomes the next frame 0.
+        // Tracking takes the gradient from each window itself: the pyramids' gradients are
+        // made only when asked for ([`PyramidLk::complete`]).
         if std::mem::take(&mut self.reuse_first) && self.pyr[1].len() == levels + 1 {
             // frame0 is the last call's frame1: its pyramid is built already.
             self.pyr.swap(0, 1);
-            if !self.second_gradients {
-                gradients_of(&mut self.pyr[0]);
-            }
+            self.gradients.swap(0, 1);
         } else {
-            build_pyramid(frame0, levels, &mut self.pyr[0], true);
+            build_pyramid(frame0, levels, &mut self.pyr[0], false);
+            self.gradients[0] = false;
         }
         build_pyramid(frame1, levels, &mut self.pyr[1], false);
-        self.second_gradients = false;
+        self.gradients[1] = false;
         Ok(self.track_all(points))
     }
 
-    /// Make the gradients of the last call's frame 1 (for [`PyramidLk::pyramids`]).
+    /// Make the gradients of the last call's pyramids (for [`PyramidLk::pyramids`]).
     pub fn complete(&mut self) {
-        if !self.second_gradients {
-            gradients_of(&mut self.pyr[1]);
-            self.second_gradients = true;
+        for (pyr, done) in self.pyr.iter_mut().zip(self.gradients.iter_mut()) {
+            if !*done {
+                gradients_of(pyr);
+                *done = true;
+            }
         }
     }
 
     /// The pyramids of the last [`PyramidLk::track`]'s two frames: per level image, x and y
-    /// gradient (Scharr / 32), level l at 1/2^l of the size (x_l = x / 2^l). Frame 1's
-    /// gradients are there only after [`PyramidLk::complete`].
+    /// gradient (Scharr / 32), level l at 1/2^l of the size (x_l = x / 2^l). The gradients
+    /// are there only after [`PyramidLk::complete`].
     pub fn pyramids(&self) -> [&[[ImageF32; 3]]; 2] {
         [&self.pyr[0], &self.pyr[1]]
     }
@@ -130,19 +131,23 @@ impl PyramidLk {
         let side = (2 * r + 1) as usize;
         let levels = self.pyr[0].len();
         let (mut gx, mut gy) = (0.0f32, 0.0f32);
+        let big_side = side + 2;
+        let mut big = vec![0.0f32; big_side * big_side];
         let mut patch = vec![0.0f32; side * side];
         let mut pgx = vec![0.0f32; side * side];
         let mut pgy = vec![0.0f32; side * side];
         let mut moved = vec![0.0f32; side * side];
         for l in (0..levels).rev() {
             let scale = (1u32 << l) as f32;
-            let [i0, ix, iy] = &self.pyr[0][l];
+            let i0 = &self.pyr[0][l][0];
             let j = &self.pyr[1][l][0];
             let (px, py) = (p.0 / scale, p.1 / scale);
             // The window of frame 0 round the point, with its gradient, sampled once.
             let (w, h) = (i0.width as f32, i0.height as f32);
             let m = r as f32 + 1.0;
-            if px - m < 0.0 || py - m < 0.0 || px + m >= w - 1.0 || py + m >= h - 1.0 {
+            // Frame 0's window with a pixel more each side, for its gradient.
+            let m0 = m + 1.0;
+            if px - m0 < 0.0 || py - m0 < 0.0 || px + m0 >= w - 1.0 || py + m0 >= h - 1.0 {
                 if l == 0 {
                     return None;
                 }
@@ -150,10 +155,13 @@ impl PyramidLk {
                 gy *= 2.0;
                 continue;
             }
-            // Every sample of a window shares one fractional offset: interpolate whole rows.
-            sample_window(i0, px - r as f32, py - r as f32, side, &mut patch);
-            sample_window(ix, px - r as f32, py - r as f32, side, &mut pgx);
-            sample_window(iy, px - r as f32, py - r as f32, side, &mut pgy);
+            // Every sample of a window shares one fractional offset: interpolate whole rows. The
+            // gradient is Scharr's on the interpolated window (both filters are linear and
+            // shift-invariant, so this is the interpolated gradient), which needs no gradient
+            // pyramid.
+            let (x0, y0) = (px - r as f32 - 1.0, py - r as f32 - 1.0);
+            sample_window(i0, x0, y0, big_side, &mut big);
+            window_gradient(&big, side, &mut patch, &mut pgx, &mut pgy);
             let (a, b, c) = gradient_sums(&pgx, &pgy);
             let n = (side * side) as f32;
             let det = a * c - b * b;
@@ -335,6 +343,33 @@ fn scharr(img: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
                 * (1.0 / 32.0);
             oy[i] = (3.0 * (l2[i] - l0[i]) + 10.0 * (c2[i] - c0[i]) + 3.0 * (q2[i] - q0[i]))
                 * (1.0 / 32.0);
+        }
+    }
+}
+
+/// The interior `side` x `side` of a window `side + 2` wide (`big`), and its Scharr gradient / 32.
+#[inline(always)]
+fn window_gradient(big: &[f32], side: usize, patch: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+    let bs = side + 2;
+    for j in 0..side {
+        let (a, b, c) = (
+            &big[j * bs..][..bs],
+            &big[(j + 1) * bs..][..bs],
+            &big[(j + 2) * bs..][..bs],
+        );
+        let o = j * side;
+        let (op, ox, oy) = (
+            &mut patch[o..o + side],
+            &mut gx[o..o + side],
+            &mut gy[o..o + side],
+        );
+        for i in 0..side {
+            op[i] = b[i + 1];
+            ox[i] = (3.0 * (a[i + 2] - a[i]) + 10.0 * (b[i + 2] - b[i]) + 3.0 * (c[i + 2] - c[i]))
+                * (1.0 / 32.0);
+            oy[i] =
+                (3.0 * (c[i] - a[i]) + 10.0 * (c[i + 1] - a[i + 1]) + 3.0 * (c[i + 2] - a[i + 2]))
+                    * (1.0 / 32.0);
         }
     }
 }

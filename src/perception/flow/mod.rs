@@ -117,7 +117,7 @@ impl NormalFlow {
     /// Where `prior` (per contour, per edgel) has a flow, the estimate starts from its normal
     /// component and goes straight to the last steps: on repetitive structure (racking), the
     /// pyramid's levels can settle on the neighbouring edge (even the finest one, 0.294 px
-    /// median against 0.311 px with it at 6 px of motion), and the
+    /// median against 0.311 px with it at 6 px of motion, measured before the tracker's last change), and the
     /// corners' tracked flow interpolated along the contour between them does not.
     pub fn compute_coarse_to_fine(
         &mut self,
