@@ -1,0 +1,394 @@
+//! DROID (Harris & Pike 1987, seed §4): structure from motion by a Kalman filter per tracked
+//! feature point. So far the filter of one point (the state, its prediction into a new frame
+//! with the innovation covariance that bounds the search, and the update from a matched image
+//! position); extraction, correspondence, the Delaunay surface and the drivable region follow
+//! (issue 7).
+//!
+//! **State: anchored inverse depth.** A point is kept as (a, b, ρ) in the camera it was first
+//! seen from (the anchor, whose pose is the robot's own estimate then): (a, b) its normalised
+//! image coordinates there, ρ = 1/z its inverse depth along the anchor's optical axis, with a
+//! 3 x 3 covariance. The point is X = c₀ + R₀ (a, b, 1) / ρ. A point first seen without a stereo
+//! match has an unknown depth: in inverse depth that is a bounded, nearly Gaussian interval
+//! [0, 1/z_min] that includes infinity, where a Gaussian in depth would be neither; the
+//! projection into another camera, ∝ R (a, b, 1) + ρ R (c₀ − c), is smooth in ρ through zero,
+//! so the filter's linearisation holds from the first frame (Civera, Davison & Montiel 2008 make
+//! the case; their six-parameter form also frees the anchor, which independent filters on a known
+//! anchor pose do not need). A stereo match starts it with ρ = 1/z and the disparity's
+//! uncertainty.
+//!
+//! **Independent filters per point, as DROID.** The camera motion comes from the robot's
+//! estimate (odometry and the bar-code localiser, good to millimetres), not from the points, so
+//! each point's filter is independent of the others and costs a 3 x 3 update; the pose's own
+//! error enters as a floor on the image noise. A joint filter with the pose would couple every
+//! point (a 3N + 3 state) for an error the localiser already holds small.
+
+use nalgebra::{Isometry3, Matrix2, Matrix2x3, Matrix3, Point3, Vector2, Vector3};
+
+/// Pinhole intrinsics, pixels (pixel centres at integers; x right, y down, z forward).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pinhole {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+impl Pinhole {
+    /// Normalised coordinates of a pixel.
+    pub fn normalise(&self, px: [f64; 2]) -> [f64; 2] {
+        [(px[0] - self.cx) / self.fx, (px[1] - self.cy) / self.fy]
+    }
+}
+
+/// One feature point's filter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointFilter {
+    /// The anchor camera's pose in the world (`world_from_camera`).
+    pub anchor: Isometry3<f64>,
+    /// (a, b, ρ): normalised coordinates in the anchor and inverse depth (1/m).
+    pub x: Vector3<f64>,
+    pub p: Matrix3<f64>,
+}
+
+/// Where a point should appear in a frame, and how far from there it may be.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    /// Pixel position.
+    pub px: Vector2<f64>,
+    /// Innovation covariance (pixels²): the search region is the ellipse of this at the gate.
+    pub s: Matrix2<f64>,
+    /// d(pixel)/d(state).
+    h: Matrix2x3<f64>,
+}
+
+impl Prediction {
+    /// Squared Mahalanobis distance of a candidate pixel from the prediction.
+    pub fn distance2(&self, px: [f64; 2]) -> f64 {
+        let r = Vector2::new(px[0], px[1]) - self.px;
+        match self.s.try_inverse() {
+            Some(si) => (r.transpose() * si * r)[(0, 0)],
+            None => f64::INFINITY,
+        }
+    }
+}
+
+impl PointFilter {
+    /// A point seen at pixel `px` from `anchor`, with no depth: inverse depth `rho` ± `sigma_rho`
+    /// (for example 0.5 ± 0.5 /m covers 1 m to infinity at 1 sigma), pixel noise `sigma_px`.
+    pub fn from_ray(
+        k: &Pinhole,
+        anchor: Isometry3<f64>,
+        px: [f64; 2],
+        sigma_px: f64,
+        rho: f64,
+        sigma_rho: f64,
+    ) -> PointFilter {
+        let [a, b] = k.normalise(px);
+        PointFilter {
+            anchor,
+            x: Vector3::new(a, b, rho),
+            p: Matrix3::from_diagonal(&Vector3::new(
+                (sigma_px / k.fx).powi(2),
+                (sigma_px / k.fy).powi(2),
+                sigma_rho * sigma_rho,
+            )),
+        }
+    }
+
+    /// A point from a stereo match: depth `z` (m) along the anchor's axis with 1-sigma `sigma_z`.
+    pub fn from_stereo(
+        k: &Pinhole,
+        anchor: Isometry3<f64>,
+        px: [f64; 2],
+        sigma_px: f64,
+        z: f64,
+        sigma_z: f64,
+    ) -> PointFilter {
+        // ρ = 1/z, σ_ρ = σ_z / z² to first order.
+        Self::from_ray(k, anchor, px, sigma_px, 1.0 / z, sigma_z / (z * z))
+    }
+
+    /// The point in the world, if it is in front of the anchor (ρ > 0).
+    pub fn position(&self) -> Option<Point3<f64>> {
+        let [a, b, rho] = [self.x[0], self.x[1], self.x[2]];
+        (rho > 0.0).then(|| self.anchor * Point3::new(a / rho, b / rho, 1.0 / rho))
+    }
+
+    /// The world covariance of [`PointFilter::position`] (to first order; its principal axes
+    /// are the seed's ellipsoid semi-axes).
+    pub fn position_covariance(&self) -> Option<Matrix3<f64>> {
+        let [a, b, rho] = [self.x[0], self.x[1], self.x[2]];
+        if rho <= 0.0 {
+            return None;
+        }
+        let j = Matrix3::new(
+            1.0 / rho,
+            0.0,
+            -a / (rho * rho),
+            0.0,
+            1.0 / rho,
+            -b / (rho * rho),
+            0.0,
+            0.0,
+            -1.0 / (rho * rho),
+        );
+        let r = self.anchor.rotation.to_rotation_matrix();
+        let jw = r.matrix() * j;
+        Some(jw * self.p * jw.transpose())
+    }
+
+    /// 1-sigma depth along the anchor's axis (m), from the inverse depth's: σ_z = σ_ρ / ρ².
+    pub fn depth_sigma(&self) -> Option<f64> {
+        let rho = self.x[2];
+        (rho > 0.0).then(|| self.p[(2, 2)].sqrt() / (rho * rho))
+    }
+
+    /// Where the point should appear from `camera` (`world_from_camera`), with pixel noise
+    /// `sigma_px` (the corner's own and the pose's); None if it would be behind the camera.
+    pub fn predict(
+        &self,
+        k: &Pinhole,
+        camera: &Isometry3<f64>,
+        sigma_px: f64,
+    ) -> Option<Prediction> {
+        let (a, b, rho) = (self.x[0], self.x[1], self.x[2]);
+        // The point, scaled by ρ, in the camera: q = R (a, b, 1) + ρ R (c₀ − c), R the rotation
+        // from the anchor to this camera; the pixel is its projection (scale-free).
+        let rel = camera.inverse() * self.anchor;
+        let r = rel.rotation.to_rotation_matrix();
+        let m = r * Vector3::new(a, b, 1.0);
+        let t = rel.translation.vector;
+        let q = m + rho * t;
+        if q.z <= 1e-9 {
+            return None;
+        }
+        let px = Vector2::new(k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
+        // d(pixel)/dq, then dq/d(a, b, ρ) = [R e_x, R e_y, t].
+        let dpdq = Matrix2x3::new(
+            k.fx / q.z,
+            0.0,
+            -k.fx * q.x / (q.z * q.z),
+            0.0,
+            k.fy / q.z,
+            -k.fy * q.y / (q.z * q.z),
+        );
+        let rm = r.matrix();
+        let dq = Matrix3::from_columns(&[rm.column(0).into_owned(), rm.column(1).into_owned(), t]);
+        let h = dpdq * dq;
+        let s = h * self.p * h.transpose() + Matrix2::identity() * (sigma_px * sigma_px);
+        Some(Prediction { px, s, h })
+    }
+
+    /// The Kalman update from the point's matched pixel `px` in the frame `pred` was made for.
+    /// Returns the squared Mahalanobis distance of the innovation (for gating and consistency).
+    pub fn update(&mut self, pred: &Prediction, px: [f64; 2]) -> Option<f64> {
+        let si = pred.s.try_inverse()?;
+        let r = Vector2::new(px[0], px[1]) - pred.px;
+        let gain = self.p * pred.h.transpose() * si;
+        self.x += gain * r;
+        // Joseph form: stays symmetric and positive whatever the gain's rounding.
+        let ikh = Matrix3::identity() - gain * pred.h;
+        let rr = pred.s - pred.h * self.p * pred.h.transpose();
+        self.p = ikh * self.p * ikh.transpose() + gain * rr * gain.transpose();
+        Some((r.transpose() * si * r)[(0, 0)])
+    }
+
+    /// The normalised estimation error squared against a true world point: (x̂ − x)ᵀ P⁻¹ (x̂ − x)
+    /// in the filter's own state (the true point put in the anchor's (a, b, ρ)), so no
+    /// linearisation enters the test. None if the true point is behind the anchor.
+    pub fn nees(&self, truth: &Point3<f64>) -> Option<f64> {
+        let c = self.anchor.inverse() * truth;
+        if c.z <= 0.0 {
+            return None;
+        }
+        let xt = Vector3::new(c.x / c.z, c.y / c.z, 1.0 / c.z);
+        let e = self.x - xt;
+        let pi = self.p.try_inverse()?;
+        Some((e.transpose() * pi * e)[(0, 0)])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    const K: Pinhole = Pinhole {
+        fx: 500.0,
+        fy: 500.0,
+        cx: 319.5,
+        cy: 239.5,
+    };
+
+    /// A camera looking along world +x (optical axis), x right = world −y, y down = world −z, at
+    /// (x, y, 1.2).
+    fn camera(x: f64, y: f64) -> Isometry3<f64> {
+        let r = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::new(
+            0.0, 0.0, 1.0, //
+            -1.0, 0.0, 0.0, //
+            0.0, -1.0, 0.0,
+        ));
+        Isometry3::from_parts(
+            nalgebra::Translation3::new(x, y, 1.2),
+            nalgebra::UnitQuaternion::from_rotation_matrix(&r),
+        )
+    }
+
+    fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+        // Box–Muller.
+        let (u, v): (f64, f64) = (rng.random::<f64>().max(1e-12), rng.random());
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+
+    /// χ² quantiles of 3N degrees of freedom by the Wilson–Hilferty approximation, over N.
+    fn chi2_band(n: usize) -> (f64, f64) {
+        let k = 3.0 * n as f64;
+        let q = |z: f64| k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3);
+        (q(-1.959964) / n as f64, q(1.959964) / n as f64)
+    }
+
+    /// Points drawn from the filters' own prior (a ray with inverse depth 0.25 ± 0.1 /m), seen
+    /// by a camera driving past at 0.1 m a frame with 0.5 px noise: after 30 frames the mean
+    /// NEES lies in the 95 % χ² band of 3 degrees of freedom; filters whose covariance is four
+    /// times too small or too large do not; and the depth uncertainty shrinks as the camera
+    /// moves past.
+    #[test]
+    fn filters_are_consistent_and_depth_shrinks_as_the_camera_moves() {
+        let sigma = 0.5;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let anchor = camera(0.0, 0.0);
+        let n = 400;
+        let mut filters = Vec::new();
+        let mut truths = Vec::new();
+        while filters.len() < n {
+            let px = [
+                40.0 + 560.0 * rng.random::<f64>(),
+                40.0 + 400.0 * rng.random::<f64>(),
+            ];
+            let rho = 0.25 + 0.1 * gauss(&mut rng);
+            if rho < 0.05 {
+                continue;
+            }
+            let [a, b] = K.normalise(px);
+            truths.push(anchor * Point3::new(a / rho, b / rho, 1.0 / rho));
+            // The filter sees the pixel with noise.
+            let seen = [
+                px[0] + sigma * gauss(&mut rng),
+                px[1] + sigma * gauss(&mut rng),
+            ];
+            filters.push(PointFilter::from_ray(&K, anchor, seen, sigma, 0.25, 0.1));
+        }
+        let mut scaled: Vec<Vec<PointFilter>> = [0.25, 4.0]
+            .iter()
+            .map(|&f| {
+                filters
+                    .iter()
+                    .map(|p| PointFilter {
+                        p: p.p * f,
+                        ..p.clone()
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut depth_sigma = Vec::new();
+        let mut rho_var_grew = 0usize;
+        for frame in 1..=30 {
+            // Driving forward along +x, and drifting sideways as on a curve.
+            let cam = camera(0.1 * frame as f64, 0.01 * frame as f64);
+            let mut sig = Vec::new();
+            for (i, t) in truths.iter().enumerate() {
+                let c = cam.inverse() * t;
+                if c.z < 0.5 {
+                    continue;
+                }
+                let px = [
+                    K.fx * c.x / c.z + K.cx + sigma * gauss(&mut rng),
+                    K.fy * c.y / c.z + K.cy + sigma * gauss(&mut rng),
+                ];
+                let [small, large] = &mut scaled[..] else {
+                    unreachable!("two banks")
+                };
+                for (bank, r) in [(&mut filters, 1.0), (small, 0.5), (large, 2.0)] {
+                    // A filter that believes its image noise smaller or larger in proportion.
+                    let f = &mut bank[i];
+                    let before = f.p[(2, 2)];
+                    if let Some(pred) = f.predict(&K, &cam, sigma * r) {
+                        f.update(&pred, px);
+                    }
+                    rho_var_grew += usize::from(f.p[(2, 2)] > before * (1.0 + 1e-9));
+                }
+                if let Some(s) = filters[i].depth_sigma() {
+                    sig.push(s);
+                }
+            }
+            sig.sort_by(f64::total_cmp);
+            depth_sigma.push(sig[sig.len() / 2]);
+        }
+        let mean_nees = |bank: &[PointFilter]| {
+            let v: Vec<f64> = bank
+                .iter()
+                .zip(&truths)
+                .filter_map(|(f, t)| f.nees(t))
+                .collect();
+            (v.iter().sum::<f64>() / v.len() as f64, v.len())
+        };
+        let (nees, m) = mean_nees(&filters);
+        let (lo, hi) = chi2_band(m);
+        let (small, _) = mean_nees(&scaled[0]);
+        let (large, _) = mean_nees(&scaled[1]);
+        println!(
+            "droid filters: {m} points, mean NEES {nees:.3} (95 % band {lo:.3}-{hi:.3}); covariance x0.25: {small:.3}, x4: {large:.3}; median depth sigma {:.3} m after 1 frame, {:.3} after 10, {:.3} after 30",
+            depth_sigma[0], depth_sigma[9], depth_sigma[29]
+        );
+        assert!(m >= n * 9 / 10);
+        assert!(lo <= nees && nees <= hi, "NEES {nees} outside {lo}-{hi}");
+        assert!(small > hi, "an overconfident filter passed: {small}");
+        assert!(large < lo, "an underconfident filter passed: {large}");
+        // The seed's claim: the depth uncertainty shrinks as the robot moves past. Each point's
+        // inverse-depth variance never grows (an update only adds information); the median depth
+        // sigma over the points in view (a set that changes as points leave) falls frame by
+        // frame to within 2 %, and by far more than 4x over the 30 frames.
+        assert!(
+            rho_var_grew == 0,
+            "{rho_var_grew} updates increased a point's inverse-depth variance"
+        );
+        assert!(
+            depth_sigma.windows(2).all(|w| w[1] <= w[0] * 1.02),
+            "{depth_sigma:?}"
+        );
+        assert!(depth_sigma[29] < 0.25 * depth_sigma[0], "{depth_sigma:?}");
+    }
+
+    /// A stereo start, the prediction's search region and the covariance of the position.
+    #[test]
+    fn a_stereo_point_predicts_where_it_is_seen_next() {
+        let anchor = camera(0.0, 0.0);
+        let truth = Point3::new(6.0, 0.7, 1.5);
+        let c = anchor.inverse() * truth;
+        let px = [K.fx * c.x / c.z + K.cx, K.fy * c.y / c.z + K.cy];
+        let f = PointFilter::from_stereo(&K, anchor, px, 0.5, c.z * 1.02, 0.2);
+        let p = f.position().expect("in front");
+        assert!((p - truth).norm() < 0.2, "{p} against {truth}");
+        let cov = f.position_covariance().expect("in front");
+        // Most uncertain along the viewing ray (depth), little across it.
+        let eig = cov.symmetric_eigen();
+        let (mut ev, big) = (eig.eigenvalues, eig.eigenvalues.imax());
+        let axis = eig.eigenvectors.column(big).into_owned();
+        let ray = (truth - anchor.translation.vector).coords.normalize();
+        assert!(
+            axis.dot(&ray).abs() > 0.99,
+            "largest axis {axis} against the ray {ray}"
+        );
+        ev[big] = 0.0;
+        assert!(ev.max() < 1e-3);
+        // The next frame, 0.1 m on: predicted within a pixel or so of where it is, and the
+        // true pixel inside the 3-sigma gate.
+        let next = camera(0.1, 0.0);
+        let pred = f.predict(&K, &next, 0.5).expect("in view");
+        let cn = next.inverse() * truth;
+        let seen = [K.fx * cn.x / cn.z + K.cx, K.fy * cn.y / cn.z + K.cy];
+        assert!(pred.distance2(seen) < 9.0, "{}", pred.distance2(seen));
+        assert!((pred.px - Vector2::new(seen[0], seen[1])).norm() < 1.0);
+    }
+}
