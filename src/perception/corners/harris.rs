@@ -1,5 +1,5 @@
 //! Harris corners as the seed states them (§3, after Harris & Stephens 1988): the image
-//! gradients' products smoothed by a Gaussian, <Ix²>, <Iy²>, <IxIy>; the response
+//! gradients' products smoothed by a Gaussian, `<Ix²>`, `<Iy²>`, `<IxIy>`; the response
 //! λ1λ2 / (λ1 + λ2) = det / trace (or det - k trace² as an option); a threshold; non-maximum
 //! suppression over 3 x 3; subpixel position from a quadratic fit of the response; a cap on the
 //! count with spatial spread.
