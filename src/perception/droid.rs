@@ -1,8 +1,10 @@
 //! DROID (Harris & Pike 1987, seed §4): structure from motion by a Kalman filter per tracked
 //! feature point. So far the filter of one point (the state, its prediction into a new frame
 //! with the innovation covariance that bounds the search, and the update from a matched image
-//! position); extraction, correspondence, the Delaunay surface and the drivable region follow
-//! (issue 7).
+//! position) and the correspondence of predicted points with a new frame's corners (candidates
+//! inside each search region, ambiguity decided by descriptions of intensity and gradient,
+//! mutual best); the point set's bookkeeping, the Delaunay surface and the drivable region
+//! follow (issue 7).
 //!
 //! **State: anchored inverse depth.** A point is kept as (a, b, ρ) in the camera it was first
 //! seen from (the anchor, whose pose is the robot's own estimate then): (a, b) its normalised
@@ -23,6 +25,9 @@
 //! point (a 3N + 3 state) for an error the localiser already holds small.
 
 use nalgebra::{Isometry3, Matrix2, Matrix2x3, Matrix3, Point3, Vector2, Vector3};
+
+use crate::perception::corners::Corner;
+use crate::perception::image::ImageF32;
 
 /// Pinhole intrinsics, pixels (pixel centres at integers; x right, y down, z forward).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -208,6 +213,147 @@ impl PointFilter {
     }
 }
 
+/// Half the side of a description's patch, pixels.
+const DESC_RADIUS: usize = 3;
+const DESC_SIDE: usize = 2 * DESC_RADIUS + 1;
+
+/// What a corner looks like, for telling candidates apart (the seed: "matching descriptions of
+/// intensity and gradients"): its 7 x 7 patch of intensities, less their mean and scaled to unit
+/// length (so a change of brightness or contrast does not matter), and the direction of its mean
+/// gradient.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Description {
+    patch: [f32; DESC_SIDE * DESC_SIDE],
+    /// Unit mean gradient (zero where the patch is flat).
+    grad: [f32; 2],
+}
+
+impl Description {
+    /// The description of the corner at (x, y) of `img` (the nearest pixel's patch); None near
+    /// the border or on a flat patch.
+    pub fn of(img: &ImageF32, x: f32, y: f32) -> Option<Description> {
+        let (cx, cy) = (x.round() as isize, y.round() as isize);
+        let r = DESC_RADIUS as isize;
+        if cx - r - 1 < 0
+            || cy - r - 1 < 0
+            || cx + r + 1 >= img.width as isize
+            || cy + r + 1 >= img.height as isize
+        {
+            return None;
+        }
+        let mut patch = [0.0f32; DESC_SIDE * DESC_SIDE];
+        let (mut gx, mut gy) = (0.0f32, 0.0f32);
+        for j in 0..DESC_SIDE {
+            for i in 0..DESC_SIDE {
+                let (u, v) = ((cx - r) as usize + i, (cy - r) as usize + j);
+                patch[j * DESC_SIDE + i] = img.get(u, v);
+                gx += img.get(u + 1, v) - img.get(u - 1, v);
+                gy += img.get(u, v + 1) - img.get(u, v - 1);
+            }
+        }
+        let mean = patch.iter().sum::<f32>() / patch.len() as f32;
+        patch.iter_mut().for_each(|p| *p -= mean);
+        let norm = patch.iter().map(|p| p * p).sum::<f32>().sqrt();
+        if norm < 1e-3 {
+            return None;
+        }
+        patch.iter_mut().for_each(|p| *p /= norm);
+        let g = gx.hypot(gy);
+        let grad = if g > 1e-6 { [gx / g, gy / g] } else { [0.0; 2] };
+        Some(Description { patch, grad })
+    }
+
+    /// How alike two descriptions are, in [-1, 1]: the patches' normalised correlation, less
+    /// a penalty of half the angle's departure (1 − cos) between the mean gradients (none where
+    /// either has no mean gradient, as at an X-junction).
+    pub fn similarity(&self, other: &Description) -> f32 {
+        let ncc: f32 = self
+            .patch
+            .iter()
+            .zip(&other.patch)
+            .map(|(a, b)| a * b)
+            .sum();
+        let flat = |g: &[f32; 2]| g[0] == 0.0 && g[1] == 0.0;
+        let cos = if flat(&self.grad) || flat(&other.grad) {
+            1.0
+        } else {
+            self.grad[0] * other.grad[0] + self.grad[1] * other.grad[1]
+        };
+        ncc - 0.5 * (1.0 - cos)
+    }
+}
+
+/// Parameters of the correspondence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MatchParams {
+    /// A candidate must lie inside this many sigmas of the prediction (the search region).
+    pub gate_sigmas: f64,
+    /// And be at least this alike ([`Description::similarity`]).
+    pub min_similarity: f32,
+    /// Among admissible candidates the score is the similarity less this times the squared
+    /// Mahalanobis distance from the prediction: on repetitive texture, where several corners
+    /// in a search region look the same, the one nearer where the point should be wins.
+    pub distance_weight: f32,
+}
+
+impl Default for MatchParams {
+    fn default() -> Self {
+        MatchParams {
+            gate_sigmas: 3.0,
+            min_similarity: 0.7,
+            distance_weight: 0.05,
+        }
+    }
+}
+
+/// Which of `corners` (with their descriptions) each predicted point (with its description)
+/// corresponds to: the candidates inside a point's search region that are alike enough, the
+/// best scored chosen (most alike, nearer the prediction breaking near-ties); kept only where
+/// that corner's best-scored point among those that have it as a candidate is this one (mutual
+/// best). None where a point has no candidate or lost the
+/// corner to another point.
+pub fn correspond(
+    points: &[(Option<Prediction>, &Description)],
+    corners: &[(Corner, Option<Description>)],
+    params: &MatchParams,
+) -> Vec<Option<usize>> {
+    let gate2 = params.gate_sigmas * params.gate_sigmas;
+    // Every admissible (point, corner, similarity).
+    let mut pairs: Vec<(usize, usize, f32)> = Vec::new();
+    for (i, (pred, desc)) in points.iter().enumerate() {
+        let Some(pred) = pred else { continue };
+        for (k, (c, cd)) in corners.iter().enumerate() {
+            let Some(cd) = cd else { continue };
+            let d2 = pred.distance2([c.x as f64, c.y as f64]);
+            if d2 > gate2 {
+                continue;
+            }
+            let sim = desc.similarity(cd);
+            if sim >= params.min_similarity {
+                pairs.push((i, k, sim - params.distance_weight * d2 as f32));
+            }
+        }
+    }
+    let mut best_of_point: Vec<Option<(usize, f32)>> = vec![None; points.len()];
+    let mut best_of_corner: Vec<Option<(usize, f32)>> = vec![None; corners.len()];
+    for &(i, k, sim) in &pairs {
+        if best_of_point[i].is_none_or(|b| sim > b.1) {
+            best_of_point[i] = Some((k, sim));
+        }
+        if best_of_corner[k].is_none_or(|b| sim > b.1) {
+            best_of_corner[k] = Some((i, sim));
+        }
+    }
+    best_of_point
+        .iter()
+        .enumerate()
+        .map(|(i, b)| {
+            let (k, _) = (*b)?;
+            (best_of_corner[k].map(|c| c.0) == Some(i)).then_some(k)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -390,5 +536,131 @@ mod tests {
         let seen = [K.fx * cn.x / cn.z + K.cx, K.fy * cn.y / cn.z + K.cy];
         assert!(pred.distance2(seen) < 9.0, "{}", pred.distance2(seen));
         assert!((pred.px - Vector2::new(seen[0], seen[1])).norm() < 1.0);
+    }
+
+    /// Correspondence on a textured scene moved by (3.4, -2.1) px: each point's search region
+    /// from a prediction 1.5 px off with 4 px sigma; nearly every point finds its own corner and
+    /// none another's, also on a repetitive checkerboard where several corners lie in each
+    /// search region and only the description and mutual best tell them apart.
+    #[test]
+    fn points_find_their_own_corners_by_search_region_and_description() {
+        use crate::perception::corners::{self, synthetic};
+        let blobs = |dx: f32, dy: f32| {
+            synthetic::render(200, 150, move |x, y| {
+                let (x, y) = (x - dx, y - dy);
+                let (i, j) = ((x / 14.0).floor() as i64, (y / 14.0).floor() as i64);
+                let h = (i.wrapping_mul(73_856_093) ^ j.wrapping_mul(19_349_663)).rem_euclid(97);
+                40.0 + 2.0 * h as f32
+            })
+        };
+        let board = |dx: f32, dy: f32| {
+            synthetic::render(200, 150, move |x, y| {
+                let (i, j) = (
+                    ((x - dx) / 9.0).floor() as i64,
+                    ((y - dy) / 9.0).floor() as i64,
+                );
+                if (i + j).rem_euclid(2) == 0 {
+                    200.0
+                } else {
+                    50.0
+                }
+            })
+        };
+        for (name, scene) in [
+            ("blocks", &blobs as &dyn Fn(f32, f32) -> ImageF32),
+            ("checkerboard", &board),
+        ] {
+            let (d0, d1) = (scene(0.0, 0.0), scene(3.4, -2.1));
+            let mut det = corners::by_name("harris", 300).expect("harris");
+            let (c0, c1) = (det.detect(&d0), det.detect(&d1));
+            let descs0: Vec<Option<Description>> =
+                c0.iter().map(|c| Description::of(&d0, c.x, c.y)).collect();
+            let cands: Vec<(Corner, Option<Description>)> = c1
+                .iter()
+                .map(|c| (*c, Description::of(&d1, c.x, c.y)))
+                .collect();
+            // Predictions: the true new position, off by 1.5 px, with a 4 px search sigma.
+            let preds: Vec<(Option<Prediction>, Description)> = c0
+                .iter()
+                .zip(&descs0)
+                .filter_map(|(c, d)| {
+                    let d = d.clone()?;
+                    let px = Vector2::new(c.x as f64 + 3.4 + 1.5, c.y as f64 - 2.1 - 0.0);
+                    let pred = Prediction {
+                        px,
+                        s: Matrix2::identity() * 16.0,
+                        h: Matrix2x3::zeros(),
+                    };
+                    Some((Some(pred), d))
+                })
+                .collect();
+            let truth: Vec<[f32; 2]> = c0
+                .iter()
+                .zip(&descs0)
+                .filter(|(_, d)| d.is_some())
+                .map(|(c, _)| [c.x + 3.4, c.y - 2.1])
+                .collect();
+            let points: Vec<(Option<Prediction>, &Description)> =
+                preds.iter().map(|(p, d)| (*p, d)).collect();
+            let got = correspond(&points, &cands, &MatchParams::default());
+            let (mut right, mut wrong, mut none) = (0, 0, 0);
+            // Points whose corner the new frame has at all (the shift takes some out of the
+            // image or under the detector's cap).
+            let findable = truth
+                .iter()
+                .filter(|t| c1.iter().any(|c| (c.x - t[0]).hypot(c.y - t[1]) < 1.0))
+                .count();
+            for (g, t) in got.iter().zip(&truth) {
+                match g {
+                    Some(k) => {
+                        let c = &c1[*k];
+                        if (c.x - t[0]).hypot(c.y - t[1]) < 1.0 {
+                            right += 1;
+                        } else {
+                            wrong += 1;
+                        }
+                    }
+                    None => none += 1,
+                }
+            }
+            // Candidates a search region holds, on average.
+            let crowd = points
+                .iter()
+                .map(|(p, _)| {
+                    cands
+                        .iter()
+                        .filter(|(c, _)| {
+                            p.expect("a prediction").distance2([c.x as f64, c.y as f64]) <= 9.0
+                        })
+                        .count()
+                })
+                .sum::<usize>() as f64
+                / points.len() as f64;
+            println!(
+                "correspondence on {name}: {} points ({findable} with their corner in the new frame), {right} right, {wrong} wrong, {none} unmatched; {crowd:.1} corners in a search region on average",
+                points.len()
+            );
+            assert!(points.len() >= 30);
+            assert_eq!(wrong, 0, "{name}");
+            assert!(
+                right * 100 >= findable * 95,
+                "{name}: {right} of {findable}"
+            );
+            if name == "checkerboard" {
+                // Descriptions alone cannot choose among the look-alikes in a search region:
+                // without the nearness term mutual best leaves most points unmatched.
+                let alone = correspond(
+                    &points,
+                    &cands,
+                    &MatchParams {
+                        distance_weight: 0.0,
+                        ..MatchParams::default()
+                    },
+                );
+                let matched = alone.iter().filter(|g| g.is_some()).count();
+                println!("  without the nearness term: {matched} matched");
+                assert!(matched * 2 < findable, "{matched} of {findable}");
+            }
+        }
     }
 }
