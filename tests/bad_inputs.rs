@@ -442,6 +442,26 @@ fn corners_on_a_file_that_is_not_an_image_is_a_clear_error() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown detector `moravec`"));
 }
 
+/// `agv ARGS`: its exit code and standard error.
+fn agv(args: &[&std::ffi::OsStr]) -> (Option<i32>, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(args)
+        .output()
+        .expect("agv runs");
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}
+
+/// `agv ARGS`, which must succeed, ending in `--json FILE`: the JSON it wrote there.
+fn agv_json(args: &[&std::ffi::OsStr]) -> serde_json::Value {
+    let (code, err) = agv(args);
+    assert_eq!(code, Some(0), "{err}");
+    let file = args.last().expect("--json FILE last");
+    serde_json::from_str(&std::fs::read_to_string(file).expect("the JSON file")).expect("parses")
+}
+
 #[test]
 fn stereo_on_a_bad_pair_is_a_clear_error() {
     let dir = common::scratch("stereo-bad");
@@ -452,15 +472,9 @@ fn stereo_on_a_bad_pair_is_a_clear_error() {
     let text = dir.join("text.png");
     std::fs::write(&text, b"not a png").expect("write");
     let run = |args: &[&std::ffi::OsStr]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_agv"))
-            .arg("stereo")
-            .args(args)
-            .output()
-            .expect("agv runs");
-        (
-            out.status.code(),
-            String::from_utf8_lossy(&out.stderr).to_string(),
-        )
+        let mut all = vec![std::ffi::OsStr::new("stereo")];
+        all.extend_from_slice(args);
+        agv(&all)
     };
     let (code, err) = run(&[small.as_os_str(), big.as_os_str()]);
     assert_eq!(code, Some(2), "{err}");
@@ -499,16 +513,7 @@ fn flow_and_track_on_bad_inputs_are_clear_errors() {
     std::fs::write(&bad_pts, "{\"points\": [[10, 12],\n [\"x\", 8]]}").expect("write");
     let not_json = dir.join("not.json");
     std::fs::write(&not_json, "{\"points\": [[10, 12]\n").expect("write");
-    let run = |args: &[&std::ffi::OsStr]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_agv"))
-            .args(args)
-            .output()
-            .expect("agv runs");
-        (
-            out.status.code(),
-            String::from_utf8_lossy(&out.stderr).to_string(),
-        )
-    };
+    let run = agv;
     let os = |s: &'static str| std::ffi::OsStr::new(s);
     for cmd in ["flow", "track"] {
         let extra: &[&std::ffi::OsStr] = if cmd == "track" {
@@ -615,21 +620,13 @@ fn flow_and_track_write_their_json() {
     let (a, b) = (dir.join("a.png"), dir.join("b.png"));
     frame(0.0, 0.0).save(&a).expect("png");
     frame(1.0, 0.5).save(&b).expect("png");
-    let out_flow = dir.join("flow.json");
-    let st = Command::new(env!("CARGO_BIN_EXE_agv"))
-        .arg("flow")
-        .args([&a, &b])
-        .arg("--json")
-        .arg(&out_flow)
-        .output()
-        .expect("agv runs");
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out_flow).expect("json")).expect("parses");
+    let doc = agv_json(&[
+        "flow".as_ref(),
+        a.as_os_str(),
+        b.as_os_str(),
+        "--json".as_ref(),
+        dir.join("flow.json").as_os_str(),
+    ]);
     let corners = doc["corners"].as_array().expect("corners");
     let edges = doc["edges"].as_array().expect("edges");
     assert!(corners.len() >= 4, "{} corners", corners.len());
@@ -653,23 +650,15 @@ fn flow_and_track_write_their_json() {
     );
     let pts = dir.join("pts.json");
     std::fs::write(&pts, r#"{"points": [[30, 24], [62, 52], [5, 5]]}"#).expect("write");
-    let out_track = dir.join("track.json");
-    let st = Command::new(env!("CARGO_BIN_EXE_agv"))
-        .arg("track")
-        .args([&a, &b])
-        .arg("--points")
-        .arg(&pts)
-        .arg("--json")
-        .arg(&out_track)
-        .output()
-        .expect("agv runs");
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out_track).expect("json")).expect("parses");
+    let doc = agv_json(&[
+        "track".as_ref(),
+        a.as_os_str(),
+        b.as_os_str(),
+        "--points".as_ref(),
+        pts.as_os_str(),
+        "--json".as_ref(),
+        dir.join("track.json").as_os_str(),
+    ]);
     let tracks = doc["tracks"].as_array().expect("tracks");
     assert_eq!(tracks.len(), 3);
     for t in &tracks[..2] {

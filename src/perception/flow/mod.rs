@@ -554,6 +554,9 @@ impl EdgeFlow {
                 }
                 self.lk.reuse_first = self.sequence;
                 self.normal.reuse_first = self.sequence;
+                // The second-order scale's frames too (a scheme that has one computes them every
+                // call; otherwise they stay unset and the flag finds nothing to reuse).
+                self.second.reuse_first = self.sequence;
                 let field = self.compute_with(&f0, frame, c0);
                 self.spare = Some(f0);
                 Some(field?)
@@ -603,9 +606,11 @@ impl EdgeFlow {
         self.stage_ms[2] = clock.lap();
         let on = on_contours(&contours, &detected, self.params.on_contour);
         // Track the corners that lie on some contour.
-        let keep: Vec<usize> = (0..detected.len())
-            .filter(|&k| on.iter().any(|c| c.iter().any(|&(j, _)| j == k)))
-            .collect();
+        let mut on_some = vec![false; detected.len()];
+        for &(k, _) in on.iter().flatten() {
+            on_some[k] = true;
+        }
+        let keep: Vec<usize> = (0..detected.len()).filter(|&k| on_some[k]).collect();
         let pts: Vec<(f32, f32)> = keep
             .iter()
             .map(|&k| (detected[k].x, detected[k].y))
@@ -829,27 +834,30 @@ mod tests {
             })
         };
         let frames: Vec<ImageF32> = (0..4).map(|t| scene(t as f32)).collect();
-        let make = || {
-            EdgeFlow::new(
-                FlowParams::default(),
-                corners::by_name("harris", 100).expect("harris"),
-                method_by_name("wave").expect("wave"),
-            )
-        };
-        let mut alone = make();
-        let pairs: Vec<FlowField> = frames
-            .windows(2)
-            .map(|w| alone.compute(&w[0], &w[1]).expect("same size"))
-            .collect();
-        for interleave in [false, true] {
-            let mut seq = make();
-            assert!(seq.push(&frames[0], None).expect("first").is_none());
-            for (k, f) in frames.iter().enumerate().skip(1) {
-                let got = seq.push(f, None).expect("same size").expect("a flow");
-                assert_eq!(got, pairs[k - 1], "pair {k}");
-                assert!(got.corners.len() >= 4 && !got.edgels.is_empty());
-                if interleave {
-                    seq.compute(&frames[0], &frames[3]).expect("same size");
+        // Gong–Brady too: it keeps the frames of its second-order scale as well.
+        for method in ["wave", "gong-brady"] {
+            let make = || {
+                EdgeFlow::new(
+                    FlowParams::default(),
+                    corners::by_name("harris", 100).expect("harris"),
+                    method_by_name(method).expect("a method"),
+                )
+            };
+            let mut alone = make();
+            let pairs: Vec<FlowField> = frames
+                .windows(2)
+                .map(|w| alone.compute(&w[0], &w[1]).expect("same size"))
+                .collect();
+            for interleave in [false, true] {
+                let mut seq = make();
+                assert!(seq.push(&frames[0], None).expect("first").is_none());
+                for (k, f) in frames.iter().enumerate().skip(1) {
+                    let got = seq.push(f, None).expect("same size").expect("a flow");
+                    assert_eq!(got, pairs[k - 1], "{method}, pair {k}");
+                    assert!(got.corners.len() >= 4 && !got.edgels.is_empty());
+                    if interleave {
+                        seq.compute(&frames[0], &frames[3]).expect("same size");
+                    }
                 }
             }
         }
