@@ -61,6 +61,10 @@ enum Command {
         /// robot file's `[perception] flow`.
         #[arg(long, value_name = "METHOD")]
         flow: Option<String>,
+        /// What feeds the obstacle layer: stereo, droid (DROID alone, stereo matching off) or
+        /// both; over the world's and the robot file's `[perception] obstacle_sources`.
+        #[arg(long, value_name = "SOURCES")]
+        obstacle_sources: Option<String>,
     },
     /// Drive the default route with the cameras on and write every stereo frame with its truth.
     Render {
@@ -252,15 +256,39 @@ fn print_report(r: &RunReport) {
                 100.0 * v.flow_reached
             );
         }
+        if v.droid_frames > 0 {
+            println!(
+                "droid      on {} frames: {:.0} points ({:.0} visible, {:.0} matched, {:.1} spawned a frame, innovation {:.2}); surface {:.0} facets, {:.0} drivable; {:.1} obstacle and {:.1} floor points a frame to the map",
+                v.droid_frames,
+                v.droid_points,
+                v.droid_visible,
+                v.droid_matched,
+                v.droid_spawned,
+                v.droid_innovation,
+                v.droid_facets,
+                v.droid_drivable,
+                v.droid_obstacle_points,
+                v.droid_floor_points
+            );
+        }
+        println!("obstacles  from {}", v.sources);
         let budget = 1e3 / v.camera_hz / 3.0;
+        let stereo = if v.sources == "droid" {
+            "corners (stereo matching off)"
+        } else {
+            "stereo"
+        };
         println!(
-            "stages     stereo {:.1} ms a pair (at most {:.1}), flow {:.1} ms a frame (at most {:.1}): {:.0} % and {:.0} % of the {:.1} ms a frame has at 3x real time",
+            "stages     {stereo} {:.1} ms a pair (at most {:.1}), flow {:.1} ms a frame (at most {:.1}), droid {:.1} (at most {:.1}): {:.0} %, {:.0} % and {:.0} % of the {:.1} ms a frame has at 3x real time",
             v.stereo_ms[0],
             v.stereo_ms[1],
             v.flow_ms[0],
             v.flow_ms[1],
+            v.droid_ms[0],
+            v.droid_ms[1],
             100.0 * v.stereo_ms[0] / budget,
             100.0 * v.flow_ms[0] / budget,
+            100.0 * v.droid_ms[0] / budget,
             budget
         );
         if v.flow_frames > 0 {
@@ -324,6 +352,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             ideal_cameras,
             detector,
             flow,
+            obstacle_sources,
         } => {
             if let Some(f) = &flow
                 && f != "off"
@@ -340,6 +369,14 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                 return Err(format!(
                     "--detector: unknown corner detector `{d}`; choose one of: {}",
                     agv::perception::corners::DETECTORS.join(", ")
+                ));
+            }
+            if let Some(o) = &obstacle_sources
+                && agv::perception::ObstacleSources::by_name(o).is_none()
+            {
+                return Err(format!(
+                    "--obstacle-sources: {}",
+                    agv::perception::ObstacleSources::unknown(o)
                 ));
             }
             let robot = load_robot(cli.robot.as_deref())?;
@@ -360,6 +397,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                 ideal_cameras,
                 detector,
                 flow,
+                obstacle_sources,
             };
             let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
             print_report(&report);

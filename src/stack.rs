@@ -8,7 +8,11 @@ use crate::localise::Ekf;
 use crate::math::Pose2;
 use crate::nav::costmap::{Integration, SeenPoint};
 use crate::nav::{NavStatus, Navigator};
+use crate::perception::ObstacleSources;
 use crate::perception::corners;
+use crate::perception::droid::{
+    Droid, DroidParams, DroidStats, Pinhole, StereoSeed, Surface, SurfaceParams, Track,
+};
 use crate::perception::flow::{self, EdgeFlow, FlowField, FlowParams};
 use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame};
 use crate::robot::RobotModel;
@@ -33,16 +37,22 @@ pub struct Command {
     pub right: f64,
 }
 
-/// The vision stage of the stack: sparse stereo on each pair, placed in the world with the
-/// localiser's pose and folded into the navigator's obstacle layer; and the edge-based optic
-/// flow of the left camera from one pair to the next (seed §6), for the recording so far (time
-/// to contact will use it).
+/// The vision stage of the stack: sparse stereo on each pair and DROID on the left camera
+/// (seed §4), each placed in the world with the localiser's pose and folded into the
+/// navigator's obstacle layer as the robot file's `obstacle_sources` say; and the edge-based
+/// optic flow of the left camera from one pair to the next (seed §6), for the recording so far
+/// (time to contact will use it).
 pub struct Vision {
     pub stereo: SparseStereo,
     /// The optic flow, if the robot file asks for it.
     pub flow: Option<EdgeFlow>,
-    /// Milliseconds of the last frame's stereo and flow stages.
-    pub stage_ms: [f64; 2],
+    /// DROID, if it is an obstacle source.
+    pub droid: Option<Droid>,
+    pub surface_params: SurfaceParams,
+    pub sources: ObstacleSources,
+    /// Milliseconds of the last frame's stereo (or, with stereo matching off, corner), flow and
+    /// DROID stages.
+    pub stage_ms: [f64; 3],
     robot_from_left: Isometry3<f64>,
     /// The last frame processed, for the recorder.
     pub last: Option<VisionFrame>,
@@ -64,6 +74,20 @@ pub struct VisionFrame {
     /// The left camera's optic flow from the previous pair to this one (None for the first, or
     /// with flow off).
     pub flow: Option<FlowField>,
+    /// DROID's state after this frame (None with DROID off, or while the robot is not
+    /// localised).
+    pub droid: Option<DroidFrame>,
+}
+
+/// DROID after one frame, for the recorder and the run's figures.
+#[derive(Debug, Clone)]
+pub struct DroidFrame {
+    pub tracks: Vec<Track>,
+    pub surface: Surface,
+    pub stats: DroidStats,
+    /// Its points that went to the obstacle layer as obstacles and as floor.
+    pub obstacle_points: usize,
+    pub floor_points: usize,
 }
 
 impl Vision {
@@ -81,9 +105,24 @@ impl Vision {
                 flow::method_by_name(m)?,
             ))
         });
+        let droid = p.sources.droid.then(|| {
+            Droid::new(
+                DroidParams::default(),
+                Pinhole {
+                    fx: k.fx,
+                    fy: k.fy,
+                    cx: k.cx,
+                    cy: k.cy,
+                },
+            )
+            .unwrap_or_else(|e| unreachable!("the default DROID parameters are valid: {e}"))
+        });
         Vision {
             flow,
-            stage_ms: [0.0; 2],
+            droid,
+            surface_params: SurfaceParams::default(),
+            sources: p.sources,
+            stage_ms: [0.0; 3],
             stereo: SparseStereo::new(
                 detector,
                 p.stereo.clone(),
@@ -103,15 +142,19 @@ impl Vision {
 
     fn process(&mut self, img: &StereoImages, pose: &Pose2, nav: Option<&mut Navigator>) {
         let t0 = std::time::Instant::now();
-        let Ok(frame) = self.stereo.process_u8(
-            img.width as usize,
-            img.height as usize,
-            &img.left,
-            &img.right,
-        ) else {
+        let (w, h) = (img.width as usize, img.height as usize);
+        let processed = if self.sources.stereo {
+            self.stereo.process_u8(w, h, &img.left, &img.right)
+        } else {
+            self.stereo.process_left_u8(w, h, &img.left)
+        };
+        let Ok(frame) = processed else {
             // A camera that delivers a malformed pair gives no evidence this frame.
             if let Some(f) = self.flow.as_mut() {
                 f.reset();
+            }
+            if let Some(d) = self.droid.as_mut() {
+                d.reset();
             }
             return;
         };
@@ -127,11 +170,7 @@ impl Vision {
                 }
             }
         });
-        self.stage_ms = [
-            (t1 - t0).as_secs_f64() * 1e3,
-            t1.elapsed().as_secs_f64() * 1e3,
-        ];
-        self.frames += 1;
+        let t2 = std::time::Instant::now();
         let world_from_robot = Isometry3::new(
             Vector3::new(pose.x, pose.y, 0.0),
             Vector3::new(0.0, 0.0, pose.yaw),
@@ -143,6 +182,9 @@ impl Vision {
         for sp in &frame.points {
             let q = world_from_left * Point3::from(sp.p);
             world_points.push([q.x, q.y, q.z]);
+            if !self.sources.stereo {
+                continue;
+            }
             // Floor-plane uncertainty: the largest spread of the world-frame covariance in x, y.
             let c = rot.matrix() * sp.cov * rot.matrix().transpose();
             let sigma = c[(0, 0)].max(c[(1, 1)]).sqrt();
@@ -151,10 +193,73 @@ impl Vision {
                 sigma,
             });
         }
+        // DROID, only on a localised pose (it places its points with it); a lost pose forgets
+        // them.
+        let localised = nav.is_some();
+        let droid = match self.droid.as_mut() {
+            Some(d) if localised => {
+                let seeds: Vec<StereoSeed> = frame
+                    .matches
+                    .iter()
+                    .zip(&frame.points)
+                    .map(|(m, p)| StereoSeed {
+                        px: [m.left[0] as f64, m.left[1] as f64],
+                        z: p.p.z,
+                        sigma_z: p.cov[(2, 2)].sqrt(),
+                    })
+                    .collect();
+                let stats = *d.step(
+                    self.stereo.left_image(),
+                    &frame.left_corners,
+                    &world_from_left,
+                    &seeds,
+                );
+                let t = world_from_left.translation.vector;
+                let fwd = world_from_left.rotation * Vector3::z();
+                let surface = Surface::build(
+                    d.tracks(),
+                    [t.x, t.y, t.z],
+                    [fwd.x, fwd.y, fwd.z],
+                    &self.surface_params,
+                );
+                let (mut obstacle_points, mut floor_points) = (0, 0);
+                for (list, count) in [
+                    (surface.obstacle_vertices(), &mut obstacle_points),
+                    (surface.drivable_vertices(), &mut floor_points),
+                ] {
+                    for i in list {
+                        let v = &surface.vertices[i];
+                        seen.push(SeenPoint {
+                            p: v.p,
+                            sigma: v.sigma,
+                        });
+                        *count += 1;
+                    }
+                }
+                Some(DroidFrame {
+                    tracks: d.tracks().to_vec(),
+                    surface,
+                    stats,
+                    obstacle_points,
+                    floor_points,
+                })
+            }
+            Some(d) => {
+                d.reset();
+                None
+            }
+            None => None,
+        };
+        self.stage_ms = [
+            (t1 - t0).as_secs_f64() * 1e3,
+            (t2 - t1).as_secs_f64() * 1e3,
+            t2.elapsed().as_secs_f64() * 1e3,
+        ];
+        self.frames += 1;
         let t = world_from_left.translation.vector;
         let left_from_world = world_from_left.inverse();
         let g = self.stereo.geometry;
-        let (w, h) = (img.width as f64, img.height as f64);
+        let (w, h) = (w as f64, h as f64);
         let range = nav
             .as_ref()
             .map_or(0.0, |n| n.map.obstacles.params.max_range);
@@ -179,6 +284,7 @@ impl Vision {
             world_points,
             integration,
             flow,
+            droid,
         });
     }
 }

@@ -748,3 +748,604 @@ fn flow_does_not_bleed_across_the_occlusion_junctions_of_a_moving_box() {
         }
     }
 }
+
+/// A closed-loop run's stereo frames with the robot's own pose estimate: what DROID is given in
+/// the loop, with the truth beside it for scoring.
+struct Drive {
+    k: Intrinsics,
+    robot_from_left: Isometry3<f64>,
+    frames: Vec<(agv::sensors::StereoCapture, Pose2)>,
+}
+
+struct Collect<'a>(
+    &'a mut Vec<(agv::sensors::StereoCapture, Pose2)>,
+    usize,
+    Option<Pose2>,
+);
+
+impl agv::run::FrameSink for Collect<'_> {
+    fn frame(
+        &mut self,
+        c: &agv::sensors::StereoCapture,
+        estimate: &Pose2,
+        truth: &Pose2,
+    ) -> Result<bool, agv::run::RunError> {
+        // From the robot's first move on (it moves once localised).
+        if self.0.is_empty()
+            && self
+                .2
+                .is_none_or(|t: Pose2| (t.x - truth.x).hypot(t.y - truth.y) < 0.01)
+        {
+            self.2.get_or_insert(*truth);
+            return Ok(true);
+        }
+        self.0.push((c.clone(), *estimate));
+        Ok(self.0.len() < self.1)
+    }
+}
+
+/// The first `n` stereo frames of `world` run in closed loop (the robot localises at rest, then
+/// drives its mission), each with the stack's pose estimate at capture.
+fn drive(world: &str, n: usize) -> Drive {
+    let world = common::world(world);
+    let robot = common::robot();
+    let mut frames = Vec::new();
+    let mut sink = Collect(&mut frames, n, None);
+    let _ = agv::run::run_with(&world, &robot, &Default::default(), Some(&mut sink));
+    Drive {
+        k: robot.cameras.intrinsics,
+        robot_from_left: robot.cameras.robot_from_left,
+        frames,
+    }
+}
+
+/// The true world point behind pixel (x, y) of a capture's left view: the render's depth there,
+/// if the 7 x 7 pixels round it see one plane (their inverse depth, which is affine in the pixel
+/// coordinates on a plane, within 0.5 % of such a fit): a corner within 3 px of a depth step may
+/// be a junction of two surfaces that slides along them as the robot moves, and has no one true
+/// point. Deprojected through the true camera.
+fn true_point(
+    k: &Intrinsics,
+    c: &agv::sensors::StereoCapture,
+    x: f64,
+    y: f64,
+) -> Option<Point3<f64>> {
+    let (w, h) = (k.width as i64, k.height as i64);
+    let (cu, cv) = (x.round() as i64, y.round() as i64);
+    if cu < 3 || cv < 3 || cu >= w - 3 || cv >= h - 3 {
+        return None;
+    }
+    // Least squares of 1/z = p0 + p1 du + p2 dv over the window.
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    let mut samples = Vec::with_capacity(49);
+    for dv in -3i64..=3 {
+        for du in -3i64..=3 {
+            let z = c.left.depth[((cv + dv) * w + cu + du) as usize] as f64;
+            if z <= 0.0 {
+                return None;
+            }
+            let a = nalgebra::Vector3::new(1.0, du as f64, dv as f64);
+            ata += a * a.transpose();
+            atb += a / z;
+            samples.push((a, 1.0 / z));
+        }
+    }
+    let p = ata.try_inverse()? * atb;
+    if samples
+        .iter()
+        .any(|(a, r)| (a.dot(&p) - r).abs() > 0.005 * p[0])
+    {
+        return None;
+    }
+    let d = 1.0 / (p[0] + p[1] * (x - cu as f64) + p[2] * (y - cv as f64));
+    Some(c.left_from_world.inverse() * Point3::from(unproject(k, x, y, d)))
+}
+
+/// DROID over a drive: per frame the tracker's stats, and per track id the true point of its
+/// first sighting.
+struct DroidRun {
+    truths: std::collections::BTreeMap<u64, Option<Point3<f64>>>,
+    /// Per frame: the tracks, and the camera pose DROID used.
+    snapshots: Vec<Vec<agv::perception::droid::Track>>,
+    cameras: Vec<Isometry3<f64>>,
+}
+
+fn run_droid(
+    d: &Drive,
+    params: agv::perception::droid::DroidParams,
+    stereo_seeds: bool,
+) -> DroidRun {
+    use agv::perception::droid::{Droid, Pinhole, StereoSeed};
+    use agv::perception::stereo::{Rectified, SparseStereo};
+    let k = Pinhole {
+        fx: d.k.fx,
+        fy: d.k.fy,
+        cx: d.k.cx,
+        cy: d.k.cy,
+    };
+    let robot = common::robot();
+    let mut stereo = SparseStereo::new(
+        corners::by_name("harris", 500).expect("harris"),
+        robot.perception.stereo.clone(),
+        Rectified {
+            fx: d.k.fx,
+            fy: d.k.fy,
+            cx: d.k.cx,
+            cy: d.k.cy,
+            baseline: robot.cameras.baseline,
+        },
+    );
+    let mut droid = Droid::new(params, k).expect("params");
+    let mut clean_detector = corners::by_name("harris", 1000).expect("harris");
+    let mut truths = std::collections::BTreeMap::new();
+    let mut snapshots = Vec::new();
+    let mut cameras = Vec::new();
+    for (c, est) in &d.frames {
+        let im = &c.images;
+        let f = stereo
+            .process_u8(im.width as usize, im.height as usize, &im.left, &im.right)
+            .expect("pair");
+        let seeds: Vec<StereoSeed> = if stereo_seeds {
+            f.matches
+                .iter()
+                .zip(&f.points)
+                .map(|(m, p)| StereoSeed {
+                    px: [m.left[0] as f64, m.left[1] as f64],
+                    z: p.p.z,
+                    sigma_z: p.cov[(2, 2)].sqrt(),
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let cam = est.to_isometry3(0.0) * d.robot_from_left;
+        droid.step(stereo.left_image(), &f.left_corners, &cam, &seeds);
+        // The truth of a new point: the same detector's corner on the render before the camera
+        // model (no noise, no blur) within a pixel of its first sighting, deprojected with the
+        // render's depth. The noisy first sighting itself would put that frame's detection
+        // noise into the truth.
+        let clean =
+            ImageF32::from_u8(im.width as usize, im.height as usize, &c.left.gray).expect("image");
+        let clean_corners = clean_detector.detect(&clean);
+        for t in droid.tracks() {
+            truths.entry(t.id).or_insert_with(|| {
+                let near = clean_corners
+                    .iter()
+                    .map(|q| ((q.x as f64 - t.px[0]).hypot(q.y as f64 - t.px[1]), q))
+                    .filter(|(d, _)| *d <= 1.0)
+                    .min_by(|a, b| a.0.total_cmp(&b.0))?;
+                true_point(&d.k, c, near.1.x as f64, near.1.y as f64)
+            });
+        }
+        snapshots.push(droid.tracks().to_vec());
+        cameras.push(droid.camera);
+    }
+    DroidRun {
+        truths,
+        snapshots,
+        cameras,
+    }
+}
+
+/// Pixels (every `step`-th) of a surface's facets: (x, y, drivable).
+fn raster(
+    s: &agv::perception::droid::Surface,
+    w: usize,
+    h: usize,
+    step: usize,
+) -> Vec<(usize, usize, bool)> {
+    let mut out = Vec::new();
+    for f in &s.facets {
+        let q = f.v.map(|i| s.vertices[i].px);
+        let (x0, x1) = (
+            q.iter().map(|p| p[0]).fold(f64::MAX, f64::min),
+            q.iter().map(|p| p[0]).fold(f64::MIN, f64::max),
+        );
+        let (y0, y1) = (
+            q.iter().map(|p| p[1]).fold(f64::MAX, f64::min),
+            q.iter().map(|p| p[1]).fold(f64::MIN, f64::max),
+        );
+        let side = |a: [f64; 2], b: [f64; 2], p: [f64; 2]| {
+            (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+        };
+        let mut y = (y0.max(0.0).ceil() as usize).div_ceil(step) * step;
+        while (y as f64) <= y1.min(h as f64 - 1.0) {
+            let mut x = (x0.max(0.0).ceil() as usize).div_ceil(step) * step;
+            while (x as f64) <= x1.min(w as f64 - 1.0) {
+                let p = [x as f64, y as f64];
+                let sd = [
+                    side(q[0], q[1], p),
+                    side(q[1], q[2], p),
+                    side(q[2], q[0], p),
+                ];
+                if sd.iter().all(|&v| v >= 0.0) || sd.iter().all(|&v| v <= 0.0) {
+                    out.push((x, y, f.drivable));
+                }
+                x += step;
+            }
+            y += step;
+        }
+    }
+    out
+}
+
+/// The drive the DROID tests share: up to 200 frames of `droid_pallet` (the pallet aisle on a
+/// concrete floor; another world with AGV_DROID_WORLD=NAME), rendered once.
+fn droid_drive() -> &'static Drive {
+    static DRIVE: std::sync::OnceLock<Drive> = std::sync::OnceLock::new();
+    DRIVE.get_or_init(|| {
+        drive(
+            &std::env::var("AGV_DROID_WORLD").unwrap_or("droid_pallet".into()),
+            200,
+        )
+    })
+}
+
+/// Whether each track's feature is one rigid point: every sighting within 2 px of its true
+/// point's projection into the true camera of that frame (4 sigmas of the corner noise). A
+/// feature that is not (a junction of two surfaces at different depths, a texture corner whose
+/// look changes with the distance) violates the filter's model of a point; it is counted
+/// apart.
+fn rigid_tracks(d: &Drive, r: &DroidRun) -> std::collections::BTreeMap<u64, bool> {
+    let mut worst: std::collections::BTreeMap<u64, f64> = Default::default();
+    for (snap, (c, _)) in r.snapshots.iter().zip(&d.frames) {
+        for t in snap.iter().filter(|t| t.visible) {
+            let Some(Some(tr)) = r.truths.get(&t.id) else {
+                continue;
+            };
+            if let Some(q) = project(&d.k, &(c.left_from_world * tr).coords) {
+                let e = (q[0] - t.px[0]).hypot(q[1] - t.px[1]);
+                let m = worst.entry(t.id).or_insert(0.0);
+                *m = m.max(e);
+            }
+        }
+    }
+    worst.into_iter().map(|(id, m)| (id, m <= 2.0)).collect()
+}
+
+/// Each rigid track's NEES against its true point at its `at`-th sighting.
+fn nees_at(r: &DroidRun, rigid: &std::collections::BTreeMap<u64, bool>, at: u32) -> Vec<f64> {
+    let mut done = std::collections::BTreeSet::new();
+    let mut out = Vec::new();
+    for snap in &r.snapshots {
+        for t in snap.iter().filter(|t| t.visible && t.seen == at) {
+            let Some(Some(tr)) = r.truths.get(&t.id) else {
+                continue;
+            };
+            if rigid.get(&t.id) == Some(&true)
+                && done.insert(t.id)
+                && let Some(n) = t.filter.nees(tr)
+            {
+                out.push(n);
+            }
+        }
+    }
+    out
+}
+
+/// Each rigid track's NEES averaged over the frames it was visible in from its 5th sighting on:
+/// one number a point. A point's errors from frame to frame are nearly one error, so the
+/// points, not the frames, are the independent samples; each average is a mean of χ²(3)
+/// variables (mean 3, variance at most a χ²(3)'s), so the band of N independent χ²(3) holds
+/// for their mean, if anything wider than it need be.
+fn nees_per_point(r: &DroidRun, rigid: &std::collections::BTreeMap<u64, bool>) -> Vec<f64> {
+    let mut sums: std::collections::BTreeMap<u64, (f64, usize)> = Default::default();
+    for snap in &r.snapshots {
+        for t in snap.iter().filter(|t| t.visible && t.seen >= 5) {
+            let Some(Some(tr)) = r.truths.get(&t.id) else {
+                continue;
+            };
+            if rigid.get(&t.id) == Some(&true)
+                && let Some(n) = t.filter.nees(tr)
+            {
+                let e = sums.entry(t.id).or_insert((0.0, 0));
+                e.0 += n;
+                e.1 += 1;
+            }
+        }
+    }
+    sums.values().map(|(s, n)| s / *n as f64).collect()
+}
+
+/// χ² quantiles of 3N degrees of freedom (Wilson–Hilferty), over N: the 95 % band of the mean
+/// of N independent χ²(3).
+fn chi2_band(n: usize) -> (f64, f64) {
+    let k = 3.0 * n as f64;
+    let q = |z: f64| k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3);
+    (q(-1.959964) / n as f64, q(1.959964) / n as f64)
+}
+
+/// DROID's consistency on a rendered drive (issue 7): the frames of the robot driving its
+/// mission in closed loop on `droid_pallet`, DROID given the robot's own pose estimate at each
+/// frame (as in the loop; never truth) and Harris corners, every point started from its viewing
+/// ray (stereo off). Each rigid point's normalised estimation error squared against its true
+/// 3-D point (the same detector's corner on the noise-free render, deprojected with the
+/// render's depth), averaged over its sightings from the 5th on: the mean over the points lies
+/// inside the 95 % χ² band of 3 degrees of freedom. The same filters with every noise sigma
+/// halved (covariance four times too small) or doubled (four times too large) fall outside it.
+/// Measured figures: docs/BENCHMARKS.md.
+#[test]
+fn droid_points_are_consistent_with_their_covariance_against_truth() {
+    use agv::perception::droid::DroidParams;
+    let d = droid_drive();
+    let base = DroidParams::default();
+    let r = run_droid(d, base.clone(), false);
+    let rigid = rigid_tracks(d, &r);
+    let n_rigid = rigid.values().filter(|&&x| x).count();
+    println!(
+        "{} frames; {} tracks with a true point, {n_rigid} rigid",
+        d.frames.len(),
+        rigid.len()
+    );
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    for at in [5, 10, 20, 30] {
+        let v = nees_at(&r, &rigid, at);
+        println!("NEES at sighting {at}: mean {:.2} of {}", mean(&v), v.len());
+    }
+    let all: Vec<f64> = r
+        .snapshots
+        .iter()
+        .flatten()
+        .filter(|t| t.visible && t.seen >= 5)
+        .filter_map(|t| t.filter.nees(r.truths.get(&t.id)?.as_ref()?))
+        .collect();
+    println!(
+        "NEES over every frame of every point seen 5 times, rigid or not: {:.2} ({} samples)",
+        mean(&all),
+        all.len()
+    );
+    let seeded = run_droid(d, base.clone(), true);
+    let s = nees_per_point(&seeded, &rigid_tracks(d, &seeded));
+    println!(
+        "started from stereo where matched: NEES {:.2} of {} points",
+        mean(&s),
+        s.len()
+    );
+    let per_point = nees_per_point(&r, &rigid);
+    let (lo, hi) = chi2_band(per_point.len());
+    println!(
+        "NEES per point: mean {:.3} of {} points, 95 % band [{lo:.3}, {hi:.3}]",
+        mean(&per_point),
+        per_point.len()
+    );
+    assert!(
+        per_point.len() >= 100,
+        "only {} rigid points seen 5 times",
+        per_point.len()
+    );
+    assert!(
+        (lo..=hi).contains(&mean(&per_point)),
+        "mean NEES {:.3} outside [{lo:.3}, {hi:.3}]",
+        mean(&per_point)
+    );
+    for (f, name) in [(0.5, "too small"), (2.0, "too large")] {
+        let p = DroidParams {
+            sigma_px: base.sigma_px * f,
+            ray_sigma_rho: base.ray_sigma_rho * f,
+            anchor_sigma: base.anchor_sigma.map(|s| s * f),
+            ..base.clone()
+        };
+        let r = run_droid(d, p, false);
+        let v = nees_per_point(&r, &rigid_tracks(d, &r));
+        let (lo, hi) = chi2_band(v.len());
+        println!(
+            "covariance four times {name}: NEES {:.3} of {} points, band [{lo:.3}, {hi:.3}]",
+            mean(&v),
+            v.len()
+        );
+        assert!(
+            !(lo..=hi).contains(&mean(&v)),
+            "a filter with its covariance four times {name} passes"
+        );
+    }
+}
+
+/// The seed's claim for DROID (§4): the depth uncertainty of a point shrinks as the robot moves
+/// past it. The points started from a ray and seen 30 times: their median 1-sigma depth falls
+/// from each of their 2nd, 5th, 10th and 20th sightings to the next; and after 30 frames they are
+/// within 10 cm of the truth at the median (90th percentile printed; measured figures in
+/// docs/BENCHMARKS.md). With AGV_DROID_CSV=FILE the curve is written for
+/// `benches/plot_droid_depth.py`.
+#[test]
+fn droid_depth_uncertainty_shrinks_as_the_robot_drives_past() {
+    use agv::perception::droid::DroidParams;
+    let d = droid_drive();
+    let r = run_droid(d, DroidParams::default(), false);
+    let rigid = rigid_tracks(d, &r);
+    // The cohort: points started from a ray and seen 30 times; each one's depth sigma and
+    // 3-D error at each of its first 30 sightings.
+    let n = 30usize;
+    let mut series: std::collections::BTreeMap<u64, Vec<(f64, f64)>> = Default::default();
+    for snap in &r.snapshots {
+        for t in snap.iter().filter(|t| t.visible && !t.from_stereo) {
+            let v = series.entry(t.id).or_default();
+            if v.len() + 1 == t.seen as usize && v.len() < n {
+                let s = t.filter.depth_sigma().unwrap_or(f64::INFINITY);
+                let e = match (r.truths.get(&t.id), t.filter.position()) {
+                    (Some(Some(tr)), Some(p)) => (p - tr).norm(),
+                    _ => f64::NAN,
+                };
+                v.push((s, e));
+            }
+        }
+    }
+    series.retain(|_, v| v.len() == n);
+    let median = |v: &[f64]| {
+        let mut v: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let p90 = |v: &[f64]| {
+        let mut v: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() * 9 / 10).copied().unwrap_or(f64::NAN)
+    };
+    let mut csv = String::from("sighting,median_depth_sigma_m,median_error_m,p90_error_m\n");
+    let mut sigma = Vec::new();
+    for k in 0..n {
+        let s: Vec<f64> = series.values().map(|v| v[k].0).collect();
+        let e: Vec<f64> = series.values().map(|v| v[k].1).collect();
+        sigma.push(median(&s));
+        csv += &format!(
+            "{},{:.5},{:.5},{:.5}\n",
+            k + 1,
+            median(&s),
+            median(&e),
+            p90(&e)
+        );
+    }
+    println!(
+        "{} points started from a ray and seen 30 times:",
+        series.len()
+    );
+    print!("{csv}");
+    if let Ok(p) = std::env::var("AGV_DROID_CSV") {
+        std::fs::write(&p, &csv).expect("write the csv");
+    }
+    assert!(
+        series.len() >= 20,
+        "only {} points seen 30 times",
+        series.len()
+    );
+    for (a, b) in [(1, 4), (4, 9), (9, 19), (19, 29)] {
+        assert!(
+            sigma[b] < sigma[a],
+            "median depth sigma {:.3} m at sighting {}, {:.3} at {}",
+            sigma[a],
+            a + 1,
+            sigma[b],
+            b + 1
+        );
+    }
+    // 3-D error after 30 frames, all points with a true point and the rigid ones.
+    let at30: Vec<(u64, f64)> = {
+        let mut done = std::collections::BTreeSet::new();
+        let mut v = Vec::new();
+        for snap in &r.snapshots {
+            for t in snap.iter().filter(|t| t.visible && t.seen == 30) {
+                if let (Some(Some(tr)), Some(p)) = (r.truths.get(&t.id), t.filter.position())
+                    && done.insert(t.id)
+                {
+                    v.push((t.id, (p - tr).norm()));
+                }
+            }
+        }
+        v
+    };
+    let all: Vec<f64> = at30.iter().map(|x| x.1).collect();
+    let rig: Vec<f64> = at30
+        .iter()
+        .filter(|x| rigid.get(&x.0) == Some(&true))
+        .map(|x| x.1)
+        .collect();
+    println!(
+        "3-D error after 30 frames: {} points, median {:.3} m, 90th percentile {:.3} m; rigid {}: {:.3} / {:.3} m",
+        all.len(),
+        median(&all),
+        p90(&all),
+        rig.len(),
+        median(&rig),
+        p90(&rig)
+    );
+    assert!(
+        all.len() >= 20,
+        "only {} points tracked over 30 frames",
+        all.len()
+    );
+    assert!(
+        median(&all) < 0.1,
+        "median 3-D error {:.3} m after 30 frames",
+        median(&all)
+    );
+}
+
+/// DROID's drivable region against the true floor (issue 7), on the same drive: at every fifth
+/// frame, over the image the triangulated surface covers, the pixels of drivable facets against
+/// the pixels the render says are floor. The region's precision (its pixels that are floor) and
+/// its intersection over union with the floor, averaged over the frames that see floor.
+#[test]
+fn droid_drivable_region_is_the_floor() {
+    use agv::perception::droid::{DroidParams, Surface, SurfaceParams};
+    let d = droid_drive();
+    let r = run_droid(d, DroidParams::default(), false);
+    let (w, h) = (d.k.width as usize, d.k.height as usize);
+    let (mut ious, mut precisions) = (Vec::new(), Vec::new());
+    for (fi, (snap, (c, _))) in r.snapshots.iter().zip(&d.frames).enumerate().step_by(5) {
+        let cam = r.cameras[fi];
+        let fwd = cam.rotation * nalgebra::Vector3::z();
+        let t = cam.translation.vector;
+        let s = Surface::build(
+            snap,
+            [t.x, t.y, t.z],
+            [fwd.x, fwd.y, fwd.z],
+            &SurfaceParams::default(),
+        );
+        let px = raster(&s, w, h, 2);
+        let floor = |x: usize, y: usize| c.left.ids[y * w + x] == agv::render::mesh::ID_FLOOR;
+        let inter = px.iter().filter(|&&(x, y, dr)| dr && floor(x, y)).count();
+        let union = px.iter().filter(|&&(x, y, dr)| dr || floor(x, y)).count();
+        let drivable = px.iter().filter(|p| p.2).count();
+        let floor_px = px.iter().filter(|&&(x, y, _)| floor(x, y)).count();
+        if floor_px * 10 < px.len() {
+            continue;
+        }
+        let iou = inter as f64 / union.max(1) as f64;
+        let precision = inter as f64 / drivable.max(1) as f64;
+        println!(
+            "frame {fi}: {} points, {} facets ({} drivable); drivable precision {precision:.3}, IoU {iou:.3}",
+            s.vertices.len(),
+            s.facets.len(),
+            s.facets.iter().filter(|f| f.drivable).count()
+        );
+        ious.push(iou);
+        if drivable > 0 {
+            precisions.push(precision);
+        }
+        if let Ok(dir) = std::env::var("AGV_DROID_PNG") {
+            let mut img = image::RgbImage::new(w as u32, h as u32);
+            for (i, p) in img.pixels_mut().enumerate() {
+                let g = c.images.left[i];
+                *p = image::Rgb([g, g, g]);
+            }
+            for (x, y, dr) in raster(&s, w, h, 1) {
+                let p = img.get_pixel_mut(x as u32, y as u32);
+                let tint = if dr { [0u8, 200, 0] } else { [220, 0, 0] };
+                for (c, t) in p.0.iter_mut().zip(tint) {
+                    *c = ((*c as u16 * 3 + t as u16) / 4) as u8;
+                }
+            }
+            for v in &s.vertices {
+                let (x, y) = (v.px[0].round() as i32, v.px[1].round() as i32);
+                for (dx, dy) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    let (u, vv) = (x + dx, y + dy);
+                    if u >= 0 && vv >= 0 && (u as usize) < w && (vv as usize) < h {
+                        let c = if v.floor {
+                            [0, 255, 255]
+                        } else {
+                            [255, 255, 0]
+                        };
+                        img.put_pixel(u as u32, vv as u32, image::Rgb(c));
+                    }
+                }
+            }
+            img.save(format!("{dir}/droid_surface_{fi:03}.png"))
+                .expect("png");
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    println!(
+        "{} frames: mean IoU {:.3}, mean precision {:.3} ({} frames with a drivable region)",
+        ious.len(),
+        mean(&ious),
+        mean(&precisions),
+        precisions.len()
+    );
+    assert!(ious.len() >= 10, "only {} frames see floor", ious.len());
+    assert!(
+        mean(&precisions) >= 0.9,
+        "drivable precision {:.3}",
+        mean(&precisions)
+    );
+    assert!(mean(&ious) >= 0.3, "drivable IoU {:.3}", mean(&ious));
+}

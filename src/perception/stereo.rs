@@ -580,12 +580,32 @@ impl SparseStereo {
         }
     }
 
-    /// Process a pair of 8-bit gray images of `width` x `height`.
     /// The left image of the last pair processed.
     pub fn left_image(&self) -> &ImageF32 {
         &self.left
     }
 
+    /// The left image's corners only, without matching (for a stack that runs with stereo
+    /// matching off): a frame with no right corners, matches or points.
+    pub fn process_left_u8(
+        &mut self,
+        width: usize,
+        height: usize,
+        left: &[u8],
+    ) -> Result<StereoFrame, ImageError> {
+        self.left.fill_from_u8(width, height, left)?;
+        let left_corners = self.detector.detect(&self.left);
+        Ok(StereoFrame {
+            stats: StereoStats {
+                left_corners: left_corners.len(),
+                ..StereoStats::default()
+            },
+            left_corners,
+            ..StereoFrame::default()
+        })
+    }
+
+    /// Process a pair of 8-bit gray images of `width` x `height`.
     pub fn process_u8(
         &mut self,
         width: usize,

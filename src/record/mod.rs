@@ -3,7 +3,8 @@
 //! Layout: `world/factory/*` (static, what the robot knows), `world/unexpected/*` and
 //! `world/movers` (only in the world), `world/robot/truth` and `world/robot/estimate`
 //! (transforms, with the body drawn under each), `world/robot/estimate/bearings`,
-//! `world/plan/*`, `metrics/*` (scalars) and `log` (events).
+//! `world/plan/*`, `world/perception/*` (stereo's points, DROID's points, surface and drivable
+//! region), `metrics/*` (scalars) and `log` (events).
 //!
 //! The stream is created with a recording id derived from world and seed, without the wall-clock
 //! `log_time` timeline, and its chunks are cut only at explicit flushes (after each stereo frame
@@ -15,8 +16,8 @@ use std::path::{Path, PathBuf};
 use image::ImageEncoder;
 use re_sdk::{RecordingStream, RecordingStreamBuilder, log::ChunkBatcherConfig};
 use re_sdk_types::archetypes::{
-    Arrows2D, Boxes3D, EncodedDepthImage, EncodedImage, LineStrips2D, LineStrips3D, Pinhole,
-    Points2D, Points3D, Scalars, TextLog, Transform3D, ViewCoordinates,
+    Arrows2D, Boxes3D, Ellipsoids3D, EncodedDepthImage, EncodedImage, LineStrips2D, LineStrips3D,
+    Mesh3D, Pinhole, Points2D, Points3D, Scalars, TextLog, Transform3D, ViewCoordinates,
 };
 use re_sdk_types::components::{FillMode, MediaType, PinholeProjection, TextLogLevel};
 use re_sdk_types::datatypes::Quaternion;
@@ -502,6 +503,129 @@ impl Recorder {
         }
         if let Some(fl) = &v.flow {
             self.flow(fl);
+        }
+        if let Some(d) = &v.droid {
+            self.droid(d);
+        }
+    }
+
+    /// DROID after a frame (seed §4, fig. 5): each point that has been matched at least twice
+    /// as its 1-sigma ellipsoid (the covariance's principal axes; green while visible, grey while
+    /// not) under `world/perception/droid/points`; the triangulated surface as a mesh, green
+    /// where drivable, amber where close to the floor but not reached, red elsewhere
+    /// (`.../surface`); the drivable region laid on the floor (`.../drivable`); and on the left
+    /// image the points (yellow, cyan on the floor) and the triangulation's edges.
+    fn droid(&mut self, d: &crate::stack::DroidFrame) {
+        let rec = self.rec.clone();
+        let (mut centers, mut halves, mut rots, mut cols) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for t in d.tracks.iter().filter(|t| t.seen >= 2) {
+            let Some((p, cov)) = t.estimate() else {
+                continue;
+            };
+            let eig = cov.symmetric_eigen();
+            let mut r = eig.eigenvectors;
+            if r.determinant() < 0.0 {
+                r.column_mut(2).neg_mut();
+            }
+            let q = nalgebra::UnitQuaternion::from_matrix(&r);
+            let h = eig.eigenvalues.map(|e| e.max(0.0).sqrt().min(5.0) as f32);
+            centers.push([p.x as f32, p.y as f32, p.z as f32]);
+            halves.push([h[0], h[1], h[2]]);
+            rots.push(Quaternion::from_xyzw([
+                q.i as f32, q.j as f32, q.k as f32, q.w as f32,
+            ]));
+            cols.push(if t.visible {
+                [60u8, 220, 90, 255]
+            } else {
+                [150, 150, 150, 255]
+            });
+        }
+        let s = &d.surface;
+        let (mut pos, mut vcol, mut floor_pos, mut edges, mut edge_cols) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for f in &s.facets {
+            let c = if f.drivable {
+                [60u8, 200, 80, 160]
+            } else if f.floor {
+                [230, 170, 40, 160]
+            } else {
+                [220, 60, 50, 160]
+            };
+            for &i in &f.v {
+                let p = s.vertices[i].p;
+                pos.push([p[0] as f32, p[1] as f32, p[2] as f32]);
+                vcol.push(c);
+                if f.drivable {
+                    floor_pos.push([p[0] as f32, p[1] as f32, 0.01]);
+                }
+            }
+            let q = f.v.map(|i| {
+                let px = s.vertices[i].px;
+                [px[0] as f32 + 0.5, px[1] as f32 + 0.5]
+            });
+            edges.push(vec![q[0], q[1], q[2], q[0]]);
+            edge_cols.push(c);
+        }
+        let tri = |n: usize| (0..n as u32 / 3).map(|k| [3 * k, 3 * k + 1, 3 * k + 2]);
+        let (npos, nfloor) = (pos.len(), floor_pos.len());
+        let img_pts: Vec<[f32; 2]> = s
+            .vertices
+            .iter()
+            .map(|v| [v.px[0] as f32 + 0.5, v.px[1] as f32 + 0.5])
+            .collect();
+        let img_cols: Vec<[u8; 4]> = s
+            .vertices
+            .iter()
+            .map(|v| {
+                if v.floor {
+                    [0u8, 230, 230, 255]
+                } else {
+                    [255, 220, 0, 255]
+                }
+            })
+            .collect();
+        let base = "world/perception/droid";
+        let res = [
+            rec.log(
+                format!("{base}/points"),
+                &Ellipsoids3D::from_centers_and_half_sizes(centers, halves)
+                    .with_quaternions(rots)
+                    .with_colors(cols),
+            ),
+            rec.log(
+                format!("{base}/surface"),
+                &Mesh3D::new(pos)
+                    .with_triangle_indices(tri(npos))
+                    .with_vertex_colors(vcol),
+            ),
+            rec.log(
+                format!("{base}/drivable"),
+                &Mesh3D::new(floor_pos)
+                    .with_triangle_indices(tri(nfloor))
+                    .with_albedo_factor([60u8, 200, 80, 200]),
+            ),
+            rec.log(
+                "world/robot/truth/left/droid/points",
+                &Points2D::new(img_pts)
+                    .with_colors(img_cols)
+                    .with_radii([2.0_f32]),
+            ),
+            rec.log(
+                "world/robot/truth/left/droid/surface",
+                &LineStrips2D::new(edges).with_colors(edge_cols),
+            ),
+            rec.log(
+                "metrics/droid_points",
+                &Scalars::single(d.stats.points as f64),
+            ),
+            rec.log(
+                "metrics/droid_visible",
+                &Scalars::single(d.stats.visible as f64),
+            ),
+        ];
+        for x in res {
+            self.note(x);
         }
     }
 

@@ -125,6 +125,8 @@ pub struct Perception {
     /// The optic-flow propagation scheme on the left camera by name
     /// (`perception::flow::METHODS`), None for no flow.
     pub flow: Option<String>,
+    /// What feeds the navigator's obstacle layer.
+    pub sources: crate::perception::ObstacleSources,
     pub max_corners: usize,
     pub stereo: crate::perception::stereo::StereoParams,
     pub obstacles: crate::nav::costmap::ObstacleParams,
@@ -676,6 +678,12 @@ fn build(
             ),
         ));
     }
+    let Some(sources) = crate::perception::ObstacleSources::by_name(&ps.obstacle_sources) else {
+        return Err(perr(
+            "perception.obstacle_sources",
+            crate::perception::ObstacleSources::unknown(&ps.obstacle_sources),
+        ));
+    };
     if !(10..=5000).contains(&ps.max_corners) {
         return Err(perr(
             "perception.max_corners",
@@ -701,6 +709,7 @@ fn build(
     let perception = Perception {
         detector: ps.detector.clone(),
         flow: (ps.flow != "off").then(|| ps.flow.clone()),
+        sources,
         max_corners: ps.max_corners,
         stereo,
         obstacles: crate::nav::costmap::ObstacleParams {

@@ -23,6 +23,8 @@ pub struct PerceptionSpec {
     pub detector: String,
     /// Edge-based optic flow on the left camera: a propagation scheme by name, or "off".
     pub flow: String,
+    /// What feeds the obstacle layer: "stereo", "droid" or "both".
+    pub obstacle_sources: String,
     pub max_corners: usize,
     pub max_disparity: f64,
     pub min_ncc: f64,
@@ -36,6 +38,7 @@ impl Default for PerceptionSpec {
         PerceptionSpec {
             detector: "harris".into(),
             flow: "wave".into(),
+            obstacle_sources: "stereo".into(),
             max_corners: 500,
             max_disparity: s.max_disparity as f64,
             min_ncc: s.min_ncc as f64,

@@ -46,6 +46,9 @@ pub struct RunOptions {
     pub detector: Option<String>,
     /// The optic-flow scheme by name, or "off", over the robot file's `[perception] flow`.
     pub flow: Option<String>,
+    /// The obstacle sources ("stereo", "droid" or "both"), over the world's and the robot
+    /// file's `[perception] obstacle_sources`.
+    pub obstacle_sources: Option<String>,
 }
 
 /// Receives every stereo frame of a run with its truth and the stack's estimate of the robot
@@ -126,6 +129,26 @@ pub struct VisionSummary {
     /// Mean wall milliseconds of the flow's steps: edges, normal flow, corners, tracking,
     /// propagation.
     pub flow_steps_ms: [f64; 5],
+    /// The obstacle sources ("stereo", "droid" or "both").
+    pub sources: String,
+    /// Frames DROID ran on (localised), and per frame the mean points held, visible, matched
+    /// and spawned, the surface's facets and drivable facets, and DROID's points that went to
+    /// the obstacle layer as obstacles and as floor.
+    pub droid_frames: u64,
+    pub droid_points: f64,
+    pub droid_visible: f64,
+    pub droid_matched: f64,
+    pub droid_spawned: f64,
+    pub droid_facets: f64,
+    pub droid_drivable: f64,
+    pub droid_obstacle_points: f64,
+    pub droid_floor_points: f64,
+    /// Mean of the matched innovations' squared Mahalanobis distance (2 when consistent).
+    pub droid_innovation: f64,
+    /// A digest of every DROID point's state and covariance over the run, for determinism.
+    pub droid_digest: u64,
+    /// Wall milliseconds per frame of the DROID stage (with the surface), mean and largest.
+    pub droid_ms: [f64; 2],
 }
 
 /// Ticks of the physics step per period of a rate, if it divides evenly.
@@ -180,6 +203,23 @@ pub fn run_with(
             &tuned_flow
         }
         None => robot,
+    };
+    let tuned_sources;
+    let sources = match &opts.obstacle_sources {
+        Some(o) => Some(
+            crate::perception::ObstacleSources::by_name(o)
+                .ok_or_else(|| RunError::Config(crate::perception::ObstacleSources::unknown(o)))?,
+        ),
+        None => world.obstacle_sources,
+    };
+    let robot = match sources {
+        Some(s) if s != robot.perception.sources => {
+            let mut r = robot.clone();
+            r.perception.sources = s;
+            tuned_sources = r;
+            &tuned_sources
+        }
+        _ => robot,
     };
     let control_every = steps_per(world.step_hz, robot.control.rate_hz).ok_or_else(|| {
         RunError::Config(format!(
@@ -284,10 +324,13 @@ pub fn run_with(
             .clone()
             .unwrap_or_else(|| "off".into()),
         flow_digest: 0xcbf2_9ce4_8422_2325,
+        droid_digest: 0xcbf2_9ce4_8422_2325,
+        sources: robot.perception.sources.name().into(),
         camera_hz: robot.cameras.rate_hz,
         ..VisionSummary::default()
     };
     let mut reached = (0usize, 0usize);
+    let mut pending: Option<(crate::sensors::StereoCapture, Pose2)> = None;
 
     while sim.step_index() < total_steps {
         sim.step();
@@ -309,22 +352,15 @@ pub fn run_with(
             if let Some(r) = recorder.as_mut() {
                 r.stereo(&capture);
             }
-            if let Some(s) = sink.as_mut() {
-                let truth = sim.truth().pose;
-                match s.frame(&capture, &stack.estimate(), &truth) {
-                    Ok(more) => interrupted_by_sink = !more,
-                    Err(e) => {
-                        failure = Some(e);
-                        break;
-                    }
-                }
-            }
             if !opts.blind {
-                obs.stereo = Some(capture.images);
+                obs.stereo = Some(capture.images.clone());
             }
-        }
-        if interrupted_by_sink {
-            break;
+            if sink.is_some() {
+                // Handed on after the tick that takes this pair, with the estimate that tick
+                // places it with (before it, the estimate lags by a control period: 5 cm at
+                // 1 m/s).
+                pending = Some((capture, sim.truth().pose));
+            }
         }
         if !sim.step_index().is_multiple_of(control_every) {
             continue;
@@ -332,6 +368,18 @@ pub fn run_with(
         obs.time = sim.time();
         let cmd = stack.tick(&obs);
         sim.set_wheel_speeds(cmd.left, cmd.right);
+        if let (Some(s), Some((capture, truth))) = (sink.as_mut(), pending.take()) {
+            match s.frame(&capture, &stack.estimate(), &truth) {
+                Ok(more) => interrupted_by_sink = !more,
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            }
+        }
+        if interrupted_by_sink {
+            break;
+        }
         if let (Some(img), Some(v)) = (obs.stereo.as_ref(), stack.vision.last.as_ref())
             && v.step == img.step
         {
@@ -366,6 +414,30 @@ pub fn run_with(
                     digest(e.v);
                     reached.0 += usize::from(e.anchored);
                     reached.1 += 1;
+                }
+            }
+            if let Some(d) = &v.droid {
+                vision.droid_frames += 1;
+                vision.droid_ms[0] += ms[2];
+                vision.droid_ms[1] = vision.droid_ms[1].max(ms[2]);
+                let st = &d.stats;
+                vision.droid_points += st.points as f64;
+                vision.droid_visible += st.visible as f64;
+                vision.droid_matched += st.matched as f64;
+                vision.droid_spawned += st.spawned as f64;
+                vision.droid_innovation += st.mean_innovation;
+                vision.droid_facets += d.surface.facets.len() as f64;
+                vision.droid_drivable +=
+                    d.surface.facets.iter().filter(|f| f.drivable).count() as f64;
+                vision.droid_obstacle_points += d.obstacle_points as f64;
+                vision.droid_floor_points += d.floor_points as f64;
+                for t in &d.tracks {
+                    for x in t.filter.x.iter().chain(t.filter.p.iter()) {
+                        for b in x.to_bits().to_le_bytes() {
+                            vision.droid_digest = (vision.droid_digest ^ b as u64)
+                                .wrapping_mul(0x0000_0100_0000_01b3);
+                        }
+                    }
                 }
             }
             if v.integration.marked + v.integration.cleared > 0 {
@@ -556,6 +628,23 @@ pub fn run_with(
         for a in &mut vision.flow_steps_ms {
             *a /= n;
         }
+    }
+    if vision.droid_frames > 0 {
+        let n = vision.droid_frames as f64;
+        for a in [
+            &mut vision.droid_points,
+            &mut vision.droid_visible,
+            &mut vision.droid_matched,
+            &mut vision.droid_spawned,
+            &mut vision.droid_innovation,
+            &mut vision.droid_facets,
+            &mut vision.droid_drivable,
+            &mut vision.droid_obstacle_points,
+            &mut vision.droid_floor_points,
+        ] {
+            *a /= n;
+        }
+        vision.droid_ms[0] /= n;
     }
     vision.obstacle_cells = stack.nav.map.obstacles.count();
     vision.final_cells = stack.nav.map.obstacles.cells(&stack.nav.map.spec);

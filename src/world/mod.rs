@@ -211,6 +211,9 @@ pub struct World {
     /// The corner detector this world asks for (`[perception] detector`), over the robot
     /// file's; `agv run --detector` overrides both.
     pub detector: Option<String>,
+    /// The obstacle sources this world asks for (`[perception] obstacle_sources`), over the
+    /// robot file's; `agv run --obstacle-sources` overrides both.
+    pub obstacle_sources: Option<crate::perception::ObstacleSources>,
 }
 
 impl World {
@@ -602,8 +605,24 @@ impl Builder<'_> {
             },
             None => None,
         };
+        let obstacle_sources = match &f.perception {
+            Some(p) => match &p.get_ref().obstacle_sources {
+                Some(o) => Some(crate::perception::ObstacleSources::by_name(o).ok_or_else(
+                    || {
+                        self.err(
+                            p,
+                            "perception.obstacle_sources".into(),
+                            crate::perception::ObstacleSources::unknown(o),
+                        )
+                    },
+                )?),
+                None => None,
+            },
+            None => None,
+        };
         Ok(World {
             detector,
+            obstacle_sources,
             name: f.name,
             description: f.description,
             path: self.path.to_path_buf(),

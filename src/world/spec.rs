@@ -31,6 +31,8 @@ pub struct WorldFile {
 pub struct WorldPerceptionSpec {
     /// The corner detector, by name.
     pub detector: Option<String>,
+    /// What feeds the obstacle layer: "stereo", "droid" or "both".
+    pub obstacle_sources: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -24,7 +24,16 @@
 //! error enters as a floor on the image noise. A joint filter with the pose would couple every
 //! point (a 3N + 3 state) for an error the localiser already holds small.
 
-use nalgebra::{Isometry3, Matrix2, Matrix2x3, Matrix3, Point3, Vector2, Vector3};
+pub mod surface;
+pub mod tracker;
+
+pub use surface::{Facet, Surface, SurfaceParams, SurfaceVertex};
+pub use tracker::{Droid, DroidParams, DroidStats, StereoSeed, Track};
+
+use nalgebra::{
+    Isometry3, Matrix2, Matrix2x3, Matrix3, Matrix3x6, Matrix6, Point3, SMatrix, Vector2, Vector3,
+    Vector6,
+};
 
 use crate::perception::corners::Corner;
 use crate::perception::image::ImageF32;
@@ -53,6 +62,11 @@ pub struct PointFilter {
     /// (a, b, ρ): normalised coordinates in the anchor and inverse depth (1/m).
     pub x: Vector3<f64>,
     pub p: Matrix3<f64>,
+    /// How far the anchor's pose may be off, 1-sigma rotation (radians, each axis) and
+    /// translation (metres, each axis): a *consider* term (Schmidt). The filter works in the
+    /// anchor's frame and never learns this error, so it is not in `p`; it is added to the
+    /// point's covariance against the world ([`PointFilter::covariance`]). Zero by default.
+    pub anchor_sigma: [f64; 2],
 }
 
 /// Where a point should appear in a frame, and how far from there it may be.
@@ -62,6 +76,8 @@ pub struct Prediction {
     pub px: Vector2<f64>,
     /// Innovation covariance (pixels²): the search region is the ellipse of this at the gate.
     pub s: Matrix2<f64>,
+    /// Its inverse (infinite distances where `s` is singular).
+    s_inv: Option<Matrix2<f64>>,
     /// d(pixel)/d(state).
     h: Matrix2x3<f64>,
 }
@@ -70,10 +86,19 @@ impl Prediction {
     /// Squared Mahalanobis distance of a candidate pixel from the prediction.
     pub fn distance2(&self, px: [f64; 2]) -> f64 {
         let r = Vector2::new(px[0], px[1]) - self.px;
-        match self.s.try_inverse() {
+        match &self.s_inv {
             Some(si) => (r.transpose() * si * r)[(0, 0)],
             None => f64::INFINITY,
         }
+    }
+
+    /// Half the sides of the box round the prediction that holds its search region at
+    /// `sigmas` (a cheap first test before [`Prediction::distance2`]).
+    pub fn half_box(&self, sigmas: f64) -> [f64; 2] {
+        [
+            sigmas * self.s[(0, 0)].sqrt(),
+            sigmas * self.s[(1, 1)].sqrt(),
+        ]
     }
 }
 
@@ -91,6 +116,7 @@ impl PointFilter {
         let [a, b] = k.normalise(px);
         PointFilter {
             anchor,
+            anchor_sigma: [0.0; 2],
             x: Vector3::new(a, b, rho),
             p: Matrix3::from_diagonal(&Vector3::new(
                 (sigma_px / k.fx).powi(2),
@@ -111,6 +137,47 @@ impl PointFilter {
     ) -> PointFilter {
         // ρ = 1/z, σ_ρ = σ_z / z² to first order.
         Self::from_ray(k, anchor, px, sigma_px, 1.0 / z, sigma_z / (z * z))
+    }
+
+    /// The state's covariance against the world: `p` plus what the anchor pose's own
+    /// uncertainty ([`PointFilter::anchor_sigma`]) adds, G Σ Gᵀ with G the derivative of the
+    /// state with respect to a small error [ω, v] of the anchor's pose (taken by central
+    /// differences).
+    pub fn covariance(&self) -> Matrix3<f64> {
+        let [sw, sv] = self.anchor_sigma;
+        if sw == 0.0 && sv == 0.0 {
+            return self.p;
+        }
+        let (a, b, rho) = (self.x[0], self.x[1], self.x[2]);
+        // The state as seen from an anchor moved by δ: the point q = (a, b, 1) / ρ (scaled by ρ
+        // to stay finite as ρ → 0) put in the frame exp(δ)⁻¹.
+        let state = |d: &[f64; 6]| {
+            let e = Isometry3::new(
+                Vector3::new(d[3], d[4], d[5]),
+                Vector3::new(d[0], d[1], d[2]),
+            );
+            let inv = e.inverse();
+            let q = inv.rotation * Vector3::new(a, b, 1.0) + rho * inv.translation.vector;
+            Vector3::new(q.x / q.z, q.y / q.z, rho / q.z)
+        };
+        let mut g = Matrix3x6::zeros();
+        for i in 0..6 {
+            let h = 1e-6;
+            let (mut up, mut dn) = ([0.0; 6], [0.0; 6]);
+            up[i] = h;
+            dn[i] = -h;
+            let col = (state(&up) - state(&dn)) / (2.0 * h);
+            g.set_column(i, &col);
+        }
+        let sigma = Matrix6::from_diagonal(&Vector6::new(
+            sw * sw,
+            sw * sw,
+            sw * sw,
+            sv * sv,
+            sv * sv,
+            sv * sv,
+        ));
+        self.p + g * sigma * g.transpose()
     }
 
     /// The point in the world, if it is in front of the anchor (ρ > 0).
@@ -139,7 +206,7 @@ impl PointFilter {
         );
         let r = self.anchor.rotation.to_rotation_matrix();
         let jw = r.matrix() * j;
-        Some(jw * self.p * jw.transpose())
+        Some(jw * self.covariance() * jw.transpose())
     }
 
     /// 1-sigma depth along the anchor's axis (m), from the inverse depth's: σ_z = σ_ρ / ρ².
@@ -181,13 +248,49 @@ impl PointFilter {
         let dq = Matrix3::from_columns(&[rm.column(0).into_owned(), rm.column(1).into_owned(), t]);
         let h = dpdq * dq;
         let s = h * self.p * h.transpose() + Matrix2::identity() * (sigma_px * sigma_px);
-        Some(Prediction { px, s, h })
+        Some(Prediction {
+            px,
+            s,
+            s_inv: s.try_inverse(),
+            h,
+        })
+    }
+
+    /// The pixel of the point from `camera` and its derivative with respect to a small
+    /// correction [ω, v] of the camera's pose (the corrected camera is `camera * exp([ω, v])`,
+    /// ω and v in the camera's frame). None if the point would be behind the camera.
+    pub fn camera_jacobian(
+        &self,
+        k: &Pinhole,
+        camera: &Isometry3<f64>,
+    ) -> Option<(Vector2<f64>, SMatrix<f64, 2, 6>)> {
+        let (a, b, rho) = (self.x[0], self.x[1], self.x[2]);
+        let rel = camera.inverse() * self.anchor;
+        let q = rel.rotation * Vector3::new(a, b, 1.0) + rho * rel.translation.vector;
+        if q.z <= 1e-9 {
+            return None;
+        }
+        let px = Vector2::new(k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
+        let dpdq = Matrix2x3::new(
+            k.fx / q.z,
+            0.0,
+            -k.fx * q.x / (q.z * q.z),
+            0.0,
+            k.fy / q.z,
+            -k.fy * q.y / (q.z * q.z),
+        );
+        // The point (scaled by ρ) in the corrected camera: Rᵀ(q − ρ v) ≈ q + [q]× ω − ρ v.
+        let mut dq = SMatrix::<f64, 3, 6>::zeros();
+        dq.fixed_view_mut::<3, 3>(0, 0).copy_from(&q.cross_matrix());
+        dq.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(-rho * Matrix3::identity()));
+        Some((px, dpdq * dq))
     }
 
     /// The Kalman update from the point's matched pixel `px` in the frame `pred` was made for.
     /// Returns the squared Mahalanobis distance of the innovation (for gating and consistency).
     pub fn update(&mut self, pred: &Prediction, px: [f64; 2]) -> Option<f64> {
-        let si = pred.s.try_inverse()?;
+        let si = pred.s_inv?;
         let r = Vector2::new(px[0], px[1]) - pred.px;
         let gain = self.p * pred.h.transpose() * si;
         self.x += gain * r;
@@ -208,7 +311,7 @@ impl PointFilter {
         }
         let xt = Vector3::new(c.x / c.z, c.y / c.z, 1.0 / c.z);
         let e = self.x - xt;
-        let pi = self.p.try_inverse()?;
+        let pi = self.covariance().try_inverse()?;
         Some((e.transpose() * pi * e)[(0, 0)])
     }
 }
@@ -322,8 +425,12 @@ pub fn correspond(
     let mut pairs: Vec<(usize, usize, f32)> = Vec::new();
     for (i, (pred, desc)) in points.iter().enumerate() {
         let Some(pred) = pred else { continue };
+        let hb = pred.half_box(params.gate_sigmas);
         for (k, (c, cd)) in corners.iter().enumerate() {
             let Some(cd) = cd else { continue };
+            if (c.x as f64 - pred.px.x).abs() > hb[0] || (c.y as f64 - pred.px.y).abs() > hb[1] {
+                continue;
+            }
             let d2 = pred.distance2([c.x as f64, c.y as f64]);
             if d2 > gate2 {
                 continue;
@@ -589,6 +696,7 @@ mod tests {
                     let pred = Prediction {
                         px,
                         s: Matrix2::identity() * 16.0,
+                        s_inv: Some(Matrix2::identity() / 16.0),
                         h: Matrix2x3::zeros(),
                     };
                     Some((Some(pred), d))
