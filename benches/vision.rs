@@ -1,7 +1,8 @@
 //! The vision stage on a rendered 640 x 480 stereo pair of the default world (with the robot's
 //! camera noise), stored in `benches/data/` so no GPU is needed: each corner detector (Harris,
-//! Wang–Brady, SUSAN) on one image, Canny edges linked into contours on it, and stereo matching
-//! (NCC mutual best + DGL verification) of 500 corners per image.
+//! Wang–Brady, SUSAN) on one image, Canny edges linked into contours on it, stereo matching
+//! (NCC mutual best + DGL verification) of 500 corners per image, and one DROID frame with 300
+//! points held (prediction, correspondence, update, spawning) and its Delaunay surface.
 //!
 //!     cargo bench --profile dev --bench vision
 //!
@@ -131,6 +132,92 @@ fn bench(c: &mut Criterion) {
     eprintln!("{} + {} corners, {n} matches accepted", lc.len(), rc.len());
     c.bench_function("stereo_match_500_corners", |b| {
         b.iter(|| matcher.match_pair(&left, &right, &lc, &rc))
+    });
+    droid(c, &left, &right);
+}
+
+/// One DROID frame with 300 points held: the left image again and again from a still camera,
+/// its Harris corners, new points from the pair's stereo matches; after a warm-up every
+/// point is predicted, searched for, matched and updated each frame (the full cost), and the
+/// surface is built from them.
+fn droid(c: &mut Criterion, left: &ImageF32, right: &ImageF32) {
+    use agv::perception::droid::{Droid, DroidParams, Pinhole, StereoSeed, Surface, SurfaceParams};
+    use agv::perception::stereo::{Rectified, SparseStereo};
+    let g = Rectified {
+        fx: 500.0,
+        fy: 500.0,
+        cx: 319.5,
+        cy: 239.5,
+        baseline: 0.3,
+    };
+    let to_u8 =
+        |im: &ImageF32| -> Vec<u8> { im.data.iter().map(|v| v.clamp(0.0, 255.0) as u8).collect() };
+    let mut stereo = SparseStereo::new(
+        corners::by_name("harris", 500).expect("harris"),
+        StereoParams::default(),
+        g,
+    );
+    let f = stereo
+        .process_u8(left.width, left.height, &to_u8(left), &to_u8(right))
+        .expect("pair");
+    let seeds: Vec<StereoSeed> = f
+        .matches
+        .iter()
+        .zip(&f.points)
+        .map(|(m, p)| StereoSeed {
+            px: [m.left[0] as f64, m.left[1] as f64],
+            z: p.p.z,
+            sigma_z: p.cov[(2, 2)].sqrt(),
+        })
+        .collect();
+    let k = Pinhole {
+        fx: g.fx,
+        fy: g.fy,
+        cx: g.cx,
+        cy: g.cy,
+    };
+    // Points closer than the default 8 px allowed, so that this image's corners fill the 300.
+    let params = DroidParams {
+        spawn_spacing: 3.0,
+        ..DroidParams::default()
+    };
+    let mut d = Droid::new(params, k).expect("params");
+    let cam = nalgebra::Isometry3::identity();
+    for _ in 0..5 {
+        d.step(left, &f.left_corners, &cam, &seeds);
+    }
+    eprintln!(
+        "droid: {} corners, {} stereo seeds; {} points held, {} matched a frame",
+        f.left_corners.len(),
+        seeds.len(),
+        d.tracks().len(),
+        d.stats.matched
+    );
+    let s = Surface::build(
+        d.tracks(),
+        [0.0; 3],
+        [0.0, 0.0, 1.0],
+        &SurfaceParams::default(),
+    );
+    eprintln!(
+        "droid surface: {} vertices, {} facets",
+        s.vertices.len(),
+        s.facets.len()
+    );
+    c.bench_function("droid_surface_300_points", |b| {
+        b.iter(|| {
+            Surface::build(
+                d.tracks(),
+                [0.0; 3],
+                [0.0, 0.0, 1.0],
+                &SurfaceParams::default(),
+            )
+        })
+    });
+    // Last: a still camera gives no parallax, so over many frames the points' depths grow
+    // uncertain again under the feature-drift noise (the surface above is built before that).
+    c.bench_function("droid_frame_300_points", |b| {
+        b.iter(|| *d.step(left, &f.left_corners, &cam, &seeds))
     });
 }
 

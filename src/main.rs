@@ -11,6 +11,8 @@ use agv::robot::RobotModel;
 use agv::run::{RunOptions, RunReport, run};
 use agv::world::World;
 
+mod droid_cmd;
+
 #[derive(Parser)]
 #[command(
     name = "agv",
@@ -157,6 +159,26 @@ enum Command {
         /// Arrow length per pixel of flow, for --draw.
         #[arg(long, default_value_t = 8.0)]
         scale: f32,
+    },
+    /// DROID (seed §4) on a folder written by `agv render`: every frame's left image with the
+    /// camera pose the robot estimated (`world_from_left_estimated` in frames.json), corners
+    /// tracked by a Kalman filter per point; prints the points at the end and, where the folder
+    /// holds the render's depth and true poses, their 3-D error.
+    Droid {
+        dir: PathBuf,
+        /// Write the final points here: id, position, covariance, visibility, sightings.
+        #[arg(long, value_name = "FILE.json")]
+        json: Option<PathBuf>,
+        /// The corner detector (harris, wang-brady, susan).
+        #[arg(long, default_value = "harris")]
+        detector: String,
+        /// Corners detected a frame.
+        #[arg(long, default_value_t = 500)]
+        max: usize,
+        /// Start new points from stereo matches with the right images where there is one
+        /// (otherwise every point starts from its viewing ray).
+        #[arg(long)]
+        stereo: bool,
     },
     /// Track points from one frame into the next by pyramidal Lucas–Kanade (the corner step of
     /// `agv flow`, alone): for comparing with other trackers on the same points.
@@ -501,6 +523,20 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             repeat,
             draw.as_deref().map(|p| (p, scale)),
         ),
+        Command::Droid {
+            dir,
+            json,
+            detector,
+            max,
+            stereo,
+        } => droid_cmd::droid_cmd(&droid_cmd::DroidArgs {
+            dir,
+            json,
+            detector,
+            max,
+            stereo,
+        })
+        .map(|()| ExitCode::SUCCESS),
         Command::Track {
             frame0,
             frame1,

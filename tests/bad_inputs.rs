@@ -184,6 +184,17 @@ const WORLD_CASES: &[WorldCase] = &[
         &["perception.detector", "moravec", "wang-brady", "susan"],
         Some(24),
     ),
+    (
+        "unknown obstacle source",
+        "within_s = 30.0",
+        "within_s = 30.0\n[perception]\nobstacle_sources = \"lidar\"",
+        &[
+            "perception.obstacle_sources",
+            "lidar",
+            "stereo, droid, both",
+        ],
+        Some(24),
+    ),
 ];
 
 #[test]
@@ -349,6 +360,20 @@ fn malformed_robots_give_located_errors() {
             "agv.toml",
             &["perception.flow", "lucas", "gong-brady", "off"],
         ),
+        (
+            "unknown obstacle source",
+            (
+                "obstacle_sources = \"stereo\"",
+                "obstacle_sources = \"sonar\"",
+            ),
+            unone,
+            "agv.toml",
+            &[
+                "perception.obstacle_sources",
+                "sonar",
+                "stereo, droid, both",
+            ],
+        ),
     ];
     for (name, t, u, file, needles) in cases {
         let p = robot_dir(&name.replace(' ', "-"), *t, *u);
@@ -397,6 +422,16 @@ fn cli_reports_bad_files_and_exits_non_zero() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
         err.contains("--detector") && err.contains("moravec") && err.contains("susan"),
+        "{err}"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["run", "--obstacle-sources", "lidar", "--blind"])
+        .output()
+        .expect("agv runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--obstacle-sources") && err.contains("lidar") && err.contains("both"),
         "{err}"
     );
     let out = Command::new(env!("CARGO_BIN_EXE_agv"))
@@ -667,4 +702,137 @@ fn flow_and_track_write_their_json() {
     }
     // The flat corner of the ground has no texture to track.
     assert!(tracks[2].is_null(), "{}", tracks[2]);
+}
+
+/// A folder in the layout `agv render` writes, made by hand: a textured plane 5 m in front of a
+/// camera (f = 100 px) that slides 5 cm to the right a frame, so the image moves 1 px a frame
+/// to the left. `agv droid` puts the points it tracks on the plane; and a malformed folder is a
+/// clear error naming the file, the frame and the field.
+#[test]
+fn droid_on_a_folder_finds_a_plane_and_reports_bad_folders() {
+    let dir = common::scratch("droid-folder");
+    let (w, h) = (160u32, 120u32);
+    let texture = |x: i64, y: i64| {
+        let (i, j) = (x.div_euclid(8), y.div_euclid(8));
+        let v = (i.wrapping_mul(73856093) ^ j.wrapping_mul(19349663)).rem_euclid(97);
+        (40 + 2 * v) as u8
+    };
+    let mut frames = Vec::new();
+    for n in 0..16i64 {
+        let img =
+            image::GrayImage::from_fn(w, h, |x, y| image::Luma([texture(x as i64 + n, y as i64)]));
+        let name = format!("left_{n:04}.png");
+        img.save(dir.join(&name)).expect("write");
+        let t = 0.05 * n as f64;
+        frames.push(serde_json::json!({
+            "left": name,
+            "world_from_left_estimated": [[1.0, 0.0, 0.0, t], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]],
+        }));
+    }
+    let doc = serde_json::json!({
+        "camera": {"fx": 100.0, "fy": 100.0, "cx": 79.5, "cy": 59.5, "baseline": 0.3, "width": w, "height": h},
+        "frames": frames,
+    });
+    let write = |d: &serde_json::Value| {
+        std::fs::write(
+            dir.join("frames.json"),
+            serde_json::to_string_pretty(d).unwrap(),
+        )
+        .expect("write")
+    };
+    write(&doc);
+    let out = dir.join("points.json");
+    let pts = agv_json(&[
+        "droid".as_ref(),
+        dir.as_os_str(),
+        "--json".as_ref(),
+        out.as_os_str(),
+    ]);
+    let mut z: Vec<f64> = pts["points"]
+        .as_array()
+        .expect("points")
+        .iter()
+        .filter(|p| p["seen"].as_u64().unwrap_or(0) >= 10)
+        .filter_map(|p| p["position"][2].as_f64())
+        .collect();
+    z.sort_by(f64::total_cmp);
+    assert!(z.len() >= 20, "{} points seen 10 times", z.len());
+    let median = z[z.len() / 2];
+    println!("{} points, depth median {median:.3} m", z.len());
+    assert!(
+        (median - 5.0).abs() < 0.25,
+        "depth median {median:.3} m, the plane is at 5 m"
+    );
+
+    // Malformed folders.
+    let cases: Vec<(&str, serde_json::Value, Vec<&str>)> = vec![
+        (
+            "no frames",
+            serde_json::json!({"camera": doc["camera"], "frames": []}),
+            vec!["frames.json", "`frames` is empty"],
+        ),
+        (
+            "no pose",
+            {
+                let mut d = doc.clone();
+                d["frames"][3]
+                    .as_object_mut()
+                    .unwrap()
+                    .remove("world_from_left_estimated");
+                d
+            },
+            vec!["frames[3]", "world_from_left_estimated", "missing"],
+        ),
+        (
+            "not rigid",
+            {
+                let mut d = doc.clone();
+                d["frames"][2]["world_from_left_estimated"][0][0] = 2.0.into();
+                d
+            },
+            vec![
+                "frames[2].world_from_left_estimated",
+                "not a rigid transform",
+            ],
+        ),
+        (
+            "bad camera",
+            {
+                let mut d = doc.clone();
+                d["camera"]["width"] = 100.5.into();
+                d
+            },
+            vec!["camera.width", "whole number"],
+        ),
+        (
+            "wrong size",
+            {
+                let mut d = doc.clone();
+                d["camera"]["width"] = 200.into();
+                d
+            },
+            vec!["left_0000.png", "160x120", "200x120"],
+        ),
+    ];
+    for (what, d, needles) in cases {
+        write(&d);
+        let (code, err) = agv(&["droid".as_ref(), dir.as_os_str()]);
+        assert_eq!(code, Some(2), "{what}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "{what}: `{n}` missing from: {err}");
+        }
+    }
+    std::fs::write(dir.join("frames.json"), "{\"camera\": {\n  \"fx\": 1,,\n}").expect("write");
+    let (code, err) = agv(&["droid".as_ref(), dir.as_os_str()]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("frames.json:2:") && err.contains("not valid JSON"),
+        "{err}"
+    );
+    let (code, err) = agv(&["droid".as_ref(), dir.join("nowhere").as_os_str()]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("nowhere/frames.json") && err.contains("agv render"),
+        "{err}"
+    );
 }

@@ -13,7 +13,16 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
     let csv = dir.join("a.csv");
     let cells = dir.join("cells.csv");
     let out = Command::new(env!("CARGO_BIN_EXE_agv"))
-        .args(["run", "--seed", "4", "--max-time", "12", "--record"])
+        .args([
+            "run",
+            "--seed",
+            "4",
+            "--max-time",
+            "12",
+            "--obstacle-sources",
+            "both",
+            "--record",
+        ])
         .arg(&rrd)
         .arg("--trajectory")
         .arg(&csv)
@@ -47,6 +56,17 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
     assert_eq!(rows.len(), 240, "one row per 20 Hz control tick over 12 s");
     assert!(rows.iter().all(|r| r.len() == 7));
     assert!(stdout.contains("vision     "), "{stdout}");
+    assert!(stdout.contains("droid      on "), "{stdout}");
+    // DROID's points, surface and drivable region are in it (rerun's own reading).
+    let listing = common::rerun_print(&rrd);
+    for e in [
+        "world/perception/droid/points",
+        "world/perception/droid/surface",
+        "world/perception/droid/drivable",
+        "world/robot/truth/left/droid/surface",
+    ] {
+        assert!(listing.contains(e), "{e} is not in the recording");
+    }
     let cells = std::fs::read_to_string(&cells).expect("obstacle cells");
     let mut lines = cells.lines();
     assert_eq!(lines.next(), Some("x,y"));
@@ -55,7 +75,16 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
     // Same seed again: the same data.
     let rrd2 = dir.join("b.rrd");
     let st = Command::new(env!("CARGO_BIN_EXE_agv"))
-        .args(["run", "--seed", "4", "--max-time", "12", "--record"])
+        .args([
+            "run",
+            "--seed",
+            "4",
+            "--max-time",
+            "12",
+            "--obstacle-sources",
+            "both",
+            "--record",
+        ])
         .arg(&rrd2)
         .stdout(Stdio::null())
         .status()
@@ -67,7 +96,16 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
     // And another seed must differ, or the comparison proves nothing.
     let rrd3 = dir.join("c.rrd");
     Command::new(env!("CARGO_BIN_EXE_agv"))
-        .args(["run", "--seed", "5", "--max-time", "12", "--record"])
+        .args([
+            "run",
+            "--seed",
+            "5",
+            "--max-time",
+            "12",
+            "--obstacle-sources",
+            "both",
+            "--record",
+        ])
         .arg(&rrd3)
         .stdout(Stdio::null())
         .status()

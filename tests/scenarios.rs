@@ -88,3 +88,58 @@ fn the_detector_is_chosen_by_run_then_world_then_robot() {
     let r = run(&common::world("pallet_in_aisle"), &robot, &short(None)).expect("run");
     assert_eq!(r.vision.detector, "harris");
 }
+
+/// The obstacle sources come from the run's options, else the world's `[perception]`, else
+/// the robot file (stereo). `droid_pallet` asks for DROID alone: stereo matching does not run
+/// (no match in any frame), DROID's points are the only evidence, and the cells it marks are on
+/// the pallet, which the robot then goes round (the scenario itself is in
+/// `every_world_meets_its_expectations`; `agv run worlds/droid_pallet.toml --blind` collides).
+#[test]
+fn droid_alone_finds_the_pallet_and_sources_are_chosen_by_run_then_world_then_robot() {
+    let robot = common::robot();
+    assert_eq!(robot.perception.sources.name(), "stereo");
+    let world = common::world("droid_pallet");
+    assert_eq!(world.obstacle_sources.map(|s| s.name()), Some("droid"));
+    let r = run(&world, &robot, &RunOptions::default()).expect("run");
+    assert!(r.verdict.pass, "{}", r.verdict);
+    let v = &r.vision;
+    assert_eq!(v.sources, "droid");
+    assert_eq!(v.mean_matches, 0.0, "stereo matching ran");
+    assert!(
+        v.droid_frames > 50 && v.droid_obstacle_points > 1.0,
+        "{v:?}"
+    );
+    let pallet = &world.unexpected[0];
+    let pose = agv::math::Pose2::new(pallet.center[0], pallet.center[1], pallet.yaw);
+    let near = |c: &[f64; 2]| {
+        let l = pose.inverse_transform_point(*c);
+        (l[0].abs() - pallet.half[0]).max(l[1].abs() - pallet.half[1]) < 0.3
+    };
+    let on = v.final_cells.iter().filter(|c| near(c)).count();
+    println!(
+        "DROID alone: {} occupied cells at the end, {on} on the pallet; {:.0} points, {:.1} obstacle points a frame",
+        v.final_cells.len(),
+        v.droid_points,
+        v.droid_obstacle_points
+    );
+    assert!(on >= 3, "the pallet is not in the obstacle layer");
+    assert!(on * 10 >= v.final_cells.len() * 7, "cells off the pallet");
+    let short = |s: &str| RunOptions {
+        max_time: Some(0.6),
+        obstacle_sources: Some(s.into()),
+        ..RunOptions::default()
+    };
+    let r = run(&world, &robot, &short("both")).expect("run");
+    assert_eq!(r.vision.sources, "both");
+    let r = run(
+        &common::world("pallet_in_aisle"),
+        &robot,
+        &RunOptions {
+            max_time: Some(0.6),
+            ..RunOptions::default()
+        },
+    )
+    .expect("run");
+    assert_eq!(r.vision.sources, "stereo");
+    assert!(run(&world, &robot, &short("sonar")).is_err());
+}

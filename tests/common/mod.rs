@@ -61,6 +61,13 @@ fn rerun_cmd(args: &[&std::ffi::OsStr]) -> (bool, String) {
     (out.status.success(), text)
 }
 
+/// `rerun rrd print FILE`: the recording's chunks as rerun lists them (entity paths included).
+pub fn rerun_print(p: &Path) -> String {
+    let (ok, text) = rerun_cmd(&["rrd".as_ref(), "print".as_ref(), p.as_os_str()]);
+    assert!(ok, "rerun rrd print {}: {text}", p.display());
+    text
+}
+
 /// `rerun rrd verify FILE` must succeed and say it verified exactly one file.
 pub fn verify_recording(p: &Path) {
     let (ok, text) = rerun_cmd(&["rrd".as_ref(), "verify".as_ref(), p.as_os_str()]);

@@ -298,6 +298,8 @@ mod tests {
             seen: 5,
             px,
             from_stereo: true,
+            born: 0,
+            first_px: px,
             innovation: 2.0,
         }
     }

@@ -151,6 +151,9 @@ pub struct Track {
     pub px: [f64; 2],
     /// Started from a stereo match rather than a ray.
     pub from_stereo: bool,
+    /// The frame it was first seen in (counted from 0 by [`Droid::step`]) and where.
+    pub born: u64,
+    pub first_px: [f64; 2],
     /// The running mean of its innovations' squared Mahalanobis distances (a χ² of 2 degrees
     /// of freedom each, so about 2 while the point moves as a rigid point should).
     pub innovation: f64,
@@ -452,6 +455,8 @@ impl Droid {
                 seen: 1,
                 px,
                 from_stereo: seed.is_some(),
+                born: self.frames,
+                first_px: px,
                 innovation: 2.0,
             });
             self.next_id += 1;
@@ -503,6 +508,8 @@ mod tests {
                 seen: 10,
                 px,
                 from_stereo: true,
+                born: 0,
+                first_px: px,
                 innovation: 2.0,
             });
         }
