@@ -224,7 +224,10 @@ impl Vision {
                 );
                 let (mut obstacle_points, mut floor_points) = (0, 0);
                 for (list, count) in [
-                    (surface.obstacle_vertices(), &mut obstacle_points),
+                    (
+                        surface.obstacle_vertices(&self.surface_params),
+                        &mut obstacle_points,
+                    ),
                     (surface.drivable_vertices(), &mut floor_points),
                 ] {
                     for i in list {

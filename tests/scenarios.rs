@@ -90,14 +90,14 @@ fn the_detector_is_chosen_by_run_then_world_then_robot() {
 }
 
 /// The obstacle sources come from the run's options, else the world's `[perception]`, else
-/// the robot file (stereo). `droid_pallet` asks for DROID alone: stereo matching does not run
+/// the robot file (both). `droid_pallet` asks for DROID alone: stereo matching does not run
 /// (no match in any frame), DROID's points are the only evidence, and the cells it marks are on
 /// the pallet, which the robot then goes round (the scenario itself is in
 /// `every_world_meets_its_expectations`; `agv run worlds/droid_pallet.toml --blind` collides).
 #[test]
 fn droid_alone_finds_the_pallet_and_sources_are_chosen_by_run_then_world_then_robot() {
     let robot = common::robot();
-    assert_eq!(robot.perception.sources.name(), "stereo");
+    assert_eq!(robot.perception.sources.name(), "both");
     let world = common::world("droid_pallet");
     assert_eq!(world.obstacle_sources.map(|s| s.name()), Some("droid"));
     let r = run(&world, &robot, &RunOptions::default()).expect("run");
@@ -129,8 +129,8 @@ fn droid_alone_finds_the_pallet_and_sources_are_chosen_by_run_then_world_then_ro
         obstacle_sources: Some(s.into()),
         ..RunOptions::default()
     };
-    let r = run(&world, &robot, &short("both")).expect("run");
-    assert_eq!(r.vision.sources, "both");
+    let r = run(&world, &robot, &short("stereo")).expect("run");
+    assert_eq!(r.vision.sources, "stereo");
     let r = run(
         &common::world("pallet_in_aisle"),
         &robot,
@@ -140,6 +140,6 @@ fn droid_alone_finds_the_pallet_and_sources_are_chosen_by_run_then_world_then_ro
         },
     )
     .expect("run");
-    assert_eq!(r.vision.sources, "stereo");
+    assert_eq!(r.vision.sources, "both");
     assert!(run(&world, &robot, &short("sonar")).is_err());
 }

@@ -1349,3 +1349,48 @@ fn droid_drivable_region_is_the_floor() {
     );
     assert!(mean(&ious) >= 0.3, "drivable IoU {:.3}", mean(&ious));
 }
+
+/// DROID's obstacle evidence lies on real surfaces: on the shared drive, every frame's obstacle
+/// vertices (off the floor, outside the drivable region, seen 8 times, sigma under 8 cm) against
+/// their true points. Of the vertex-frames whose point has a truth, the share more than 0.3 m off
+/// is printed and held under 2 % (a looser rule, seen 3 times and sigma 15 cm, gave 3.5 % on the
+/// aisle loop); each such point is counted again every frame it is reported.
+#[test]
+fn droid_obstacle_points_lie_on_real_surfaces() {
+    use agv::perception::droid::{DroidParams, Surface, SurfaceParams};
+    let d = droid_drive();
+    let r = run_droid(d, DroidParams::default(), false);
+    let (mut good, mut bad, mut errors) = (0usize, 0usize, Vec::new());
+    for (fi, snap) in r.snapshots.iter().enumerate() {
+        let cam = r.cameras[fi];
+        let fwd = cam.rotation * nalgebra::Vector3::z();
+        let t = cam.translation.vector;
+        let p = SurfaceParams::default();
+        let s = Surface::build(snap, [t.x, t.y, t.z], [fwd.x, fwd.y, fwd.z], &p);
+        for i in s.obstacle_vertices(&p) {
+            let v = &s.vertices[i];
+            let Some(Some(truth)) = r.truths.get(&v.id) else {
+                continue;
+            };
+            let e = (Point3::from(v.p) - truth).norm();
+            errors.push(e);
+            if e > 0.3 {
+                bad += 1;
+            } else {
+                good += 1;
+            }
+        }
+    }
+    let (m, p90) = median_p90(errors.iter().map(|&e| e as f32).collect());
+    println!(
+        "{} obstacle vertex-frames with a true point: {bad} more than 0.3 m off ({:.2} %); error median {m:.3} m, 90th percentile {p90:.3} m",
+        good + bad,
+        100.0 * bad as f64 / (good + bad).max(1) as f64
+    );
+    assert!(
+        good + bad >= 500,
+        "only {} obstacle vertex-frames",
+        good + bad
+    );
+    assert!(bad * 50 <= good + bad, "{bad} of {} off", good + bad);
+}

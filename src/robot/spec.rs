@@ -38,7 +38,7 @@ impl Default for PerceptionSpec {
         PerceptionSpec {
             detector: "harris".into(),
             flow: "wave".into(),
-            obstacle_sources: "stereo".into(),
+            obstacle_sources: "both".into(),
             max_corners: 500,
             max_disparity: s.max_disparity as f64,
             min_ncc: s.min_ncc as f64,

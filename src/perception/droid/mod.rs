@@ -1,10 +1,11 @@
 //! DROID (Harris & Pike 1987, seed §4): structure from motion by a Kalman filter per tracked
-//! feature point. So far the filter of one point (the state, its prediction into a new frame
-//! with the innovation covariance that bounds the search, and the update from a matched image
-//! position) and the correspondence of predicted points with a new frame's corners (candidates
-//! inside each search region, ambiguity decided by descriptions of intensity and gradient,
-//! mutual best); the point set's bookkeeping, the Delaunay surface and the drivable region
-//! follow (issue 7).
+//! feature point. Here: the filter of one point ([`PointFilter`]: the state, its prediction into
+//! a new frame with the innovation covariance that bounds the search, the update from a matched
+//! image position) and the correspondence of predicted points with a new frame's corners
+//! ([`correspond`]: candidates inside each search region, ambiguity decided by descriptions of
+//! intensity and gradient, mutual best); in [`tracker`] the frame loop over the point set
+//! ([`Droid`]: the six steps, visibility, dropping and spawning); in [`surface`] the Delaunay
+//! surface of the points and the drivable region ([`Surface`]).
 //!
 //! **State: anchored inverse depth.** A point is kept as (a, b, ρ) in the camera it was first
 //! seen from (the anchor, whose pose is the robot's own estimate then): (a, b) its normalised

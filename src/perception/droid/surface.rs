@@ -30,6 +30,15 @@ pub struct SurfaceParams {
     /// camera (metres), or the floor facet nearest it within `seed_radius`.
     pub seed_ahead: f64,
     pub seed_radius: f64,
+    /// A vertex is obstacle evidence only once matched in this many frames and its longest
+    /// 1-sigma is below this (metres): stricter than taking part in the surface, because the
+    /// obstacle layer counts a point again every frame it is reported, so one wrong point would
+    /// build up evidence by itself. On the aisle loop's drive, 3.5 % of the obstacle vertices
+    /// of the looser rule were more than 0.3 m off their true point; those were younger (54 %
+    /// seen fewer than 8 times, against 27 % of the rest) and less certain (75 % with a sigma
+    /// over 8 cm, against 36 %).
+    pub obstacle_min_seen: u32,
+    pub obstacle_max_sigma: f64,
 }
 
 impl Default for SurfaceParams {
@@ -41,6 +50,8 @@ impl Default for SurfaceParams {
             max_tilt_deg: 20.0,
             seed_ahead: 2.5,
             seed_radius: 1.5,
+            obstacle_min_seen: 8,
+            obstacle_max_sigma: 0.08,
         }
     }
 }
@@ -56,6 +67,8 @@ pub struct SurfaceVertex {
     /// Its position's longest 1-sigma and its height's 1-sigma, metres.
     pub sigma: f64,
     pub sigma_z: f64,
+    /// Frames it has been matched in.
+    pub seen: u32,
     /// On the floor plane (see [`SurfaceParams::floor_tolerance`]).
     pub floor: bool,
 }
@@ -121,6 +134,7 @@ impl Surface {
                 p: [p.x, p.y, p.z],
                 sigma,
                 sigma_z,
+                seen: t.seen,
                 floor: p.z.abs() <= params.floor_tolerance + 2.0 * sigma_z,
             });
         }
@@ -218,13 +232,17 @@ impl Surface {
         Surface { vertices, facets }
     }
 
-    /// The vertices that stand off the floor and belong to a facet outside the drivable region:
-    /// the surface's obstacle evidence.
-    pub fn obstacle_vertices(&self) -> Vec<usize> {
+    /// The vertices that stand off the floor and belong to a facet outside the drivable region,
+    /// seen often and certain enough ([`SurfaceParams::obstacle_min_seen`],
+    /// [`SurfaceParams::obstacle_max_sigma`]): the surface's obstacle evidence.
+    pub fn obstacle_vertices(&self, params: &SurfaceParams) -> Vec<usize> {
         let mut mark = vec![false; self.vertices.len()];
         for f in self.facets.iter().filter(|f| !f.drivable) {
             for &i in &f.v {
-                mark[i] |= !self.vertices[i].floor;
+                let v = &self.vertices[i];
+                mark[i] |= !v.floor
+                    && v.seen >= params.obstacle_min_seen
+                    && v.sigma <= params.obstacle_max_sigma;
             }
         }
         (0..self.vertices.len()).filter(|&i| mark[i]).collect()
@@ -295,7 +313,7 @@ mod tests {
             desc: Description::of(&img, 8.0, 8.0).expect("textured"),
             visible: true,
             missed: 0,
-            seen: 5,
+            seen: 10,
             px,
             from_stereo: true,
             born: 0,
@@ -337,7 +355,7 @@ mod tests {
         assert_eq!(s.vertices.len(), tracks.len());
         let box_ids: Vec<u64> = (56..61).collect();
         let obstacles: Vec<u64> = s
-            .obstacle_vertices()
+            .obstacle_vertices(&SurfaceParams::default())
             .iter()
             .map(|&i| s.vertices[i].id)
             .collect();
