@@ -160,16 +160,7 @@ fn droid(c: &mut Criterion, left: &ImageF32, right: &ImageF32) {
     let f = stereo
         .process_u8(left.width, left.height, &to_u8(left), &to_u8(right))
         .expect("pair");
-    let seeds: Vec<StereoSeed> = f
-        .matches
-        .iter()
-        .zip(&f.points)
-        .map(|(m, p)| StereoSeed {
-            px: [m.left[0] as f64, m.left[1] as f64],
-            z: p.p.z,
-            sigma_z: p.cov[(2, 2)].sqrt(),
-        })
-        .collect();
+    let seeds: Vec<StereoSeed> = StereoSeed::from_frame(&f);
     let k = Pinhole {
         fx: g.fx,
         fy: g.fy,

@@ -255,16 +255,7 @@ pub fn droid_cmd(a: &DroidArgs) -> Result<(), String> {
             stereo.process_left_u8(k.width, k.height, left.as_raw())
         }
         .map_err(|e| format!("{}: {e}", left_path.display()))?;
-        let seeds: Vec<StereoSeed> = frame
-            .matches
-            .iter()
-            .zip(&frame.points)
-            .map(|(m, p)| StereoSeed {
-                px: [m.left[0] as f64, m.left[1] as f64],
-                z: p.p.z,
-                sigma_z: p.cov[(2, 2)].sqrt(),
-            })
-            .collect();
+        let seeds: Vec<StereoSeed> = StereoSeed::from_frame(&frame);
         let t0 = std::time::Instant::now();
         droid.step(stereo.left_image(), &frame.left_corners, &cam, &seeds);
         ms += t0.elapsed().as_secs_f64() * 1e3;

@@ -198,16 +198,7 @@ impl Vision {
         let localised = nav.is_some();
         let droid = match self.droid.as_mut() {
             Some(d) if localised => {
-                let seeds: Vec<StereoSeed> = frame
-                    .matches
-                    .iter()
-                    .zip(&frame.points)
-                    .map(|(m, p)| StereoSeed {
-                        px: [m.left[0] as f64, m.left[1] as f64],
-                        z: p.p.z,
-                        sigma_z: p.cov[(2, 2)].sqrt(),
-                    })
-                    .collect();
+                let seeds: Vec<StereoSeed> = StereoSeed::from_frame(&frame);
                 let stats = *d.step(
                     self.stereo.left_image(),
                     &frame.left_corners,

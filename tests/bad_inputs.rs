@@ -363,7 +363,7 @@ fn malformed_robots_give_located_errors() {
         (
             "unknown obstacle source",
             (
-                "obstacle_sources = \"stereo\"",
+                "obstacle_sources = \"both\"",
                 "obstacle_sources = \"sonar\"",
             ),
             unone,

@@ -887,15 +887,7 @@ fn run_droid(
             .process_u8(im.width as usize, im.height as usize, &im.left, &im.right)
             .expect("pair");
         let seeds: Vec<StereoSeed> = if stereo_seeds {
-            f.matches
-                .iter()
-                .zip(&f.points)
-                .map(|(m, p)| StereoSeed {
-                    px: [m.left[0] as f64, m.left[1] as f64],
-                    z: p.p.z,
-                    sigma_z: p.cov[(2, 2)].sqrt(),
-                })
-                .collect()
+            StereoSeed::from_frame(&f)
         } else {
             Vec::new()
         };

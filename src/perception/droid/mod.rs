@@ -216,27 +216,30 @@ impl PointFilter {
         (rho > 0.0).then(|| self.p[(2, 2)].sqrt() / (rho * rho))
     }
 
-    /// Where the point should appear from `camera` (`world_from_camera`), with pixel noise
-    /// `sigma_px` (the corner's own and the pose's); None if it would be behind the camera.
-    pub fn predict(
+    /// The point, scaled by ρ, in `camera`: q = R (a, b, 1) + ρ R (c₀ − c), R the rotation from
+    /// the anchor to this camera (and t = R (c₀ − c)); its pixel (the projection is scale-free)
+    /// and d(pixel)/dq. None if it would be behind the camera.
+    #[allow(clippy::type_complexity)]
+    fn project(
         &self,
         k: &Pinhole,
         camera: &Isometry3<f64>,
-        sigma_px: f64,
-    ) -> Option<Prediction> {
+    ) -> Option<(
+        Vector3<f64>,
+        Matrix3<f64>,
+        Vector3<f64>,
+        Vector2<f64>,
+        Matrix2x3<f64>,
+    )> {
         let (a, b, rho) = (self.x[0], self.x[1], self.x[2]);
-        // The point, scaled by ρ, in the camera: q = R (a, b, 1) + ρ R (c₀ − c), R the rotation
-        // from the anchor to this camera; the pixel is its projection (scale-free).
         let rel = camera.inverse() * self.anchor;
-        let r = rel.rotation.to_rotation_matrix();
-        let m = r * Vector3::new(a, b, 1.0);
+        let r = *rel.rotation.to_rotation_matrix().matrix();
         let t = rel.translation.vector;
-        let q = m + rho * t;
+        let q = r * Vector3::new(a, b, 1.0) + rho * t;
         if q.z <= 1e-9 {
             return None;
         }
         let px = Vector2::new(k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
-        // d(pixel)/dq, then dq/d(a, b, ρ) = [R e_x, R e_y, t].
         let dpdq = Matrix2x3::new(
             k.fx / q.z,
             0.0,
@@ -245,8 +248,20 @@ impl PointFilter {
             k.fy / q.z,
             -k.fy * q.y / (q.z * q.z),
         );
-        let rm = r.matrix();
-        let dq = Matrix3::from_columns(&[rm.column(0).into_owned(), rm.column(1).into_owned(), t]);
+        Some((q, r, t, px, dpdq))
+    }
+
+    /// Where the point should appear from `camera` (`world_from_camera`), with pixel noise
+    /// `sigma_px` (the corner's own and the pose's); None if it would be behind the camera.
+    pub fn predict(
+        &self,
+        k: &Pinhole,
+        camera: &Isometry3<f64>,
+        sigma_px: f64,
+    ) -> Option<Prediction> {
+        let (_, r, t, px, dpdq) = self.project(k, camera)?;
+        // dq/d(a, b, ρ) = [R e_x, R e_y, t].
+        let dq = Matrix3::from_columns(&[r.column(0).into_owned(), r.column(1).into_owned(), t]);
         let h = dpdq * dq;
         let s = h * self.p * h.transpose() + Matrix2::identity() * (sigma_px * sigma_px);
         Some(Prediction {
@@ -265,21 +280,8 @@ impl PointFilter {
         k: &Pinhole,
         camera: &Isometry3<f64>,
     ) -> Option<(Vector2<f64>, SMatrix<f64, 2, 6>)> {
-        let (a, b, rho) = (self.x[0], self.x[1], self.x[2]);
-        let rel = camera.inverse() * self.anchor;
-        let q = rel.rotation * Vector3::new(a, b, 1.0) + rho * rel.translation.vector;
-        if q.z <= 1e-9 {
-            return None;
-        }
-        let px = Vector2::new(k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
-        let dpdq = Matrix2x3::new(
-            k.fx / q.z,
-            0.0,
-            -k.fx * q.x / (q.z * q.z),
-            0.0,
-            k.fy / q.z,
-            -k.fy * q.y / (q.z * q.z),
-        );
+        let rho = self.x[2];
+        let (q, _, _, px, dpdq) = self.project(k, camera)?;
         // The point (scaled by ρ) in the corrected camera: Rᵀ(q − ρ v) ≈ q + [q]× ω − ρ v.
         let mut dq = SMatrix::<f64, 3, 6>::zeros();
         dq.fixed_view_mut::<3, 3>(0, 0).copy_from(&q.cross_matrix());

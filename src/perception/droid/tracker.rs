@@ -133,6 +133,21 @@ pub struct StereoSeed {
     pub sigma_z: f64,
 }
 
+impl StereoSeed {
+    /// The seeds of a stereo frame: each verified match's left corner with its point's depth.
+    pub fn from_frame(f: &crate::perception::stereo::StereoFrame) -> Vec<StereoSeed> {
+        f.matches
+            .iter()
+            .zip(&f.points)
+            .map(|(m, p)| StereoSeed {
+                px: [m.left[0] as f64, m.left[1] as f64],
+                z: p.p.z,
+                sigma_z: p.cov[(2, 2)].sqrt(),
+            })
+            .collect()
+    }
+}
+
 /// One tracked point.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Track {
