@@ -938,20 +938,11 @@ fn raster(
             q.iter().map(|p| p[1]).fold(f64::MAX, f64::min),
             q.iter().map(|p| p[1]).fold(f64::MIN, f64::max),
         );
-        let side = |a: [f64; 2], b: [f64; 2], p: [f64; 2]| {
-            (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
-        };
         let mut y = (y0.max(0.0).ceil() as usize).div_ceil(step) * step;
         while (y as f64) <= y1.min(h as f64 - 1.0) {
             let mut x = (x0.max(0.0).ceil() as usize).div_ceil(step) * step;
             while (x as f64) <= x1.min(w as f64 - 1.0) {
-                let p = [x as f64, y as f64];
-                let sd = [
-                    side(q[0], q[1], p),
-                    side(q[1], q[2], p),
-                    side(q[2], q[0], p),
-                ];
-                if sd.iter().all(|&v| v >= 0.0) || sd.iter().all(|&v| v <= 0.0) {
+                if agv::perception::droid::surface::in_triangle(q, [x as f64, y as f64]) {
                     out.push((x, y, f.drivable));
                 }
                 x += step;

@@ -171,55 +171,46 @@ pub fn run_with(
     opts: &RunOptions,
     mut sink: Option<&mut dyn FrameSink>,
 ) -> Result<RunReport, RunError> {
-    // The detector: the run's choice, else the world's, else the robot file's.
+    // The vision stack's choices: the run's, else the world's, else the robot file's (detector
+    // and obstacle sources; the flow has no world setting).
+    let mut perception = robot.perception.clone();
+    if let Some(d) = opts.detector.as_ref().or(world.detector.as_ref()) {
+        if !crate::perception::corners::DETECTORS.contains(&d.as_str()) {
+            return Err(RunError::Config(format!(
+                "unknown corner detector `{d}`; use one of: {}",
+                crate::perception::corners::DETECTORS.join(", ")
+            )));
+        }
+        perception.detector = d.clone();
+    }
+    if let Some(f) = &opts.flow {
+        if f != "off" && !crate::perception::flow::METHODS.contains(&f.as_str()) {
+            return Err(RunError::Config(format!(
+                "unknown optic-flow method `{f}`; use one of: {}, or off",
+                crate::perception::flow::METHODS.join(", ")
+            )));
+        }
+        perception.flow = (f != "off").then(|| f.clone());
+    }
+    match &opts.obstacle_sources {
+        Some(o) => {
+            perception.sources = crate::perception::ObstacleSources::by_name(o)
+                .ok_or_else(|| RunError::Config(crate::perception::ObstacleSources::unknown(o)))?;
+        }
+        None => {
+            if let Some(s) = world.obstacle_sources {
+                perception.sources = s;
+            }
+        }
+    }
     let tuned;
-    let robot = match opts.detector.as_ref().or(world.detector.as_ref()) {
-        Some(d) if *d != robot.perception.detector => {
-            if !crate::perception::corners::DETECTORS.contains(&d.as_str()) {
-                return Err(RunError::Config(format!(
-                    "unknown corner detector `{d}`; use one of: {}",
-                    crate::perception::corners::DETECTORS.join(", ")
-                )));
-            }
-            let mut r = robot.clone();
-            r.perception.detector = d.clone();
-            tuned = r;
-            &tuned
-        }
-        _ => robot,
-    };
-    let tuned_flow;
-    let robot = match &opts.flow {
-        Some(f) => {
-            if f != "off" && !crate::perception::flow::METHODS.contains(&f.as_str()) {
-                return Err(RunError::Config(format!(
-                    "unknown optic-flow method `{f}`; use one of: {}, or off",
-                    crate::perception::flow::METHODS.join(", ")
-                )));
-            }
-            let mut r = robot.clone();
-            r.perception.flow = (f != "off").then(|| f.clone());
-            tuned_flow = r;
-            &tuned_flow
-        }
-        None => robot,
-    };
-    let tuned_sources;
-    let sources = match &opts.obstacle_sources {
-        Some(o) => Some(
-            crate::perception::ObstacleSources::by_name(o)
-                .ok_or_else(|| RunError::Config(crate::perception::ObstacleSources::unknown(o)))?,
-        ),
-        None => world.obstacle_sources,
-    };
-    let robot = match sources {
-        Some(s) if s != robot.perception.sources => {
-            let mut r = robot.clone();
-            r.perception.sources = s;
-            tuned_sources = r;
-            &tuned_sources
-        }
-        _ => robot,
+    let robot = if perception != robot.perception {
+        let mut r = robot.clone();
+        r.perception = perception;
+        tuned = r;
+        &tuned
+    } else {
+        robot
     };
     let control_every = steps_per(world.step_hz, robot.control.rate_hz).ok_or_else(|| {
         RunError::Config(format!(
@@ -352,14 +343,16 @@ pub fn run_with(
             if let Some(r) = recorder.as_mut() {
                 r.stereo(&capture);
             }
-            if !opts.blind {
-                obs.stereo = Some(capture.images.clone());
-            }
             if sink.is_some() {
                 // Handed on after the tick that takes this pair, with the estimate that tick
                 // places it with (before it, the estimate lags by a control period: 5 cm at
-                // 1 m/s).
+                // 1 m/s); the stack then gets a copy of the images.
+                if !opts.blind {
+                    obs.stereo = Some(capture.images.clone());
+                }
                 pending = Some((capture, sim.truth().pose));
+            } else if !opts.blind {
+                obs.stereo = Some(capture.images);
             }
         }
         if !sim.step_index().is_multiple_of(control_every) {

@@ -79,11 +79,30 @@ pub struct Prediction {
     pub s: Matrix2<f64>,
     /// Its inverse (infinite distances where `s` is singular).
     s_inv: Option<Matrix2<f64>>,
+    /// The state's part of `s` (`s` less the pixel noise).
+    hph: Matrix2<f64>,
     /// d(pixel)/d(state).
     h: Matrix2x3<f64>,
 }
 
 impl Prediction {
+    fn new(px: Vector2<f64>, hph: Matrix2<f64>, h: Matrix2x3<f64>, sigma_px: f64) -> Prediction {
+        let s = hph + Matrix2::identity() * (sigma_px * sigma_px);
+        Prediction {
+            px,
+            s,
+            s_inv: s.try_inverse(),
+            hph,
+            h,
+        }
+    }
+
+    /// The same prediction with another pixel noise (the search allows for the pose's error,
+    /// the update does not): what [`PointFilter::predict`] would give from the same camera.
+    pub fn with_pixel_noise(&self, sigma_px: f64) -> Prediction {
+        Prediction::new(self.px, self.hph, self.h, sigma_px)
+    }
+
     /// Squared Mahalanobis distance of a candidate pixel from the prediction.
     pub fn distance2(&self, px: [f64; 2]) -> f64 {
         let r = Vector2::new(px[0], px[1]) - self.px;
@@ -263,13 +282,8 @@ impl PointFilter {
         // dq/d(a, b, ρ) = [R e_x, R e_y, t].
         let dq = Matrix3::from_columns(&[r.column(0).into_owned(), r.column(1).into_owned(), t]);
         let h = dpdq * dq;
-        let s = h * self.p * h.transpose() + Matrix2::identity() * (sigma_px * sigma_px);
-        Some(Prediction {
-            px,
-            s,
-            s_inv: s.try_inverse(),
-            h,
-        })
+        let hph = h * self.p * h.transpose();
+        Some(Prediction::new(px, hph, h, sigma_px))
     }
 
     /// The pixel of the point from `camera` and its derivative with respect to a small
@@ -696,12 +710,7 @@ mod tests {
                 .filter_map(|(c, d)| {
                     let d = d.clone()?;
                     let px = Vector2::new(c.x as f64 + 3.4 + 1.5, c.y as f64 - 2.1 - 0.0);
-                    let pred = Prediction {
-                        px,
-                        s: Matrix2::identity() * 16.0,
-                        s_inv: Some(Matrix2::identity() / 16.0),
-                        h: Matrix2x3::zeros(),
-                    };
+                    let pred = Prediction::new(px, Matrix2::zeros(), Matrix2x3::zeros(), 4.0);
                     Some((Some(pred), d))
                 })
                 .collect();

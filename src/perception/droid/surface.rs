@@ -189,14 +189,8 @@ impl Surface {
             camera[0] + params.seed_ahead * fw.x,
             camera[1] + params.seed_ahead * fw.y,
         ];
-        let under = |f: &Facet| {
-            let q = f.v.map(|i| vertices[i].p);
-            let side = |a: [f64; 3], b: [f64; 3]| {
-                (b[0] - a[0]) * (ahead[1] - a[1]) - (b[1] - a[1]) * (ahead[0] - a[0])
-            };
-            let s = [side(q[0], q[1]), side(q[1], q[2]), side(q[2], q[0])];
-            s.iter().all(|&x| x >= 0.0) || s.iter().all(|&x| x <= 0.0)
-        };
+        let under =
+            |f: &Facet| in_triangle(f.v.map(|i| [vertices[i].p[0], vertices[i].p[1]]), ahead);
         let centroid_d2 = |f: &Facet| {
             let c = f.v.iter().fold([0.0; 2], |c, &i| {
                 [c[0] + vertices[i].p[0] / 3.0, c[1] + vertices[i].p[1] / 3.0]
@@ -262,16 +256,18 @@ impl Surface {
     /// Whether image pixel `px` lies in a drivable facet, a facet not drivable, or outside the
     /// triangulation (None). A linear scan, for evaluation and pictures.
     pub fn classify(&self, px: [f64; 2]) -> Option<bool> {
-        self.facets.iter().find_map(|f| {
-            let q = f.v.map(|i| self.vertices[i].px);
-            let side = |a: [f64; 2], b: [f64; 2]| {
-                (b[0] - a[0]) * (px[1] - a[1]) - (b[1] - a[1]) * (px[0] - a[0])
-            };
-            let s = [side(q[0], q[1]), side(q[1], q[2]), side(q[2], q[0])];
-            let inside = s.iter().all(|&x| x >= 0.0) || s.iter().all(|&x| x <= 0.0);
-            inside.then_some(f.drivable)
-        })
+        self.facets
+            .iter()
+            .find_map(|f| in_triangle(f.v.map(|i| self.vertices[i].px), px).then_some(f.drivable))
     }
+}
+
+/// Whether `p` lies in the triangle `q` (on its edges included), whichever its winding.
+pub fn in_triangle(q: [[f64; 2]; 3], p: [f64; 2]) -> bool {
+    let side =
+        |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+    let s = [side(q[0], q[1]), side(q[1], q[2]), side(q[2], q[0])];
+    s.iter().all(|&x| x >= 0.0) || s.iter().all(|&x| x <= 0.0)
 }
 
 #[cfg(test)]
@@ -307,19 +303,16 @@ mod tests {
             .iter_mut()
             .enumerate()
             .for_each(|(i, v)| *v = i as f32);
-        Track {
+        let mut t = Track::new(
             id,
             filter,
-            desc: Description::of(&img, 8.0, 8.0).expect("textured"),
-            visible: true,
-            missed: 0,
-            seen: 10,
+            Description::of(&img, 8.0, 8.0).expect("textured"),
             px,
-            from_stereo: true,
-            born: 0,
-            first_px: px,
-            innovation: 2.0,
-        }
+            true,
+            0,
+        );
+        t.seen = 10;
+        t
     }
 
     /// A floor grid in front of the camera with a box standing on it to the right: the drivable

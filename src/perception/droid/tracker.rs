@@ -175,6 +175,31 @@ pub struct Track {
 }
 
 impl Track {
+    /// A point at its first sighting `px` in frame `born`: visible, seen once, its innovation
+    /// mean at the 2 a consistent filter has.
+    pub fn new(
+        id: u64,
+        filter: PointFilter,
+        desc: Description,
+        px: [f64; 2],
+        from_stereo: bool,
+        born: u64,
+    ) -> Track {
+        Track {
+            id,
+            filter,
+            desc,
+            visible: true,
+            missed: 0,
+            seen: 1,
+            px,
+            from_stereo,
+            born,
+            first_px: px,
+            innovation: 2.0,
+        }
+    }
+
     /// The world position and its covariance, if the point is in front of its anchor.
     pub fn estimate(&self) -> Option<(Point3<f64>, Matrix3<f64>)> {
         Some((self.filter.position()?, self.filter.position_covariance()?))
@@ -365,44 +390,44 @@ impl Droid {
         } else {
             *world_from_camera
         };
+        let refined = camera != *world_from_camera;
         let world_from_camera = &camera;
         self.camera = camera;
         let p = &self.params;
-        // 5. Update, visibility, drop.
-        let preds: Vec<_> = self
-            .tracks
-            .iter()
-            .zip(&preds)
-            .map(|(t, pr)| {
-                pr.and_then(|_| t.filter.predict(&self.k, world_from_camera, p.sigma_px))
-            })
-            .collect();
+        let k = self.k;
+        // 5. Update, visibility, drop. A matched point's prediction with the update's pixel
+        // noise: from the search's own where the camera pose was not refined.
         let mut taken = vec![false; corners.len()];
         let mut innovation = 0.0;
         for ((t, pr), m) in self.tracks.iter_mut().zip(&preds).zip(&found) {
-            match (pr, m) {
-                (Some(pr), Some(k)) => {
-                    let (c, d) = &described[*k];
+            let upd = match pr {
+                Some(_) if refined => t.filter.predict(&k, world_from_camera, p.sigma_px),
+                Some(pr) => Some(pr.with_pixel_noise(p.sigma_px)),
+                None => None,
+            };
+            match (upd, m) {
+                (Some(upd), Some(ci)) => {
+                    let (c, d) = &described[*ci];
                     let px = [c.x as f64, c.y as f64];
-                    if let Some(d2) = t.filter.update(pr, px) {
+                    if let Some(d2) = t.filter.update(&upd, px) {
                         innovation += d2;
                         stats.matched += 1;
                         // An exponential mean over about `quality_frames` matches, from 2.
                         let a = 1.0 / p.quality_frames.max(1) as f64;
                         t.innovation += a * (d2 - t.innovation);
                     }
-                    taken[*k] = true;
+                    taken[*ci] = true;
                     t.desc = d.clone().unwrap_or_else(|| t.desc.clone());
                     t.visible = true;
                     t.missed = 0;
                     t.seen += 1;
                     t.px = px;
                 }
-                _ => {
+                (upd, _) => {
                     t.visible = false;
                     t.missed += 1;
-                    if let Some(pr) = pr {
-                        t.px = [pr.px.x, pr.px.y];
+                    if let Some(upd) = upd {
+                        t.px = [upd.px.x, upd.px.y];
                     }
                 }
             }
@@ -461,19 +486,14 @@ impl Droid {
             filter.anchor_sigma = p.anchor_sigma;
             stats.spawned += 1;
             stats.spawned_stereo += usize::from(seed.is_some());
-            self.tracks.push(Track {
-                id: self.next_id,
+            self.tracks.push(Track::new(
+                self.next_id,
                 filter,
-                desc: d.clone(),
-                visible: true,
-                missed: 0,
-                seen: 1,
+                d.clone(),
                 px,
-                from_stereo: seed.is_some(),
-                born: self.frames,
-                first_px: px,
-                innovation: 2.0,
-            });
+                seed.is_some(),
+                self.frames,
+            ));
             self.next_id += 1;
         }
         stats.points = self.tracks.len();
@@ -514,19 +534,9 @@ mod tests {
             let z = 2.0 + (i % 7) as f64;
             let mut f = PointFilter::from_stereo(&K, anchor, px, 0.3, z, 0.01);
             f.p *= 1e-4;
-            droid.tracks.push(Track {
-                id: i,
-                filter: f,
-                desc: desc.clone(),
-                visible: true,
-                missed: 0,
-                seen: 10,
-                px,
-                from_stereo: true,
-                born: 0,
-                first_px: px,
-                innovation: 2.0,
-            });
+            let mut t = Track::new(i, f, desc.clone(), px, true, 0);
+            t.seen = 10;
+            droid.tracks.push(t);
         }
         let truth = Isometry3::from_parts(
             Translation3::new(0.1, 0.02, 0.5),
