@@ -1149,8 +1149,9 @@ fn corners_cmd(
         img.height
     );
     if repeat > 1 {
+        let fastest = ms.iter().copied().fold(f64::INFINITY, f64::min);
         println!(
-            "median {:.3} ms over {repeat} runs ({})",
+            "median {:.3} ms over {repeat} runs, fastest {fastest:.3} ms ({})",
             median(ms),
             det.name()
         );

@@ -14,6 +14,7 @@ pub mod droid;
 pub mod edges;
 pub mod flow;
 pub mod image;
+pub mod simd;
 pub mod stereo;
 
 /// Which perception feeds the navigator's obstacle layer.

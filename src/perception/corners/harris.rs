@@ -4,8 +4,9 @@
 //! suppression over 3 x 3; subpixel position from a quadratic fit of the response; a cap on the
 //! count with spatial spread.
 
-use super::{Corner, CornerDetector, finish, maxima_3x3, vmax};
-use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
+use super::{Corner, CornerDetector, finish, maxima_3x3};
+use crate::perception::image::{Gaussian, ImageF32};
+use crate::perception::simd::{self, AlignedBuf, Lanes};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Response {
@@ -62,41 +63,43 @@ pub struct Harris {
     pub params: HarrisParams,
     gd: Gaussian,
     gi: Gaussian,
-    smooth: ImageF32,
-    tmp: ImageF32,
-    gx: ImageF32,
-    gy: ImageF32,
-    xx: ImageF32,
-    yy: ImageF32,
-    xy: ImageF32,
+    rows: Rows,
     response: ImageF32,
     /// The largest response of the last image, found while it was computed.
     max_response: f32,
-    /// Padded product rows and column accumulators of the integration passes.
-    rows: Vec<f32>,
-    acc: Vec<f32>,
     /// 1 where the pixel passes the edge test.
     edge_ok: Vec<u8>,
 }
 
+/// The rolling rows of the streaming response: only the rows the next output row needs are kept,
+/// so the whole working set stays in the core's cache.
+#[derive(Default)]
+struct Rows {
+    /// The input row padded by the σ_d radius (edge pixels repeated).
+    pad: AlignedBuf,
+    /// A ring of 2 r_d + 1 rows blurred along the row.
+    t: AlignedBuf,
+    /// A ring of three σ_d-smoothed rows.
+    s: AlignedBuf,
+    /// The three gradient products of two rows, each padded by the σ_i radius.
+    prod: AlignedBuf,
+    /// A ring of 2 r_i + 1 rows of the products integrated along the row, each `[xx | yy | xy]`.
+    h: AlignedBuf,
+    /// One row of the three fully integrated products, `[xx | yy | xy]`.
+    acc: AlignedBuf,
+    /// Where each image row's slot starts in `t`, then in `h`.
+    slots: Vec<usize>,
+}
+
 impl Harris {
     pub fn new(params: HarrisParams) -> Harris {
-        let e = || ImageF32::new(1, 1);
         Harris {
             gd: Gaussian::new(params.sigma_d.max(0.1)),
             gi: Gaussian::new(params.sigma_i.max(0.1)),
             params,
-            smooth: e(),
-            tmp: e(),
-            gx: e(),
-            gy: e(),
-            xx: e(),
-            yy: e(),
-            xy: e(),
-            response: e(),
+            rows: Rows::default(),
+            response: ImageF32::new(1, 1),
             max_response: f32::MIN,
-            rows: Vec::new(),
-            acc: Vec::new(),
             edge_ok: Vec::new(),
         }
     }
@@ -106,129 +109,591 @@ impl Harris {
         &self.response
     }
 
-    /// The response image, in three streaming passes: gradients of the σ_d-smoothed image; the
-    /// three products formed on the fly and integrated along rows (the symmetric kernel folded,
-    /// half the multiplies); the integration down the columns fused with the response and the
-    /// edge test, so the smoothed products are never stored.
+    /// The response image and the edge flags, streamed row by row on the CPU's widest lanes.
     fn compute_response(&mut self, img: &ImageF32) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.compute_response_avx2(img) };
-        }
-        self.compute_response_impl(img)
+        self.compute_response_on(img, simd::best_path())
     }
 
-    /// The loops compiled for AVX2 (multiplies and adds only, no FMA: bit-identical results).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn compute_response_avx2(&mut self, img: &ImageF32) {
-        self.compute_response_impl(img)
-    }
-
-    #[inline(always)]
-    fn compute_response_impl(&mut self, img: &ImageF32) {
+    fn compute_response_on(&mut self, img: &ImageF32, path: simd::Path) {
         let (w, h) = (img.width, img.height);
-        if self.params.sigma_d > 0.0 {
-            gaussian_blur(img, &self.gd, &mut self.tmp, &mut self.smooth);
-            gradients(&self.smooth, &mut self.gx, &mut self.gy);
-        } else {
-            gradients(img, &mut self.gx, &mut self.gy);
-        }
-        let r = self.gi.radius;
-        let wts = &self.gi.weights;
-        for b in [&mut self.xx, &mut self.yy, &mut self.xy] {
-            b.reshape(w, h);
-        }
-        let pad = w + 2 * r;
-        self.rows.resize(3 * pad, 0.0);
-        let (pxx, rest) = self.rows.split_at_mut(pad);
-        let (pyy, pxy) = rest.split_at_mut(pad);
-        for y in 0..h {
-            let (gx, gy) = (self.gx.row(y), self.gy.row(y));
-            for (((a, b), c), (&p, &q)) in pxx[r..r + w]
-                .iter_mut()
-                .zip(pyy[r..r + w].iter_mut())
-                .zip(pxy[r..r + w].iter_mut())
-                .zip(gx.iter().zip(gy))
-            {
-                *a = p * p;
-                *b = q * q;
-                *c = p * q;
-            }
-            for (buf, out) in [
-                (&mut *pxx, &mut self.xx),
-                (&mut *pyy, &mut self.yy),
-                (&mut *pxy, &mut self.xy),
-            ] {
-                let (first, last) = (buf[r], buf[r + w - 1]);
-                buf[..r].fill(first);
-                buf[r + w..].fill(last);
-                let o = out.row_mut(y);
-                let w0 = wts[r];
-                for (ov, &c) in o.iter_mut().zip(&buf[r..r + w]) {
-                    *ov = w0 * c;
-                }
-                for k in 1..=r {
-                    let wk = wts[r + k];
-                    for ((ov, &a), &b) in o
-                        .iter_mut()
-                        .zip(&buf[r + k..r + k + w])
-                        .zip(&buf[r - k..r - k + w])
-                    {
-                        *ov += wk * (a + b);
-                    }
-                }
-            }
-        }
         self.response.reshape(w, h);
         self.edge_ok.resize(w * h, 0);
-        self.acc.resize(3 * w, 0.0);
-        let (sa, rest) = self.acc.split_at_mut(w);
-        let (sb, sc) = rest.split_at_mut(w);
-        let resp = self.params.response;
-        let iso = self.params.min_isotropy;
-        let mut max = f32::MIN;
-        for y in 0..h {
-            for (acc, src) in [
-                (&mut *sa, &self.xx),
-                (&mut *sb, &self.yy),
-                (&mut *sc, &self.xy),
-            ] {
-                let w0 = wts[r];
-                for (o, &v) in acc.iter_mut().zip(src.row(y)) {
-                    *o = w0 * v;
-                }
-                for k in 1..=r {
-                    let wk = wts[r + k];
-                    let (ya, yb) = (y.saturating_sub(k), (y + k).min(h - 1));
-                    for ((o, &a), &b) in acc.iter_mut().zip(src.row(ya)).zip(src.row(yb)) {
-                        *o += wk * (a + b);
-                    }
-                }
+        let blur = self.params.sigma_d > 0.0;
+        let k = Kernel {
+            // The folded kernels: the centre weight, then one weight a distance.
+            wd: self.gd.weights[self.gd.radius..].to_vec(),
+            wi: self.gi.weights[self.gi.radius..].to_vec(),
+            blur,
+            response: self.params.response,
+            iso: self.params.min_isotropy,
+        };
+        let out = Out {
+            response: &mut self.response,
+            flags: &mut self.edge_ok,
+        };
+        self.max_response = match path {
+            #[cfg(target_arch = "x86_64")]
+            simd::Path::Avx512 => {
+                // SAFETY: best_path only says Avx512 on a CPU with AVX-512F.
+                unsafe { response_avx512(img, &k, &mut self.rows, out) }
             }
-            let out = &mut self.response.data[y * w..(y + 1) * w];
-            let flags = &mut self.edge_ok[y * w..(y + 1) * w];
-            for ((((o, f), &a), &b), &c) in out
-                .iter_mut()
-                .zip(flags.iter_mut())
-                .zip(&*sa)
-                .zip(&*sb)
-                .zip(&*sc)
-            {
-                let det = a * b - c * c;
-                let tr = a + b;
-                *o = match resp {
-                    Response::Harmonic => det / (tr + 1e-6),
-                    Response::DetMinusKTrace { k } => det - k * tr * tr,
-                };
-                // The edge test, applied to the maxima after suppression.
-                *f = (det >= iso * tr * tr) as u8;
+            #[cfg(target_arch = "x86_64")]
+            simd::Path::Avx2 => {
+                // SAFETY: best_path only says Avx2 on a CPU with AVX2.
+                unsafe { response_avx2(img, &k, &mut self.rows, out) }
             }
-            max = max.max(vmax(out));
-        }
-        self.max_response = max;
+            #[cfg(target_arch = "x86_64")]
+            simd::Path::Sse2 => response_sized::<simd::Sse2>(img, &k, &mut self.rows, out),
+            _ => response_sized::<f32>(img, &k, &mut self.rows, out),
+        };
     }
+}
+
+/// What the response kernel computes.
+struct Kernel {
+    /// σ_d's folded weights (centre first) and whether to smooth at all.
+    wd: Vec<f32>,
+    blur: bool,
+    /// σ_i's folded weights.
+    wi: Vec<f32>,
+    response: Response,
+    iso: f32,
+}
+
+struct Out<'a> {
+    response: &'a mut ImageF32,
+    flags: &'a mut [u8],
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn response_avx512(img: &ImageF32, k: &Kernel, rows: &mut Rows, out: Out) -> f32 {
+    response_sized::<simd::Avx512>(img, k, rows, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn response_avx2(img: &ImageF32, k: &Kernel, rows: &mut Rows, out: Out) -> f32 {
+    response_sized::<simd::Avx2>(img, k, rows, out)
+}
+
+/// The kernel with the default radii (σ_d 0.7 → 3, σ_i 1.5 → 5) fixed at compile time, so that
+/// its tap loops unroll and the weights stay in registers; any other radii at run time.
+#[inline(always)]
+fn response_sized<V: Lanes>(img: &ImageF32, k: &Kernel, rows: &mut Rows, out: Out) -> f32 {
+    match (k.wd.len() - 1, k.wi.len() - 1) {
+        (3, 5) => response_rows::<V, 3, 5>(img, k, rows, out),
+        _ => response_rows::<V, 0, 0>(img, k, rows, out),
+    }
+}
+
+/// The radius: `R` when it is fixed (not 0), else the run-time `r`.
+#[inline(always)]
+fn radius<const R: usize>(r: usize) -> usize {
+    if R == 0 { r } else { R }
+}
+
+/// Output columns a strip: its rolling rows (about 200 bytes a column) then fit the core's
+/// 48 KiB L1 cache. With whole 640-pixel rows the ring of integrated rows alone is 84 KiB, and
+/// the integration down the columns ran at the speed of the L2 cache (2.4x slower).
+const STRIP: usize = 128;
+
+/// The response in one streaming pass over the image, in strips of [`STRIP`] columns. Each
+/// row of a strip goes through: the σ_d blur along the row, then down the columns of the last
+/// 2 r_d + 1 such rows; central-difference gradients and their three products; the σ_i
+/// integration along the row, then down the columns of the last 2 r_i + 1 integrated rows,
+/// fused with the response, the edge test and the running maximum. A strip computes the
+/// smoothing and the products r_i + 1 columns beyond its edges, so that it gives the same bits
+/// as whole rows. Borders repeat the edge pixel (rows and columns), as a separable filter of
+/// the clamped image does. Every filter is the symmetric kernel folded: w0 c + Σ w_k (a_k +
+/// b_k). `RD` and `RI` are the radii if fixed at compile time (0: read from `k`). Returns the
+/// largest response.
+#[inline(always)]
+fn response_rows<V: Lanes, const RD: usize, const RI: usize>(
+    img: &ImageF32,
+    k: &Kernel,
+    rows: &mut Rows,
+    mut out: Out,
+) -> f32 {
+    let (rd, ri) = (k.wd.len() - 1, k.wi.len() - 1);
+    assert!((RD == 0 || RD == rd) && (RI == 0 || RI == ri));
+    let mut vmax = V::splat(f32::MIN);
+    let mut smax = f32::MIN;
+    let mut x0 = 0;
+    while x0 < img.width {
+        let x1 = (x0 + STRIP).min(img.width);
+        let (m, sm) = response_strip::<V, RD, RI>(img, k, rows, &mut out, x0..x1);
+        vmax = vmax.max(m);
+        smax = smax.max(sm);
+        x0 = x1;
+    }
+    vmax.hmax().max(smax)
+}
+
+/// The response of the columns `cols` of every row (see [`response_rows`]).
+#[inline(always)]
+fn response_strip<V: Lanes, const RD: usize, const RI: usize>(
+    img: &ImageF32,
+    k: &Kernel,
+    rows: &mut Rows,
+    out: &mut Out,
+    cols: std::ops::Range<usize>,
+) -> (V, f32) {
+    let (w, h) = (img.width, img.height);
+    let (x0, x1) = (cols.start, cols.end);
+    let n = x1 - x0;
+    let (rd, ri) = (radius::<RD>(k.wd.len() - 1), radius::<RI>(k.wi.len() - 1));
+    let (nt, nh) = (2 * rd + 1, 2 * ri + 1);
+    // The smoothed columns [sa, sb) give the gradients of the product columns [pa, pb).
+    let (sa, sb) = (x0.saturating_sub(ri + 1), (x1 + ri + 1).min(w));
+    let (pa, pb) = (x0.saturating_sub(ri), (x1 + ri).min(w));
+    let ns = sb - sa;
+    // Every row starts on a cache line; a padded row's first pixel does too, after `lead`
+    // floats of which the last r hold the pixels before it.
+    let (ts, hs) = (simd::round_to_line(ns), simd::round_to_line(n));
+    let (lead_d, lead_i) = (simd::round_to_line(rd), simd::round_to_line(ri));
+    let (wp, wq) = (
+        simd::round_to_line(lead_d + ns + rd),
+        simd::round_to_line(lead_i + n + ri),
+    );
+    let Rows {
+        pad,
+        t,
+        s,
+        prod,
+        h: hr,
+        acc,
+        slots,
+    } = rows;
+    for (b, len) in [
+        (&mut *pad, wp),
+        (&mut *t, nt * ts),
+        (&mut *s, 3 * ts),
+        (&mut *prod, 2 * 3 * wq),
+        (&mut *hr, nh * 3 * hs),
+        (&mut *acc, 3 * hs),
+    ] {
+        b.reserve_floats(len);
+    }
+    let (pad, t, s) = (pad.as_mut_slice(), t.as_mut_slice(), s.as_mut_slice());
+    let (prod, hr, acc) = (prod.as_mut_slice(), hr.as_mut_slice(), acc.as_mut_slice());
+    let (td, ti) = (Taps::<V>::new(&k.wd), Taps::<V>::new(&k.wi));
+    // Where each image row's slot starts in the two rings.
+    slots.clear();
+    slots.extend((0..h).map(|i| (i % nt) * ts));
+    slots.extend((0..h).map(|i| (i % nh) * 3 * hs));
+    let (t_slots, h_slots) = slots.split_at(h);
+    let (mut next_t, mut next_s, mut next_p, mut next_h) = (0usize, 0usize, 0usize, 0usize);
+    let mut vmax = V::splat(f32::MIN);
+    let mut smax = f32::MIN;
+    // The product rows of column c at lead_i + c − x0, for c in [x0 − ri, x1 + ri).
+    let span = lead_i - ri..lead_i + n + ri;
+    let first = ri - (x0 - pa);
+    let m = pb - pa;
+    for y in 0..h {
+        while next_h <= (y + ri).min(h - 1) {
+            let j = next_h;
+            // The products are made a row ahead of their integration along the row, which
+            // reads them at unaligned offsets: a load that straddles stores still in flight
+            // waits for them to reach the cache.
+            while next_p <= (j + 1).min(h - 1) {
+                let jp = next_p;
+                while k.blur && next_s <= (jp + 1).min(h - 1) {
+                    while next_t <= (next_s + rd).min(h - 1) {
+                        // Row next_t blurred along the row into its ring slot: the input
+                        // columns [sa − rd, sb + rd), the image's edge pixel beyond it.
+                        let src = img.row(next_t);
+                        let slot = (next_t % nt) * ts;
+                        let dst = &mut t[slot..slot + ns];
+                        if sa >= rd && sb + rd <= w {
+                            fold_rows::<V, RD, 1>([&src[sa - rd..sb + rd]], rd, [dst], &td);
+                        } else {
+                            let p = &mut pad[lead_d - rd..lead_d + ns + rd];
+                            let (c0, c1) = (sa.saturating_sub(rd), (sb + rd).min(w));
+                            let before = rd - (sa - c0);
+                            p[before..before + c1 - c0].copy_from_slice(&src[c0..c1]);
+                            p[..before].fill(src[0]);
+                            p[before + c1 - c0..].fill(src[w - 1]);
+                            fold_rows::<V, RD, 1>([&*p], rd, [dst], &td);
+                        }
+                        next_t += 1;
+                    }
+                    // Row next_s blurred down the columns.
+                    let win = Window::new(t, t_slots, next_s, rd, ns);
+                    let slot = (next_s % 3) * ts;
+                    fold_column::<V, RD>(&win, 0, &mut s[slot..slot + ns], &td);
+                    next_s += 1;
+                }
+                // Row jp's gradients and products.
+                let smooth = |j: usize| -> &[f32] {
+                    if k.blur {
+                        &s[(j % 3) * ts..(j % 3) * ts + ns]
+                    } else {
+                        &img.row(j)[sa..sb]
+                    }
+                };
+                let (ya, yb, scale) = if jp == 0 {
+                    (0, 1, 1.0)
+                } else if jp == h - 1 {
+                    (h - 2, h - 1, 1.0)
+                } else {
+                    (jp - 1, jp + 1, 0.5)
+                };
+                let slot = &mut prod[(jp % 2) * 3 * wq..(jp % 2 + 1) * 3 * wq];
+                let (pxx, rest) = slot.split_at_mut(wq);
+                let (pyy, pxy) = rest.split_at_mut(wq);
+                let (pxx, pyy, pxy) = (
+                    &mut pxx[span.clone()],
+                    &mut pyy[span.clone()],
+                    &mut pxy[span.clone()],
+                );
+                products::<V>(
+                    [smooth(ya), smooth(jp), smooth(yb)],
+                    (pa - sa, pa == 0, pb == w),
+                    scale,
+                    [
+                        &mut pxx[first..first + m],
+                        &mut pyy[first..first + m],
+                        &mut pxy[first..first + m],
+                    ],
+                );
+                for p in [pxx, pyy, pxy] {
+                    // Beyond the image's edge, its edge column's product.
+                    let (l, r) = (p[first], p[first + m - 1]);
+                    p[..first].fill(l);
+                    p[first + m..].fill(r);
+                }
+                next_p += 1;
+            }
+            // Row j's products integrated along the row.
+            let src = &prod[(j % 2) * 3 * wq..(j % 2 + 1) * 3 * wq];
+            let (pxx, pyy, pxy) = (
+                &src[span.clone()],
+                &src[wq + span.start..wq + span.end],
+                &src[2 * wq + span.start..2 * wq + span.end],
+            );
+            let slot = (j % nh) * 3 * hs;
+            let (hxx, rest) = hr[slot..slot + 3 * hs].split_at_mut(hs);
+            let (hyy, hxy) = rest.split_at_mut(hs);
+            let (hxx, hyy, hxy) = (&mut hxx[..n], &mut hyy[..n], &mut hxy[..n]);
+            fold_rows::<V, RI, 3>([pxx, pyy, pxy], ri, [hxx, hyy, hxy], &ti);
+            next_h += 1;
+        }
+        // Row y: the integration down the columns, the response and the edge test.
+        let win = Window::new(hr, h_slots, y, ri, 3 * hs);
+        let resp = &mut out.response.data[y * w + x0..y * w + x1];
+        let flags = &mut out.flags[y * w + x0..y * w + x1];
+        let (m, sm) = response_row::<V, RI>(&win, n, hs, (k, &ti), &mut acc[..3 * hs], resp, flags);
+        vmax = vmax.max(m);
+        smax = smax.max(sm);
+    }
+    (vmax, smax)
+}
+
+/// `dst[x] = w0 src[r + x] + Σ_k w_k (src[r + x + k] + src[r + x − k])` for each of `C`
+/// channels at once: each `src` is its row padded by `r` each side, `wts` the folded weights
+/// (centre first).
+#[inline(always)]
+fn fold_rows<V: Lanes, const R: usize, const C: usize>(
+    src: [&[f32]; C],
+    r: usize,
+    mut dst: [&mut [f32]; C],
+    taps: &Taps<V>,
+) {
+    let r = radius::<R>(r);
+    let n = dst[0].len();
+    assert!(taps.r == r);
+    for c in 0..C {
+        assert!(src[c].len() >= n + 2 * r && dst[c].len() == n);
+    }
+    let p: [*const f32; C] = std::array::from_fn(|c| src[c].as_ptr());
+    let o: [*mut f32; C] = std::array::from_fn(|c| dst[c].as_mut_ptr());
+    let (wv, w1) = (&taps.v, &taps.s);
+    // SAFETY: x + N <= n and k <= r keep every load inside its src (length n + 2r) and every
+    // store inside its dst; so does the last, overlapping vector, or else one lane at a time.
+    unsafe {
+        let mut x = 0;
+        while x + V::N <= n {
+            for c in 0..C {
+                fold_row_at::<V, R>(p[c].add(r + x), o[c].add(x), r, wv);
+            }
+            x += V::N;
+        }
+        if x < n && n >= V::N {
+            // The last vector overlaps the one before: the same values again.
+            let x = n - V::N;
+            for c in 0..C {
+                fold_row_at::<V, R>(p[c].add(r + x), o[c].add(x), r, wv);
+            }
+        } else {
+            while x < n {
+                for c in 0..C {
+                    fold_row_at::<f32, R>(p[c].add(r + x), o[c].add(x), r, w1);
+                }
+                x += 1;
+            }
+        }
+    }
+}
+
+/// A filter's folded weights (centre first), one vector each, made once a strip for the tap
+/// loops to keep in registers; `s` the same as scalars for the loops' tails.
+struct Taps<V> {
+    v: [V; MAX_RADIUS + 1],
+    s: [f32; MAX_RADIUS + 1],
+    r: usize,
+}
+
+impl<V: Lanes> Taps<V> {
+    #[inline(always)]
+    fn new(wts: &[f32]) -> Taps<V> {
+        assert!(!wts.is_empty() && wts.len() <= MAX_RADIUS + 1);
+        let s = std::array::from_fn(|k| wts.get(k).copied().unwrap_or(0.0));
+        Taps {
+            v: s.map(V::splat),
+            s,
+            r: wts.len() - 1,
+        }
+    }
+}
+
+/// # Safety
+/// `c − r .. c + r + N` readable, `o .. o + N` writable.
+#[inline(always)]
+unsafe fn fold_row_at<V: Lanes, const R: usize>(
+    c: *const f32,
+    o: *mut f32,
+    r: usize,
+    wv: &[V; MAX_RADIUS + 1],
+) {
+    let r = radius::<R>(r);
+    unsafe {
+        let mut acc = wv[0].mul(V::load(c));
+        // An index loop: the iterator adapters (`skip`, `take`) are functions of their own
+        // that are not inlined into the AVX code, which ran the whole detector 1.7x slower.
+        #[allow(clippy::needless_range_loop)]
+        for k in 1..=r {
+            let pair = V::load(c.add(k)).add(V::load(c.sub(k)));
+            acc = acc.add(wv[k].mul(pair));
+        }
+        acc.store(o);
+    }
+}
+
+/// `dst = w0 row(0) + Σ_k w_k (row(−k) + row(k))` over the rows of `win`, from column `off`.
+#[inline(always)]
+fn fold_column<V: Lanes, const R: usize>(
+    win: &Window,
+    off: usize,
+    dst: &mut [f32],
+    taps: &Taps<V>,
+) {
+    let r = radius::<R>(taps.r);
+    let n = dst.len();
+    assert!(win.r == r && off + n <= win.len);
+    let (wv, w1) = (&taps.v, &taps.s);
+    let o = dst.as_mut_ptr();
+    // SAFETY: every row of the window has win.len readable floats (Window::new); off + x + N
+    // <= off + n <= win.len, then one lane at a time.
+    unsafe {
+        let mut x = 0;
+        while x + V::N <= n {
+            fold_column_at::<V, R>(&win.ptrs, r, off + x, wv).store(o.add(x));
+            x += V::N;
+        }
+        if x < n && n >= V::N {
+            // The last vector overlaps the one before: the same values again.
+            let x = n - V::N;
+            fold_column_at::<V, R>(&win.ptrs, r, off + x, wv).store(o.add(x));
+        } else {
+            while x < n {
+                fold_column_at::<f32, R>(&win.ptrs, r, off + x, w1).store(o.add(x));
+                x += 1;
+            }
+        }
+    }
+}
+
+/// The 2r + 1 rows of a ring buffer round one row, clamped to the image's rows, as pointers
+/// (row c + d at `MAX_RADIUS + d`), each `len` floats long.
+struct Window {
+    ptrs: [*const f32; 2 * MAX_RADIUS + 1],
+    r: usize,
+    len: usize,
+}
+
+impl Window {
+    /// The rows round `c` of `buf`, where row i starts at `slots[i]`, `len` floats long.
+    #[inline(always)]
+    fn new(buf: &[f32], slots: &[usize], c: usize, r: usize, len: usize) -> Window {
+        assert!(r <= MAX_RADIUS && !slots.is_empty());
+        let last = slots.len() - 1;
+        let mut ptrs = [std::ptr::null::<f32>(); 2 * MAX_RADIUS + 1];
+        for d in 0..=2 * r {
+            let o = slots[(c + d).saturating_sub(r).min(last)];
+            assert!(o + len <= buf.len());
+            ptrs[MAX_RADIUS - r + d] = buf[o..].as_ptr();
+        }
+        Window { ptrs, r, len }
+    }
+}
+
+/// # Safety
+/// The rows `ptrs[MAX_RADIUS − r ..= MAX_RADIUS + r]` readable at `x .. x + N`.
+#[inline(always)]
+unsafe fn fold_column_at<V: Lanes, const R: usize>(
+    ptrs: &[*const f32; 2 * MAX_RADIUS + 1],
+    r: usize,
+    x: usize,
+    wv: &[V; MAX_RADIUS + 1],
+) -> V {
+    let r = radius::<R>(r);
+    const M: usize = MAX_RADIUS;
+    unsafe {
+        let mut acc = wv[0].mul(V::load(ptrs[M].add(x)));
+        for k in 1..=r {
+            let pair = V::load(ptrs[M - k].add(x)).add(V::load(ptrs[M + k].add(x)));
+            acc = acc.add(wv[k].mul(pair));
+        }
+        acc
+    }
+}
+
+/// The largest filter radius the column passes take (σ up to 10 px).
+const MAX_RADIUS: usize = 30;
+
+/// The gradient products of a stretch of one row: `rows` are the smoothed rows above, at and
+/// below it (the one-sided difference at the image's top and bottom, where `scale` is 1);
+/// `out` Ix², Iy², IxIy of the columns from `first` on in `rows`. Ix is the central difference
+/// (I(x+1) − I(x−1)) / 2, one-sided at the image's left and right edge, where the stretch
+/// starts (`at_left`) or ends (`at_right`).
+#[inline(always)]
+fn products<V: Lanes>(
+    rows: [&[f32]; 3],
+    (first, at_left, at_right): (usize, bool, bool),
+    scale: f32,
+    out: [&mut [f32]; 3],
+) {
+    let [up, row, down] = rows;
+    let [xx, yy, xy] = out;
+    let (m, len) = (xx.len(), row.len());
+    assert!(yy.len() == m && xy.len() == m && m >= 1 && first + m <= len && len >= 2);
+    assert!(up.len() == len && down.len() == len);
+    assert!((first >= 1 || at_left) && (first + m < len || at_right));
+    let at = |i: usize, gx: f32| {
+        let x = first + i;
+        let gy = scale * (down[x] - up[x]);
+        (gx * gx, gy * gy, gx * gy)
+    };
+    let (mut i0, mut i1) = (0, m);
+    if at_left {
+        (xx[0], yy[0], xy[0]) = at(0, row[first + 1] - row[first]);
+        i0 = 1;
+    }
+    if at_right {
+        let (i, x) = (m - 1, first + m - 1);
+        (xx[i], yy[i], xy[i]) = at(i, row[x] - row[x - 1]);
+        i1 = m - 1;
+    }
+    let (pu, pr, pd) = (up.as_ptr(), row.as_ptr(), down.as_ptr());
+    let (ox, oy, oxy) = (xx.as_mut_ptr(), yy.as_mut_ptr(), xy.as_mut_ptr());
+    #[inline(always)]
+    unsafe fn at_x<V: Lanes>(p: [*const f32; 3], o: [*mut f32; 3], x: usize, i: usize, scale: f32) {
+        unsafe {
+            let gx = V::splat(0.5).mul(V::load(p[1].add(x + 1)).sub(V::load(p[1].add(x - 1))));
+            let gy = V::splat(scale).mul(V::load(p[2].add(x)).sub(V::load(p[0].add(x))));
+            gx.mul(gx).store(o[0].add(i));
+            gy.mul(gy).store(o[1].add(i));
+            gx.mul(gy).store(o[2].add(i));
+        }
+    }
+    // SAFETY: between the one-sided ends, first + i − 1 >= 0 and first + i + 1 < len (asserted
+    // above), so every load is inside the rows; i + N <= i1 <= m keeps the stores in `out`.
+    unsafe {
+        let mut i = i0;
+        while i + V::N <= i1 {
+            at_x::<V>([pu, pr, pd], [ox, oy, oxy], first + i, i, scale);
+            i += V::N;
+        }
+        if i < i1 && i1 - i0 >= V::N {
+            // The last vector overlaps the one before: the same values again.
+            let i = i1 - V::N;
+            at_x::<V>([pu, pr, pd], [ox, oy, oxy], first + i, i, scale);
+        } else {
+            while i < i1 {
+                at_x::<f32>([pu, pr, pd], [ox, oy, oxy], first + i, i, scale);
+                i += 1;
+            }
+        }
+    }
+}
+
+/// One response row from the integrated rows `row(d)` (each `[xx | yy | xy]`, `w` wide): the
+/// integration down the columns, one channel at a time into `acc`, then the response and the
+/// edge flags. Returns the lanes' and the tail's largest response.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn response_row<V: Lanes, const R: usize>(
+    win: &Window,
+    w: usize,
+    ws: usize,
+    (k, taps): (&Kernel, &Taps<V>),
+    acc: &mut [f32],
+    resp: &mut [f32],
+    flags: &mut [u8],
+) -> (V, f32) {
+    assert!(resp.len() == w && flags.len() == w);
+    assert!(ws >= w && acc.len() == 3 * ws);
+    for (c, dst) in acc.chunks_exact_mut(ws).enumerate() {
+        fold_column::<V, R>(win, c * ws, &mut dst[..w], taps);
+    }
+    #[inline(always)]
+    unsafe fn at_x<V: Lanes>(
+        p: *const f32,
+        ws: usize,
+        x: usize,
+        k: &Kernel,
+        o: *mut f32,
+        f: *mut u8,
+    ) -> V {
+        unsafe {
+            let a = V::load(p.add(x));
+            let b = V::load(p.add(x + ws));
+            let c = V::load(p.add(x + 2 * ws));
+            let det = a.mul(b).sub(c.mul(c));
+            let tr = a.add(b);
+            let v = match k.response {
+                Response::Harmonic => det.div(tr.add(V::splat(1e-6))),
+                Response::DetMinusKTrace { k } => det.sub(V::splat(k).mul(tr).mul(tr)),
+            };
+            v.store(o.add(x));
+            // The edge test, applied to the maxima after suppression.
+            let ok = det.ge_bits(V::splat(k.iso).mul(tr).mul(tr));
+            simd::store_flags::<V>(ok, f.add(x));
+            v
+        }
+    }
+    let (p, o, f) = (acc.as_ptr(), resp.as_mut_ptr(), flags.as_mut_ptr());
+    let mut m = V::splat(f32::MIN);
+    let mut tail = f32::MIN;
+    // SAFETY: x + N <= w inside each of the three w-wide parts of acc; then one lane.
+    unsafe {
+        let mut x = 0;
+        while x + V::N <= w {
+            m = m.max(at_x::<V>(p, ws, x, k, o, f));
+            x += V::N;
+        }
+        if x < w && w >= V::N {
+            // The last vector overlaps the one before: the same values again.
+            m = m.max(at_x::<V>(p, ws, w - V::N, k, o, f));
+        } else {
+            while x < w {
+                tail = tail.max(at_x::<f32>(p, ws, x, k, o, f));
+                x += 1;
+            }
+        }
+    }
+    (m, tail)
 }
 
 impl CornerDetector for Harris {
@@ -260,6 +725,115 @@ impl CornerDetector for Harris {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::perception::image::{gaussian_blur, gradients};
+
+    /// The response and edge flags by whole-image passes, one filter at a time: the σ_d blur,
+    /// the gradients, the three products, the σ_i blur of each, the response. What the
+    /// streaming kernel must equal, bit for bit.
+    fn reference(img: &ImageF32, p: &HarrisParams) -> (Vec<f32>, Vec<u8>) {
+        let (w, h) = (img.width, img.height);
+        let (mut tmp, mut smooth) = (ImageF32::new(1, 1), ImageF32::new(1, 1));
+        let (mut gx, mut gy) = (ImageF32::new(1, 1), ImageF32::new(1, 1));
+        if p.sigma_d > 0.0 {
+            gaussian_blur(img, &Gaussian::new(p.sigma_d), &mut tmp, &mut smooth);
+        } else {
+            smooth = img.clone();
+        }
+        gradients(&smooth, &mut gx, &mut gy);
+        let gi = Gaussian::new(p.sigma_i);
+        let prod = |f: &dyn Fn(f32, f32) -> f32| {
+            let mut o = ImageF32::new(w, h);
+            for i in 0..w * h {
+                o.data[i] = f(gx.data[i], gy.data[i]);
+            }
+            let (mut t, mut s) = (ImageF32::new(1, 1), ImageF32::new(1, 1));
+            gaussian_blur(&o, &gi, &mut t, &mut s);
+            s
+        };
+        let (xx, yy, xy) = (
+            prod(&|a, _| a * a),
+            prod(&|_, b| b * b),
+            prod(&|a, b| a * b),
+        );
+        let mut resp = vec![0.0; w * h];
+        let mut flags = vec![0; w * h];
+        for i in 0..w * h {
+            let (a, b, c) = (xx.data[i], yy.data[i], xy.data[i]);
+            let det = a * b - c * c;
+            let tr = a + b;
+            resp[i] = match p.response {
+                Response::Harmonic => det / (tr + 1e-6),
+                Response::DetMinusKTrace { k } => det - k * tr * tr,
+            };
+            flags[i] = (det >= p.min_isotropy * tr * tr) as u8;
+        }
+        (resp, flags)
+    }
+
+    #[test]
+    fn streaming_response_equals_the_whole_image_passes_on_every_path() {
+        let bench = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/data/left.png");
+        let im = image::open(bench).expect("bench image").to_luma8();
+        let big = ImageF32::from_u8(im.width() as usize, im.height() as usize, im.as_raw())
+            .expect("image");
+        let small = crate::perception::corners::synthetic::checkerboard(
+            37,
+            23,
+            6.0,
+            (0.3, 0.1),
+            40.0,
+            210.0,
+        );
+        let params = [
+            HarrisParams::default(),
+            HarrisParams {
+                sigma_d: 0.0,
+                sigma_i: 2.2,
+                response: Response::DetMinusKTrace { k: 0.04 },
+                ..Default::default()
+            },
+        ];
+        let mut paths = vec![simd::Path::Scalar];
+        #[cfg(target_arch = "x86_64")]
+        {
+            paths.push(simd::Path::Sse2);
+            if std::arch::is_x86_feature_detected!("avx2") {
+                paths.push(simd::Path::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                paths.push(simd::Path::Avx512);
+            }
+        }
+        let odd = crate::perception::corners::synthetic::checkerboard(
+            131,
+            40,
+            7.0,
+            (0.6, 0.2),
+            30.0,
+            200.0,
+        );
+        for img in [&big, &small, &odd] {
+            for p in &params {
+                let (want, want_flags) = reference(img, p);
+                let want_max = want.iter().copied().fold(f32::MIN, f32::max);
+                for &path in &paths {
+                    let mut hd = Harris::new(p.clone());
+                    hd.compute_response_on(img, path);
+                    let got = &hd.response.data;
+                    let diff = (0..want.len())
+                        .filter(|&i| got[i].to_bits() != want[i].to_bits())
+                        .count();
+                    assert_eq!(
+                        diff, 0,
+                        "{path:?} on {}x{}: {diff} responses differ",
+                        img.width, img.height
+                    );
+                    assert!(hd.edge_ok == want_flags, "{path:?}: edge flags differ");
+                    assert_eq!(hd.max_response, want_max, "{path:?}: maximum");
+                }
+            }
+        }
+    }
 
     /// The synthetic checkerboard of dark 40 and light 210 whose X-junctions lie at
     /// ox + i * cell - 0.5 (pixel centres at integers).

@@ -8,7 +8,7 @@ pub mod synthetic;
 pub mod wang_brady;
 
 use super::image::ImageF32;
-pub(crate) use super::image::vmax;
+use super::simd::{self, Lanes};
 
 /// A detected corner: subpixel position (pixel centres at integers) and the detector's score.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,9 +124,65 @@ pub fn refine_forstner(
     x0: f32,
     y0: f32,
 ) -> Option<(f32, f32)> {
+    let mut c = [Corner {
+        x: x0,
+        y: y0,
+        score: 0.0,
+    }];
+    let ok = refine_slice(img, wts, radius, &mut c, simd::best_path());
+    ok[0].then_some((c[0].x, c[0].y))
+}
+
+/// [`refine_forstner`] of each corner of `cs` in place, compiled for the widest lanes `path`
+/// has (the window's sums are written lane by lane, so they vectorise; the same bits on every
+/// path). Whether each refinement succeeded.
+fn refine_slice(
+    img: &ImageF32,
+    wts: &[f32],
+    radius: isize,
+    cs: &mut [Corner],
+    path: simd::Path,
+) -> Vec<bool> {
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn avx512(img: &ImageF32, wts: &[f32], r: isize, cs: &mut [Corner]) -> Vec<bool> {
+        refine_all(img, wts, r, cs)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn avx2(img: &ImageF32, wts: &[f32], r: isize, cs: &mut [Corner]) -> Vec<bool> {
+        refine_all(img, wts, r, cs)
+    }
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: best_path only says Avx512 on a CPU with AVX-512F.
+        simd::Path::Avx512 => unsafe { avx512(img, wts, radius, cs) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: best_path only says Avx2 on a CPU with AVX2.
+        simd::Path::Avx2 => unsafe { avx2(img, wts, radius, cs) },
+        _ => refine_all(img, wts, radius, cs),
+    }
+}
+
+#[inline(always)]
+fn refine_all(img: &ImageF32, wts: &[f32], radius: isize, cs: &mut [Corner]) -> Vec<bool> {
+    // Plain loops, no iterator adapters or closures: those are functions of their own that
+    // are not compiled for the caller's instruction set unless inlined.
+    let mut ok = vec![false; cs.len()];
+    for i in 0..cs.len() {
+        if let Some((x, y)) = refine_one(img, wts, radius, cs[i].x, cs[i].y) {
+            (cs[i].x, cs[i].y) = (x, y);
+            ok[i] = true;
+        }
+    }
+    ok
+}
+
+#[inline(always)]
+fn refine_one(img: &ImageF32, wts: &[f32], radius: isize, x0: f32, y0: f32) -> Option<(f32, f32)> {
     let (w, h) = (img.width as isize, img.height as isize);
     let side = (2 * radius + 1) as usize;
-    debug_assert_eq!(wts.len(), side * side);
+    assert_eq!(wts.len(), side * side);
     if side > 16 {
         return None;
     }
@@ -146,11 +202,32 @@ pub fn refine_forstner(
         for j in 0..side {
             let v = (cy - radius) as usize + j;
             // The window's row and the rows above and below, one pixel wider each side.
-            let span = x_first - 1..x_first + side + 1;
-            let (mut up, mut row, mut down) = ([0.0f32; L + 2], [0.0f32; L + 2], [0.0f32; L + 2]);
-            up[..side + 2].copy_from_slice(&img.row(v - 1)[span.clone()]);
-            row[..side + 2].copy_from_slice(&img.row(v)[span.clone()]);
-            down[..side + 2].copy_from_slice(&img.row(v + 1)[span]);
+            // Read in place where the image holds all L + 2 columns: the lanes past the
+            // window's own are weighted 0. Copied, zero-padded, at the right edge.
+            // (A copy would be read back at offsets that straddle its stores, which stalls
+            // each load until the stores reach the cache.)
+            #[inline(always)]
+            fn lanes<'a>(
+                row: &'a [f32],
+                x_first: usize,
+                side: usize,
+                edge: &'a mut [f32; L + 2],
+            ) -> &'a [f32; L + 2] {
+                match row.get(x_first - 1..x_first + L + 1) {
+                    Some(s) => s.try_into().expect("L + 2 columns"),
+                    None => {
+                        edge[..side + 2].copy_from_slice(&row[x_first - 1..x_first + side + 1]);
+                        edge
+                    }
+                }
+            }
+            let mut edges = [[0.0f32; L + 2]; 3];
+            let [e0, e1, e2] = &mut edges;
+            let (up, row, down) = (
+                lanes(img.row(v - 1), x_first, side, e0),
+                lanes(img.row(v), x_first, side, e1),
+                lanes(img.row(v + 1), x_first, side, e2),
+            );
             let mut wt = [0.0f32; L];
             wt[..side].copy_from_slice(&wts[j * side..(j + 1) * side]);
             let pv = j as f32;
@@ -170,7 +247,13 @@ pub fn refine_forstner(
                 acc[4][i] += xy * pu[i] + yy * pv;
             }
         }
-        let [a, b, c, bx, by] = acc.map(|lanes| lanes.iter().map(|&v| v as f64).sum::<f64>());
+        let mut sums = [0.0f64; 5];
+        for (s, lanes) in sums.iter_mut().zip(&acc) {
+            for &v in lanes {
+                *s += v as f64;
+            }
+        }
+        let [a, b, c, bx, by] = sums;
         let det = a * b - c * c;
         if det <= REFINE_MIN_ISOTROPY as f64 * (a + b) * (a + b) {
             return None;
@@ -212,15 +295,9 @@ pub fn refine_weights(radius: isize, sigma: f32) -> Vec<f32> {
 /// wedges (worst error 0.64 px against Scharr's 0.43 px on the synthetic junctions).
 pub fn refine_corners(img: &ImageF32, cands: &mut Vec<Corner>) {
     let wts = refine_weights(REFINE_RADIUS, REFINE_SIGMA);
-    cands.retain_mut(
-        |c| match refine_forstner(img, &wts, REFINE_RADIUS, c.x, c.y) {
-            Some((x, y)) => {
-                (c.x, c.y) = (x, y);
-                true
-            }
-            None => false,
-        },
-    );
+    let ok = refine_slice(img, &wts, REFINE_RADIUS, cands, simd::best_path());
+    let mut flags = ok.iter();
+    cands.retain(|_| *flags.next().expect("one flag a corner"));
     suppress_duplicates(cands, 1.0);
 }
 
@@ -253,67 +330,112 @@ pub fn maxima_3x3(
     border: usize,
     keep: Option<&[u8]>,
 ) -> Vec<Corner> {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2 (checked just above).
-        return unsafe { maxima_3x3_avx2(score, thresh, border, keep) };
-    }
-    maxima_3x3_impl(score, thresh, border, keep)
+    maxima_3x3_on(score, thresh, border, keep, simd::best_path())
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn maxima_3x3_avx2(
+pub(crate) fn maxima_3x3_on(
     score: &ImageF32,
     thresh: f32,
     border: usize,
     keep: Option<&[u8]>,
+    path: simd::Path,
 ) -> Vec<Corner> {
-    maxima_3x3_impl(score, thresh, border, keep)
+    if let Some(k) = keep {
+        assert!(k.len() >= score.width * score.height);
+    }
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: best_path only says Avx512 on a CPU with AVX-512F.
+        simd::Path::Avx512 => unsafe { maxima_avx512(score, thresh, border, keep) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: best_path only says Avx2 on a CPU with AVX2.
+        simd::Path::Avx2 => unsafe { maxima_avx2(score, thresh, border, keep) },
+        #[cfg(target_arch = "x86_64")]
+        simd::Path::Sse2 => maxima_impl::<simd::Sse2>(score, thresh, border, keep),
+        _ => maxima_impl::<f32>(score, thresh, border, keep),
+    }
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn maxima_avx512(s: &ImageF32, t: f32, b: usize, k: Option<&[u8]>) -> Vec<Corner> {
+    maxima_impl::<simd::Avx512>(s, t, b, k)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn maxima_avx2(s: &ImageF32, t: f32, b: usize, k: Option<&[u8]>) -> Vec<Corner> {
+    maxima_impl::<simd::Avx2>(s, t, b, k)
+}
+
+/// `N` pixels of a row at a time: most of a score image lies below the threshold, and a chunk
+/// with no pixel above it costs one compare.
 #[inline(always)]
-fn maxima_3x3_impl(r: &ImageF32, thresh: f32, border: usize, keep: Option<&[u8]>) -> Vec<Corner> {
+fn maxima_impl<V: Lanes>(
+    r: &ImageF32,
+    thresh: f32,
+    border: usize,
+    keep: Option<&[u8]>,
+) -> Vec<Corner> {
     let (w, h) = (r.width, r.height);
     let border = border.max(1);
     let mut cands = Vec::new();
     if w <= 2 * border || h <= 2 * border {
         return cands;
     }
-    let n = w - 2 * border;
-    let mut mask = vec![0u8; n];
+    let tv = V::splat(thresh);
+    /// The bits of the lanes at `x` that are 3 x 3 maxima: strict against the neighbours
+    /// before, not less than those after.
+    #[inline(always)]
+    unsafe fn max_bits<V: Lanes>(
+        up: *const f32,
+        row: *const f32,
+        down: *const f32,
+        x: usize,
+        tv: V,
+    ) -> u32 {
+        unsafe {
+            let v = V::load(row.add(x));
+            let mut m = v.gt_bits(tv);
+            if m == 0 {
+                return 0;
+            }
+            m &= v.gt_bits(V::load(up.add(x - 1)));
+            m &= v.gt_bits(V::load(up.add(x)));
+            m &= v.gt_bits(V::load(up.add(x + 1)));
+            m &= v.gt_bits(V::load(row.add(x - 1)));
+            m &= v.ge_bits(V::load(row.add(x + 1)));
+            m &= v.ge_bits(V::load(down.add(x - 1)));
+            m &= v.ge_bits(V::load(down.add(x)));
+            m & v.ge_bits(V::load(down.add(x + 1)))
+        }
+    }
+    let x1 = w - border;
     for y in border..h - border {
         let (up, row, down) = (r.row(y - 1), r.row(y), r.row(y + 1));
-        // Element-wise over the row, so it vectorises.
-        let x0 = border;
-        for (i, m) in mask.iter_mut().enumerate() {
-            let x = x0 + i;
-            let v = row[x];
-            let max = (v > thresh)
-                & (up[x - 1] < v)
-                & (up[x] < v)
-                & (up[x + 1] < v)
-                & (row[x - 1] < v)
-                & (row[x + 1] <= v)
-                & (down[x - 1] <= v)
-                & (down[x] <= v)
-                & (down[x + 1] <= v);
-            *m = max as u8;
-        }
-        if let Some(k) = keep {
-            for (m, &f) in mask.iter_mut().zip(&k[y * w + x0..y * w + x0 + n]) {
-                *m &= f;
+        let (pu, pr, pd) = (up.as_ptr(), row.as_ptr(), down.as_ptr());
+        let mut push = |x: usize| {
+            if keep.is_none_or(|k| k[y * w + x] != 0) {
+                cands.push(peak_corner(up, row, down, x, y));
             }
-        }
-        // The few survivors, eight flags at a time.
-        for (c, chunk) in mask.chunks(8).enumerate() {
-            if chunk.iter().all(|&m| m == 0) {
-                continue;
-            }
-            for (j, &m) in chunk.iter().enumerate() {
-                if m != 0 {
-                    cands.push(peak_corner(up, row, down, x0 + 8 * c + j, y));
+        };
+        // SAFETY: border >= 1 and x + N <= w − border keep x − 1 .. x + N + 1 inside the rows;
+        // the tail runs one lane at a time.
+        unsafe {
+            let mut x = border;
+            while x + V::N <= x1 {
+                let mut m = max_bits::<V>(pu, pr, pd, x, tv);
+                while m != 0 {
+                    push(x + m.trailing_zeros() as usize);
+                    m &= m - 1;
                 }
+                x += V::N;
+            }
+            while x < x1 {
+                if max_bits::<f32>(pu, pr, pd, x, thresh) != 0 {
+                    push(x);
+                }
+                x += 1;
             }
         }
     }
@@ -366,4 +488,69 @@ pub fn suppress_duplicates(cands: &mut Vec<Corner>, min_distance: f32) {
         }
     }
     *cands = kept;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every pixel tested against its eight neighbours, one at a time.
+    fn naive_maxima(r: &ImageF32, thresh: f32, border: usize, keep: &[u8]) -> Vec<Corner> {
+        let (w, h) = (r.width, r.height);
+        let mut out = Vec::new();
+        for y in border..h - border {
+            for x in border..w - border {
+                let v = r.get(x, y);
+                let before = [(-1, -1), (0, -1), (1, -1), (-1, 0)];
+                let after = [(1, 0), (-1, 1), (0, 1), (1, 1)];
+                let at = |(dx, dy): (isize, isize)| {
+                    r.get((x as isize + dx) as usize, (y as isize + dy) as usize)
+                };
+                if v > thresh
+                    && before.iter().all(|&d| at(d) < v)
+                    && after.iter().all(|&d| at(d) <= v)
+                    && keep[y * w + x] != 0
+                {
+                    out.push(peak_corner(r.row(y - 1), r.row(y), r.row(y + 1), x, y));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn suppression_finds_the_same_maxima_on_every_path() {
+        // Quantised noise: many plateaus and ties, and widths that leave a tail on every path.
+        for (w, h) in [(83, 41), (640, 48), (5, 5)] {
+            let mut img = ImageF32::new(w, h);
+            let mut keep = vec![0u8; w * h];
+            let mut s = 12345u32;
+            for (v, k) in img.data.iter_mut().zip(keep.iter_mut()) {
+                s = s.wrapping_mul(1664525).wrapping_add(1013904223);
+                *v = ((s >> 24) % 7) as f32;
+                *k = !(s >> 8).is_multiple_of(5) as u8;
+            }
+            let want = naive_maxima(&img, 2.5, 1, &keep);
+            let mut paths = vec![simd::Path::Scalar];
+            #[cfg(target_arch = "x86_64")]
+            {
+                paths.push(simd::Path::Sse2);
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    paths.push(simd::Path::Avx2);
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    paths.push(simd::Path::Avx512);
+                }
+            }
+            assert!(
+                w < 10 || want.len() > 20,
+                "too few maxima to test: {}",
+                want.len()
+            );
+            for &p in &paths {
+                let got = maxima_3x3_on(&img, 2.5, 1, Some(&keep), p);
+                assert_eq!(got, want, "{p:?} on {w}x{h}");
+            }
+        }
+    }
 }
