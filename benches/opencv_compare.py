@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Time agv's corner detectors (Harris, Wang–Brady, SUSAN) against OpenCV's cornerHarris + 3x3
 non-maximum suppression, goodFeaturesToTrack (Shi–Tomasi) and FAST on one image, single-threaded,
-in one run (the same machine state for all), the rounds interleaved and the best median kept.
+in one run (the same machine state for all), the rounds interleaved and the best median kept;
+also the ratio of each agv detector to cornerHarris timed just before and after it in each round
+(the median and range over the rounds), which the machine's slow spells do not skew.
 
     python3 benches/opencv_compare.py [IMAGE] [--repeat N] [--rounds R] [--agv PATH]
 
@@ -84,16 +86,23 @@ def main():
     ours = ["harris", "wang-brady", "susan"]
     best = {}
     info = {}
+    # Each round's agv time over the cornerHarris times just before and after it: this
+    # machine's speed drifts by up to 1.6x over minutes, and a ratio within a round cancels it.
+    ratios = {d: [] for d in ours}
     # Interleaved rounds: a slow spell of the machine hits every detector alike.
     for _ in range(a.rounds):
         for name, (fn, im) in cv.items():
             ms, n = time_cv(fn, im, a.repeat)
             best[name] = min(best.get(name, ms), ms)
             info[name] = f"{n} corners"
+        before = time_cv(opencv_harris, f, a.repeat)[0]
         for d in ours:
             ms, note = time_agv(a.agv, a.image, d, a.repeat)
             best[d] = min(best.get(d, ms), ms)
             info[d] = note
+            after = time_cv(opencv_harris, f, a.repeat)[0]
+            ratios[d].append(ms / ((before + after) / 2))
+            before = after
     print(f"image  {a.image} ({img.shape[1]}x{img.shape[0]}), opencv {cv2.__version__}, 1 thread, "
           f"best of {a.rounds} medians of {a.repeat}")
     for name in list(cv) + ours:
@@ -102,6 +111,10 @@ def main():
             extra = (f"  {best[name] / best['harris']:.2f}x agv harris, "
                      f"{best[name] / best['cornerHarris + 3x3 NMS']:.2f}x cornerHarris")
         print(f"{name:<24} {best[name]:7.3f} ms  ({info[name]}){extra}")
+    for d in ours:
+        r = sorted(ratios[d])
+        print(f"{d:<24} / cornerHarris within each round: median {statistics.median(r):.2f}, "
+              f"range {r[0]:.2f}-{r[-1]:.2f} over {len(r)} rounds")
 
 
 if __name__ == "__main__":
