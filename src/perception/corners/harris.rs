@@ -92,7 +92,15 @@ struct Rows {
 }
 
 impl Harris {
+    /// # Panics
+    /// If `sigma_d` or `sigma_i` is over 10 px (filters of more than 61 taps).
     pub fn new(params: HarrisParams) -> Harris {
+        for (name, sigma) in [("sigma_d", params.sigma_d), ("sigma_i", params.sigma_i)] {
+            assert!(
+                Gaussian::new(sigma.max(0.1)).radius <= MAX_RADIUS,
+                "HarrisParams::{name} = {sigma}: at most 10 px"
+            );
+        }
         Harris {
             gd: Gaussian::new(params.sigma_d.max(0.1)),
             gi: Gaussian::new(params.sigma_i.max(0.1)),
@@ -812,7 +820,20 @@ mod tests {
             30.0,
             200.0,
         );
-        for img in [&big, &small, &odd] {
+        let tiny: Vec<ImageF32> = [(3, 3), (4, 17), (17, 4), (16, 5), (33, 3)]
+            .iter()
+            .map(|&(w, h)| {
+                crate::perception::corners::synthetic::checkerboard(
+                    w,
+                    h,
+                    2.0,
+                    (0.5, 0.5),
+                    10.0,
+                    250.0,
+                )
+            })
+            .collect();
+        for img in [&big, &small, &odd].into_iter().chain(&tiny) {
             for p in &params {
                 let (want, want_flags) = reference(img, p);
                 let want_max = want.iter().copied().fold(f32::MIN, f32::max);
@@ -830,6 +851,8 @@ mod tests {
                     );
                     assert!(hd.edge_ok == want_flags, "{path:?}: edge flags differ");
                     assert_eq!(hd.max_response, want_max, "{path:?}: maximum");
+                    // The whole detector on it (the tiny images included) must not fail.
+                    let _ = hd.detect(img);
                 }
             }
         }
