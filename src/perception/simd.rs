@@ -275,6 +275,22 @@ pub enum Path {
     Avx512,
 }
 
+/// Every path this CPU can run, narrowest first (for tests that compare them).
+pub fn available_paths() -> Vec<Path> {
+    let mut paths = vec![Path::Scalar];
+    #[cfg(target_arch = "x86_64")]
+    {
+        paths.push(Path::Sse2);
+        if std::arch::is_x86_feature_detected!("avx2") {
+            paths.push(Path::Avx2);
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            paths.push(Path::Avx512);
+        }
+    }
+    paths
+}
+
 /// The widest path this CPU has. `AGV_SIMD=scalar|sse2|avx2` asks for a narrower one (for
 /// comparing them; the results are the same bits).
 pub fn best_path() -> Path {

@@ -801,17 +801,7 @@ mod tests {
                 ..Default::default()
             },
         ];
-        let mut paths = vec![simd::Path::Scalar];
-        #[cfg(target_arch = "x86_64")]
-        {
-            paths.push(simd::Path::Sse2);
-            if std::arch::is_x86_feature_detected!("avx2") {
-                paths.push(simd::Path::Avx2);
-            }
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                paths.push(simd::Path::Avx512);
-            }
-        }
+        let paths = simd::available_paths();
         let odd = crate::perception::corners::synthetic::checkerboard(
             131,
             40,

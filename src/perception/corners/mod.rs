@@ -531,17 +531,7 @@ mod tests {
                 *k = !(s >> 8).is_multiple_of(5) as u8;
             }
             let want = naive_maxima(&img, 2.5, 1, &keep);
-            let mut paths = vec![simd::Path::Scalar];
-            #[cfg(target_arch = "x86_64")]
-            {
-                paths.push(simd::Path::Sse2);
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    paths.push(simd::Path::Avx2);
-                }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    paths.push(simd::Path::Avx512);
-                }
-            }
+            let paths = simd::available_paths();
             assert!(
                 w < 10 || want.len() > 20,
                 "too few maxima to test: {}",
