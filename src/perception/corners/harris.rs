@@ -142,12 +142,14 @@ impl Harris {
         self.max_response = match path {
             #[cfg(target_arch = "x86_64")]
             simd::Path::Avx512 => {
-                // SAFETY: best_path only says Avx512 on a CPU with AVX-512F.
+                // SAFETY: Path::Avx512 is only handed out (best_path, available_paths) on a
+                // CPU with AVX-512F.
                 unsafe { response_avx512(img, &k, &mut self.rows, out) }
             }
             #[cfg(target_arch = "x86_64")]
             simd::Path::Avx2 => {
-                // SAFETY: best_path only says Avx2 on a CPU with AVX2.
+                // SAFETY: Path::Avx2 is only handed out (best_path, available_paths) on a
+                // CPU with AVX2.
                 unsafe { response_avx2(img, &k, &mut self.rows, out) }
             }
             #[cfg(target_arch = "x86_64")]

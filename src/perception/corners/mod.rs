@@ -155,10 +155,12 @@ fn refine_slice(
     }
     match path {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: best_path only says Avx512 on a CPU with AVX-512F.
+        // SAFETY: Path::Avx512 is only handed out (best_path, available_paths) on a
+        // CPU with AVX-512F.
         simd::Path::Avx512 => unsafe { avx512(img, wts, radius, cs) },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: best_path only says Avx2 on a CPU with AVX2.
+        // SAFETY: Path::Avx2 is only handed out (best_path, available_paths) on a
+        // CPU with AVX2.
         simd::Path::Avx2 => unsafe { avx2(img, wts, radius, cs) },
         _ => refine_all(img, wts, radius, cs),
     }
@@ -345,10 +347,12 @@ pub(crate) fn maxima_3x3_on(
     }
     match path {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: best_path only says Avx512 on a CPU with AVX-512F.
+        // SAFETY: Path::Avx512 is only handed out (best_path, available_paths) on a
+        // CPU with AVX-512F.
         simd::Path::Avx512 => unsafe { maxima_avx512(score, thresh, border, keep) },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: best_path only says Avx2 on a CPU with AVX2.
+        // SAFETY: Path::Avx2 is only handed out (best_path, available_paths) on a
+        // CPU with AVX2.
         simd::Path::Avx2 => unsafe { maxima_avx2(score, thresh, border, keep) },
         #[cfg(target_arch = "x86_64")]
         simd::Path::Sse2 => maxima_impl::<simd::Sse2>(score, thresh, border, keep),
