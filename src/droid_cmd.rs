@@ -195,26 +195,15 @@ pub fn droid_cmd(a: &DroidArgs) -> Result<(), String> {
             corners::DETECTORS.join(", ")
         )
     })?;
-    let mut stereo = SparseStereo::new(
-        detector,
-        StereoParams::default(),
-        Rectified {
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            baseline: k.baseline,
-        },
-    );
-    let mut droid = Droid::new(
-        DroidParams::default(),
-        Pinhole {
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-        },
-    )?;
+    let rect = Rectified {
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        baseline: k.baseline,
+    };
+    let mut stereo = SparseStereo::new(detector, StereoParams::default(), rect);
+    let mut droid = Droid::new(DroidParams::default(), Pinhole::from(&rect))?;
     let mut truths: std::collections::BTreeMap<u64, Option<Point3<f64>>> = Default::default();
     let mut ms = 0.0;
     for (i, f) in frames.iter().enumerate() {

@@ -94,6 +94,13 @@ impl Vision {
     fn new(robot: &RobotModel) -> Vision {
         let p = &robot.perception;
         let k = &robot.cameras.intrinsics;
+        let rect = Rectified {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            baseline: robot.cameras.baseline,
+        };
         // The robot file was validated, so the name is known; Harris is the fallback all the same.
         let detector = corners::by_name(&p.detector, p.max_corners)
             .or_else(|| corners::by_name("harris", p.max_corners))
@@ -106,16 +113,8 @@ impl Vision {
             ))
         });
         let droid = p.sources.droid.then(|| {
-            Droid::new(
-                DroidParams::default(),
-                Pinhole {
-                    fx: k.fx,
-                    fy: k.fy,
-                    cx: k.cx,
-                    cy: k.cy,
-                },
-            )
-            .unwrap_or_else(|e| unreachable!("the default DROID parameters are valid: {e}"))
+            Droid::new(DroidParams::default(), Pinhole::from(&rect))
+                .unwrap_or_else(|e| unreachable!("the default DROID parameters are valid: {e}"))
         });
         Vision {
             flow,
@@ -123,17 +122,7 @@ impl Vision {
             surface_params: SurfaceParams::default(),
             sources: p.sources,
             stage_ms: [0.0; 3],
-            stereo: SparseStereo::new(
-                detector,
-                p.stereo.clone(),
-                Rectified {
-                    fx: k.fx,
-                    fy: k.fy,
-                    cx: k.cx,
-                    cy: k.cy,
-                    baseline: robot.cameras.baseline,
-                },
-            ),
+            stereo: SparseStereo::new(detector, p.stereo.clone(), rect),
             robot_from_left: robot.cameras.robot_from_left,
             last: None,
             frames: 0,

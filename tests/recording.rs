@@ -6,24 +6,22 @@ mod common;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// `agv run --seed SEED --max-time 12 --obstacle-sources both --record RRD`, to add to.
+fn recorded_run(seed: u64, rrd: &std::path::Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_agv"));
+    c.args(["run", "--seed", &seed.to_string(), "--max-time", "12"])
+        .args(["--obstacle-sources", "both", "--record"])
+        .arg(rrd);
+    c
+}
+
 #[test]
 fn cli_run_writes_a_verified_recording_and_trajectory() {
     let dir = common::scratch("rec");
     let rrd = dir.join("a.rrd");
     let csv = dir.join("a.csv");
     let cells = dir.join("cells.csv");
-    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
-        .args([
-            "run",
-            "--seed",
-            "4",
-            "--max-time",
-            "12",
-            "--obstacle-sources",
-            "both",
-            "--record",
-        ])
-        .arg(&rrd)
+    let out = recorded_run(4, &rrd)
         .arg("--trajectory")
         .arg(&csv)
         .arg("--obstacles")
@@ -74,18 +72,7 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
 
     // Same seed again: the same data.
     let rrd2 = dir.join("b.rrd");
-    let st = Command::new(env!("CARGO_BIN_EXE_agv"))
-        .args([
-            "run",
-            "--seed",
-            "4",
-            "--max-time",
-            "12",
-            "--obstacle-sources",
-            "both",
-            "--record",
-        ])
-        .arg(&rrd2)
+    let st = recorded_run(4, &rrd2)
         .stdout(Stdio::null())
         .status()
         .expect("agv runs");
@@ -95,18 +82,7 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
     assert!(same, "same seed, different recordings: {text}");
     // And another seed must differ, or the comparison proves nothing.
     let rrd3 = dir.join("c.rrd");
-    Command::new(env!("CARGO_BIN_EXE_agv"))
-        .args([
-            "run",
-            "--seed",
-            "5",
-            "--max-time",
-            "12",
-            "--obstacle-sources",
-            "both",
-            "--record",
-        ])
-        .arg(&rrd3)
+    recorded_run(5, &rrd3)
         .stdout(Stdio::null())
         .status()
         .expect("agv runs");

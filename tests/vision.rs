@@ -858,23 +858,19 @@ fn run_droid(
 ) -> DroidRun {
     use agv::perception::droid::{Droid, Pinhole, StereoSeed};
     use agv::perception::stereo::{Rectified, SparseStereo};
-    let k = Pinhole {
+    let robot = common::robot();
+    let rect = Rectified {
         fx: d.k.fx,
         fy: d.k.fy,
         cx: d.k.cx,
         cy: d.k.cy,
+        baseline: robot.cameras.baseline,
     };
-    let robot = common::robot();
+    let k = Pinhole::from(&rect);
     let mut stereo = SparseStereo::new(
         corners::by_name("harris", 500).expect("harris"),
         robot.perception.stereo.clone(),
-        Rectified {
-            fx: d.k.fx,
-            fy: d.k.fy,
-            cx: d.k.cx,
-            cy: d.k.cy,
-            baseline: robot.cameras.baseline,
-        },
+        rect,
     );
     let mut droid = Droid::new(params, k).expect("params");
     let mut clean_detector = corners::by_name("harris", 1000).expect("harris");

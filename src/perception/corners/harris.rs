@@ -95,15 +95,22 @@ impl Harris {
     /// # Panics
     /// If `sigma_d` or `sigma_i` is over 10 px (filters of more than 61 taps).
     pub fn new(params: HarrisParams) -> Harris {
-        for (name, sigma) in [("sigma_d", params.sigma_d), ("sigma_i", params.sigma_i)] {
+        let (gd, gi) = (
+            Gaussian::new(params.sigma_d.max(0.1)),
+            Gaussian::new(params.sigma_i.max(0.1)),
+        );
+        for (name, sigma, g) in [
+            ("sigma_d", params.sigma_d, &gd),
+            ("sigma_i", params.sigma_i, &gi),
+        ] {
             assert!(
-                Gaussian::new(sigma.max(0.1)).radius <= MAX_RADIUS,
+                g.radius <= MAX_RADIUS,
                 "HarrisParams::{name} = {sigma}: at most 10 px"
             );
         }
         Harris {
-            gd: Gaussian::new(params.sigma_d.max(0.1)),
-            gi: Gaussian::new(params.sigma_i.max(0.1)),
+            gd,
+            gi,
             params,
             rows: Rows::default(),
             response: ImageF32::new(1, 1),

@@ -48,6 +48,18 @@ pub struct Pinhole {
     pub cy: f64,
 }
 
+impl From<&crate::perception::stereo::Rectified> for Pinhole {
+    /// The left camera of a rectified pair.
+    fn from(k: &crate::perception::stereo::Rectified) -> Pinhole {
+        Pinhole {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+        }
+    }
+}
+
 impl Pinhole {
     /// Normalised coordinates of a pixel.
     pub fn normalise(&self, px: [f64; 2]) -> [f64; 2] {
