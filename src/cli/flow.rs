@@ -1,0 +1,195 @@
+//! `agv flow FRAME0 FRAME1`: optic flow between two frames the seed's way (§6), as JSON, timed
+//! and drawn on request.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use super::{DetectorArg, load_pair, median};
+
+/// The arguments of `agv flow`.
+#[derive(clap::Args)]
+pub struct FlowArgs {
+    frame0: PathBuf,
+    frame1: PathBuf,
+    /// Propagation along the contours: wave (Gong–Brady–Wang wave–diffusion), hildreth, or
+    /// gong-brady (Hildreth's with the second-order constraint).
+    #[arg(long, default_value = "wave")]
+    method: String,
+    #[command(flatten)]
+    detector: DetectorArg,
+    /// Corners detected in FRAME0 (those on a contour are tracked).
+    #[arg(long, default_value_t = 500)]
+    max: usize,
+    /// Write {"corners": [[x, y, u, v], ...], "edges": [[x, y, u, v, nx, ny, normal], ...]}
+    /// here: (u, v) the displacement from FRAME0 to FRAME1, pixels; (nx, ny) the unit
+    /// gradient; `normal` the measured normal component (null where too weak).
+    #[arg(long, value_name = "FILE.json")]
+    json: Option<PathBuf>,
+    /// Compute this many times and print the median milliseconds of the flow computation
+    /// alone, and of each stage.
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
+    /// Write FRAME0 with the contours, the flow along them and at the corners drawn as
+    /// arrows (scaled by --scale) here.
+    #[arg(long, value_name = "FILE.png")]
+    draw: Option<PathBuf>,
+    /// Arrow length per pixel of flow, for --draw.
+    #[arg(long, default_value_t = 8.0)]
+    scale: f32,
+}
+
+impl FlowArgs {
+    /// Compute the flow and write (or print) it; 2 on bad input.
+    pub fn run(&self) -> Result<ExitCode, String> {
+        use agv::perception::flow::{self, EdgeFlow, FlowParams};
+        let paths = [self.frame0.as_path(), self.frame1.as_path()];
+        let (method, detector, max) = (
+            self.method.as_str(),
+            self.detector.detector.as_str(),
+            self.max,
+        );
+        let (json, repeat) = (self.json.as_deref(), self.repeat);
+        let draw = self.draw.as_deref().map(|p| (p, self.scale));
+        if max == 0 || repeat == 0 {
+            return Err("--max and --repeat must be at least 1".into());
+        }
+        if let Some((_, scale)) = draw
+            && !(scale.is_finite() && scale > 0.0)
+        {
+            return Err(format!("--scale {scale}: must be a positive number"));
+        }
+        let propagation = flow::method_by_name(method).ok_or_else(|| {
+            format!(
+                "--method: unknown method `{method}`; choose one of: {}",
+                flow::METHODS.join(", ")
+            )
+        })?;
+        let det = agv::perception::corners::by_name(detector, max).ok_or_else(|| {
+            format!(
+                "--detector: unknown detector `{detector}`; choose one of: {}",
+                agv::perception::corners::DETECTORS.join(", ")
+            )
+        })?;
+        let [f0, f1] = load_pair(paths, "the two frames must be of one size")?;
+        let mut ef = EdgeFlow::new(FlowParams::default(), det, propagation);
+        let mut ms = Vec::with_capacity(repeat);
+        let mut stages: Vec<[f64; 5]> = Vec::with_capacity(repeat);
+        let mut field = Default::default();
+        for _ in 0..repeat {
+            let t = std::time::Instant::now();
+            field = ef.compute(&f0, &f1)?;
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+            stages.push(ef.stage_ms);
+        }
+        let field: flow::FlowField = field;
+        let edges: Vec<_> = field
+            .contours
+            .iter()
+            .zip(&field.edgels)
+            .flat_map(|(c, fl)| {
+                c.edgels.iter().zip(fl).map(|(e, f)| {
+                    let normal = f.normal.is_finite().then_some(f.normal);
+                    serde_json::json!([e.x, e.y, f.u, f.v, e.nx, e.ny, normal])
+                })
+            })
+            .collect();
+        let doc = serde_json::json!({
+            "corners": field.corners.iter().map(|c| [c.x, c.y, c.u, c.v]).collect::<Vec<_>>(),
+            "edges": edges,
+        });
+        match json {
+            Some(p) => std::fs::write(p, doc.to_string())
+                .map_err(|e| format!("{}: cannot write: {e}", p.display()))?,
+            None => println!("{doc}"),
+        }
+        if let Some((p, scale)) = draw {
+            draw_flow(&f0, &field, scale, p)?;
+        }
+        eprintln!(
+            "{} contours, {} edgels; {} {} corners, {} on contours tracked, {} lost; {} propagation, {} iterations at most",
+            field.contours.len(),
+            edges.len(),
+            field.detected,
+            ef.detector(),
+            field.corners.len() + field.lost,
+            field.lost,
+            ef.method(),
+            field.max_iterations
+        );
+        if repeat > 1 {
+            let stage = |k: usize| median(stages.iter().map(|s| s[k]).collect());
+            println!(
+                "median {:.3} ms over {repeat} runs (edge flow, {}): edges {:.3}, normal flow {:.3}, corners {:.3}, tracking {} corners {:.3}, propagation {:.3}",
+                median(ms),
+                ef.method(),
+                stage(0),
+                stage(1),
+                stage(2),
+                field.corners.len() + field.lost,
+                stage(3),
+                stage(4)
+            );
+        }
+        Ok(ExitCode::SUCCESS)
+    }
+}
+
+/// FRAME0 in gray with each contour's edgels tinted, an arrow of the propagated flow every
+/// fourth edgel (green) and of the tracked flow at each corner (red, with a ring).
+fn draw_flow(
+    img: &agv::perception::image::ImageF32,
+    field: &agv::perception::flow::FlowField,
+    scale: f32,
+    path: &Path,
+) -> Result<(), String> {
+    let (w, h) = (img.width as u32, img.height as u32);
+    let mut out = image::RgbImage::from_fn(w, h, |x, y| {
+        let v = (img.get(x as usize, y as usize).clamp(0.0, 255.0) * 0.6) as u8;
+        image::Rgb([v, v, v])
+    });
+    let mut put = |x: f32, y: f32, c: [u8; 3]| {
+        let (x, y) = (x.round(), y.round());
+        if x >= 0.0 && y >= 0.0 && (x as u32) < w && (y as u32) < h {
+            out.put_pixel(x as u32, y as u32, image::Rgb(c));
+        }
+    };
+    let line = |put: &mut dyn FnMut(f32, f32, [u8; 3]), x: f32, y: f32, u: f32, v: f32, c| {
+        let n = (u.hypot(v).ceil() as usize).clamp(1, 400);
+        for k in 0..=n {
+            let t = k as f32 / n as f32;
+            put(x + t * u, y + t * v, c);
+        }
+        // The head: two short strokes back from the tip.
+        let len = u.hypot(v);
+        if len > 3.0 {
+            let (dx, dy) = (u / len, v / len);
+            for side in [-1.0f32, 1.0] {
+                for k in 0..4 {
+                    let s = k as f32;
+                    put(
+                        x + u - s * (dx + side * 0.5 * -dy),
+                        y + v - s * (dy + side * 0.5 * dx),
+                        c,
+                    );
+                }
+            }
+        }
+    };
+    for (c, fl) in field.contours.iter().zip(&field.edgels) {
+        for e in &c.edgels {
+            put(e.x, e.y, [80, 140, 255]);
+        }
+        for (e, f) in c.edgels.iter().zip(fl).step_by(4) {
+            line(&mut put, e.x, e.y, f.u * scale, f.v * scale, [60, 230, 60]);
+        }
+    }
+    for c in &field.corners {
+        for k in 0..24 {
+            let a = k as f32 * std::f32::consts::TAU / 24.0;
+            put(c.x + 3.0 * a.cos(), c.y + 3.0 * a.sin(), [255, 40, 40]);
+        }
+        line(&mut put, c.x, c.y, c.u * scale, c.v * scale, [255, 60, 60]);
+    }
+    out.save(path)
+        .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}

@@ -1,0 +1,101 @@
+//! The `agv` subcommands, one file each: every file holds a `clap::Args` struct with that
+//! subcommand's arguments and a `run` method that does it. This file holds what several of them
+//! share: the flags two or more take alike, and loading the robot, the worlds and the images.
+
+use std::path::{Path, PathBuf};
+
+use agv::robot::Robot;
+
+pub mod check;
+pub mod corners;
+pub mod droid;
+pub mod flow;
+pub mod render;
+pub mod run;
+pub mod scenarios;
+pub mod stereo;
+pub mod track;
+
+/// `--seed`: the seed of a simulated run (`agv run`, `agv render`).
+#[derive(clap::Args)]
+pub struct SeedArg {
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// `--detector`: the corner detector by name, harris by default (`agv flow`, `agv droid`).
+#[derive(clap::Args)]
+pub struct DetectorArg {
+    /// The corner detector (harris, wang-brady, susan).
+    #[arg(long, default_value = "harris")]
+    detector: String,
+}
+
+/// The `worlds/` folder of this checkout: where `agv run` and `agv scenarios` look by default.
+fn default_worlds_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("worlds")
+}
+
+/// The robot of `--robot`, or the default robot file without it.
+fn load_robot(path: Option<&Path>) -> Result<Robot, String> {
+    let p = path.map_or_else(Robot::default_path, Path::to_path_buf);
+    Robot::load(&p).map_err(|e| e.to_string())
+}
+
+/// The `.toml` world files of a folder, sorted; an error if there are none.
+fn world_files(dir: &Path) -> Result<Vec<PathBuf>, String> {
+    let rd = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: cannot list worlds: {e}", dir.display()))?;
+    let mut files: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(format!(
+            "{}: no .toml world files in this folder",
+            dir.display()
+        ));
+    }
+    Ok(files)
+}
+
+/// The median of a non-empty list of timings (the upper one of an even count).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Load an image file as 8-bit gray, with an error that names the file.
+fn load_gray(path: &Path) -> Result<agv::perception::image::ImageF32, String> {
+    let img = image::open(path).map_err(|e| {
+        format!(
+            "{}: cannot read the image: {e} (PNG files are supported)",
+            path.display()
+        )
+    })?;
+    let g = img.to_luma8();
+    agv::perception::image::ImageF32::from_u8(g.width() as usize, g.height() as usize, g.as_raw())
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Two images that must be of one size (`why` says so in the error).
+fn load_pair(
+    paths: [&Path; 2],
+    why: &str,
+) -> Result<[agv::perception::image::ImageF32; 2], String> {
+    let a = load_gray(paths[0])?;
+    let b = load_gray(paths[1])?;
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(format!(
+            "{} is {}x{} but {} is {}x{}: {why}",
+            paths[0].display(),
+            a.width,
+            a.height,
+            paths[1].display(),
+            b.width,
+            b.height
+        ));
+    }
+    Ok([a, b])
+}

@@ -1,0 +1,295 @@
+//! `agv run [WORLD]`: one world in closed loop, its summary printed; Ctrl-C ends the run at its
+//! next tick.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use agv::run::{RunOptions, RunReport, run};
+use agv::world::World;
+
+use super::{SeedArg, default_worlds_dir, load_robot};
+
+/// The arguments of `agv run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// The world file (default: worlds/aisle_loop.toml).
+    world: Option<PathBuf>,
+    #[command(flatten)]
+    seed: SeedArg,
+    /// Write a rerun recording here.
+    #[arg(long, value_name = "FILE.rrd")]
+    record: Option<PathBuf>,
+    /// Write one CSV row per control tick: t,x_true,y_true,yaw_true,x_est,y_est,yaw_est.
+    #[arg(long, value_name = "FILE.csv")]
+    trajectory: Option<PathBuf>,
+    /// Write the obstacle layer at the end of the run: one `x,y` row (metres) per occupied
+    /// cell, what the stack believed stood in its way.
+    #[arg(long, value_name = "FILE.csv")]
+    obstacles: Option<PathBuf>,
+    /// Stop after this many sim seconds.
+    #[arg(long, value_name = "S")]
+    max_time: Option<f64>,
+    /// No vision: the stack sees only the factory map and cannot detect unexpected obstacles
+    /// (the cameras still render into a recording). Much faster.
+    #[arg(long)]
+    blind: bool,
+    /// Cameras without noise, blur, vibration or calibration error.
+    #[arg(long)]
+    ideal_cameras: bool,
+    /// The corner detector of the vision stack (harris, wang-brady, susan), over the
+    /// world's `[perception] detector` and the robot file's.
+    #[arg(long, value_name = "NAME")]
+    detector: Option<String>,
+    /// The optic flow of the left camera (wave, hildreth, gong-brady, or off), over the
+    /// robot file's `[perception] flow`.
+    #[arg(long, value_name = "METHOD")]
+    flow: Option<String>,
+    /// What feeds the obstacle layer: stereo, droid (DROID alone, stereo matching off) or
+    /// both; over the world's and the robot file's `[perception] obstacle_sources`.
+    #[arg(long, value_name = "SOURCES")]
+    obstacle_sources: Option<String>,
+}
+
+impl RunArgs {
+    /// Run the world with the robot of `--robot` (or the default robot): 0 when the verdict
+    /// passes, 1 when it fails, 130 when interrupted, 2 when the run could not be done.
+    pub fn run(self, robot: Option<&Path>) -> Result<ExitCode, String> {
+        self.check_names()?;
+        let RunArgs {
+            world,
+            seed: SeedArg { seed },
+            record,
+            trajectory,
+            obstacles,
+            max_time,
+            blind,
+            ideal_cameras,
+            detector,
+            flow,
+            obstacle_sources,
+        } = self;
+        let robot = load_robot(robot)?;
+        let path = world.unwrap_or_else(|| default_worlds_dir().join("aisle_loop.toml"));
+        let world = World::load(&path).map_err(|e| e.to_string())?;
+        let interrupt = Arc::new(AtomicBool::new(false));
+        let flag = interrupt.clone();
+        // A second Ctrl-C after the first is ignored here; the run ends at its next tick.
+        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+        let opts = RunOptions {
+            seed,
+            max_time,
+            record: record.clone(),
+            trajectory,
+            progress: true,
+            interrupt: Some(interrupt),
+            blind,
+            ideal_cameras,
+            detector,
+            flow,
+            obstacle_sources,
+        };
+        let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
+        print_report(&report);
+        if let Some(p) = &obstacles {
+            let mut text = String::from("x,y\n");
+            for c in &report.vision.final_cells {
+                text += &format!("{:.3},{:.3}\n", c[0], c[1]);
+            }
+            std::fs::write(p, text)
+                .map_err(|e| format!("{}: cannot write the obstacle cells: {e}", p.display()))?;
+        }
+        if let Some(r) = &record
+            && report.recording_error.is_none()
+        {
+            println!(
+                "recording  {} (open with: rerun {})",
+                r.display(),
+                r.display()
+            );
+        }
+        Ok(exit_code(&report))
+    }
+
+    /// The names of `--flow`, `--detector` and `--obstacle-sources`, checked before anything
+    /// is loaded.
+    fn check_names(&self) -> Result<(), String> {
+        let RunArgs {
+            detector,
+            flow,
+            obstacle_sources,
+            ..
+        } = self;
+        if let Some(f) = &flow
+            && f != "off"
+            && !agv::perception::flow::METHODS.contains(&f.as_str())
+        {
+            return Err(format!(
+                "--flow: unknown optic-flow method `{f}`; choose one of: {}, or off",
+                agv::perception::flow::METHODS.join(", ")
+            ));
+        }
+        if let Some(d) = &detector
+            && !agv::perception::corners::DETECTORS.contains(&d.as_str())
+        {
+            return Err(format!(
+                "--detector: unknown corner detector `{d}`; choose one of: {}",
+                agv::perception::corners::DETECTORS.join(", ")
+            ));
+        }
+        if let Some(o) = &obstacle_sources
+            && agv::perception::ObstacleSources::by_name(o).is_none()
+        {
+            return Err(format!(
+                "--obstacle-sources: {}",
+                agv::perception::ObstacleSources::unknown(o)
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The exit code of a finished run: 2 (with the failure on stderr) if the run failed, 130 if
+/// it was interrupted, 0 if the verdict passed, 1 if not.
+fn exit_code(report: &RunReport) -> ExitCode {
+    if let Some(f) = &report.failure {
+        eprintln!("error: {f}");
+        return ExitCode::from(2);
+    }
+    if report.interrupted {
+        ExitCode::from(130)
+    } else if report.verdict.pass {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}
+
+/// What the stack said of its mission, for the summary (its word, not the verdict's).
+fn said(m: &agv::run::Metrics) -> String {
+    let at = m
+        .declared_at
+        .map_or(String::new(), |t| format!(" at {t:.1} s"));
+    match &m.status {
+        agv::nav::NavStatus::Unreachable(why) => {
+            format!("the stack declared the goal unreachable{at} ({why})")
+        }
+        s => format!("the stack said {}{at}", s.name()),
+    }
+}
+
+/// The summary of a finished run on stdout, one line per aspect (a recording that could not be
+/// written as a warning on stderr).
+fn print_report(r: &RunReport) {
+    let m = &r.metrics;
+    println!("world      {} (seed {})", r.world, r.seed);
+    println!("outcome    {} (truth); {}", m.outcome, said(m));
+    match m.true_reach {
+        agv::run::TrueReach::Path(len) => println!(
+            "true reach a {len:.1} m collision-free path led from where it stopped to the goal"
+        ),
+        agv::run::TrueReach::Unreachable => {
+            println!("true reach no collision-free path from where it stopped to the goal")
+        }
+        agv::run::TrueReach::NotChecked => {}
+    }
+    println!(
+        "path       {:.1} m travelled, {}, {} plan(s)",
+        m.path_length,
+        match (m.shortest_path, m.path_efficiency()) {
+            (Some(s), Some(e)) => format!("shortest {s:.1} m (efficiency {e:.2})"),
+            (Some(s), None) => format!("shortest {s:.1} m"),
+            (None, _) => "no collision-free path through the mission on the true map".into(),
+        },
+        m.plans
+    );
+    println!(
+        "safety     {} collision(s), minimum clearance {:.3} m",
+        m.collisions.len(),
+        m.min_clearance
+    );
+    println!(
+        "localiser  position RMS {:.1} mm (max {:.1} mm), heading RMS {:.3} deg (max {:.3} deg), {} bearings used, {} gated",
+        m.position_rms * 1e3,
+        m.position_max * 1e3,
+        m.heading_rms.to_degrees(),
+        m.heading_max.to_degrees(),
+        m.bearings_accepted,
+        m.bearings_rejected
+    );
+    let v = &r.vision;
+    if v.frames > 0 {
+        println!(
+            "vision     {} stereo pairs, {:.0} {} corners and {:.0} verified matches a pair; obstacle cells {} at the end ({} at most)",
+            v.frames,
+            v.mean_corners,
+            v.detector,
+            v.mean_matches,
+            v.obstacle_cells,
+            v.max_obstacle_cells
+        );
+        if v.flow_frames > 0 {
+            println!(
+                "flow       {} on {} frames: {:.0} corners tracked and {:.0} edgels a frame, {:.0} % of them reached by a corner's flow",
+                v.flow,
+                v.flow_frames,
+                v.mean_flow_corners,
+                v.mean_flow_edgels,
+                100.0 * v.flow_reached
+            );
+        }
+        if v.droid_frames > 0 {
+            println!(
+                "droid      on {} frames: {:.0} points ({:.0} visible, {:.0} matched, {:.1} spawned a frame, innovation {:.2}); surface {:.0} facets, {:.0} drivable; {:.1} obstacle and {:.1} floor points a frame to the map",
+                v.droid_frames,
+                v.droid_points,
+                v.droid_visible,
+                v.droid_matched,
+                v.droid_spawned,
+                v.droid_innovation,
+                v.droid_facets,
+                v.droid_drivable,
+                v.droid_obstacle_points,
+                v.droid_floor_points
+            );
+        }
+        println!("obstacles  from {}", v.sources);
+        let budget = 1e3 / v.camera_hz / 3.0;
+        let stereo = if v.sources == "droid" {
+            "corners (stereo matching off)"
+        } else {
+            "stereo"
+        };
+        println!(
+            "stages     {stereo} {:.1} ms a pair (at most {:.1}), flow {:.1} ms a frame (at most {:.1}), droid {:.1} (at most {:.1}): {:.0} %, {:.0} % and {:.0} % of the {:.1} ms a frame has at 3x real time",
+            v.stereo_ms[0],
+            v.stereo_ms[1],
+            v.flow_ms[0],
+            v.flow_ms[1],
+            v.droid_ms[0],
+            v.droid_ms[1],
+            100.0 * v.stereo_ms[0] / budget,
+            100.0 * v.flow_ms[0] / budget,
+            100.0 * v.droid_ms[0] / budget,
+            budget
+        );
+        if v.flow_frames > 0 {
+            let s = v.flow_steps_ms;
+            println!(
+                "flow steps edges {:.1} ms, normal flow {:.1}, corners {:.1}, tracking {:.1}, propagation {:.1}",
+                s[0], s[1], s[2], s[3], s[4]
+            );
+        }
+    } else {
+        println!("vision     off (--blind): the factory map only");
+    }
+    println!(
+        "speed      {:.1} s simulated in {:.2} s wall: real-time factor {:.1}",
+        m.sim_time, m.wall_time, m.real_time_factor
+    );
+    println!("verdict    {}", r.verdict);
+    if let Some(e) = &r.recording_error {
+        eprintln!("warning: {e}");
+    }
+}
