@@ -11,6 +11,7 @@ pub mod error;
 pub mod localise;
 pub mod math;
 pub mod nav;
+pub mod observation;
 pub mod perception;
 pub mod record;
 pub mod render;

@@ -2,14 +2,14 @@
 //! with wheel odometry at every encoder sample and updates with each bar-code bearing at the
 //! physics step it was read, so the scanner's sweep during motion is modelled exactly.
 //!
-//! Inputs are measurements only ([`crate::sensors::Observation`]) plus calibration from the robot
+//! Inputs are measurements only ([`crate::observation::Observation`]) plus calibration from the robot
 //! model; it never sees truth.
 
 use nalgebra::{Matrix3, Vector3};
 
 use crate::math::{Pose2, wrap_angle};
+use crate::observation::{BearingReading, OdometrySample};
 use crate::robot::RobotModel;
-use crate::sensors::{BearingReading, OdometrySample};
 use crate::world::Target;
 
 /// Fraction of a turn the heading may be off by scrub (1 sigma)...

@@ -7,18 +7,10 @@ use nalgebra::Vector3;
 
 use super::noise::{Noise, stream};
 use crate::math::wrap_angle;
-use crate::robot::RobotModel;
+use crate::observation::BearingReading;
+use crate::robot::Robot;
 use crate::sim::Sim;
 use crate::world::Target;
-
-/// One reading: target `id` seen at `bearing` (radians, in the robot frame, measured at the
-/// scanner head, counter-clockwise from the robot's x axis).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BearingReading {
-    pub step: u64,
-    pub id: u32,
-    pub bearing: f64,
-}
 
 pub struct BarcodeScanner {
     targets: Vec<Target>,
@@ -35,7 +27,7 @@ pub struct BarcodeScanner {
 }
 
 impl BarcodeScanner {
-    pub fn new(robot: &RobotModel, targets: &[Target], seed: u64) -> BarcodeScanner {
+    pub fn new(robot: &Robot, targets: &[Target], seed: u64) -> BarcodeScanner {
         let l = &robot.localiser;
         BarcodeScanner {
             targets: targets.to_vec(),
@@ -44,7 +36,7 @@ impl BarcodeScanner {
             min_range: l.min_range,
             max_range: l.max_range,
             half_vfov: l.half_vertical_fov,
-            sigma: l.bearing_sigma,
+            sigma: robot.truth.bearing_sigma,
             dropout: l.dropout,
             head: 0.0,
             noise: Noise::new(seed, stream::BARCODE),

@@ -1,30 +1,15 @@
 //! The camera model after the render: the rig that is really rendered (the calibration the stack
 //! is given, plus a configured calibration error), a seeded vibration of the mast per frame, and
 //! image degradation (optional Gaussian blur, Gaussian read noise, signal-dependent shot noise).
-//! Every term can be switched off ([`CameraModel::ideal`]) for truth tests.
+//! Every term can be switched off ([`CameraModel::ideal`]) for truth tests. The model's
+//! parameters are part of what the robot truly is ([`crate::robot::RobotTruth`]); what they do
+//! to the images is here.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 use super::noise::Noise;
+pub use crate::robot::CameraModel;
 use crate::robot::{Intrinsics, StereoRig};
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct CameraModel {
-    /// Read noise, gray levels (1 sigma).
-    pub noise_sigma: f64,
-    /// Shot noise: sigma = shot_noise * sqrt(gray level).
-    pub shot_noise: f64,
-    /// Gaussian blur of the optics, pixels (0 = none).
-    pub blur_sigma: f64,
-    /// Mast vibration: a random rotation per frame, radians (1 sigma per axis).
-    pub vibration: f64,
-    /// Rotation of the true right camera against its calibration (roll, pitch, yaw), radians.
-    pub right_rotation_error: [f64; 3],
-    /// True baseline minus calibrated, metres.
-    pub baseline_error: f64,
-    /// True focal lengths = calibrated * (1 + focal_error).
-    pub focal_error: f64,
-}
 
 impl CameraModel {
     pub fn ideal() -> CameraModel {
@@ -154,8 +139,7 @@ mod tests {
 
     #[test]
     fn calibration_error_moves_the_rendered_right_camera() {
-        let robot = crate::robot::RobotModel::load(&crate::robot::RobotModel::default_path())
-            .expect("robot");
+        let robot = crate::robot::Robot::load(&crate::robot::Robot::default_path()).expect("robot");
         let mut m = CameraModel::ideal();
         let (k0, l0, r0) = m.true_rig(&robot.cameras);
         assert_eq!(k0, robot.cameras.intrinsics);

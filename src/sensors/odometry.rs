@@ -2,16 +2,9 @@
 //! as `slip_sigma * sqrt(angle turned)`, quantised to encoder counts.
 
 use super::noise::{Noise, stream};
-use crate::robot::RobotModel;
+use crate::observation::OdometrySample;
+use crate::robot::Robot;
 use crate::sim::Sim;
-
-/// Cumulative encoder counts at one physics step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct OdometrySample {
-    pub step: u64,
-    pub left_ticks: i64,
-    pub right_ticks: i64,
-}
 
 pub struct Encoders {
     ticks_per_rad: f64,
@@ -22,10 +15,10 @@ pub struct Encoders {
 }
 
 impl Encoders {
-    pub fn new(robot: &RobotModel, seed: u64) -> Encoders {
+    pub fn new(robot: &Robot, seed: u64) -> Encoders {
         Encoders {
             ticks_per_rad: robot.odometry.ticks_per_rev as f64 / std::f64::consts::TAU,
-            slip_sigma: robot.odometry.slip_sigma,
+            slip_sigma: robot.truth.slip_sigma,
             noise: Noise::new(seed, stream::ODOMETRY),
             last_true: (0.0, 0.0),
             measured: (0.0, 0.0),

@@ -8,20 +8,11 @@ use nalgebra::Isometry3;
 use super::camera::CameraModel;
 use super::noise::{Noise, stream};
 use crate::math::Pose2;
+use crate::observation::StereoImages;
 use crate::render::{RenderError, Renderer, View};
-use crate::robot::{Intrinsics, RobotModel};
+use crate::robot::{Intrinsics, Robot};
 use crate::sim::Sim;
 use crate::world::{Solid, World};
-
-/// What the stack receives of a stereo frame: the two gray images, as a camera delivers them.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StereoImages {
-    pub step: u64,
-    pub width: u32,
-    pub height: u32,
-    pub left: Vec<u8>,
-    pub right: Vec<u8>,
-}
 
 /// One captured frame with its truth, for evaluation and recording only.
 #[derive(Debug, Clone)]
@@ -52,14 +43,14 @@ impl StereoCamera {
     /// `ideal` switches the whole camera model off (truth tests).
     pub fn new(
         world: &World,
-        robot: &RobotModel,
+        robot: &Robot,
         seed: u64,
         ideal: bool,
     ) -> Result<StereoCamera, RenderError> {
         let model = if ideal {
             CameraModel::ideal()
         } else {
-            robot.camera_model.clone()
+            robot.truth.camera_model.clone()
         };
         let (k, l, r) = model.true_rig(&robot.cameras);
         Ok(StereoCamera {

@@ -1,0 +1,291 @@
+//! The stack's vision stage: sparse stereo and DROID (seed §4) on each pair, and the edge-based
+//! optic flow of the left camera (seed §6). It returns what it saw, placed in the world with the
+//! localiser's pose; the stack folds that evidence into the navigator's map once the frame's
+//! processing latency has passed. Vision never touches the map itself.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::math::Pose2;
+use crate::nav::costmap::{Integration, SeenPoint};
+use crate::observation::StereoImages;
+use crate::perception::ObstacleSources;
+use crate::perception::corners;
+use crate::perception::droid::{
+    Droid, DroidParams, DroidStats, Pinhole, StereoSeed, Surface, SurfaceParams, Track,
+};
+use crate::perception::flow::{self, EdgeFlow, FlowField, FlowParams};
+use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame};
+use crate::robot::RobotModel;
+
+/// Wall milliseconds of one frame's vision stages: figures, not results.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    /// Corners of both images, matching and triangulation (or, with stereo matching off, the
+    /// left image's corners alone).
+    pub stereo_ms: f64,
+    /// The optic flow from the last pair's left image to this one.
+    pub flow_ms: f64,
+    /// DROID with its surface.
+    pub droid_ms: f64,
+    /// The flow's own steps: edges, normal flow, corners, tracking, propagation.
+    pub flow_steps_ms: [f64; 5],
+}
+
+/// What a frame gives the map: points in the world seen from the left camera, to be folded in
+/// with [`crate::nav::costmap::Costmap::integrate`] once the frame's latency has passed.
+#[derive(Debug, Clone)]
+pub struct Evidence {
+    /// The physics step the pair was taken at.
+    pub step: u64,
+    pub world_from_left: Isometry3<f64>,
+    pub points: Vec<SeenPoint>,
+    /// The image's size, pixels.
+    pub width: u32,
+    pub height: u32,
+}
+
+/// The vision stage of the stack: sparse stereo on each pair and DROID on the left camera
+/// (seed §4), each placed in the world with the localiser's pose and folded into the
+/// navigator's obstacle layer as the robot file's `obstacle_sources` say; and the edge-based
+/// optic flow of the left camera from one pair to the next (seed §6), for the recording so far
+/// (time to contact will use it).
+pub struct Vision {
+    pub stereo: SparseStereo,
+    /// The optic flow, if the robot file asks for it.
+    pub flow: Option<EdgeFlow>,
+    /// DROID, if it is an obstacle source.
+    pub droid: Option<Droid>,
+    pub surface_params: SurfaceParams,
+    pub sources: ObstacleSources,
+    robot_from_left: Isometry3<f64>,
+    /// Frames processed.
+    pub frames: u64,
+}
+
+/// One processed stereo frame, in the stack's own estimate of the world.
+#[derive(Debug, Clone)]
+pub struct VisionFrame {
+    pub step: u64,
+    pub frame: StereoFrame,
+    /// The estimated world pose of the left camera when the pair was taken.
+    pub world_from_left: Isometry3<f64>,
+    /// The points of `frame.points` in the world frame.
+    pub world_points: Vec<[f64; 3]>,
+    /// What this frame's evidence did to the obstacle layer, once folded in (after the
+    /// latency; None before, and while the robot is not localised).
+    pub integration: Option<Integration>,
+    /// The left camera's optic flow from the previous pair to this one (None for the first, or
+    /// with flow off).
+    pub flow: Option<FlowField>,
+    /// DROID's state after this frame (None with DROID off, or while the robot is not
+    /// localised).
+    pub droid: Option<DroidFrame>,
+    pub times: StageTimes,
+}
+
+/// DROID after one frame, for the recorder and the run's figures.
+#[derive(Debug, Clone)]
+pub struct DroidFrame {
+    pub tracks: Vec<Track>,
+    pub surface: Surface,
+    pub stats: DroidStats,
+    /// Its points that went to the obstacle layer as obstacles and as floor.
+    pub obstacle_points: usize,
+    pub floor_points: usize,
+}
+
+impl Vision {
+    pub(super) fn new(robot: &RobotModel) -> Vision {
+        let p = &robot.perception;
+        let k = &robot.cameras.intrinsics;
+        let rect = Rectified {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            baseline: robot.cameras.baseline,
+        };
+        // The robot file was validated, so the name is known; Harris is the fallback all the same.
+        let detector = corners::by_name(&p.detector, p.max_corners)
+            .or_else(|| corners::by_name("harris", p.max_corners))
+            .unwrap_or_else(|| unreachable!("harris is always a detector"));
+        let flow = p.flow.as_deref().and_then(|m| {
+            Some(EdgeFlow::new(
+                FlowParams::default(),
+                corners::by_name(&p.detector, p.max_corners)?,
+                flow::method_by_name(m)?,
+            ))
+        });
+        let droid = p.sources.droid.then(|| {
+            Droid::new(DroidParams::default(), Pinhole::from(&rect))
+                .unwrap_or_else(|e| unreachable!("the default DROID parameters are valid: {e}"))
+        });
+        Vision {
+            flow,
+            droid,
+            surface_params: SurfaceParams::default(),
+            sources: p.sources,
+            stereo: SparseStereo::new(detector, p.stereo.clone(), rect),
+            robot_from_left: robot.cameras.robot_from_left,
+            frames: 0,
+        }
+    }
+
+    /// Process one pair with the localiser's pose at the tick it arrived. With `localised`
+    /// false the frame still runs (corners, matches, flow) but DROID forgets its points and no
+    /// evidence is returned: only a localised pose may place evidence in the map.
+    pub(super) fn process(
+        &mut self,
+        img: &StereoImages,
+        pose: &Pose2,
+        localised: bool,
+    ) -> Option<(VisionFrame, Option<Evidence>)> {
+        let t0 = std::time::Instant::now();
+        let (w, h) = (img.width as usize, img.height as usize);
+        let processed = if self.sources.stereo {
+            self.stereo.process_u8(w, h, &img.left, &img.right)
+        } else {
+            self.stereo.process_left_u8(w, h, &img.left)
+        };
+        let Ok(frame) = processed else {
+            // A camera that delivers a malformed pair gives no evidence this frame.
+            if let Some(f) = self.flow.as_mut() {
+                f.reset();
+            }
+            if let Some(d) = self.droid.as_mut() {
+                d.reset();
+            }
+            return None;
+        };
+        let t1 = std::time::Instant::now();
+        // The flow from the last pair's left image, with this one's corners from the stereo
+        // stage. A frame the flow cannot take (a size change) restarts its sequence.
+        let flow = self.flow.as_mut().and_then(|f| {
+            match f.push(self.stereo.left_image(), Some(frame.left_corners.clone())) {
+                Ok(field) => field,
+                Err(_) => {
+                    f.reset();
+                    None
+                }
+            }
+        });
+        let t2 = std::time::Instant::now();
+        let world_from_robot = Isometry3::new(
+            Vector3::new(pose.x, pose.y, 0.0),
+            Vector3::new(0.0, 0.0, pose.yaw),
+        );
+        let world_from_left = world_from_robot * self.robot_from_left;
+        let rot = world_from_left.rotation.to_rotation_matrix();
+        let mut world_points = Vec::with_capacity(frame.points.len());
+        let mut seen = Vec::with_capacity(frame.points.len());
+        for sp in &frame.points {
+            let q = world_from_left * Point3::from(sp.p);
+            world_points.push([q.x, q.y, q.z]);
+            if !self.sources.stereo {
+                continue;
+            }
+            // Floor-plane uncertainty: the largest spread of the world-frame covariance in x, y.
+            let c = rot.matrix() * sp.cov * rot.matrix().transpose();
+            let sigma = c[(0, 0)].max(c[(1, 1)]).sqrt();
+            seen.push(SeenPoint {
+                p: [q.x, q.y, q.z],
+                sigma,
+            });
+        }
+        // DROID, only on a localised pose (it places its points with it); a lost pose forgets
+        // them.
+        let droid = match self.droid.as_mut() {
+            Some(d) if localised => {
+                let seeds: Vec<StereoSeed> = StereoSeed::from_frame(&frame);
+                let stats = *d.step(
+                    self.stereo.left_image(),
+                    &frame.left_corners,
+                    &world_from_left,
+                    &seeds,
+                );
+                let t = world_from_left.translation.vector;
+                let fwd = world_from_left.rotation * Vector3::z();
+                let surface = Surface::build(
+                    d.tracks(),
+                    [t.x, t.y, t.z],
+                    [fwd.x, fwd.y, fwd.z],
+                    &self.surface_params,
+                );
+                let (mut obstacle_points, mut floor_points) = (0, 0);
+                for (list, count) in [
+                    (
+                        surface.obstacle_vertices(&self.surface_params),
+                        &mut obstacle_points,
+                    ),
+                    (surface.drivable_vertices(), &mut floor_points),
+                ] {
+                    for i in list {
+                        let v = &surface.vertices[i];
+                        seen.push(SeenPoint {
+                            p: v.p,
+                            sigma: v.sigma,
+                        });
+                        *count += 1;
+                    }
+                }
+                Some(DroidFrame {
+                    tracks: d.tracks().to_vec(),
+                    surface,
+                    stats,
+                    obstacle_points,
+                    floor_points,
+                })
+            }
+            Some(d) => {
+                d.reset();
+                None
+            }
+            None => None,
+        };
+        let flow_steps_ms = self.flow.as_ref().map_or([0.0; 5], |f| f.stage_ms);
+        let times = StageTimes {
+            stereo_ms: (t1 - t0).as_secs_f64() * 1e3,
+            flow_ms: (t2 - t1).as_secs_f64() * 1e3,
+            droid_ms: t2.elapsed().as_secs_f64() * 1e3,
+            flow_steps_ms,
+        };
+        self.frames += 1;
+        let evidence = localised.then(|| Evidence {
+            step: img.step,
+            world_from_left,
+            points: seen,
+            width: img.width,
+            height: img.height,
+        });
+        Some((
+            VisionFrame {
+                step: img.step,
+                frame,
+                world_from_left,
+                world_points,
+                integration: None,
+                flow,
+                droid,
+                times,
+            },
+            evidence,
+        ))
+    }
+
+    /// Would the calibrated left camera at `world_from_left` have seen a world point: in front
+    /// of it between the nearest depth it can match (1 m) and `range`, and inside the image by
+    /// a margin of the correlation window. Cells seen empty lose evidence.
+    pub(super) fn in_view(&self, e: &Evidence, range: f64) -> impl Fn([f64; 3]) -> bool + use<> {
+        let left_from_world = e.world_from_left.inverse();
+        let g = self.stereo.geometry;
+        let (w, h) = (e.width as f64, e.height as f64);
+        move |p: [f64; 3]| {
+            let c = left_from_world * Point3::new(p[0], p[1], p[2]);
+            if c.z < 1.0 || c.z > range {
+                return false;
+            }
+            let (u, v) = (g.fx * c.x / c.z + g.cx, g.fy * c.y / c.z + g.cy);
+            u > 10.0 && v > 10.0 && u < w - 10.0 && v < h - 10.0
+        }
+    }
+}
