@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use criterion::{Criterion, criterion_group, criterion_main};
 
 use agv::nav::Navigator;
-use agv::robot::RobotModel;
+use agv::robot::Robot;
 use agv::run::{RunOptions, run};
 use agv::world::World;
 
@@ -17,7 +17,7 @@ fn root() -> PathBuf {
 }
 
 fn bench_worlds(c: &mut Criterion) {
-    let robot = RobotModel::load(&RobotModel::default_path()).expect("robot");
+    let robot = Robot::load(&Robot::default_path()).expect("robot");
     let mut g = c.benchmark_group("closed_loop");
     g.sample_size(10);
     for name in ["aisle_loop", "open_hall", "loading_bay"] {
@@ -35,7 +35,7 @@ fn bench_worlds(c: &mut Criterion) {
 }
 
 fn bench_plan(c: &mut Criterion) {
-    let robot = RobotModel::load(&RobotModel::default_path()).expect("robot");
+    let robot = Robot::load(&Robot::default_path()).expect("robot");
     let world = World::load(&root().join("worlds/aisle_loop.toml")).expect("world");
     c.bench_function("costmap_build_aisle_loop", |b| {
         b.iter(|| Navigator::new(&world.factory, &robot, &world.mission))

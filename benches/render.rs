@@ -9,13 +9,13 @@ use criterion::{Criterion, criterion_group, criterion_main};
 
 use agv::math::Pose2;
 use agv::render::Renderer;
-use agv::robot::RobotModel;
+use agv::robot::Robot;
 use agv::sensors::camera::CameraModel;
 use agv::world::World;
 
 fn bench(c: &mut Criterion) {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let robot = RobotModel::load(&RobotModel::default_path()).expect("robot");
+    let robot = Robot::load(&Robot::default_path()).expect("robot");
     let world = World::load(&root.join("worlds/aisle_loop.toml")).expect("world");
     let (k, l, r) = CameraModel::ideal().true_rig(&robot.cameras);
     let pose = Pose2::new(8.0, 3.75, 0.05).to_isometry3(0.0);

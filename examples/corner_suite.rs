@@ -32,7 +32,7 @@ use agv::perception::corners::{self, Corner, CornerDetector, DETECTORS};
 use agv::perception::image::ImageF32;
 use agv::render::truth;
 use agv::render::{Renderer, View};
-use agv::robot::{Intrinsics, RobotModel};
+use agv::robot::{Intrinsics, Robot};
 use agv::sensors::camera::CameraModel;
 use agv::sensors::noise::{Noise, stream};
 use agv::world::World;
@@ -84,7 +84,7 @@ fn run() -> Result<(), String> {
         }
     }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let robot = RobotModel::load(&RobotModel::default_path()).map_err(|e| e.to_string())?;
+    let robot = Robot::load(&Robot::default_path()).map_err(|e| e.to_string())?;
     let (k, left, _) = CameraModel::ideal().true_rig(&robot.cameras);
 
     let matte =
@@ -101,7 +101,7 @@ fn run() -> Result<(), String> {
 
     let robot_model = CameraModel {
         vibration: 0.0,
-        ..robot.camera_model.clone()
+        ..robot.truth.camera_model.clone()
     };
     let scaled = |f: f64, blur: f64| CameraModel {
         noise_sigma: robot_model.noise_sigma * f,

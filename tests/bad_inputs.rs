@@ -6,7 +6,7 @@ mod common;
 use std::path::Path;
 use std::process::Command;
 
-use agv::robot::RobotModel;
+use agv::robot::Robot;
 use agv::world::World;
 
 const GOOD_WORLD: &str = r#"name = "t"
@@ -377,7 +377,7 @@ fn malformed_robots_give_located_errors() {
     ];
     for (name, t, u, file, needles) in cases {
         let p = robot_dir(&name.replace(' ', "-"), *t, *u);
-        let msg = match RobotModel::load(&p) {
+        let msg = match Robot::load(&p) {
             Ok(_) => panic!("{name}: accepted"),
             Err(e) => e.to_string(),
         };

@@ -16,7 +16,7 @@ use agv::world::World;
 use nalgebra::{Isometry3, Point3};
 
 fn rig() -> (
-    agv::robot::RobotModel,
+    agv::robot::Robot,
     Intrinsics,
     Isometry3<f64>,
     Isometry3<f64>,

@@ -2,11 +2,18 @@
 
 mod common;
 
-use agv::run::{RunOptions, run};
-use agv::world::World;
+use agv::nav::NavStatus;
+use agv::observation::Observation;
+use agv::run::{
+    Autonomy, Outcome, RunOptions, SeedRange, TrueReach, run, run_with_autonomy, scenarios,
+};
+use agv::stack::{Command, Stack, TickReport};
+
+/// The seeds every shipped world is run on in the suite (the README documents `0..4`).
+const SUITE_SEEDS: &str = "0..2";
 
 #[test]
-fn every_world_meets_its_expectations() {
+fn every_world_meets_its_expectations_on_three_seeds() {
     let robot = common::robot();
     let files = common::world_files();
     assert!(
@@ -14,51 +21,132 @@ fn every_world_meets_its_expectations() {
         "expected at least four worlds, found {}",
         files.len()
     );
-    let results: Vec<(String, Result<String, String>)> = std::thread::scope(|s| {
-        let handles: Vec<_> = files
-            .iter()
-            .map(|f| {
-                let robot = &robot;
-                s.spawn(move || {
-                    let name = f.display().to_string();
-                    let world = match World::load(f) {
-                        Ok(w) => w,
-                        Err(e) => return (name, Err(e.to_string())),
-                    };
-                    let r = run(&world, robot, &RunOptions::default());
-                    (
-                        name,
-                        match r {
-                            Ok(r) if r.verdict.pass => Ok(format!(
-                                "{} in {:.1} s, clearance {:.2} m, pos max {:.1} mm",
-                                r.metrics.status.name(),
-                                r.metrics.end_time.unwrap_or(f64::NAN),
-                                r.metrics.min_clearance,
-                                r.metrics.position_max * 1e3
-                            )),
-                            Ok(r) => Err(r.verdict.to_string()),
-                            Err(e) => Err(e.to_string()),
-                        },
-                    )
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("scenario thread"))
-            .collect()
-    });
-    let mut failed = Vec::new();
-    for (name, r) in &results {
-        match r {
-            Ok(s) => println!("PASS {name}: {s}"),
-            Err(e) => {
-                println!("FAIL {name}: {e}");
-                failed.push(name.clone());
+    let seeds: SeedRange = SUITE_SEEDS.parse().expect("seed range");
+    let jobs = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let table = scenarios(&files, &robot, seeds, jobs, &|line| println!("{line}"));
+    println!("{}", table.render());
+    assert_eq!(table.results.len(), files.len() * 3);
+    assert_eq!(table.failed(), 0, "{}", table.render());
+}
+
+/// A navigator that lies: the real stack underneath drives (or not), but the status it reports
+/// is made up. The verdict must see through it, since it is judged on truth.
+struct Liar {
+    stack: Stack,
+    lie: Lie,
+}
+
+#[derive(Clone, Copy)]
+enum Lie {
+    /// "Reached" from the first tick, standing still at the start.
+    ReachedAtStart,
+    /// Drives as the stack does, then at `t` stops and reports the goal unreachable.
+    UnreachableAt(f64),
+}
+
+impl Autonomy for Liar {
+    fn tick(&mut self, obs: &Observation) -> TickReport {
+        let mut r = self.stack.tick(obs);
+        match self.lie {
+            Lie::ReachedAtStart => {
+                r.status = NavStatus::Reached;
+                r.command = Command {
+                    left: 0.0,
+                    right: 0.0,
+                };
             }
+            Lie::UnreachableAt(t) if obs.time >= t => {
+                r.status = NavStatus::Unreachable("a lie: no path".into());
+                r.command = Command {
+                    left: 0.0,
+                    right: 0.0,
+                };
+            }
+            Lie::UnreachableAt(_) => {}
         }
+        r
     }
-    assert!(failed.is_empty(), "scenarios failed: {failed:?}");
+}
+
+fn lying_run(world: &str, lie: Lie) -> agv::run::RunReport {
+    let opts = RunOptions {
+        blind: true,
+        ..RunOptions::default()
+    };
+    run_with_autonomy(
+        &common::world(world),
+        &common::robot(),
+        &opts,
+        None,
+        &|stack| Box::new(Liar { stack, lie }),
+    )
+    .expect("run")
+}
+
+#[test]
+fn a_navigator_that_claims_the_goal_at_the_start_fails() {
+    let r = lying_run("open_hall", Lie::ReachedAtStart);
+    println!("{}", r.verdict);
+    assert!(!r.verdict.pass);
+    assert!(
+        matches!(r.metrics.outcome, Outcome::AtRest { .. }),
+        "{:?}",
+        r.metrics.outcome
+    );
+    assert_eq!(r.metrics.status, NavStatus::Reached);
+    assert!(r.verdict.to_string().contains("expected to reach the goal"));
+    // It sat still: the run ended once it had been at rest long enough, not at the deadline.
+    assert!(r.metrics.sim_time < 8.0, "{}", r.metrics.sim_time);
+}
+
+#[test]
+fn a_navigator_that_gives_up_on_a_reachable_goal_fails() {
+    // On the blocked aisle, giving up before the crates are seen: from where it stops, the
+    // goal is still cut off, so the claim holds and is not a lie...
+    let honest = lying_run("blocked_aisle", Lie::UnreachableAt(8.0));
+    assert_eq!(
+        honest.metrics.true_reach,
+        TrueReach::Unreachable,
+        "{}",
+        honest.verdict
+    );
+    // ... but the same claim in the open hall is.
+    let r = lying_run("open_hall", Lie::UnreachableAt(8.0));
+    println!("{}", r.verdict);
+    assert!(!r.verdict.pass);
+    assert!(
+        matches!(r.metrics.true_reach, TrueReach::Path(l) if l > 1.0),
+        "{:?}",
+        r.metrics.true_reach
+    );
+    assert!(
+        r.verdict
+            .to_string()
+            .contains("gave up on a reachable goal")
+    );
+}
+
+/// The honest stack on the same worlds, for contrast: blind in the open hall it reaches the
+/// goal, and the truth search measures its path's efficiency.
+#[test]
+fn the_truth_judged_verdict_passes_an_honest_blind_run() {
+    let opts = RunOptions {
+        blind: true,
+        ..RunOptions::default()
+    };
+    let r = run(&common::world("open_hall"), &common::robot(), &opts).expect("run");
+    assert!(r.verdict.pass, "{}", r.verdict);
+    let Outcome::Reached { at } = r.metrics.outcome else {
+        panic!("{:?}", r.metrics.outcome)
+    };
+    assert!(at < 60.0);
+    let e = r.metrics.path_efficiency().expect("efficiency");
+    println!(
+        "open_hall blind: reached at {at:.1} s, {:.1} m against the shortest {:.1} m: efficiency {e:.3}",
+        r.metrics.path_length,
+        r.metrics.shortest_path.unwrap_or(f64::NAN)
+    );
+    assert!((1.0..1.3).contains(&e), "efficiency {e}");
 }
 
 /// The corner detector comes from the run's options, else the world's `[perception]`, else the

@@ -40,7 +40,7 @@ fn frames_with(
     movers: &[Vec<(agv::world::Solid, Pose2)>],
 ) -> (Intrinsics, Vec<Frame>) {
     let robot = common::robot();
-    let model = robot.camera_model.clone();
+    let model = robot.truth.camera_model.clone();
     let (k, l, r) = agv::sensors::camera::CameraModel::ideal().true_rig(&robot.cameras);
     let mut rd = Renderer::new(world, &k, 2)
         .expect("renderer (install mesa-vulkan-drivers: scripts/setup.sh)");

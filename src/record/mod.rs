@@ -315,9 +315,9 @@ impl Recorder {
 
     /// The stereo rig under the true robot pose: a transform and a pinhole per camera (the rig
     /// that is really rendered, so the images line up with the 3-D scene).
-    pub fn cameras(&mut self, robot: &RobotModel, k: &crate::robot::Intrinsics) {
+    pub fn cameras(&mut self, robot: &crate::robot::Robot, k: &crate::robot::Intrinsics) {
         let rec = self.rec.clone();
-        let (_, l, r) = robot.camera_model.true_rig(&robot.cameras);
+        let (_, l, r) = robot.truth.camera_model.true_rig(&robot.cameras);
         let mut res = Vec::new();
         for (name, iso) in [("left", l), ("right", r)] {
             let t = iso.translation.vector;

@@ -3,6 +3,7 @@
 //! stack need is validated here, so later stages never meet a default they did not ask for.
 
 pub mod spec;
+pub mod truth;
 
 use std::path::{Path, PathBuf};
 
@@ -10,6 +11,7 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vect
 use toml::Spanned;
 
 use crate::error::{FileError, from_toml, key_line_col, line_col};
+pub use truth::{CameraModel, RobotTruth};
 
 /// A wheel on a continuous joint.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,8 +113,6 @@ pub struct RobotModel {
     pub odometry: Odometry,
     pub localiser: Localiser,
     pub cameras: StereoRig,
-    /// What happens to the images after the render (noise, blur, vibration, calibration error).
-    pub camera_model: crate::sensors::camera::CameraModel,
     /// What the vision stack runs on the images.
     pub perception: Perception,
 }
@@ -130,6 +130,8 @@ pub struct Perception {
     pub max_corners: usize,
     pub stereo: crate::perception::stereo::StereoParams,
     pub obstacles: crate::nav::costmap::ObstacleParams,
+    /// Seconds from a stereo pair's capture until its evidence reaches the map.
+    pub latency_s: f64,
 }
 
 impl RobotModel {
@@ -165,8 +167,39 @@ impl RobotModel {
     pub fn default_path() -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("robot/agv.toml")
     }
+}
 
-    pub fn load(toml_path: &Path) -> Result<RobotModel, FileError> {
+/// A robot file whole: what the robot's software is configured with ([`RobotModel`], which it
+/// derefs to) and what the robot truly is ([`RobotTruth`]: the simulator's side). The stack is
+/// built from the model alone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Robot {
+    pub model: RobotModel,
+    pub truth: RobotTruth,
+}
+
+impl std::ops::Deref for Robot {
+    type Target = RobotModel;
+
+    fn deref(&self) -> &RobotModel {
+        &self.model
+    }
+}
+
+impl std::ops::DerefMut for Robot {
+    fn deref_mut(&mut self) -> &mut RobotModel {
+        &mut self.model
+    }
+}
+
+impl Robot {
+    /// The default robot shipped in `robot/`.
+    pub fn default_path() -> PathBuf {
+        RobotModel::default_path()
+    }
+
+    /// Load a robot file (`agv.toml`) and the URDF it names.
+    pub fn load(toml_path: &Path) -> Result<Robot, FileError> {
         let text = std::fs::read_to_string(toml_path).map_err(|e| {
             FileError::new(
                 toml_path,
@@ -188,6 +221,18 @@ impl RobotModel {
             .field("urdf")
         })?;
         build(toml_path, &text, &file, &urdf_path, &urdf_text)
+    }
+
+    /// Parse a robot file and its URDF from text (the paths are only used in messages).
+    pub fn from_strs(
+        toml_text: &str,
+        toml_path: &Path,
+        urdf_text: &str,
+        urdf_path: &Path,
+    ) -> Result<Robot, FileError> {
+        let file: spec::RobotFile =
+            toml::from_str(toml_text).map_err(|e| from_toml(toml_path, toml_text, &e))?;
+        build(toml_path, toml_text, &file, urdf_path, urdf_text)
     }
 }
 
@@ -397,7 +442,7 @@ fn build(
     f: &spec::RobotFile,
     urdf_path: &Path,
     urdf_text: &str,
-) -> Result<RobotModel, FileError> {
+) -> Result<Robot, FileError> {
     let robot = urdf_rs::read_from_string(urdf_text)
         .map_err(|e| FileError::new(urdf_path, format!("not a valid URDF: {e}")))?;
     let ctx = Ctx {
@@ -638,7 +683,7 @@ fn build(
     for r in rot {
         bounded("camera_model.right_rotation_error_deg", r, 5.0)?;
     }
-    let camera_model = crate::sensors::camera::CameraModel {
+    let camera_model = CameraModel {
         noise_sigma: nonneg("camera_model.noise_sigma", m.noise_sigma, 50.0)?,
         shot_noise: nonneg("camera_model.shot_noise", m.shot_noise, 5.0)?,
         blur_sigma: nonneg("camera_model.blur_sigma", m.blur_sigma, 10.0)?,
@@ -706,7 +751,15 @@ fn build(
             format!("must be in (0.5, 50] metres, got {}", ps.obstacle_range),
         ));
     }
+    let latency_s = ps.latency_s.unwrap_or(1.0 / cameras.rate_hz);
+    if !(latency_s.is_finite() && (0.0..=2.0).contains(&latency_s)) {
+        return Err(perr(
+            "perception.latency_s",
+            format!("must be in [0, 2] seconds, got {latency_s}"),
+        ));
+    }
     let perception = Perception {
+        latency_s,
         detector: ps.detector.clone(),
         flow: (ps.flow != "off").then(|| ps.flow.clone()),
         sources,
@@ -718,7 +771,57 @@ fn build(
         },
     };
 
-    Ok(RobotModel {
+    let default_truth;
+    let tspan = match &f.truth {
+        Some(t) => t,
+        None => {
+            default_truth = toml::Spanned::new(0..0, spec::TruthSpec::default());
+            &default_truth
+        }
+    };
+    let ts = tspan.get_ref();
+    let relative = |field: &str, v: f64| {
+        if v.is_finite() && v.abs() <= 0.05 {
+            Ok(v)
+        } else {
+            Err(ctx.toml_err(
+                tspan,
+                field,
+                format!("must be a relative error within +-0.05, got {v}"),
+            ))
+        }
+    };
+    let slip_sigma = ts.slip_sigma.unwrap_or(1.25 * odometry.slip_sigma);
+    if !(slip_sigma.is_finite() && (0.0..0.2).contains(&slip_sigma)) {
+        return Err(ctx.toml_err(tspan, "truth.slip_sigma", "must be in [0, 0.2)"));
+    }
+    let bearing_sigma = ts
+        .bearing_sigma_deg
+        .map_or(1.2 * localiser.bearing_sigma, f64::to_radians);
+    if !(bearing_sigma.is_finite() && (0.0..5f64.to_radians()).contains(&bearing_sigma)) {
+        return Err(ctx.toml_err(
+            tspan,
+            "truth.bearing_sigma_deg",
+            "must be in [0, 5) degrees",
+        ));
+    }
+    let track = (left_wheel.position.y - right_wheel.position.y).abs();
+    let truth = RobotTruth {
+        left_wheel_radius: left_wheel.radius
+            * (1.0 + relative("truth.left_wheel_radius_error", ts.left_wheel_radius_error)?),
+        right_wheel_radius: right_wheel.radius
+            * (1.0
+                + relative(
+                    "truth.right_wheel_radius_error",
+                    ts.right_wheel_radius_error,
+                )?),
+        track: track * (1.0 + relative("truth.track_error", ts.track_error)?),
+        slip_sigma,
+        bearing_sigma,
+        camera_model,
+    };
+
+    let model = RobotModel {
         name: ctx.robot.name.clone(),
         urdf_path: urdf_path.to_path_buf(),
         chassis,
@@ -731,9 +834,9 @@ fn build(
         odometry,
         localiser,
         cameras,
-        camera_model,
         perception,
-    })
+    };
+    Ok(Robot { model, truth })
 }
 
 #[cfg(test)]
@@ -742,7 +845,11 @@ mod tests {
 
     #[test]
     fn default_robot_loads() {
-        let r = RobotModel::load(&RobotModel::default_path()).expect("default robot");
+        let r = Robot::load(&Robot::default_path()).expect("default robot");
+        // The true robot differs from the nominal one by a realistic mismatch.
+        assert!((r.truth.left_wheel_radius / r.left_wheel.radius - 1.002).abs() < 1e-9);
+        assert!((r.truth.track / r.track() - 1.003).abs() < 1e-9);
+        assert!(r.truth.bearing_sigma > r.localiser.bearing_sigma);
         assert!((r.track() - 0.58).abs() < 1e-9);
         assert!((r.wheel_radius() - 0.1).abs() < 1e-9);
         assert!((r.cameras.baseline - 0.3).abs() < 1e-9);

@@ -13,6 +13,9 @@ pub struct RobotFile {
     pub localiser: Spanned<LocaliserSpec>,
     pub cameras: Spanned<CameraSpec>,
     pub camera_model: Spanned<CameraModelSpec>,
+    /// Optional: what the robot truly is where it differs from the nominal values (defaults in
+    /// `TruthSpec::default`, a realistic mismatch; all zero errors make the robot exactly nominal).
+    pub truth: Option<Spanned<TruthSpec>>,
     /// Optional: the vision stack's choices (defaults in `PerceptionSpec::default`).
     pub perception: Option<Spanned<PerceptionSpec>>,
 }
@@ -30,6 +33,9 @@ pub struct PerceptionSpec {
     pub min_ncc: f64,
     pub dgl_limit: f64,
     pub obstacle_range: f64,
+    /// Seconds from a pair's capture until what the vision makes of it reaches the planner and
+    /// the controller (default: one camera frame). Zero only when asked for.
+    pub latency_s: Option<f64>,
 }
 
 impl Default for PerceptionSpec {
@@ -44,6 +50,33 @@ impl Default for PerceptionSpec {
             min_ncc: s.min_ncc as f64,
             dgl_limit: s.dgl_limit as f64,
             obstacle_range: crate::nav::costmap::ObstacleParams::default().max_range,
+            latency_s: None,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TruthSpec {
+    /// True radius = nominal x (1 + error), per wheel.
+    pub left_wheel_radius_error: f64,
+    pub right_wheel_radius_error: f64,
+    /// True track = nominal x (1 + error).
+    pub track_error: f64,
+    /// The encoders' true slip; None: the believed `odometry.slip_sigma` x 1.25.
+    pub slip_sigma: Option<f64>,
+    /// The scanner's true bearing noise, degrees; None: the believed one x 1.2.
+    pub bearing_sigma_deg: Option<f64>,
+}
+
+impl Default for TruthSpec {
+    fn default() -> Self {
+        TruthSpec {
+            left_wheel_radius_error: 0.002,
+            right_wheel_radius_error: -0.0015,
+            track_error: 0.003,
+            slip_sigma: None,
+            bearing_sigma_deg: None,
         }
     }
 }

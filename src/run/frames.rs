@@ -13,7 +13,7 @@ use crate::error::FileError;
 use crate::math::Pose2;
 use crate::render::mesh::ID_TARGET_BIT;
 use crate::render::truth;
-use crate::robot::{Intrinsics, RobotModel};
+use crate::robot::{Intrinsics, Robot};
 use crate::sensors::StereoCapture;
 use crate::world::{Solid, World};
 
@@ -54,7 +54,7 @@ impl FrameWriter {
         dir: &Path,
         frames: usize,
         world: &World,
-        robot: &RobotModel,
+        robot: &Robot,
         true_k: &Intrinsics,
         seed: u64,
         adapter: &str,
@@ -62,7 +62,7 @@ impl FrameWriter {
         std::fs::create_dir_all(dir)
             .map_err(|e| FileError::new(dir, format!("cannot create the output folder: {e}")))?;
         let c = &robot.cameras;
-        let (_, tl, tr) = robot.camera_model.true_rig(c);
+        let (_, tl, tr) = robot.truth.camera_model.true_rig(c);
         let k = &c.intrinsics;
         let header = json!({
             "world": world.name,

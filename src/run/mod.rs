@@ -3,6 +3,8 @@
 
 pub mod frames;
 pub mod metrics;
+pub mod reach;
+pub mod scenarios;
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -15,14 +17,16 @@ use re_sdk_types::components::TextLogLevel;
 use crate::error::FileError;
 use crate::math::Pose2;
 use crate::nav::NavStatus;
+use crate::observation::Observation;
 use crate::record::{Recorder, TickRecord};
-use crate::robot::RobotModel;
+use crate::robot::{Robot, RobotModel};
 use crate::sensors::noise::{Noise, stream};
-use crate::sensors::{BarcodeScanner, Encoders, Observation, StereoCamera, StereoCapture};
+use crate::sensors::{BarcodeScanner, Encoders, StereoCamera, StereoCapture};
 use crate::sim::Sim;
-use crate::stack::Stack;
+use crate::stack::{Stack, TickReport};
 use crate::world::World;
-pub use metrics::{Metrics, Verdict};
+pub use metrics::{Metrics, Outcome, TrueReach, Verdict};
+pub use scenarios::{ScenarioResult, ScenarioTable, SeedRange, scenarios};
 
 /// How to run one world.
 #[derive(Debug, Clone, Default)]
@@ -151,6 +155,18 @@ pub struct VisionSummary {
     pub droid_ms: [f64; 2],
 }
 
+/// The navigation software the loop drives: the real [`Stack`], or a test double wrapped round
+/// it (a navigator that lies about its status must still be judged on truth).
+pub trait Autonomy {
+    fn tick(&mut self, obs: &Observation) -> TickReport;
+}
+
+impl Autonomy for Stack {
+    fn tick(&mut self, obs: &Observation) -> TickReport {
+        Stack::tick(self, obs)
+    }
+}
+
 /// Ticks of the physics step per period of a rate, if it divides evenly.
 fn steps_per(step_hz: f64, rate_hz: f64) -> Option<u64> {
     let n = step_hz / rate_hz;
@@ -159,7 +175,7 @@ fn steps_per(step_hz: f64, rate_hz: f64) -> Option<u64> {
 }
 
 /// Run a world in closed loop.
-pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunReport, RunError> {
+pub fn run(world: &World, robot: &Robot, opts: &RunOptions) -> Result<RunReport, RunError> {
     run_with(world, robot, opts, None)
 }
 
@@ -167,13 +183,32 @@ pub fn run(world: &World, robot: &RobotModel, opts: &RunOptions) -> Result<RunRe
 /// is given).
 pub fn run_with(
     world: &World,
-    robot: &RobotModel,
+    robot: &Robot,
     opts: &RunOptions,
-    mut sink: Option<&mut dyn FrameSink>,
+    sink: Option<&mut dyn FrameSink>,
 ) -> Result<RunReport, RunError> {
-    // The vision stack's choices: the run's, else the world's, else the robot file's (detector
-    // and obstacle sources; the flow has no world setting).
-    let mut perception = robot.perception.clone();
+    run_with_autonomy(world, robot, opts, sink, &|s| Box::new(s))
+}
+
+/// Run a world in closed loop with the stack wrapped by `wrap` (for test doubles).
+pub fn run_with_autonomy(
+    world: &World,
+    robot: &Robot,
+    opts: &RunOptions,
+    sink: Option<&mut dyn FrameSink>,
+    wrap: &dyn Fn(Stack) -> Box<dyn Autonomy>,
+) -> Result<RunReport, RunError> {
+    let robot = resolve_perception(world, robot, opts)?;
+    let mut run = Loop::new(world, robot, opts, sink, wrap)?;
+    let failure = run.drive();
+    run.finish(failure)
+}
+
+/// The vision stack's choices: the run's, else the world's, else the robot file's (detector
+/// and obstacle sources; the flow has no world setting).
+fn resolve_perception(world: &World, robot: &Robot, opts: &RunOptions) -> Result<Robot, RunError> {
+    let mut robot = robot.clone();
+    let perception = &mut robot.perception;
     if let Some(d) = opts.detector.as_ref().or(world.detector.as_ref()) {
         if !crate::perception::corners::DETECTORS.contains(&d.as_str()) {
             return Err(RunError::Config(format!(
@@ -203,264 +238,265 @@ pub fn run_with(
             }
         }
     }
-    let tuned;
-    let robot = if perception != robot.perception {
-        let mut r = robot.clone();
-        r.perception = perception;
-        tuned = r;
-        &tuned
-    } else {
-        robot
-    };
-    let control_every = steps_per(world.step_hz, robot.control.rate_hz).ok_or_else(|| {
-        RunError::Config(format!(
-            "the control rate {} Hz of {} does not divide the physics rate {} Hz of {}: choose rates whose ratio is a whole number",
-            robot.control.rate_hz,
-            robot.urdf_path.display(),
-            world.step_hz,
-            world.path.display()
-        ))
-    })?;
-    let camera_every = steps_per(world.step_hz, robot.cameras.rate_hz).ok_or_else(|| {
-        RunError::Config(format!(
-            "the camera rate {} Hz does not divide the physics rate {} Hz of {}",
-            robot.cameras.rate_hz,
-            world.step_hz,
-            world.path.display()
-        ))
-    })?;
-    let limit = opts.max_time.unwrap_or(world.expect.within_s + 5.0);
-    if !(limit.is_finite() && limit > 0.0) {
-        return Err(RunError::Config(format!(
-            "--max-time must be a positive number of seconds, got {limit}"
-        )));
-    }
+    Ok(robot)
+}
 
-    // Open the outputs first, so a bad path fails before any work is done.
-    let mut traj_out = match &opts.trajectory {
-        Some(p) => {
-            let f = std::fs::File::create(p)
-                .map_err(|e| FileError::new(p, format!("cannot write the trajectory: {e}")))?;
-            let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "t,x_true,y_true,yaw_true,x_est,y_est,yaw_est")
-                .map_err(|e| FileError::new(p, format!("cannot write the trajectory: {e}")))?;
-            Some((p.clone(), w))
+/// One closed-loop run in progress: the simulation and its sensors, the stack, and everything
+/// that scores and records it.
+struct Loop<'a, 's> {
+    world: &'a World,
+    robot: Robot,
+    opts: &'a RunOptions,
+    sink: Option<&'s mut dyn FrameSink>,
+    sim: Sim,
+    camera: Option<StereoCamera>,
+    encoders: Encoders,
+    scanner: BarcodeScanner,
+    stack: Box<dyn Autonomy>,
+    control_every: u64,
+    camera_every: u64,
+    total_steps: u64,
+    recorder: Option<Recorder>,
+    traj_out: Option<(PathBuf, std::io::BufWriter<std::fs::File>)>,
+    traj_error: Option<FileError>,
+    metrics: metrics::Tracker,
+    tally: VisionTally,
+    trajectory: Vec<TrajectoryRow>,
+    obs: Observation,
+    /// A pair for the sink, with the true pose at its capture, handed on after the tick.
+    pending: Option<(StereoCapture, Pose2)>,
+    last_status: NavStatus,
+    collisions_seen: usize,
+    obstacle_cells: Vec<[f64; 2]>,
+    last: Option<TickReport>,
+    interrupted: bool,
+    wall: Instant,
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl<'a, 's> Loop<'a, 's> {
+    /// Check the rates, open the outputs (so a bad path fails before any work is done), build
+    /// the simulation, the sensors and the stack.
+    fn new(
+        world: &'a World,
+        robot: Robot,
+        opts: &'a RunOptions,
+        sink: Option<&'s mut dyn FrameSink>,
+        wrap: &dyn Fn(Stack) -> Box<dyn Autonomy>,
+    ) -> Result<Loop<'a, 's>, RunError> {
+        let control_every = steps_per(world.step_hz, robot.control.rate_hz).ok_or_else(|| {
+            RunError::Config(format!(
+                "the control rate {} Hz of {} does not divide the physics rate {} Hz of {}: choose rates whose ratio is a whole number",
+                robot.control.rate_hz,
+                robot.urdf_path.display(),
+                world.step_hz,
+                world.path.display()
+            ))
+        })?;
+        let camera_every = steps_per(world.step_hz, robot.cameras.rate_hz).ok_or_else(|| {
+            RunError::Config(format!(
+                "the camera rate {} Hz does not divide the physics rate {} Hz of {}",
+                robot.cameras.rate_hz,
+                world.step_hz,
+                world.path.display()
+            ))
+        })?;
+        // Long enough past the deadline for the truth-judged holds to finish.
+        let limit = opts
+            .max_time
+            .unwrap_or(world.expect.within_s + metrics::REST_HOLD + 3.0);
+        if !(limit.is_finite() && limit > 0.0) {
+            return Err(RunError::Config(format!(
+                "--max-time must be a positive number of seconds, got {limit}"
+            )));
         }
-        None => None,
-    };
-    let mut recorder = match &opts.record {
-        Some(p) => Some(Recorder::create(p, world, opts.seed)?),
-        None => None,
-    };
-
-    let mut sim = Sim::new(world, robot);
-    let mut camera = if !opts.blind || opts.record.is_some() || sink.is_some() {
-        Some(StereoCamera::new(
+        let traj_out = match &opts.trajectory {
+            Some(p) => {
+                let f = std::fs::File::create(p)
+                    .map_err(|e| FileError::new(p, format!("cannot write the trajectory: {e}")))?;
+                let mut w = std::io::BufWriter::new(f);
+                writeln!(w, "t,x_true,y_true,yaw_true,x_est,y_est,yaw_est")
+                    .map_err(|e| FileError::new(p, format!("cannot write the trajectory: {e}")))?;
+                Some((p.clone(), w))
+            }
+            None => None,
+        };
+        let mut recorder = match &opts.record {
+            Some(p) => Some(Recorder::create(p, world, opts.seed)?),
+            None => None,
+        };
+        let sim = Sim::new(world, &robot);
+        let camera = if !opts.blind || opts.record.is_some() || sink.is_some() {
+            Some(StereoCamera::new(
+                world,
+                &robot,
+                opts.seed,
+                opts.ideal_cameras,
+            )?)
+        } else {
+            None
+        };
+        // The operator's guess of the start pose: the truth blurred by the world's guess sigma.
+        // It is the only thing about the start the stack is told.
+        let mut guess_noise = Noise::new(opts.seed, stream::START_GUESS);
+        let guess = Pose2::new(
+            world.start.x + world.guess_sigma[0] * guess_noise.gaussian(),
+            world.start.y + world.guess_sigma[0] * guess_noise.gaussian(),
+            world.start.yaw + world.guess_sigma[1] * guess_noise.gaussian(),
+        );
+        let stack = wrap(Stack::new(
+            &world.factory,
+            &robot.model,
+            &world.mission,
+            guess,
+            world.guess_sigma,
+            world.step_hz,
+        ));
+        if let Some(r) = recorder.as_mut() {
+            r.world(world, &robot, &sim.things);
+            if let Some(c) = &camera {
+                r.cameras(&robot, &c.true_intrinsics);
+            }
+        }
+        Ok(Loop {
             world,
+            opts,
+            sink,
+            total_steps: (limit / sim.dt).ceil() as u64,
+            sim,
+            camera,
+            encoders: Encoders::new(&robot, opts.seed),
+            scanner: BarcodeScanner::new(&robot, &world.factory.targets, opts.seed),
+            stack,
+            control_every,
+            camera_every,
+            recorder,
+            traj_out,
+            traj_error: None,
+            metrics: metrics::Tracker::new(world),
+            tally: VisionTally::new(&robot),
+            trajectory: Vec::new(),
+            obs: Observation::default(),
+            pending: None,
+            last_status: NavStatus::Localising,
+            collisions_seen: 0,
+            obstacle_cells: Vec::new(),
+            last: None,
+            interrupted: false,
+            wall: Instant::now(),
+            bar: None,
             robot,
-            opts.seed,
-            opts.ideal_cameras,
-        )?)
-    } else {
-        None
-    };
-    let mut encoders = Encoders::new(robot, opts.seed);
-    let mut scanner = BarcodeScanner::new(robot, &world.factory.targets, opts.seed);
-    // The operator's guess of the start pose: the truth blurred by the world's guess sigma. It is
-    // the only thing about the start the stack is told.
-    let mut guess_noise = Noise::new(opts.seed, stream::START_GUESS);
-    let guess = Pose2::new(
-        world.start.x + world.guess_sigma[0] * guess_noise.gaussian(),
-        world.start.y + world.guess_sigma[0] * guess_noise.gaussian(),
-        world.start.yaw + world.guess_sigma[1] * guess_noise.gaussian(),
-    );
-    let mut stack = Stack::new(
-        &world.factory,
-        robot,
-        &world.mission,
-        guess,
-        world.guess_sigma,
-        world.step_hz,
-    );
-    if let Some(r) = recorder.as_mut() {
-        r.world(world, robot, &sim.things);
-        if let Some(c) = &camera {
-            r.cameras(robot, &c.true_intrinsics);
-        }
+        })
     }
 
-    let mut metrics = metrics::Tracker::new(world);
-    let mut obs = Observation::default();
-    let mut trajectory = Vec::new();
-    let wall = Instant::now();
-    let total_steps = (limit / sim.dt).ceil() as u64;
-    let mut bar: Option<indicatif::ProgressBar> = None;
-    let mut final_since: Option<f64> = None;
-    let mut interrupted = false;
-    let mut last_status = stack.status().clone();
-    let mut collisions_seen = 0usize;
-    let scanner_pos = [
-        robot.localiser.position.x,
-        robot.localiser.position.y,
-        robot.localiser.position.z,
-    ];
-    let mut traj_error: Option<FileError> = None;
-    let mut interrupted_by_sink = false;
-    let mut failure: Option<RunError> = None;
-    let mut vision = VisionSummary {
-        detector: robot.perception.detector.clone(),
-        flow: robot
-            .perception
-            .flow
-            .clone()
-            .unwrap_or_else(|| "off".into()),
-        flow_digest: 0xcbf2_9ce4_8422_2325,
-        droid_digest: 0xcbf2_9ce4_8422_2325,
-        sources: robot.perception.sources.name().into(),
-        camera_hz: robot.cameras.rate_hz,
-        ..VisionSummary::default()
-    };
-    let mut reached = (0usize, 0usize);
-    let mut pending: Option<(crate::sensors::StereoCapture, Pose2)> = None;
+    /// Step until the run settles, the time limit, an interruption, or a failure (returned:
+    /// everything up to it is kept).
+    fn drive(&mut self) -> Option<RunError> {
+        self.wall = Instant::now();
+        while self.sim.step_index() < self.total_steps {
+            match self.step() {
+                Ok(true) => {}
+                Ok(false) => break,
+                Err(e) => return Some(e),
+            }
+        }
+        None
+    }
 
-    while sim.step_index() < total_steps {
-        sim.step();
-        obs.odometry.push(encoders.read(&sim));
-        scanner.scan(&sim, &mut obs.bearings);
-        if let Some(cam) = camera
-            .as_mut()
-            .filter(|_| sim.step_index().is_multiple_of(camera_every))
+    /// One physics step, with the sensors, and at the control rate the stack and the scoring.
+    /// False when the run is over.
+    fn step(&mut self) -> Result<bool, RunError> {
+        self.sim.step();
+        self.obs.odometry.push(self.encoders.read(&self.sim));
+        self.scanner.scan(&self.sim, &mut self.obs.bearings);
+        if self.sim.step_index().is_multiple_of(self.camera_every) {
+            self.capture()?;
+        }
+        if !self.sim.step_index().is_multiple_of(self.control_every) {
+            return Ok(true);
+        }
+        self.obs.time = self.sim.time();
+        let report = self.stack.tick(&self.obs);
+        self.sim
+            .set_wheel_speeds(report.command.left, report.command.right);
+        if let (Some(s), Some((capture, truth))) = (self.sink.as_mut(), self.pending.take())
+            && !s.frame(&capture, &report.estimate, &truth)?
         {
-            // A failure mid-run (the graphics device lost, a disk full) ends the loop but not
-            // the run's outputs: the recording, the trajectory and the metrics so far are kept.
-            let capture = match cam.capture(&sim, recorder.is_some() || sink.is_some()) {
-                Ok(c) => c,
-                Err(e) => {
-                    failure = Some(e.into());
-                    break;
-                }
-            };
-            if let Some(r) = recorder.as_mut() {
-                r.stereo(&capture);
-            }
-            if sink.is_some() {
-                // Handed on after the tick that takes this pair, with the estimate that tick
-                // places it with (before it, the estimate lags by a control period: 5 cm at
-                // 1 m/s); the stack then gets a copy of the images.
-                if !opts.blind {
-                    obs.stereo = Some(capture.images.clone());
-                }
-                pending = Some((capture, sim.truth().pose));
-            } else if !opts.blind {
-                obs.stereo = Some(capture.images);
-            }
+            return Ok(false);
         }
-        if !sim.step_index().is_multiple_of(control_every) {
-            continue;
+        self.tally.add(&report);
+        if let Some(c) = &report.obstacle_cells {
+            self.obstacle_cells.clone_from(c);
         }
-        obs.time = sim.time();
-        let cmd = stack.tick(&obs);
-        sim.set_wheel_speeds(cmd.left, cmd.right);
-        if let (Some(s), Some((capture, truth))) = (sink.as_mut(), pending.take()) {
-            match s.frame(&capture, &stack.estimate(), &truth) {
-                Ok(more) => interrupted_by_sink = !more,
-                Err(e) => {
-                    failure = Some(e);
-                    break;
-                }
-            }
+        if let (Some(r), Some(v)) = (self.recorder.as_mut(), report.vision.as_ref()) {
+            r.vision(self.obs.time, v, &self.obstacle_cells);
         }
-        if interrupted_by_sink {
-            break;
+        self.score(&report);
+        self.last_status = report.status.clone();
+        self.last = Some(report);
+        self.obs.odometry.clear();
+        self.obs.bearings.clear();
+        self.obs.stereo = None;
+        self.progress();
+        if self.metrics.settled() {
+            return Ok(false);
         }
-        if let (Some(img), Some(v)) = (obs.stereo.as_ref(), stack.vision.last.as_ref())
-            && v.step == img.step
+        if self
+            .opts
+            .interrupt
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::SeqCst))
         {
-            vision.frames += 1;
-            vision.mean_corners += v.frame.left_corners.len() as f64;
-            vision.mean_matches += v.frame.matches.len() as f64;
-            let ms = stack.vision.stage_ms;
-            vision.stereo_ms[0] += ms[0];
-            vision.stereo_ms[1] = vision.stereo_ms[1].max(ms[0]);
-            if let Some(f) = &v.flow {
-                vision.flow_frames += 1;
-                vision.flow_ms[0] += ms[1];
-                vision.flow_ms[1] = vision.flow_ms[1].max(ms[1]);
-                vision.mean_flow_corners += f.corners.len() as f64;
-                if let Some(ef) = &stack.vision.flow {
-                    for (a, b) in vision.flow_steps_ms.iter_mut().zip(ef.stage_ms) {
-                        *a += b;
-                    }
-                }
-                let mut digest = |x: f32| {
-                    for b in x.to_bits().to_le_bytes() {
-                        vision.flow_digest =
-                            (vision.flow_digest ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
-                    }
-                };
-                for c in &f.corners {
-                    digest(c.u);
-                    digest(c.v);
-                }
-                for e in f.edgels.iter().flatten() {
-                    digest(e.u);
-                    digest(e.v);
-                    reached.0 += usize::from(e.anchored);
-                    reached.1 += 1;
-                }
-            }
-            if let Some(d) = &v.droid {
-                vision.droid_frames += 1;
-                vision.droid_ms[0] += ms[2];
-                vision.droid_ms[1] = vision.droid_ms[1].max(ms[2]);
-                let st = &d.stats;
-                vision.droid_points += st.points as f64;
-                vision.droid_visible += st.visible as f64;
-                vision.droid_matched += st.matched as f64;
-                vision.droid_spawned += st.spawned as f64;
-                vision.droid_innovation += st.mean_innovation;
-                vision.droid_facets += d.surface.facets.len() as f64;
-                vision.droid_drivable +=
-                    d.surface.facets.iter().filter(|f| f.drivable).count() as f64;
-                vision.droid_obstacle_points += d.obstacle_points as f64;
-                vision.droid_floor_points += d.floor_points as f64;
-                for t in &d.tracks {
-                    for x in t.filter.x.iter().chain(t.filter.p.iter()) {
-                        for b in x.to_bits().to_le_bytes() {
-                            vision.droid_digest = (vision.droid_digest ^ b as u64)
-                                .wrapping_mul(0x0000_0100_0000_01b3);
-                        }
-                    }
-                }
-            }
-            if v.integration.marked + v.integration.cleared > 0 {
-                vision.max_obstacle_cells = vision
-                    .max_obstacle_cells
-                    .max(stack.nav.map.obstacles.count());
-            }
-            if let Some(r) = recorder.as_mut() {
-                let cells = stack.nav.map.obstacles.cells(&stack.nav.map.spec);
-                r.vision(obs.time, v, &cells);
-            }
+            self.interrupted = true;
+            return Ok(false);
         }
+        Ok(true)
+    }
 
-        // --- evaluation and recording only below: truth is read here and nowhere upstream ---
-        let truth = sim.truth();
-        let estimate = stack.estimate();
-        let (clearance, _) = sim.clearance();
-        metrics.tick(
+    /// Render and degrade a stereo pair (when the cameras are on), record it, hand it to the
+    /// stack's observation and the sink. A failure (the graphics device lost, a disk full) ends
+    /// the loop but not the run's outputs.
+    fn capture(&mut self) -> Result<(), RunError> {
+        let keep = self.recorder.is_some() || self.sink.is_some();
+        let Some(cam) = self.camera.as_mut() else {
+            return Ok(());
+        };
+        let capture = cam.capture(&self.sim, keep)?;
+        if let Some(r) = self.recorder.as_mut() {
+            r.stereo(&capture);
+        }
+        if self.sink.is_some() {
+            // Handed on after the tick that takes this pair, with the estimate that tick
+            // places it with (before it, the estimate lags by a control period: 5 cm at
+            // 1 m/s); the stack then gets a copy of the images.
+            if !self.opts.blind {
+                self.obs.stereo = Some(capture.images.clone());
+            }
+            self.pending = Some((capture, self.sim.truth().pose));
+        } else if !self.opts.blind {
+            self.obs.stereo = Some(capture.images);
+        }
+        Ok(())
+    }
+
+    /// Evaluation and recording only: truth is read here and nowhere upstream.
+    fn score(&mut self, report: &TickReport) {
+        let truth = self.sim.truth();
+        let estimate = report.estimate;
+        let (clearance, _) = self.sim.clearance();
+        self.metrics.tick(
             &truth,
             &estimate,
-            stack.localised,
+            report.localised,
             clearance,
-            stack.status(),
+            &report.status,
         );
         let row = TrajectoryRow {
-            t: obs.time,
+            t: self.obs.time,
             truth: truth.pose,
             estimate,
         };
-        if let Some((p, w)) = traj_out.as_mut() {
+        if let Some((p, w)) = self.traj_out.as_mut() {
             let r = writeln!(
                 w,
                 "{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
@@ -473,46 +509,47 @@ pub fn run_with(
                 row.estimate.yaw
             );
             if let Err(e) = r {
-                traj_error.get_or_insert_with(|| {
+                self.traj_error.get_or_insert_with(|| {
                     FileError::new(p, format!("cannot write the trajectory: {e}"))
                 });
             }
         }
-        trajectory.push(row);
-        if let Some(r) = recorder.as_mut() {
+        self.trajectory.push(row);
+        if let Some(r) = self.recorder.as_mut() {
             let mut events = Vec::new();
-            if *stack.status() != last_status {
-                let text = match stack.status() {
+            if report.status != self.last_status {
+                let text = match &report.status {
                     NavStatus::Unreachable(why) => format!("goal unreachable: {why}"),
                     s => format!("status: {}", s.name()),
                 };
                 events.push((TextLogLevel::INFO.into(), text));
             }
-            for c in &sim.collisions()[collisions_seen..] {
+            for c in &self.sim.collisions()[self.collisions_seen..] {
                 events.push((
                     TextLogLevel::WARN.into(),
                     format!("collision with {} at {:.2} s", c.with, c.time),
                 ));
             }
-            if stack.nav.replanned {
+            if let Some(p) = &report.new_plan {
                 events.push((
                     TextLogLevel::DEBUG.into(),
                     format!(
                         "plan #{}: {:.1} m",
-                        stack.nav.plans,
-                        crate::nav::planner::length(&stack.nav.path)
+                        report.plans,
+                        crate::nav::planner::length(p)
                     ),
                 ));
             }
-            let targets = &world.factory.targets;
-            let (sp, sy) = stack.ekf.sigmas();
+            let targets = &self.world.factory.targets;
+            let l = &self.robot.localiser.position;
             let tick = TickRecord {
-                time: obs.time,
+                time: self.obs.time,
                 truth: truth.pose,
                 estimate,
-                sigma_pos: sp,
-                sigma_yaw: sy,
-                bearings: obs
+                sigma_pos: report.sigma_pos,
+                sigma_yaw: report.sigma_yaw,
+                bearings: self
+                    .obs
                     .bearings
                     .iter()
                     .filter_map(|b| {
@@ -522,134 +559,264 @@ pub fn run_with(
                             .map(|t| (b.bearing, [t.position[0], t.position[1], t.height]))
                     })
                     .collect(),
-                path: stack.nav.replanned.then_some(stack.nav.path.as_slice()),
-                movers: sim
+                path: report.new_plan.as_deref(),
+                movers: self
+                    .sim
                     .mover_poses()
                     .into_iter()
-                    .map(|(i, p)| (sim.things[i].solid.clone(), p))
+                    .map(|(i, p)| (self.sim.things[i].solid.clone(), p))
                     .collect(),
                 speed: truth.linvel.xy().norm(),
                 clearance,
                 events,
             };
-            r.tick(&tick, scanner_pos);
+            r.tick(&tick, [l.x, l.y, l.z]);
         }
-        collisions_seen = sim.collisions().len();
-        last_status = stack.status().clone();
-        obs.odometry.clear();
-        obs.bearings.clear();
-        obs.stereo = None;
+        self.collisions_seen = self.sim.collisions().len();
+    }
 
-        if opts.progress && bar.is_none() && wall.elapsed().as_secs_f64() > 1.0 {
-            let b = indicatif::ProgressBar::new(total_steps);
+    fn progress(&mut self) {
+        if !self.opts.progress {
+            return;
+        }
+        if self.bar.is_none() && self.wall.elapsed().as_secs_f64() > 1.0 {
+            let b = indicatif::ProgressBar::new(self.total_steps);
             b.set_style(
                 indicatif::ProgressStyle::with_template(
                     "{spinner} sim {msg} [{bar:30}] {percent}% ({elapsed})",
                 )
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
-            bar = Some(b);
+            self.bar = Some(b);
         }
-        if let Some(b) = &bar {
-            b.set_position(sim.step_index());
-            b.set_message(format!("{:.1} s {}", sim.time(), stack.status().name()));
+        if let Some(b) = &self.bar {
+            b.set_position(self.sim.step_index());
+            b.set_message(format!(
+                "{:.1} s {}",
+                self.sim.time(),
+                self.last_status.name()
+            ));
         }
-        // Once the mission has ended, watch one more second to see the robot at rest.
-        if stack.status().is_final() {
-            let since = *final_since.get_or_insert(sim.time());
-            if sim.time() - since >= 1.0 {
-                break;
-            }
-        }
-        if opts
-            .interrupt
-            .as_ref()
-            .is_some_and(|f| f.load(Ordering::SeqCst))
-        {
-            interrupted = true;
-            break;
-        }
-    }
-    if let Some(b) = bar {
-        b.finish_and_clear();
-    }
-    let wall_s = wall.elapsed().as_secs_f64();
-    let truth = sim.truth();
-    let m = metrics.finish(
-        &truth,
-        sim.collisions(),
-        sim.time(),
-        wall_s,
-        stack.nav.plans,
-        stack.ekf.accepted,
-        stack.ekf.rejected,
-    );
-    let mut verdict = metrics::verdict(world, &m, interrupted);
-    if let Some(f) = &failure {
-        verdict.pass = false;
-        verdict
-            .failures
-            .insert(0, format!("the run stopped early: {f}"));
     }
 
-    let mut recording_error = None;
-    if let Some(r) = recorder
-        && let Err(e) = r.finish(&m.summary(), &verdict.to_string())
-    {
-        recording_error = Some(e.to_string());
+    /// The truth searches (the shortest path for the efficiency; from where the robot stopped,
+    /// if the stack gave up), the metrics and the verdict; the recording and the trajectory
+    /// finished.
+    fn finish(mut self, failure: Option<RunError>) -> Result<RunReport, RunError> {
+        if let Some(b) = self.bar.take() {
+            b.finish_and_clear();
+        }
+        let wall_s = self.wall.elapsed().as_secs_f64();
+        let truth = self.sim.truth();
+        let foot = reach::Footprint::of(&self.robot);
+        let clearance = self.world.expect.min_clearance;
+        let fixed = reach::TrueOccupancy::new(self.world, &self.robot, &[]);
+        let shortest = reach::mission_path(
+            &mut reach::Search::new(&fixed, &foot, clearance),
+            self.world.start,
+            &self.world.mission.waypoints,
+            self.world.mission.goal_tolerance,
+            crate::nav::WAYPOINT_RADIUS,
+        );
+        let true_reach = if self.metrics.gave_up() && self.metrics.at_rest() {
+            let movers: Vec<Pose2> = self.sim.mover_poses().into_iter().map(|(_, p)| p).collect();
+            let now = reach::TrueOccupancy::new(self.world, &self.robot, &movers);
+            match reach::Search::new(&now, &foot, clearance).shortest(
+                truth.pose,
+                self.world.mission.goal(),
+                self.world.mission.goal_tolerance,
+            ) {
+                Some(p) => metrics::TrueReach::Path(p.length),
+                None => metrics::TrueReach::Unreachable,
+            }
+        } else {
+            metrics::TrueReach::NotChecked
+        };
+        let last = self.last.take();
+        let (plans, used, gated) = last
+            .as_ref()
+            .map_or((0, 0, 0), |r| (r.plans, r.bearings_used, r.bearings_gated));
+        let m = self.metrics.finish(
+            &truth,
+            self.sim.collisions(),
+            self.sim.time(),
+            wall_s,
+            plans,
+            used,
+            gated,
+            shortest,
+            true_reach,
+        );
+        let mut verdict = metrics::verdict(self.world, &m, self.interrupted);
+        if let Some(f) = &failure {
+            verdict.pass = false;
+            verdict
+                .failures
+                .insert(0, format!("the run stopped early: {f}"));
+        }
+        let mut recording_error = None;
+        if let Some(r) = self.recorder.take()
+            && let Err(e) = r.finish(&m.summary(), &verdict.to_string())
+        {
+            recording_error = Some(e.to_string());
+        }
+        if let Some((p, mut w)) = self.traj_out.take()
+            && let Err(e) = w.flush()
+        {
+            self.traj_error.get_or_insert_with(|| {
+                FileError::new(&p, format!("cannot write the trajectory: {e}"))
+            });
+        }
+        if let Some(e) = self.traj_error.take() {
+            return Err(e.into());
+        }
+        Ok(RunReport {
+            vision: self.tally.finish(self.obstacle_cells),
+            world: self.world.name.clone(),
+            seed: self.opts.seed,
+            metrics: m,
+            verdict,
+            trajectory: self.trajectory,
+            interrupted: self.interrupted,
+            recording_error,
+            failure: failure.map(|f| f.to_string()),
+        })
     }
-    if let Some((p, mut w)) = traj_out
-        && let Err(e) = w.flush()
-    {
-        traj_error
-            .get_or_insert_with(|| FileError::new(&p, format!("cannot write the trajectory: {e}")));
-    }
-    if let Some(e) = traj_error {
-        return Err(e.into());
-    }
-    if vision.frames > 0 {
-        vision.mean_corners /= vision.frames as f64;
-        vision.mean_matches /= vision.frames as f64;
-        vision.stereo_ms[0] /= vision.frames as f64;
-    }
-    if vision.flow_frames > 0 {
-        let n = vision.flow_frames as f64;
-        vision.mean_flow_corners /= n;
-        vision.mean_flow_edgels = reached.1 as f64 / n;
-        vision.flow_reached = reached.0 as f64 / reached.1.max(1) as f64;
-        vision.flow_ms[0] /= n;
-        for a in &mut vision.flow_steps_ms {
-            *a /= n;
+}
+
+/// Sums over a run of what the vision stage did, from the stack's reports (no truth).
+struct VisionTally {
+    v: VisionSummary,
+    reached: (usize, usize),
+}
+
+/// FNV-1a over the bits of each value.
+fn digest(h: &mut u64, values: impl IntoIterator<Item = u64>, bytes: usize) {
+    for x in values {
+        for b in x.to_le_bytes().into_iter().take(bytes) {
+            *h = (*h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
         }
     }
-    if vision.droid_frames > 0 {
-        let n = vision.droid_frames as f64;
-        for a in [
-            &mut vision.droid_points,
-            &mut vision.droid_visible,
-            &mut vision.droid_matched,
-            &mut vision.droid_spawned,
-            &mut vision.droid_innovation,
-            &mut vision.droid_facets,
-            &mut vision.droid_drivable,
-            &mut vision.droid_obstacle_points,
-            &mut vision.droid_floor_points,
-        ] {
-            *a /= n;
+}
+
+impl VisionTally {
+    fn new(robot: &RobotModel) -> VisionTally {
+        VisionTally {
+            v: VisionSummary {
+                detector: robot.perception.detector.clone(),
+                flow: robot
+                    .perception
+                    .flow
+                    .clone()
+                    .unwrap_or_else(|| "off".into()),
+                flow_digest: 0xcbf2_9ce4_8422_2325,
+                droid_digest: 0xcbf2_9ce4_8422_2325,
+                sources: robot.perception.sources.name().into(),
+                camera_hz: robot.cameras.rate_hz,
+                ..VisionSummary::default()
+            },
+            reached: (0, 0),
         }
-        vision.droid_ms[0] /= n;
     }
-    vision.obstacle_cells = stack.nav.map.obstacles.count();
-    vision.final_cells = stack.nav.map.obstacles.cells(&stack.nav.map.spec);
-    Ok(RunReport {
-        vision,
-        world: world.name.clone(),
-        seed: opts.seed,
-        metrics: m,
-        verdict,
-        trajectory,
-        interrupted,
-        recording_error,
-        failure: failure.map(|f| f.to_string()),
-    })
+
+    fn add(&mut self, r: &TickReport) {
+        let vision = &mut self.v;
+        for (_, i) in &r.integrated {
+            if i.marked + i.cleared > 0
+                && let Some(c) = &r.obstacle_cells
+            {
+                vision.max_obstacle_cells = vision.max_obstacle_cells.max(c.len());
+            }
+        }
+        let Some(v) = &r.vision else {
+            return;
+        };
+        vision.frames += 1;
+        vision.mean_corners += v.frame.left_corners.len() as f64;
+        vision.mean_matches += v.frame.matches.len() as f64;
+        let ms = v.times;
+        vision.stereo_ms[0] += ms.stereo_ms;
+        vision.stereo_ms[1] = vision.stereo_ms[1].max(ms.stereo_ms);
+        if let Some(f) = &v.flow {
+            vision.flow_frames += 1;
+            vision.flow_ms[0] += ms.flow_ms;
+            vision.flow_ms[1] = vision.flow_ms[1].max(ms.flow_ms);
+            vision.mean_flow_corners += f.corners.len() as f64;
+            for (a, b) in vision.flow_steps_ms.iter_mut().zip(ms.flow_steps_ms) {
+                *a += b;
+            }
+            let h = &mut vision.flow_digest;
+            for c in &f.corners {
+                digest(h, [c.u.to_bits() as u64, c.v.to_bits() as u64], 4);
+            }
+            for e in f.edgels.iter().flatten() {
+                digest(h, [e.u.to_bits() as u64, e.v.to_bits() as u64], 4);
+                self.reached.0 += usize::from(e.anchored);
+                self.reached.1 += 1;
+            }
+        }
+        if let Some(d) = &v.droid {
+            vision.droid_frames += 1;
+            vision.droid_ms[0] += ms.droid_ms;
+            vision.droid_ms[1] = vision.droid_ms[1].max(ms.droid_ms);
+            let st = &d.stats;
+            vision.droid_points += st.points as f64;
+            vision.droid_visible += st.visible as f64;
+            vision.droid_matched += st.matched as f64;
+            vision.droid_spawned += st.spawned as f64;
+            vision.droid_innovation += st.mean_innovation;
+            vision.droid_facets += d.surface.facets.len() as f64;
+            vision.droid_drivable += d.surface.facets.iter().filter(|f| f.drivable).count() as f64;
+            vision.droid_obstacle_points += d.obstacle_points as f64;
+            vision.droid_floor_points += d.floor_points as f64;
+            for t in &d.tracks {
+                let bits = t
+                    .filter
+                    .x
+                    .iter()
+                    .chain(t.filter.p.iter())
+                    .map(|x| x.to_bits());
+                digest(&mut vision.droid_digest, bits, 8);
+            }
+        }
+    }
+
+    fn finish(mut self, final_cells: Vec<[f64; 2]>) -> VisionSummary {
+        let vision = &mut self.v;
+        if vision.frames > 0 {
+            vision.mean_corners /= vision.frames as f64;
+            vision.mean_matches /= vision.frames as f64;
+            vision.stereo_ms[0] /= vision.frames as f64;
+        }
+        if vision.flow_frames > 0 {
+            let n = vision.flow_frames as f64;
+            vision.mean_flow_corners /= n;
+            vision.mean_flow_edgels = self.reached.1 as f64 / n;
+            vision.flow_reached = self.reached.0 as f64 / self.reached.1.max(1) as f64;
+            vision.flow_ms[0] /= n;
+            for a in &mut vision.flow_steps_ms {
+                *a /= n;
+            }
+        }
+        if vision.droid_frames > 0 {
+            let n = vision.droid_frames as f64;
+            for a in [
+                &mut vision.droid_points,
+                &mut vision.droid_visible,
+                &mut vision.droid_matched,
+                &mut vision.droid_spawned,
+                &mut vision.droid_innovation,
+                &mut vision.droid_facets,
+                &mut vision.droid_drivable,
+                &mut vision.droid_obstacle_points,
+                &mut vision.droid_floor_points,
+            ] {
+                *a /= n;
+            }
+            vision.droid_ms[0] /= n;
+        }
+        vision.obstacle_cells = final_cells.len();
+        vision.final_cells = final_cells;
+        self.v
+    }
 }

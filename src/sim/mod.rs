@@ -1,4 +1,4 @@
-//! The physical world: rapier bodies built from a [`World`] and a [`RobotModel`], the wheel
+//! The physical world: rapier bodies built from a [`World`] and a [`Robot`] as it truly is, the wheel
 //! motors, scripted movers, contacts, and the ground truth that only evaluation and the recorder
 //! may read.
 //!
@@ -15,7 +15,7 @@ use rapier3d::prelude::*;
 
 use crate::math::glam_conv::{pose_to_na, vec_to_na};
 use crate::math::{Pose2, wrap_angle};
-use crate::robot::RobotModel;
+use crate::robot::Robot;
 use crate::world::{Solid, World};
 pub use truth::{Collision, Truth};
 
@@ -122,7 +122,7 @@ fn cuboid_of(s: &Solid) -> ColliderBuilder {
 }
 
 impl Sim {
-    pub fn new(world: &World, robot: &RobotModel) -> Sim {
+    pub fn new(world: &World, robot: &Robot) -> Sim {
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
         let params = IntegrationParameters {
@@ -131,6 +131,11 @@ impl Sim {
             // constraint that resists a wheel pivoting on its contact patch, which stole 10 % of
             // every turn on the spot from what the encoders measured.
             friction_model: FrictionModel::Coulomb,
+            // Three stabilisation passes per solver iteration instead of one: with one, the
+            // robot standing still wandered sideways at up to 6 cm/s (10 cm in 9 s, the wheels
+            // not turning), which no encoder sees; with three it creeps 2 mm in 9 s
+            // (`examples/creep_probe.rs`). The cost is not measurable beside the cameras.
+            num_internal_stabilization_iterations: 3,
             ..IntegrationParameters::default()
         };
 
@@ -332,8 +337,17 @@ impl Sim {
                 angle: 0.0,
             }
         };
-        let left = wheel(&robot.left_wheel);
-        let right = wheel(&robot.right_wheel);
+        // The wheels as they truly are: their rolling radii and the track differ from the
+        // nominal values the stack uses (a few tenths of a percent, as on a real robot).
+        let track_scale = robot.truth.track / robot.track();
+        let truly = |w: &crate::robot::Wheel, radius: f64| {
+            let mut w = w.clone();
+            w.radius = radius;
+            w.position.y *= track_scale;
+            w
+        };
+        let left = wheel(&truly(&robot.left_wheel, robot.truth.left_wheel_radius));
+        let right = wheel(&truly(&robot.right_wheel, robot.truth.right_wheel_radius));
 
         let (cs, collision_rx) = channel();
         let (fs, force_rx) = channel();

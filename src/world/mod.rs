@@ -185,6 +185,8 @@ impl Mission {
 pub struct Expectations {
     pub outcome: ExpectedOutcome,
     pub within_s: f64,
+    /// The localisation error counts from the first tick after this (sim seconds).
+    pub localise_within_s: f64,
     pub max_collisions: u32,
     pub min_clearance: f64,
     pub max_position_error: f64,
@@ -568,6 +570,7 @@ impl Builder<'_> {
             "expect",
             &[
                 ex.within_s,
+                ex.localise_within_s,
                 ex.min_clearance,
                 ex.max_position_error,
                 ex.max_heading_error_deg,
@@ -578,6 +581,13 @@ impl Builder<'_> {
                 &f.expect,
                 "expect.within_s".into(),
                 "must be in (0, 3600] seconds",
+            ));
+        }
+        if ex.localise_within_s < 0.0 || ex.localise_within_s >= ex.within_s {
+            return Err(self.err(
+                &f.expect,
+                "expect.localise_within_s".into(),
+                "must be >= 0 seconds and shorter than `within_s`",
             ));
         }
         if ex.min_clearance < 0.0 || ex.max_position_error <= 0.0 || ex.max_heading_error_deg <= 0.0
@@ -643,6 +653,7 @@ impl Builder<'_> {
             expect: Expectations {
                 outcome: ex.outcome,
                 within_s: ex.within_s,
+                localise_within_s: ex.localise_within_s,
                 max_collisions: ex.max_collisions,
                 min_clearance: ex.min_clearance,
                 max_position_error: ex.max_position_error,

@@ -255,14 +255,21 @@ pub struct ExpectSpec {
     /// Smallest allowed distance between the chassis and anything in the world, metres.
     #[serde(default)]
     pub min_clearance: f64,
-    /// Largest allowed localisation position error once localised, metres.
+    /// Sim seconds the localiser is allowed to converge in: the localisation error counts
+    /// from the first control tick after this, whatever the stack says of itself.
+    #[serde(default = "default_localise_within")]
+    pub localise_within_s: f64,
+    /// Largest allowed localisation position error after `localise_within_s`, metres.
     #[serde(default = "default_max_pos_err")]
     pub max_position_error: f64,
-    /// Largest allowed heading error once localised, degrees.
+    /// Largest allowed heading error after `localise_within_s`, degrees.
     #[serde(default = "default_max_heading_err")]
     pub max_heading_error_deg: f64,
 }
 
+fn default_localise_within() -> f64 {
+    5.0
+}
 fn default_max_pos_err() -> f64 {
     0.05
 }

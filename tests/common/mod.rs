@@ -4,15 +4,15 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use agv::robot::RobotModel;
+use agv::robot::Robot;
 use agv::world::World;
 
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-pub fn robot() -> RobotModel {
-    RobotModel::load(&RobotModel::default_path()).expect("the default robot loads")
+pub fn robot() -> Robot {
+    Robot::load(&Robot::default_path()).expect("the default robot loads")
 }
 
 pub fn world(name: &str) -> World {
