@@ -377,8 +377,10 @@ fn every_detector_finds_the_true_corners_and_little_else() {
     }
 }
 
-/// The obstacle layer at the end of a detour run against the truth: the cells the stack holds
-/// occupied lie on the unexpected pallet (within 0.3 m of its footprint), not elsewhere.
+/// The obstacle layer of a detour run against the truth, when it held the most (the run goes on
+/// for 3 s after the robot truly reaches the goal, and cells the camera sees empty fade): the
+/// cells the stack holds occupied lie on the unexpected pallet (within 0.3 m of its
+/// footprint), not elsewhere.
 #[test]
 fn the_obstacle_layer_marks_the_unexpected_pallet_and_little_else() {
     let world = common::world("pallet_in_aisle");
@@ -391,12 +393,12 @@ fn the_obstacle_layer_marks_the_unexpected_pallet_and_little_else() {
         let l = pose.inverse_transform_point(*c);
         (l[0].abs() - pallet.half[0]).max(l[1].abs() - pallet.half[1]) < 0.3
     };
-    let cells = &r.vision.final_cells;
+    let cells = &r.vision.peak_cells;
     let on = cells.iter().filter(|c| near(c)).count();
     println!(
-        "{} occupied cells at the end, {on} on the pallet; {} at most during the run",
+        "{} occupied cells at the most, {on} on the pallet; {} at the end",
         cells.len(),
-        r.vision.max_obstacle_cells
+        r.vision.final_cells.len()
     );
     assert!(on >= 3, "the pallet is not in the obstacle layer");
     assert!(

@@ -115,6 +115,8 @@ pub struct VisionSummary {
     pub max_obstacle_cells: usize,
     /// Centres of the occupied cells at the end (world metres).
     pub final_cells: Vec<[f64; 2]>,
+    /// Centres of the occupied cells when the layer held the most (the first such time).
+    pub peak_cells: Vec<[f64; 2]>,
     /// The optic-flow scheme ("off" without), the frames with a flow, and per frame the mean
     /// corners tracked, edgels, and share of edgels a corner's flow reached.
     pub flow: String,
@@ -721,12 +723,13 @@ impl VisionTally {
 
     fn add(&mut self, r: &TickReport) {
         let vision = &mut self.v;
-        for (_, i) in &r.integrated {
-            if i.marked + i.cleared > 0
-                && let Some(c) = &r.obstacle_cells
-            {
-                vision.max_obstacle_cells = vision.max_obstacle_cells.max(c.len());
-            }
+        let changed = r.integrated.iter().any(|(_, i)| i.marked + i.cleared > 0);
+        if changed
+            && let Some(c) = &r.obstacle_cells
+            && c.len() > vision.max_obstacle_cells
+        {
+            vision.max_obstacle_cells = c.len();
+            vision.peak_cells.clone_from(c);
         }
         let Some(v) = &r.vision else {
             return;
