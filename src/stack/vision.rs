@@ -250,7 +250,7 @@ impl Vision {
             flow_steps_ms,
         };
         self.frames += 1;
-        let evidence = localised.then(|| Evidence {
+        let evidence = localised.then_some(Evidence {
             step: img.step,
             world_from_left,
             points: seen,
