@@ -3,6 +3,10 @@
 //!
 //!     WGPU_BACKEND=vulkan cargo bench --bench render
 
+// `criterion_group!` defines a `pub fn benches` that cannot carry a doc comment (the macro takes
+// no attributes for it, and one on the invocation is unused).
+#![allow(missing_docs)]
+
 use std::path::PathBuf;
 
 use criterion::{Criterion, criterion_group, criterion_main};

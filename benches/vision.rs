@@ -9,6 +9,10 @@
 //! `python3 benches/opencv_compare.py` times OpenCV's cornerHarris, goodFeaturesToTrack and FAST
 //! on the same image beside agv's detectors.
 
+// `criterion_group!` defines a `pub fn benches` that cannot carry a doc comment (the macro takes
+// no attributes for it, and one on the invocation is unused).
+#![allow(missing_docs)]
+
 use std::path::{Path, PathBuf};
 
 use criterion::{Criterion, criterion_group, criterion_main};

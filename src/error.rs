@@ -10,15 +10,18 @@ use std::path::{Path, PathBuf};
 /// A problem in one input file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FileError {
+    /// The file the problem is in.
     pub file: PathBuf,
     /// 1-based line and column, when the problem has a place in the text.
     pub line: Option<(usize, usize)>,
     /// The field, as a dotted path (`factory.boxes[2].size`), when the problem is in one field.
     pub field: Option<String>,
+    /// What is wrong, and where possible how to fix it.
     pub message: String,
 }
 
 impl FileError {
+    /// A problem in `file` with no place or field yet.
     pub fn new(file: &Path, message: impl Into<String>) -> Self {
         Self {
             file: file.to_path_buf(),
@@ -28,11 +31,13 @@ impl FileError {
         }
     }
 
+    /// Set the 1-based (line, column) of the problem.
     pub fn at(mut self, line_col: Option<(usize, usize)>) -> Self {
         self.line = line_col;
         self
     }
 
+    /// Set the dotted path of the field the problem is in.
     pub fn field(mut self, field: impl Into<String>) -> Self {
         self.field = Some(field.into());
         self

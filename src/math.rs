@@ -27,12 +27,16 @@ pub fn polyline_length(path: &[[f64; 2]]) -> f64 {
 /// A planar pose: position in metres, heading (yaw about +z) in radians.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Pose2 {
+    /// x, metres.
     pub x: f64,
+    /// y, metres.
     pub y: f64,
+    /// Heading about +z, radians, counter-clockwise from +x.
     pub yaw: f64,
 }
 
 impl Pose2 {
+    /// A pose from position (metres) and heading (radians), taken as given (not wrapped).
     pub const fn new(x: f64, y: f64, yaw: f64) -> Self {
         Self { x, y, yaw }
     }
@@ -57,6 +61,7 @@ impl Pose2 {
         Pose2::new(x, y, wrap_angle(self.yaw + other.yaw))
     }
 
+    /// Planar distance from the pose's position to `p`, metres.
     pub fn distance_to(&self, p: [f64; 2]) -> f64 {
         (p[0] - self.x).hypot(p[1] - self.y)
     }
@@ -86,24 +91,29 @@ pub mod glam_conv {
     use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
     use rapier3d::math::{Pose, Rotation, Vector};
 
+    /// A rapier (f32) vector as an nalgebra f64 vector.
     pub fn vec_to_na(v: Vector) -> Vector3<f64> {
         Vector3::new(v.x as f64, v.y as f64, v.z as f64)
     }
 
+    /// An nalgebra f64 vector as a rapier (f32) vector.
     pub fn vec_from_na(v: &Vector3<f64>) -> Vector {
         Vector::new(v.x as f32, v.y as f32, v.z as f32)
     }
 
+    /// A rapier rotation as a unit quaternion in f64 (renormalised).
     pub fn rot_to_na(q: Rotation) -> UnitQuaternion<f64> {
         UnitQuaternion::new_normalize(Quaternion::new(
             q.w as f64, q.x as f64, q.y as f64, q.z as f64,
         ))
     }
 
+    /// A unit quaternion as a rapier rotation (renormalised after the cast to f32).
     pub fn rot_from_na(q: &UnitQuaternion<f64>) -> Rotation {
         Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize()
     }
 
+    /// A rapier pose as an nalgebra isometry in f64.
     pub fn pose_to_na(p: &Pose) -> Isometry3<f64> {
         Isometry3::from_parts(
             Translation3::from(vec_to_na(p.translation)),
@@ -111,6 +121,7 @@ pub mod glam_conv {
         )
     }
 
+    /// An nalgebra isometry as a rapier pose in f32.
     pub fn pose_from_na(iso: &Isometry3<f64>) -> Pose {
         Pose::from_parts(
             vec_from_na(&iso.translation.vector),

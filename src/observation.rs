@@ -7,8 +7,11 @@
 /// Cumulative encoder counts at one physics step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OdometrySample {
+    /// Physics step the counts were read at.
     pub step: u64,
+    /// Cumulative left wheel encoder count since the start (signed).
     pub left_ticks: i64,
+    /// Cumulative right wheel encoder count since the start (signed).
     pub right_ticks: i64,
 }
 
@@ -16,18 +19,26 @@ pub struct OdometrySample {
 /// scanner head, counter-clockwise from the robot's x axis).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BearingReading {
+    /// Physics step the reading was taken at.
     pub step: u64,
+    /// The target's bar-code id.
     pub id: u32,
+    /// Bearing to the target, radians (see the struct docs for the frame).
     pub bearing: f64,
 }
 
 /// What the stack receives of a stereo frame: the two gray images, as a camera delivers them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StereoImages {
+    /// Physics step the pair was captured at.
     pub step: u64,
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// The left image, 8-bit gray, row-major `width * height`.
     pub left: Vec<u8>,
+    /// The right image, 8-bit gray, row-major `width * height`.
     pub right: Vec<u8>,
 }
 

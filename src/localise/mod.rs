@@ -24,8 +24,11 @@ const TURN_SHIFT: f64 = 0.05;
 const GATE_CHI2: f64 = 10.83;
 
 #[derive(Debug, Clone)]
+/// The localiser: an EKF over the robot's planar pose (x, y, yaw) in the world frame.
 pub struct Ekf {
+    /// State mean: x (m), y (m), yaw (rad).
     pub mean: Vector3<f64>,
+    /// State covariance (m², m rad, rad²).
     pub cov: Matrix3<f64>,
     targets: Vec<Target>,
     scanner: [f64; 2],
@@ -41,7 +44,9 @@ pub struct Ekf {
     pending: Vec<BearingReading>,
     /// Physics steps of one scanner revolution.
     revolution_steps: u64,
+    /// Bearings used in updates so far.
     pub accepted: u64,
+    /// Bearings gated out or naming no known target, so far.
     pub rejected: u64,
 }
 
@@ -76,6 +81,7 @@ impl Ekf {
         }
     }
 
+    /// The mean as a pose.
     pub fn pose(&self) -> Pose2 {
         Pose2::new(self.mean[0], self.mean[1], self.mean[2])
     }

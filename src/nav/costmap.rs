@@ -8,15 +8,21 @@ use crate::world::{FactoryModel, Solid};
 pub const LETHAL: u16 = u16::MAX;
 
 #[derive(Debug, Clone, PartialEq)]
+/// Geometry of a square-celled grid over the floor, in the world frame; cell (i, j) has its
+/// centre at `origin + (i, j) * resolution` and index `j * width + i`.
 pub struct GridSpec {
     /// World position of the centre of cell (0, 0).
     pub origin: [f64; 2],
+    /// Cell side, metres.
     pub resolution: f64,
+    /// Cells along world x.
     pub width: usize,
+    /// Cells along world y.
     pub height: usize,
 }
 
 impl GridSpec {
+    /// The cell whose centre is nearest to world point `p` (metres), or None off the grid.
     pub fn cell_of(&self, p: [f64; 2]) -> Option<(usize, usize)> {
         let i = ((p[0] - self.origin[0]) / self.resolution).round();
         let j = ((p[1] - self.origin[1]) / self.resolution).round();
@@ -27,6 +33,7 @@ impl GridSpec {
         }
     }
 
+    /// World position (metres) of the centre of cell (i, j).
     pub fn center(&self, i: usize, j: usize) -> [f64; 2] {
         [
             self.origin[0] + i as f64 * self.resolution,
@@ -34,6 +41,7 @@ impl GridSpec {
         ]
     }
 
+    /// Row-major index of cell (i, j) into the per-cell vectors.
     pub fn index(&self, i: usize, j: usize) -> usize {
         j * self.width + i
     }
@@ -56,6 +64,7 @@ pub struct ObstacleParams {
     /// Points between these heights above the floor (metres) are obstacle points; below the lower
     /// one they are floor points, above the upper one they pass over the robot.
     pub min_height: f64,
+    /// Upper height of obstacle points above the floor, metres (see `min_height`).
     pub max_height: f64,
     /// Points farther than this from the camera (metres, in the plane) are not used: the depth
     /// error grows with the square of the distance.
@@ -72,6 +81,7 @@ pub struct ObstacleParams {
     pub unseen: i16,
     /// ... kept within 0..=max_evidence, and occupied at or above `threshold` (at least 1).
     pub max_evidence: i16,
+    /// Evidence at or above which a cell is occupied (at least 1).
     pub threshold: i16,
 }
 
@@ -94,6 +104,7 @@ impl Default for ObstacleParams {
 /// An obstacle layer: cells marked occupied by perception, with a per-cell evidence count.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObstacleLayer {
+    /// How points turn into evidence.
     pub params: ObstacleParams,
     evidence: Vec<i16>,
     /// Scratch: the frame's vote per cell (+1 hit, -1 miss), reset after each frame.
@@ -114,6 +125,7 @@ impl ObstacleLayer {
         }
     }
 
+    /// Is the cell at index `idx` occupied (evidence at or above the threshold)?
     pub fn occupied(&self, idx: usize) -> bool {
         self.evidence[idx] >= self.params.threshold
     }
@@ -138,32 +150,44 @@ impl ObstacleLayer {
 /// uncertainty of its floor position (metres).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SeenPoint {
+    /// Position in the world frame, metres (z up from the floor).
     pub p: [f64; 3],
+    /// 1-sigma uncertainty of the floor position (x, y), metres.
     pub sigma: f64,
 }
 
 /// What one frame did to the obstacle layer.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Integration {
+    /// Points between the heights that voted for an obstacle.
     pub obstacle_points: usize,
+    /// Points below `min_height`: floor seen, which clears their cell.
     pub floor_points: usize,
+    /// Obstacle-height points within reach of the factory model: already known, no vote.
     pub explained_points: usize,
     /// Cells that became occupied / free.
     pub marked: usize,
+    /// Cells that became free.
     pub cleared: usize,
 }
 
 #[derive(Debug, Clone)]
+/// The navigation cost map: the factory model rasterised into a static layer, perception's
+/// obstacle layer, and the per-cell cost the planner uses after inflation by the footprint.
 pub struct Costmap {
+    /// Grid geometry, world frame.
     pub spec: GridSpec,
+    /// How occupancy turns into cost.
     pub inflation: Inflation,
     /// Occupied by the factory model.
     pub static_layer: Vec<bool>,
     /// Distance from each cell centre to the factory model (static layer only), metres.
     static_distance: Vec<f32>,
+    /// Perception's evidence layer.
     pub obstacles: ObstacleLayer,
     /// Distance from each cell centre to the nearest occupied cell, metres.
     distance: Vec<f32>,
+    /// Per-cell cost, row-major (`spec.index`); [`LETHAL`] where the robot's centre may not go.
     pub cost: Vec<u16>,
     revision: u64,
 }
@@ -213,6 +237,7 @@ impl Costmap {
         self.revision
     }
 
+    /// Is the cell occupied by the factory model or by perceived obstacles?
     pub fn occupied(&self, idx: usize) -> bool {
         self.static_layer[idx] || self.obstacles.occupied(idx)
     }
@@ -367,6 +392,7 @@ impl Costmap {
         }
     }
 
+    /// Cost of the cell containing world point `p` (metres); [`LETHAL`] off the grid.
     pub fn cost_at(&self, p: [f64; 2]) -> u16 {
         self.spec
             .cell_of(p)

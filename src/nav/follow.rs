@@ -8,8 +8,11 @@ use crate::math::Pose2;
 use crate::robot::Control;
 
 #[derive(Debug, Clone, PartialEq)]
+/// Parameters of the path [`Follower`] (a regulated pure-pursuit controller).
 pub struct FollowerParams {
+    /// Shortest lookahead distance, metres.
     pub min_lookahead: f64,
+    /// Longest lookahead distance, metres.
     pub max_lookahead: f64,
     /// Lookahead grows with speed: seconds of travel.
     pub lookahead_time: f64,
@@ -19,11 +22,14 @@ pub struct FollowerParams {
     pub regulated_radius: f64,
     /// Closer than this to an obstacle (metres from the robot centre), slow down.
     pub slow_distance: f64,
+    /// The speed the approach to the goal is never slowed below, m/s.
     pub min_approach_speed: f64,
+    /// Speed, yaw-rate and acceleration limits of the robot.
     pub limits: Control,
 }
 
 impl FollowerParams {
+    /// The default tuning within the robot's `limits`.
     pub fn new(limits: &Control) -> Self {
         Self {
             min_lookahead: 0.6,
@@ -39,15 +45,19 @@ impl FollowerParams {
 }
 
 #[derive(Debug, Clone)]
+/// Follows a planned path with body velocity commands (v, w).
 pub struct Follower {
+    /// The controller's settings.
     pub params: FollowerParams,
     /// Last commanded body velocities.
     pub v: f64,
+    /// Last commanded yaw rate, rad/s.
     pub w: f64,
     closest: usize,
 }
 
 impl Follower {
+    /// A follower at rest, at the start of no path.
     pub fn new(params: FollowerParams) -> Self {
         Self {
             params,

@@ -19,6 +19,7 @@ use crate::world::{FactoryModel, Mission};
 pub enum NavStatus {
     /// Waiting for the localiser to converge before moving.
     Localising,
+    /// Following a path towards the current waypoint.
     Driving,
     /// Perceived obstacles cut every path: stopped, waiting for the view to change before giving
     /// up (since the given time, seconds).
@@ -30,10 +31,12 @@ pub enum NavStatus {
 }
 
 impl NavStatus {
+    /// Is this a status the navigator stays in (reached or unreachable)?
     pub fn is_final(&self) -> bool {
         matches!(self, NavStatus::Reached | NavStatus::Unreachable(_))
     }
 
+    /// The status's short name for reports and recordings.
     pub fn name(&self) -> &'static str {
         match self {
             NavStatus::Localising => "localising",
@@ -55,14 +58,20 @@ pub const BLOCKED_PATIENCE: f64 = 3.0;
 /// Grid resolution of the costmap, metres.
 pub const RESOLUTION: f64 = 0.05;
 
+/// The navigator: the costmap, the planner over it and the path follower, driven through the
+/// mission's waypoints.
 pub struct Navigator {
+    /// The costmap: factory model plus perceived obstacles.
     pub map: Costmap,
     planner: Planner,
+    /// The path follower.
     pub follower: Follower,
     mission: Mission,
     waypoint: usize,
+    /// The current path, world metres (empty when none).
     pub path: Vec<[f64; 2]>,
     planned_revision: u64,
+    /// Where the navigator stands.
     pub status: NavStatus,
     /// Number of plans made (the first included).
     pub plans: u32,
@@ -74,6 +83,7 @@ pub struct Navigator {
 }
 
 impl Navigator {
+    /// A navigator for the factory map, the robot's footprint and limits, and the mission.
     pub fn new(model: &FactoryModel, robot: &RobotModel, mission: &Mission) -> Navigator {
         let inflation = Inflation {
             lethal_radius: robot.inscribed_radius() + 0.1,

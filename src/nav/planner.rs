@@ -7,6 +7,7 @@ use std::collections::BinaryHeap;
 use super::costmap::{Costmap, LETHAL};
 
 #[derive(Debug, Clone, PartialEq)]
+/// Why the planner found no path.
 pub enum PlanError {
     /// The start lies outside the map.
     StartOutside,

@@ -14,12 +14,14 @@
 use super::image::{Gaussian, ImageF32, gaussian_blur, gradients, vmax};
 
 #[derive(Debug, Clone, PartialEq)]
+/// Parameters of the [`Canny`] edge detector and contour linking.
 pub struct CannyParams {
     /// Gaussian smoothing before the gradient, pixels.
     pub sigma: f32,
     /// Hysteresis thresholds on the gradient magnitude of the smoothed image, gray levels per
     /// pixel: contours start at `high` and continue down to `low`.
     pub low: f32,
+    /// Upper hysteresis threshold, gray levels per pixel (see `low`).
     pub high: f32,
     /// Contours with fewer edgels are dropped.
     pub min_edgels: usize,
@@ -67,10 +69,15 @@ impl CannyParams {
 /// direction (towards the brighter side) and the gradient magnitude.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Edgel {
+    /// Subpixel x on the edge, pixels (x right).
     pub x: f32,
+    /// Subpixel y on the edge, pixels (y down).
     pub y: f32,
+    /// Unit gradient direction, x component (towards the brighter side).
     pub nx: f32,
+    /// Unit gradient direction, y component.
     pub ny: f32,
+    /// Gradient magnitude, gray levels per pixel.
     pub strength: f32,
 }
 
@@ -86,6 +93,7 @@ pub enum End {
 /// An ordered chain of edgels.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Contour {
+    /// The edgels in order along the contour.
     pub edgels: Vec<Edgel>,
     /// Arclength from the first edgel to each, pixels (along the subpixel positions).
     pub arclength: Vec<f32>,
@@ -96,6 +104,7 @@ pub struct Contour {
 }
 
 impl Contour {
+    /// Arclength of the whole contour, pixels.
     pub fn length(&self) -> f32 {
         self.arclength.last().copied().unwrap_or(0.0)
     }
@@ -103,6 +112,7 @@ impl Contour {
 
 /// Canny with its working buffers, reused between frames.
 pub struct Canny {
+    /// The detector's settings.
     pub params: CannyParams,
     g: Gaussian,
     tmp: ImageF32,
@@ -123,6 +133,7 @@ pub struct Canny {
 const NONE: u32 = u32::MAX;
 
 impl Canny {
+    /// A detector with empty buffers; they grow to the first image's size.
     pub fn new(params: CannyParams) -> Canny {
         let e = || ImageF32::new(1, 1);
         Canny {

@@ -9,16 +9,28 @@ use std::fmt;
 /// A row-major `f32` gray image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImageF32 {
+    /// Width, pixels.
     pub width: usize,
+    /// Height, pixels.
     pub height: usize,
+    /// Floats from the start of one row to the next (at least `width`).
     pub stride: usize,
+    /// The pixels, gray levels (0..255 for 8-bit sources), row `y` at `y * stride ..`.
     pub data: Vec<f32>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// Why pixel data could not be taken into an image.
 pub enum ImageError {
+    /// Width or height is zero.
     Empty,
-    SizeMismatch { expected: usize, got: usize },
+    /// The buffer does not hold `width * height` pixels.
+    SizeMismatch {
+        /// Pixels the size asks for (`width * height`).
+        expected: usize,
+        /// Pixels the buffer holds.
+        got: usize,
+    },
 }
 
 impl fmt::Display for ImageError {
@@ -35,6 +47,7 @@ impl fmt::Display for ImageError {
 impl std::error::Error for ImageError {}
 
 impl ImageF32 {
+    /// A zeroed image of `width` x `height` pixels with `stride == width`.
     pub fn new(width: usize, height: usize) -> ImageF32 {
         ImageF32 {
             width,
@@ -83,11 +96,13 @@ impl ImageF32 {
     }
 
     #[inline]
+    /// The `width` pixels of row `y` (y down from the top).
     pub fn row(&self, y: usize) -> &[f32] {
         &self.data[y * self.stride..y * self.stride + self.width]
     }
 
     #[inline]
+    /// The `width` pixels of row `y`, mutable.
     pub fn row_mut(&mut self, y: usize) -> &mut [f32] {
         let s = self.stride;
         let w = self.width;
@@ -95,6 +110,7 @@ impl ImageF32 {
     }
 
     #[inline]
+    /// The pixel at column `x`, row `y`; panics outside the image.
     pub fn get(&self, x: usize, y: usize) -> f32 {
         self.data[y * self.stride + x]
     }
@@ -154,12 +170,16 @@ pub fn vmax(xs: &[f32]) -> f32 {
 /// A normalised 1-D Gaussian, truncated at 3 sigma.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gaussian {
+    /// Standard deviation, pixels.
     pub sigma: f32,
+    /// Half width of the kernel, pixels: `ceil(3 sigma)`, at least 1.
     pub radius: usize,
+    /// The `2 radius + 1` taps, summing to 1, centre at `weights[radius]`.
     pub weights: Vec<f32>,
 }
 
 impl Gaussian {
+    /// The kernel for `sigma` (pixels).
     pub fn new(sigma: f32) -> Gaussian {
         let radius = ((3.0 * sigma).ceil() as usize).max(1);
         let mut w: Vec<f32> = (0..=2 * radius)

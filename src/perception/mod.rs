@@ -30,6 +30,7 @@ pub struct ObstacleSources {
 pub const OBSTACLE_SOURCES: [&str; 3] = ["stereo", "droid", "both"];
 
 impl ObstacleSources {
+    /// The sources for a name of [`OBSTACLE_SOURCES`]; None for any other.
     pub fn by_name(name: &str) -> Option<ObstacleSources> {
         match name {
             "stereo" => Some(ObstacleSources {
@@ -48,6 +49,7 @@ impl ObstacleSources {
         }
     }
 
+    /// The name of these sources, one of [`OBSTACLE_SOURCES`].
     pub fn name(&self) -> &'static str {
         match (self.stereo, self.droid) {
             (true, false) => "stereo",

@@ -105,47 +105,71 @@ mod x86 {
         const N: usize = 4;
         #[inline(always)]
         unsafe fn load(p: *const f32) -> Sse2 {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the caller upholds `Lanes::load`: `p..p + 4` is readable, and the unaligned
+            // load has no alignment requirement.
             unsafe { Sse2(_mm_loadu_ps(p)) }
         }
         #[inline(always)]
         unsafe fn store(self, p: *mut f32) {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the caller upholds `Lanes::store`: `p..p + 4` is writable, and the unaligned
+            // store has no alignment requirement.
             unsafe { _mm_storeu_ps(p, self.0) }
         }
         #[inline(always)]
         fn splat(v: f32) -> Sse2 {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the intrinsic only works on registers.
             unsafe { Sse2(_mm_set1_ps(v)) }
         }
         #[inline(always)]
         fn add(self, o: Sse2) -> Sse2 {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the intrinsic only works on registers.
             unsafe { Sse2(_mm_add_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn sub(self, o: Sse2) -> Sse2 {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the intrinsic only works on registers.
             unsafe { Sse2(_mm_sub_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn mul(self, o: Sse2) -> Sse2 {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the intrinsic only works on registers.
             unsafe { Sse2(_mm_mul_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn div(self, o: Sse2) -> Sse2 {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the intrinsic only works on registers.
             unsafe { Sse2(_mm_div_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn max(self, o: Sse2) -> Sse2 {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the intrinsic only works on registers.
             unsafe { Sse2(_mm_max_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn gt_bits(self, o: Sse2) -> u32 {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the intrinsic only works on registers.
             unsafe { _mm_movemask_ps(_mm_cmpgt_ps(self.0, o.0)) as u32 }
         }
         #[inline(always)]
         fn ge_bits(self, o: Sse2) -> u32 {
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // the intrinsic only works on registers.
             unsafe { _mm_movemask_ps(_mm_cmpge_ps(self.0, o.0)) as u32 }
         }
         #[inline(always)]
         fn hmax(self) -> f32 {
             let mut l = [0.0f32; 4];
+            // SAFETY: SSE2 is in the x86-64 baseline, so every CPU this module builds for has it;
+            // `l` is a local `[f32; 4]`, exactly the 4 floats the unaligned store writes.
             unsafe { _mm_storeu_ps(l.as_mut_ptr(), self.0) };
             l.iter().copied().fold(f32::MIN, Lanes::max)
         }
@@ -161,48 +185,105 @@ mod x86 {
         const N: usize = 8;
         #[inline(always)]
         unsafe fn load(p: *const f32) -> Avx2 {
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // caller upholds `Lanes::load`: `p..p + 8` is readable, and the unaligned load
+            // has no alignment requirement.
             unsafe { Avx2(_mm256_loadu_ps(p)) }
         }
         #[inline(always)]
         unsafe fn store(self, p: *mut f32) {
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // caller upholds `Lanes::store`: `p..p + 8` is writable, and the unaligned
+            // store has no alignment requirement.
             unsafe { _mm256_storeu_ps(p, self.0) }
         }
         #[inline(always)]
         fn splat(v: f32) -> Avx2 {
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx2(_mm256_set1_ps(v)) }
         }
         #[inline(always)]
         fn add(self, o: Avx2) -> Avx2 {
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx2(_mm256_add_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn sub(self, o: Avx2) -> Avx2 {
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx2(_mm256_sub_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn mul(self, o: Avx2) -> Avx2 {
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx2(_mm256_mul_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn div(self, o: Avx2) -> Avx2 {
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx2(_mm256_div_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn max(self, o: Avx2) -> Avx2 {
             // MAXPS a, b = a > b ? a : b.
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx2(_mm256_max_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn gt_bits(self, o: Avx2) -> u32 {
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(self.0, o.0)) as u32 }
         }
         #[inline(always)]
         fn ge_bits(self, o: Avx2) -> u32 {
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(self.0, o.0)) as u32 }
         }
         #[inline(always)]
         fn hmax(self) -> f32 {
             let mut l = [0.0f32; 8];
+            // SAFETY: an `Avx2` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx2")]`, which the dispatchers enter only when
+            // `best_path`/`available_paths` found AVX2 with
+            // `is_x86_feature_detected!("avx2")`, so the CPU has the instruction; `l` is a
+            // local `[f32; 8]`, exactly the 8 floats the unaligned store writes.
             unsafe { _mm256_storeu_ps(l.as_mut_ptr(), self.0) };
             l.iter().copied().fold(f32::MIN, Lanes::max)
         }
@@ -217,47 +298,104 @@ mod x86 {
         const N: usize = 16;
         #[inline(always)]
         unsafe fn load(p: *const f32) -> Avx512 {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // caller upholds `Lanes::load`: `p..p + 16` is readable, and the unaligned load
+            // has no alignment requirement.
             unsafe { Avx512(_mm512_loadu_ps(p)) }
         }
         #[inline(always)]
         unsafe fn store(self, p: *mut f32) {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // caller upholds `Lanes::store`: `p..p + 16` is writable, and the unaligned
+            // store has no alignment requirement.
             unsafe { _mm512_storeu_ps(p, self.0) }
         }
         #[inline(always)]
         fn splat(v: f32) -> Avx512 {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx512(_mm512_set1_ps(v)) }
         }
         #[inline(always)]
         fn add(self, o: Avx512) -> Avx512 {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx512(_mm512_add_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn sub(self, o: Avx512) -> Avx512 {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx512(_mm512_sub_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn mul(self, o: Avx512) -> Avx512 {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx512(_mm512_mul_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn div(self, o: Avx512) -> Avx512 {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx512(_mm512_div_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn max(self, o: Avx512) -> Avx512 {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { Avx512(_mm512_max_ps(self.0, o.0)) }
         }
         #[inline(always)]
         fn gt_bits(self, o: Avx512) -> u32 {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { _mm512_cmp_ps_mask::<_CMP_GT_OQ>(self.0, o.0) as u32 }
         }
         #[inline(always)]
         fn ge_bits(self, o: Avx512) -> u32 {
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; the
+            // intrinsic only works on registers.
             unsafe { _mm512_cmp_ps_mask::<_CMP_GE_OQ>(self.0, o.0) as u32 }
         }
         #[inline(always)]
         fn hmax(self) -> f32 {
             let mut l = [0.0f32; 16];
+            // SAFETY: an `Avx512` is only constructed inside kernels compiled with
+            // `#[target_feature(enable = "avx512f")]`, which the dispatchers enter only
+            // when `best_path`/`available_paths` found AVX-512F with
+            // `is_x86_feature_detected!("avx512f")`, so the CPU has the instruction; `l` is
+            // a local `[f32; 16]`, exactly the 16 floats the unaligned store writes.
             unsafe { _mm512_storeu_ps(l.as_mut_ptr(), self.0) };
             l.iter().copied().fold(f32::MIN, Lanes::max)
         }
@@ -271,7 +409,9 @@ pub enum Path {
     Scalar,
     /// Four lanes, the x86-64 baseline.
     Sse2,
+    /// Eight lanes, AVX2 (only after `is_x86_feature_detected!("avx2")`).
     Avx2,
+    /// Sixteen lanes, AVX-512F (only after `is_x86_feature_detected!("avx512f")`).
     Avx512,
 }
 

@@ -22,6 +22,8 @@ use super::corners::{Corner, CornerDetector};
 use super::image::{ImageError, ImageF32};
 
 #[derive(Debug, Clone, PartialEq)]
+/// Parameters of the sparse stereo matcher: window, epipolar band, disparity range and the
+/// thresholds of the match and its disparity-gradient verification.
 pub struct StereoParams {
     /// Half size of the correlation window: (2 h + 1)² pixels.
     pub half_window: usize,
@@ -29,6 +31,7 @@ pub struct StereoParams {
     pub epipolar_tolerance: f32,
     /// Disparity range searched, pixels (d = x_left − x_right).
     pub min_disparity: f32,
+    /// Upper end of the disparity range searched, pixels.
     pub max_disparity: f32,
     /// A mutual best pair must correlate at least this well.
     pub min_ncc: f32,
@@ -148,7 +151,9 @@ impl StereoMatch {
 /// Counts of one matching run, for the record and the figures.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StereoStats {
+    /// Corners detected in the left image.
     pub left_corners: usize,
+    /// Corners detected in the right image.
     pub right_corners: usize,
     /// Pairs scored by NCC.
     pub candidates: usize,
@@ -161,12 +166,14 @@ pub struct StereoStats {
 
 /// A sparse stereo matcher with its buffers.
 pub struct StereoMatcher {
+    /// The matcher's settings.
     pub params: StereoParams,
     left_patches: Vec<f32>,
     right_patches: Vec<f32>,
     left_ok: Vec<bool>,
     right_ok: Vec<bool>,
     right_order: Vec<usize>,
+    /// Counts of the last matching run.
     pub stats: StereoStats,
 }
 
@@ -206,6 +213,7 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 }
 
 impl StereoMatcher {
+    /// A matcher with empty buffers; they grow to the first frame's corner counts.
     pub fn new(params: StereoParams) -> StereoMatcher {
         StereoMatcher {
             params,
@@ -490,17 +498,24 @@ pub fn verify_dgl(p: &StereoParams, matches: &mut Vec<StereoMatch>) {
 /// A rectified pair's geometry: common intrinsics and the baseline (metres).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rectified {
+    /// Horizontal focal length, pixels.
     pub fx: f64,
+    /// Vertical focal length, pixels.
     pub fy: f64,
+    /// Principal point x, pixels.
     pub cx: f64,
+    /// Principal point y, pixels.
     pub cy: f64,
+    /// Baseline, metres: the right camera's x in the left optical frame.
     pub baseline: f64,
 }
 
 /// A triangulated point in the left optical frame, with its covariance (m²).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StereoPoint {
+    /// Position in the left optical frame (x right, y down, z forward), metres.
     pub p: Vector3<f64>,
+    /// Covariance of `p`, m², from the pixel and disparity uncertainties.
     pub cov: Matrix3<f64>,
 }
 
@@ -544,26 +559,36 @@ impl Rectified {
 /// points (`points[i]` belongs to `matches[i]`).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StereoFrame {
+    /// Corners of the left image, best first.
     pub left_corners: Vec<Corner>,
+    /// Corners of the right image, best first (empty when matching is off).
     pub right_corners: Vec<Corner>,
+    /// Verified left-right matches.
     pub matches: Vec<StereoMatch>,
+    /// Triangulated points, one per match.
     pub points: Vec<StereoPoint>,
+    /// Counts of the matching run.
     pub stats: StereoStats,
 }
 
 /// Corners -> stereo matches -> 3-D points, for a rectified pair, with its buffers.
 pub struct SparseStereo {
+    /// The corner detector run on both images.
     pub detector: Box<dyn CornerDetector>,
+    /// The left-right matcher.
     pub matcher: StereoMatcher,
+    /// The rectified pair's intrinsics and baseline.
     pub geometry: Rectified,
     /// 1-sigma image position and disparity uncertainty for the covariance, pixels.
     pub sigma_px: f64,
+    /// 1-sigma disparity uncertainty for the covariance, pixels.
     pub sigma_d: f64,
     left: ImageF32,
     right: ImageF32,
 }
 
 impl SparseStereo {
+    /// A pipeline with the default uncertainties (0.5 px image position, 0.3 px disparity).
     pub fn new(
         detector: Box<dyn CornerDetector>,
         params: StereoParams,

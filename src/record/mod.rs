@@ -28,6 +28,8 @@ use crate::robot::RobotModel;
 use crate::sim::{Origin, Thing};
 use crate::world::{BoxKind, Solid, SolidKind, World};
 
+/// Writes one run as a rerun recording (`.rrd`): the static world once, then truth, estimate, plan,
+/// perception and metrics at each control tick on the `sim_time` timeline.
 pub struct Recorder {
     rec: RecordingStream,
     path: PathBuf,
@@ -76,21 +78,32 @@ fn pose_transform(p: &Pose2) -> Transform3D {
 
 /// What the recorder logs at one control tick; built by the run loop.
 pub struct TickRecord<'a> {
+    /// Sim time of the tick, seconds.
     pub time: f64,
+    /// The robot's true pose, world frame.
     pub truth: Pose2,
+    /// The stack's pose estimate, world frame.
     pub estimate: Pose2,
+    /// The estimate's 1-sigma position spread, metres.
     pub sigma_pos: f64,
+    /// The estimate's 1-sigma heading spread, radians.
     pub sigma_yaw: f64,
     /// Bearings read this tick, radians in the robot frame, with the target each names.
     pub bearings: Vec<(f64, [f64; 3])>,
+    /// The path planned this tick (world metres), if a new one was.
     pub path: Option<&'a [[f64; 2]]>,
+    /// Each mover's solid and its true pose at this tick.
     pub movers: Vec<(Solid, Pose2)>,
+    /// True forward speed of the robot, m/s.
     pub speed: f64,
+    /// True distance from the chassis to the nearest solid, metres.
     pub clearance: f64,
+    /// Text events of the tick (status changes, plans, collisions) with their level.
     pub events: Vec<(TextLogLevel, String)>,
 }
 
 impl Recorder {
+    /// Start a recording at `path` (its folder is created) and log the world's static layout.
     pub fn create(path: &Path, world: &World, seed: u64) -> Result<Recorder, FileError> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| {
@@ -221,6 +234,7 @@ impl Recorder {
         }
     }
 
+    /// Log one control tick; `scanner` is the true world position of the scanner head, metres.
     pub fn tick(&mut self, t: &TickRecord, scanner: [f64; 3]) {
         let rec = self.rec.clone();
         rec.set_duration_secs("sim_time", t.time);

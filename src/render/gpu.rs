@@ -15,6 +15,7 @@ const MOVER_INDICES: usize = 5 * 16 * 6;
 
 /// Near and far clip planes, metres.
 pub const NEAR: f64 = 0.05;
+/// Far clip plane, metres.
 pub const FAR: f64 = 200.0;
 
 #[repr(C)]
@@ -73,6 +74,8 @@ struct Targets {
     readback: [wgpu::Buffer; 3],
 }
 
+/// The wgpu device, its pipeline and the static scene's buffers, rendering `views` camera images
+/// per submission with gray, depth and instance-id targets read back to the CPU.
 pub struct Gpu {
     device: wgpu::Device,
     queue: wgpu::Queue,
@@ -86,6 +89,7 @@ pub struct Gpu {
     views: Vec<Targets>,
     intrinsics: Intrinsics,
     lamps: [[f32; 4]; 8],
+    /// Name of the graphics adapter in use.
     pub adapter: String,
 }
 
@@ -95,6 +99,8 @@ fn padded_row(width: u32, bytes_per_pixel: u32) -> u32 {
 }
 
 impl Gpu {
+    /// Upload `scene` and set up the pipeline for the intrinsics, lamps, `views` images per
+    /// submission and room for `dynamic_capacity` mover instances.
     pub fn new(
         scene: &Mesh,
         intrinsics: &Intrinsics,

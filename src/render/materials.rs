@@ -5,23 +5,38 @@
 use crate::world::MATERIALS;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A surface material of the rendered world: one gray texture each (a layer of the texture array),
+/// with its tile size.
 pub enum Material {
+    /// Bare concrete floor.
     FloorConcrete,
+    /// Epoxy-coated floor.
     FloorEpoxy,
+    /// Painted wall.
     WallPaint,
+    /// Brick wall.
     WallBrick,
+    /// Pallet racking.
     Racking,
+    /// Pallet wood.
     PalletWood,
+    /// Cardboard boxes.
     Cardboard,
+    /// Concrete (columns).
     Concrete,
+    /// Bare metal.
     Metal,
+    /// Plastic crates.
     PlasticCrate,
+    /// The bar-code stripes of a localiser target.
     Barcode,
     /// Flat paint without texture (truth scenes).
     MatteLight,
+    /// Flat dark paint without texture (truth scenes).
     MatteDark,
 }
 
+/// Every material, in texture-layer order (the order of `world::MATERIALS`).
 pub const ALL: [Material; 13] = [
     Material::FloorConcrete,
     Material::FloorEpoxy,
@@ -42,6 +57,7 @@ pub const ALL: [Material; 13] = [
 pub const TEXTURE_SIZE: u32 = 256;
 
 impl Material {
+    /// The material's name in world files.
     pub fn name(self) -> &'static str {
         MATERIALS[self.layer() as usize]
     }
@@ -54,6 +70,7 @@ impl Material {
             .unwrap_or(Material::WallPaint)
     }
 
+    /// Index of the material's layer in the texture array.
     pub fn layer(self) -> u32 {
         ALL.iter().position(|m| *m == self).unwrap_or(0) as u32
     }
@@ -75,6 +92,7 @@ impl Material {
         }
     }
 
+    /// The material's texture, PNG-encoded (embedded in the binary).
     pub fn png(self) -> &'static [u8] {
         match self {
             Material::FloorConcrete => include_bytes!("../../assets/textures/floor_concrete.png"),

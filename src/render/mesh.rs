@@ -24,24 +24,34 @@ pub fn thing_id(i: usize) -> u32 {
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+/// One vertex as the GPU reads it (`#[repr(C)]`, world frame).
 pub struct Vertex {
+    /// Position in the world frame, metres.
     pub position: [f32; 3],
+    /// Unit outward normal, world frame.
     pub normal: [f32; 3],
+    /// Texture coordinates along the surface, metres (metric, so one tile covers the material's
+    /// `tile_metres`).
     pub uv: [f32; 2],
     /// Texture layer (the material).
     pub layer: u32,
+    /// Instance id written to the id image (see the `ID_*` constants).
     pub id: u32,
 }
 
 impl Vertex {
+    /// An all-zero vertex.
     pub fn zeroed_vertex() -> Vertex {
         Vertex::zeroed()
     }
 }
 
 #[derive(Default, Clone)]
+/// An indexed triangle mesh.
 pub struct Mesh {
+    /// The vertices.
     pub vertices: Vec<Vertex>,
+    /// Three indices into `vertices` per triangle.
     pub indices: Vec<u32>,
 }
 

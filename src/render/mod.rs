@@ -17,22 +17,29 @@ use crate::world::{Solid, World};
 use mesh::Mesh;
 
 #[derive(Debug, thiserror::Error)]
+/// Why the GPU renderer could not start or render.
 pub enum RenderError {
     #[error(
         "no graphics adapter found ({0}). On a machine without a GPU install Mesa's lavapipe Vulkan driver: `apt-get install mesa-vulkan-drivers libvulkan1` (scripts/setup.sh does it), and set WGPU_BACKEND=vulkan"
     )]
+    /// No wgpu adapter could be found; the message says how to install a software one.
     NoAdapter(String),
     #[error("graphics device: {0}")]
+    /// The device could not be opened or failed while rendering.
     Device(String),
     #[error("built-in asset: {0}")]
+    /// An embedded texture or shader could not be decoded.
     Asset(String),
 }
 
 /// One rendered camera image with its per-pixel truth. Row-major, `width` x `height`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct View {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// The rendered gray levels, row-major.
     pub gray: Vec<u8>,
     /// Depth along the optical axis, metres; 0 where the pixel sees nothing. Empty when the
     /// render was asked for gray only.
@@ -50,6 +57,7 @@ impl View {
             .collect()
     }
 
+    /// Gray level, depth (metres) and instance id of pixel (u right, v down).
     pub fn at(&self, u: usize, v: usize) -> (u8, f32, u32) {
         let k = v * self.width as usize + u;
         (self.gray[k], self.depth[k], self.ids[k])
@@ -79,10 +87,12 @@ fn lamps_for(world: &World) -> [[f32; 4]; 8] {
 pub struct Renderer {
     gpu: gpu::Gpu,
     first_mover_id: usize,
+    /// The intrinsics the images are rendered with.
     pub intrinsics: Intrinsics,
 }
 
 impl Renderer {
+    /// A renderer for `world` with the given camera intrinsics.
     pub fn new(
         world: &World,
         intrinsics: &Intrinsics,

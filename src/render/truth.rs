@@ -65,10 +65,13 @@ pub fn flow(
 /// A visible 3-D corner of a box, in both cameras.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrueCorner {
+    /// Pixel position in the left image (x right, y down).
     pub left: [f64; 2],
+    /// Pixel position in the right image.
     pub right: [f64; 2],
     /// Depth along the left camera's optical axis, metres.
     pub depth: f64,
+    /// Position in the world frame, metres.
     pub world: [f64; 3],
     /// Instance id of the box it belongs to.
     pub id: u32,

@@ -16,50 +16,76 @@ pub use truth::{CameraModel, RobotTruth};
 /// A wheel on a continuous joint.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Wheel {
+    /// URDF name of the wheel's continuous joint.
     pub joint: String,
+    /// URDF name of the wheel link.
     pub link: String,
     /// Centre of the wheel in the robot (base_link) frame.
     pub position: Vector3<f64>,
+    /// Nominal wheel radius, metres (the URDF cylinder's radius).
     pub radius: f64,
+    /// Wheel (tyre) width, metres (the URDF cylinder's length).
     pub width: f64,
+    /// Wheel mass, kg.
     pub mass: f64,
 }
 
 /// A rigid box of the robot's body (chassis, mast), in the robot frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BodyBox {
+    /// URDF link this box belongs to.
     pub link: String,
+    /// Centre of the box in the robot frame, metres.
     pub center: Vector3<f64>,
+    /// Half extents along the robot's x, y, z axes, metres.
     pub half: Vector3<f64>,
+    /// Mass of the link, kg.
     pub mass: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// A passive caster ball on a fixed joint (a URDF sphere collision).
 pub struct Caster {
+    /// URDF link of the caster.
     pub link: String,
+    /// Centre of the ball in the robot frame, metres.
     pub center: Vector3<f64>,
+    /// Ball radius, metres.
     pub radius: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// Wheel motor limits and tyre friction, all validated positive.
 pub struct Drive {
+    /// Motor speed limit at the wheel, rad/s.
     pub max_wheel_speed: f64,
+    /// Motor torque limit per wheel, N m.
     pub max_wheel_torque: f64,
+    /// Tyre friction coefficient against the floor.
     pub wheel_friction: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// Stack rate and the limits of its velocity commands, all validated positive.
 pub struct Control {
+    /// Stack ticks per second, Hz.
     pub rate_hz: f64,
+    /// Forward speed limit, m/s; no faster than `max_wheel_speed` x wheel radius.
     pub max_speed: f64,
+    /// Yaw-rate limit, rad/s.
     pub max_yaw_rate: f64,
+    /// Forward acceleration limit, m/s^2.
     pub max_accel: f64,
+    /// Yaw acceleration limit, rad/s^2.
     pub max_yaw_accel: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// The nominal wheel-encoder model (what the stack's filter assumes).
 pub struct Odometry {
+    /// Encoder counts per wheel revolution.
     pub ticks_per_rev: u32,
+    /// Slip: the measured wheel angle random-walks with std `slip_sigma * sqrt(angle turned, rad)`.
     pub slip_sigma: f64,
 }
 
@@ -68,50 +94,80 @@ pub struct Odometry {
 pub struct Localiser {
     /// Scanner head centre in the robot frame.
     pub position: Vector3<f64>,
+    /// Revolutions of the scanning head per second, Hz.
     pub rotation_hz: f64,
+    /// Nearest range at which a target is read, metres.
     pub min_range: f64,
+    /// Farthest range at which a target is read, metres (greater than `min_range`).
     pub max_range: f64,
     /// Half of the vertical acceptance angle, radians.
     pub half_vertical_fov: f64,
+    /// 1-sigma bearing noise of one reading, radians.
     pub bearing_sigma: f64,
+    /// Probability in [0, 1) that a visible target gives no reading in one pass.
     pub dropout: f64,
 }
 
 /// Pinhole intrinsics in pixels (pixel centres at integer coordinates).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// Horizontal focal length, pixels.
     pub fx: f64,
+    /// Vertical focal length, pixels.
     pub fy: f64,
+    /// Principal point x, pixels.
     pub cx: f64,
+    /// Principal point y, pixels.
     pub cy: f64,
 }
 
 /// The stereo pair: optical frames (x right, y down, z forward) in the robot frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StereoRig {
+    /// Shared intrinsics of both cameras (calibrated values).
     pub intrinsics: Intrinsics,
+    /// Pose of the left optical frame in the robot frame.
     pub robot_from_left: Isometry3<f64>,
+    /// Pose of the right optical frame in the robot frame.
     pub robot_from_right: Isometry3<f64>,
+    /// Baseline: x of the right camera in the left optical frame, metres.
     pub baseline: f64,
+    /// Stereo pairs per second, Hz.
     pub rate_hz: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// The robot as its software believes it to be: URDF geometry and masses plus the validated
+/// sensor, motor and perception settings of the TOML side file. All poses are in the robot
+/// (base_link) frame: x forward, y left, z up.
 pub struct RobotModel {
+    /// Robot name from the URDF `<robot name=...>`.
     pub name: String,
+    /// Path of the URDF this model was loaded from.
     pub urdf_path: PathBuf,
+    /// The chassis box (the URDF root link).
     pub chassis: BodyBox,
     /// Further rigid boxes fixed to the chassis (the mast).
     pub body: Vec<BodyBox>,
+    /// The left driven wheel.
     pub left_wheel: Wheel,
+    /// The right driven wheel.
     pub right_wheel: Wheel,
+    /// Passive caster balls.
     pub casters: Vec<Caster>,
+    /// Wheel motor limits.
     pub drive: Drive,
+    /// Control rate and velocity limits.
     pub control: Control,
+    /// Nominal encoder model.
     pub odometry: Odometry,
+    /// Nominal IR scanner model and mount.
     pub localiser: Localiser,
+    /// The stereo pair.
     pub cameras: StereoRig,
     /// What the vision stack runs on the images.
     pub perception: Perception,
@@ -127,8 +183,11 @@ pub struct Perception {
     pub flow: Option<String>,
     /// What feeds the navigator's obstacle layer.
     pub sources: crate::perception::ObstacleSources,
+    /// Most corners kept per image, spread over the frame.
     pub max_corners: usize,
+    /// Stereo matcher parameters (disparity range, NCC threshold, disparity-gradient limit).
     pub stereo: crate::perception::stereo::StereoParams,
+    /// Obstacle-layer parameters (maximum mapped range and friends).
     pub obstacles: crate::nav::costmap::ObstacleParams,
     /// Seconds from a stereo pair's capture until its evidence reaches the map.
     pub latency_s: f64,
@@ -174,7 +233,9 @@ impl RobotModel {
 /// built from the model alone.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Robot {
+    /// What the robot's software believes (the stack sees only this).
     pub model: RobotModel,
+    /// What the robot truly is (the simulator and simulated sensors use this).
     pub truth: RobotTruth,
 }
 

@@ -5,13 +5,22 @@ use toml::Spanned;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The whole robot side file: one table per section of `agv.toml`, each kept with its span so
+/// that validation errors can point at the offending key.
 pub struct RobotFile {
+    /// Path of the URDF, relative to the folder of the TOML file.
     pub urdf: Spanned<String>,
+    /// `[drive]`: wheel joints and motor limits.
     pub drive: Spanned<DriveSpec>,
+    /// `[control]`: stack rate and velocity/acceleration limits.
     pub control: Spanned<ControlSpec>,
+    /// `[odometry]`: wheel-encoder model.
     pub odometry: Spanned<OdometrySpec>,
+    /// `[localiser]`: the rotating IR bar-code scanner.
     pub localiser: Spanned<LocaliserSpec>,
+    /// `[cameras]`: the stereo pair's links, image size, intrinsics and frame rate.
     pub cameras: Spanned<CameraSpec>,
+    /// `[camera_model]`: what the simulated cameras do to the rendered image.
     pub camera_model: Spanned<CameraModelSpec>,
     /// Optional: what the robot truly is where it differs from the nominal values (defaults in
     /// `TruthSpec::default`, a realistic mismatch; all zero errors make the robot exactly nominal).
@@ -22,16 +31,24 @@ pub struct RobotFile {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+/// `[perception]`: which vision algorithms run and their main thresholds. Every key is
+/// optional; missing ones take the values of `PerceptionSpec::default`.
 pub struct PerceptionSpec {
+    /// Corner detector by name (`agv corners --detector` lists them), e.g. "harris".
     pub detector: String,
     /// Edge-based optic flow on the left camera: a propagation scheme by name, or "off".
     pub flow: String,
     /// What feeds the obstacle layer: "stereo", "droid" or "both".
     pub obstacle_sources: String,
+    /// Most corners kept per image, spread over the frame.
     pub max_corners: usize,
+    /// Disparity range searched along the epipolar line, pixels.
     pub max_disparity: f64,
+    /// Normalised cross-correlation a stereo match needs, in [-1, 1].
     pub min_ncc: f64,
+    /// Disparity-gradient limit of the stereo match verification (dimensionless).
     pub dgl_limit: f64,
+    /// Stereo points farther than this from the robot (metres, in the ground plane) are not mapped.
     pub obstacle_range: f64,
     /// Seconds from a pair's capture until what the vision makes of it reaches the planner and
     /// the controller (default: one camera frame). Zero only when asked for.
@@ -57,9 +74,12 @@ impl Default for PerceptionSpec {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+/// `[truth]`: how the simulated robot differs from its nominal model. The stack never sees
+/// these; only the simulator and the simulated sensors use them.
 pub struct TruthSpec {
     /// True radius = nominal x (1 + error), per wheel.
     pub left_wheel_radius_error: f64,
+    /// True right wheel radius = nominal x (1 + error).
     pub right_wheel_radius_error: f64,
     /// True track = nominal x (1 + error).
     pub track_error: f64,
@@ -83,65 +103,107 @@ impl Default for TruthSpec {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[drive]`: the two driven wheels and their motors.
 pub struct DriveSpec {
+    /// URDF name of the left wheel's continuous joint.
     pub left_wheel_joint: String,
+    /// URDF name of the right wheel's continuous joint.
     pub right_wheel_joint: String,
+    /// Motor speed limit at the wheel, rad/s.
     pub max_wheel_speed: f64,
+    /// Motor torque limit per wheel, N m.
     pub max_wheel_torque: f64,
+    /// Tyre friction coefficient against the floor (dimensionless).
     pub wheel_friction: f64,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[control]`: how often the stack runs and the limits its velocity commands respect.
 pub struct ControlSpec {
+    /// Stack ticks per second, Hz; must divide the physics rate.
     pub rate_hz: f64,
+    /// Forward speed limit, m/s.
     pub max_speed: f64,
+    /// Yaw-rate limit, rad/s.
     pub max_yaw_rate: f64,
+    /// Forward acceleration limit, m/s^2.
     pub max_accel: f64,
+    /// Yaw acceleration limit, rad/s^2.
     pub max_yaw_accel: f64,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[odometry]`: the wheel encoders.
 pub struct OdometrySpec {
+    /// Encoder counts per wheel revolution (at least 16).
     pub ticks_per_rev: u32,
+    /// Slip: the measured wheel angle random-walks with std `slip_sigma * sqrt(angle turned, rad)`;
+    /// in [0, 0.2).
     pub slip_sigma: f64,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[localiser]`: the rotating IR scanner that measures bearings to retroreflective bar codes.
 pub struct LocaliserSpec {
+    /// URDF link of the scanner head.
     pub link: String,
+    /// Revolutions of the scanning head per second, Hz.
     pub rotation_hz: f64,
+    /// Nearest range at which a target is read, metres.
     pub min_range: f64,
+    /// Farthest range at which a target is read, metres; must exceed `min_range`.
     pub max_range: f64,
+    /// Full vertical acceptance angle of the retroreflector detector, degrees.
     pub vertical_fov_deg: f64,
+    /// 1-sigma bearing noise of one reading, degrees.
     pub bearing_sigma_deg: f64,
+    /// Probability in [0, 1) that a visible target gives no reading in one pass.
     pub dropout: f64,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[cameras]`: the stereo pair.
 pub struct CameraSpec {
+    /// URDF link of the left camera's optical frame.
     pub left_link: String,
+    /// URDF link of the right camera's optical frame.
     pub right_link: String,
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// Horizontal focal length, pixels.
     pub fx: f64,
+    /// Vertical focal length, pixels.
     pub fy: f64,
+    /// Principal point x, pixels (pixel centres at integer coordinates).
     pub cx: f64,
+    /// Principal point y, pixels (pixel centres at integer coordinates).
     pub cy: f64,
+    /// Stereo pairs per second, Hz; must divide the physics rate.
     pub rate_hz: f64,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[camera_model]`: what the simulated cameras do to the rendered image. Zero switches a term off.
 pub struct CameraModelSpec {
+    /// Read noise, 1 sigma in gray levels.
     pub noise_sigma: f64,
+    /// Shot noise factor: sigma = `shot_noise * sqrt(gray level)`.
     pub shot_noise: f64,
+    /// Gaussian optics blur, sigma in pixels.
     pub blur_sigma: f64,
+    /// Mast vibration per frame, 1 sigma per axis, degrees.
     pub vibration_deg: f64,
+    /// Rotation of the true right camera against its calibration (roll, pitch, yaw), degrees.
     pub right_rotation_error_deg: [f64; 3],
+    /// True minus calibrated baseline, metres.
     pub baseline_error: f64,
+    /// True focal length = calibrated x (1 + focal_error).
     pub focal_error: f64,
 }

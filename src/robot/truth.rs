@@ -28,6 +28,7 @@ pub struct CameraModel {
 pub struct RobotTruth {
     /// The wheels' true rolling radii, metres (the nominal ones are in the URDF).
     pub left_wheel_radius: f64,
+    /// The right wheel's true rolling radius, metres.
     pub right_wheel_radius: f64,
     /// The true distance between the wheels' contact points, metres.
     pub track: f64,
@@ -35,5 +36,6 @@ pub struct RobotTruth {
     pub slip_sigma: f64,
     /// The scanner's true bearing noise, radians (1 sigma).
     pub bearing_sigma: f64,
+    /// What the cameras truly do to the rendered image.
     pub camera_model: CameraModel,
 }

@@ -17,6 +17,8 @@ use crate::robot::{Intrinsics, Robot};
 use crate::sensors::StereoCapture;
 use crate::world::{Solid, World};
 
+/// Writes every stereo frame of a run into a folder (`agv render`): gray images, depth, ids, dense
+/// flow and `frames.json`. A [`FrameSink`](super::FrameSink).
 pub struct FrameWriter {
     dir: PathBuf,
     frames: usize,
@@ -50,6 +52,8 @@ fn png_err(p: &Path) -> impl Fn(image::ImageError) -> RunError + '_ {
 }
 
 impl FrameWriter {
+    /// Create `dir` and a writer for at most `frames` frames of this world, robot and seed;
+    /// `true_k` are the intrinsics the frames were rendered with.
     pub fn new(
         dir: &Path,
         frames: usize,

@@ -26,15 +26,29 @@ pub const REST_HOLD: f64 = 5.0;
 pub enum Outcome {
     /// The true chassis centre came within the goal tolerance with the robot stopped at `at`
     /// (sim s), and was still within it `REACHED_HOLD` seconds later.
-    Reached { at: f64 },
+    Reached {
+        /// Sim time at which the robot stopped within the tolerance, seconds.
+        at: f64,
+    },
     /// Stopped away from the goal since `since` (sim s) and still stopped `REST_HOLD` seconds
     /// later, at the end of the run.
-    AtRest { since: f64, goal_distance: f64 },
+    AtRest {
+        /// Sim time since which the robot has stood still, seconds.
+        since: f64,
+        /// Distance from the chassis centre to the goal, metres.
+        goal_distance: f64,
+    },
     /// Neither by the end of the run.
-    Unsettled { goal_distance: f64, speed: f64 },
+    Unsettled {
+        /// Distance from the chassis centre to the goal at the end, metres.
+        goal_distance: f64,
+        /// Speed at the end of the run, m/s.
+        speed: f64,
+    },
 }
 
 impl Outcome {
+    /// The outcome's short name in reports ("reached", "at_rest", ...).
     pub fn name(&self) -> &'static str {
         match self {
             Outcome::Reached { .. } => "reached",
@@ -84,10 +98,13 @@ pub struct Metrics {
     pub outcome: Outcome,
     /// The stack's own status at the end, and when it first declared a final one (its word).
     pub status: NavStatus,
+    /// Sim time (s) at which the stack first declared a final status; None if it never did.
     pub declared_at: Option<f64>,
     /// The truth search from where the robot stopped, when the stack gave up.
     pub true_reach: TrueReach,
+    /// Sim seconds the run lasted.
     pub sim_time: f64,
+    /// Wall-clock seconds the run took.
     pub wall_time: f64,
     /// Sim seconds per wall second.
     pub real_time_factor: f64,
@@ -96,21 +113,29 @@ pub struct Metrics {
     /// The shortest collision-free path through the mission on the true static occupancy, for
     /// the real footprint at the world's `min_clearance` (None: none exists).
     pub shortest_path: Option<f64>,
+    /// Every contact of the chassis with the world.
     pub collisions: Vec<Collision>,
     /// Smallest chassis clearance over the run, metres.
     pub min_clearance: f64,
     /// Localisation error statistics over the ticks after the world's `localise_within_s`.
     pub position_rms: f64,
+    /// Largest position error, metres.
     pub position_max: f64,
+    /// RMS heading error, radians.
     pub heading_rms: f64,
+    /// Largest heading error, radians.
     pub heading_max: f64,
     /// When the stack first declared itself localised (its word; not used by the verdict).
     pub localised_at: Option<f64>,
     /// Speed at the end of the run, m/s.
     pub final_speed: f64,
+    /// True distance from the chassis centre to the goal at the end, metres.
     pub final_goal_distance: f64,
+    /// Paths the planner made over the run.
     pub plans: u32,
+    /// Scanner bearings the localiser accepted.
     pub bearings_accepted: u64,
+    /// Scanner bearings the localiser rejected (gated out as outliers or unidentified).
     pub bearings_rejected: u64,
 }
 
@@ -333,7 +358,9 @@ impl Tracker {
 /// The scenario's judgement of a run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Verdict {
+    /// Did the run meet every expectation?
     pub pass: bool,
+    /// One sentence per expectation that was not met.
     pub failures: Vec<String>,
 }
 
@@ -360,6 +387,7 @@ fn said(m: &Metrics) -> String {
     }
 }
 
+/// Judge the metrics against the world's `[expect]`; an interrupted run fails.
 pub fn verdict(world: &World, m: &Metrics, interrupted: bool) -> Verdict {
     let ex = &world.expect;
     let mut fails = Vec::new();

@@ -31,10 +31,13 @@ pub use scenarios::{ScenarioResult, ScenarioTable, SeedRange, scenarios};
 /// How to run one world.
 #[derive(Debug, Clone, Default)]
 pub struct RunOptions {
+    /// Seed of every random source of the run (sensor noise, start-pose guess); same seed, same run.
     pub seed: u64,
     /// Stop after this many sim seconds (default: the scenario's deadline plus 5 s).
     pub max_time: Option<f64>,
+    /// Write a rerun recording (`.rrd`) of the run to this path.
     pub record: Option<PathBuf>,
+    /// Write the trajectory (one [`TrajectoryRow`] per control tick) as CSV to this path.
     pub trajectory: Option<PathBuf>,
     /// Show a progress bar on stderr (for runs longer than a second).
     pub progress: bool,
@@ -58,6 +61,8 @@ pub struct RunOptions {
 /// Receives every stereo frame of a run with its truth and the stack's estimate of the robot
 /// pose at that moment (`agv render` writes them to disk). Returning false ends the run.
 pub trait FrameSink {
+    /// Called once per stereo pair with the capture, the stack's pose estimate and the true pose
+    /// (both world frame) at its capture time; return `Ok(false)` to end the run.
     fn frame(
         &mut self,
         capture: &StereoCapture,
@@ -67,36 +72,52 @@ pub trait FrameSink {
 }
 
 #[derive(Debug, thiserror::Error)]
+/// Why a run could not be set up or had to stop.
 pub enum RunError {
     #[error("{0}")]
+    /// A robot or world file (or an output file) could not be read, parsed or written.
     File(#[from] FileError),
     #[error("{0}")]
+    /// The run's options do not fit together or name something unknown.
     Config(String),
     #[error("{0}")]
+    /// The GPU renderer of the cameras failed.
     Render(#[from] crate::render::RenderError),
 }
 
 /// One row of the trajectory, per control tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrajectoryRow {
+    /// Sim time of the tick, seconds.
     pub t: f64,
+    /// The robot's true pose in the world frame.
     pub truth: Pose2,
+    /// The stack's estimate of the pose, world frame.
     pub estimate: Pose2,
 }
 
 #[derive(Debug, Clone)]
+/// Everything a run produced: its metrics, the verdict against the world's expectations, the
+/// trajectory and the vision stage's summary.
 pub struct RunReport {
+    /// Name of the world that ran.
     pub world: String,
+    /// The seed the run used.
     pub seed: u64,
+    /// Truth-based measurements of the run (errors, clearance, collisions, time to goal).
     pub metrics: Metrics,
+    /// Pass or fail against the world's `[expect]`, with reasons.
     pub verdict: Verdict,
+    /// Truth and estimate at every control tick.
     pub trajectory: Vec<TrajectoryRow>,
+    /// The run was ended early from outside (Ctrl-C); the verdict covers what ran.
     pub interrupted: bool,
     /// Set when the recording could not be finished; the run's results still stand.
     pub recording_error: Option<String>,
     /// Set when the run stopped early on an error; everything up to it is in the report, the
     /// recording and the trajectory.
     pub failure: Option<String>,
+    /// What the vision stage did over the run.
     pub vision: VisionSummary,
 }
 
@@ -109,9 +130,11 @@ pub struct VisionSummary {
     pub frames: u64,
     /// Mean corners per left image and verified matches per pair.
     pub mean_corners: f64,
+    /// Mean verified stereo matches per pair.
     pub mean_matches: f64,
     /// Obstacle cells occupied at the end, and the most at any time.
     pub obstacle_cells: usize,
+    /// Most obstacle cells occupied at any time.
     pub max_obstacle_cells: usize,
     /// Centres of the occupied cells at the end (world metres).
     pub final_cells: Vec<[f64; 2]>,
@@ -120,15 +143,20 @@ pub struct VisionSummary {
     /// The optic-flow scheme ("off" without), the frames with a flow, and per frame the mean
     /// corners tracked, edgels, and share of edgels a corner's flow reached.
     pub flow: String,
+    /// Frames that had a flow result.
     pub flow_frames: u64,
+    /// Mean corners tracked by the flow per frame.
     pub mean_flow_corners: f64,
+    /// Mean edgels per frame.
     pub mean_flow_edgels: f64,
+    /// Mean share (0..1) of edgels that a corner's flow reached.
     pub flow_reached: f64,
     /// A digest of every flow vector of the run (FNV-1a over their bits), for determinism.
     pub flow_digest: u64,
     /// Wall milliseconds per frame of the stereo stage (corners of both images, matching,
     /// triangulation) and of the flow stage, mean and largest: figures, not results.
     pub stereo_ms: [f64; 2],
+    /// Wall milliseconds per frame of the flow stage, mean and largest.
     pub flow_ms: [f64; 2],
     /// Stereo pairs a second.
     pub camera_hz: f64,
@@ -141,13 +169,21 @@ pub struct VisionSummary {
     /// and spawned, the surface's facets and drivable facets, and DROID's points that went to
     /// the obstacle layer as obstacles and as floor.
     pub droid_frames: u64,
+    /// Mean DROID points held per frame.
     pub droid_points: f64,
+    /// Mean DROID points in view per frame.
     pub droid_visible: f64,
+    /// Mean DROID points matched per frame.
     pub droid_matched: f64,
+    /// Mean DROID points spawned per frame.
     pub droid_spawned: f64,
+    /// Mean facets of the DROID surface per frame.
     pub droid_facets: f64,
+    /// Mean drivable facets of the DROID surface per frame.
     pub droid_drivable: f64,
+    /// Mean DROID points per frame sent to the obstacle layer as obstacle points.
     pub droid_obstacle_points: f64,
+    /// Mean DROID points per frame sent to the obstacle layer as floor points.
     pub droid_floor_points: f64,
     /// Mean of the matched innovations' squared Mahalanobis distance (2 when consistent).
     pub droid_innovation: f64,
@@ -160,6 +196,7 @@ pub struct VisionSummary {
 /// The navigation software the loop drives: the real [`Stack`], or a test double wrapped round
 /// it (a navigator that lies about its status must still be judged on truth).
 pub trait Autonomy {
+    /// Run one control tick on the observation and say what was commanded and why.
     fn tick(&mut self, obs: &Observation) -> TickReport;
 }
 

@@ -202,6 +202,7 @@ pub struct Footprint {
 }
 
 impl Footprint {
+    /// The footprint of the robot's chassis.
     pub fn of(robot: &RobotModel) -> Footprint {
         let (xmin, xmax, hy) = robot.footprint();
         let mut outline = Vec::new();
@@ -279,6 +280,7 @@ fn heading(k: usize) -> f64 {
 }
 
 impl<'a> Search<'a> {
+    /// A search on `occ` for `foot`, keeping `clearance` metres from every obstacle.
     pub fn new(occ: &'a TrueOccupancy, foot: &'a Footprint, clearance: f64) -> Search<'a> {
         let nx = ((occ.floor_max[0] - occ.floor_min[0]) / CELL).floor() as usize;
         let ny = ((occ.floor_max[1] - occ.floor_min[1]) / CELL).floor() as usize;

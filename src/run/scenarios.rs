@@ -13,19 +13,24 @@ use crate::world::World;
 /// An inclusive range of seeds, written `A..B` (or one seed, `N`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SeedRange {
+    /// The first seed.
     pub first: u64,
+    /// The last seed, included (not below `first`).
     pub last: u64,
 }
 
 impl SeedRange {
+    /// Every seed of the range, in order.
     pub fn seeds(self) -> impl Iterator<Item = u64> {
         self.first..=self.last
     }
 
+    /// Seeds in the range (at least 1).
     pub fn len(self) -> u64 {
         self.last - self.first + 1
     }
 
+    /// Always false: a range holds at least one seed.
     pub fn is_empty(self) -> bool {
         false
     }
@@ -59,7 +64,9 @@ impl FromStr for SeedRange {
 pub struct ScenarioResult {
     /// The world's name (or, if it did not load, its file name).
     pub world: String,
+    /// The seed of the run.
     pub seed: u64,
+    /// Did the run pass the world's expectations?
     pub pass: bool,
     /// A line: the outcome and figures on a pass, the verdict's reasons on a failure.
     pub detail: String,
@@ -68,6 +75,7 @@ pub struct ScenarioResult {
 /// Every world on every seed.
 #[derive(Debug, Clone)]
 pub struct ScenarioTable {
+    /// The seeds every world ran on.
     pub seeds: SeedRange,
     /// World names in file order.
     pub worlds: Vec<String>,
@@ -76,6 +84,7 @@ pub struct ScenarioTable {
 }
 
 impl ScenarioTable {
+    /// How many runs failed.
     pub fn failed(&self) -> usize {
         self.results.iter().filter(|r| !r.pass).count()
     }

@@ -12,6 +12,7 @@ use crate::robot::Robot;
 use crate::sim::Sim;
 use crate::world::Target;
 
+/// The simulated rotating IR scanner; reads the world's targets from the robot's true pose.
 pub struct BarcodeScanner {
     targets: Vec<Target>,
     position: Vector3<f64>,
@@ -27,6 +28,7 @@ pub struct BarcodeScanner {
 }
 
 impl BarcodeScanner {
+    /// A scanner of the robot's localiser model for `targets`, noise from `seed`.
     pub fn new(robot: &Robot, targets: &[Target], seed: u64) -> BarcodeScanner {
         let l = &robot.localiser;
         BarcodeScanner {

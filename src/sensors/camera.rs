@@ -12,6 +12,7 @@ pub use crate::robot::CameraModel;
 use crate::robot::{Intrinsics, StereoRig};
 
 impl CameraModel {
+    /// A camera model that changes nothing: no noise, blur, vibration or calibration error.
     pub fn ideal() -> CameraModel {
         CameraModel {
             noise_sigma: 0.0,

@@ -8,20 +8,29 @@ use rand_chacha::ChaCha8Rng;
 
 /// Stream numbers of the generators; never reuse one.
 pub mod stream {
+    /// Wheel encoder slip.
     pub const ODOMETRY: u64 = 1;
+    /// Bar-code scanner bearing noise and dropouts.
     pub const BARCODE: u64 = 2;
+    /// The operator's guess of the start pose.
     pub const START_GUESS: u64 = 3;
+    /// Left camera image noise.
     pub const CAMERA_LEFT: u64 = 4;
+    /// Right camera image noise.
     pub const CAMERA_RIGHT: u64 = 5;
+    /// Mast vibration of the cameras.
     pub const VIBRATION: u64 = 6;
 }
 
+/// A seeded random source for one sensor (ChaCha8, one stream per use), so runs are reproducible
+/// and adding draws in one sensor does not change another's.
 pub struct Noise {
     rng: ChaCha8Rng,
     spare: Option<f64>,
 }
 
 impl Noise {
+    /// The generator for `stream` (one of [`stream`]) of run `seed`.
     pub fn new(seed: u64, stream: u64) -> Noise {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(stream);

@@ -6,6 +6,7 @@ use crate::observation::OdometrySample;
 use crate::robot::Robot;
 use crate::sim::Sim;
 
+/// The simulated wheel encoders of both drive wheels.
 pub struct Encoders {
     ticks_per_rad: f64,
     slip_sigma: f64,
@@ -15,6 +16,7 @@ pub struct Encoders {
 }
 
 impl Encoders {
+    /// Encoders of the robot's odometry model, slip noise from `seed`.
     pub fn new(robot: &Robot, seed: u64) -> Encoders {
         Encoders {
             ticks_per_rad: robot.odometry.ticks_per_rev as f64 / std::f64::consts::TAU,

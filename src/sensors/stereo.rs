@@ -17,20 +17,29 @@ use crate::world::{Solid, World};
 /// One captured frame with its truth, for evaluation and recording only.
 #[derive(Debug, Clone)]
 pub struct StereoCapture {
+    /// Sim time of the capture, seconds.
     pub time: f64,
+    /// The images as the stack receives them.
     pub images: StereoImages,
     /// The render before degradation, with depth and ids.
     pub left: View,
+    /// The right camera's render before degradation.
     pub right: View,
+    /// The true pose of the world in the left optical frame at capture time.
     pub left_from_world: Isometry3<f64>,
+    /// The true pose of the world in the right optical frame at capture time.
     pub right_from_world: Isometry3<f64>,
     /// Movers at capture time: (instance id, solid, pose).
     pub movers: Vec<(u32, Solid, Pose2)>,
 }
 
+/// The simulated stereo pair: renders both cameras from the robot's true pose, then applies the
+/// camera model (noise, blur, vibration, calibration error).
 pub struct StereoCamera {
     renderer: Renderer,
     model: CameraModel,
+    /// The intrinsics the images are truly rendered with (the calibrated ones with the camera
+    /// model's focal error; the calibrated ones when ideal).
     pub true_intrinsics: Intrinsics,
     robot_from_left: Isometry3<f64>,
     robot_from_right: Isometry3<f64>,
@@ -65,6 +74,7 @@ impl StereoCamera {
         })
     }
 
+    /// Name of the graphics adapter the renderer runs on.
     pub fn adapter(&self) -> &str {
         self.renderer.adapter()
     }

@@ -31,7 +31,9 @@ const WHEEL_ROUNDING: f64 = 0.01;
 /// What a collider is, kept in its `user_data`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Tag {
+    /// The floor.
     Floor,
+    /// A part of the robot (chassis, wheel or caster).
     Robot,
     /// Index into [`Sim::things`].
     Thing(usize),
@@ -68,10 +70,15 @@ pub enum Origin {
 /// One solid of the world as the simulator holds it.
 #[derive(Debug, Clone)]
 pub struct Thing {
+    /// A name for reports ("wall", "rack", ...).
     pub label: String,
+    /// Whether the robot's map knows it.
     pub origin: Origin,
+    /// Its box, as placed at the start (world frame).
     pub solid: Solid,
+    /// Its rapier collider.
     pub collider: ColliderHandle,
+    /// Its kinematic body for movers; None for fixed things.
     pub body: Option<RigidBodyHandle>,
 }
 
@@ -82,7 +89,9 @@ struct Drive {
     angle: f64,
 }
 
+/// The rapier simulation of one world with the robot as it truly is, stepped at a fixed rate.
 pub struct Sim {
+    /// Physics time step, seconds (1 / the world's `step_hz`).
     pub dt: f64,
     step_index: u64,
     gravity: Vector,
@@ -106,6 +115,7 @@ pub struct Sim {
     left: Drive,
     right: Drive,
     movers: Vec<(usize, crate::world::Mover)>,
+    /// Every solid of the world, indexed by [`Tag::Thing`].
     pub things: Vec<Thing>,
     collisions: Vec<Collision>,
     /// Robot collider and thing currently in contact, to count each contact episode once.
@@ -122,6 +132,7 @@ fn cuboid_of(s: &Solid) -> ColliderBuilder {
 }
 
 impl Sim {
+    /// Build the physics of `world` with `robot` at the world's true start pose.
     pub fn new(world: &World, robot: &Robot) -> Sim {
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
@@ -387,6 +398,7 @@ impl Sim {
         self.step_index as f64 * self.dt
     }
 
+    /// Physics steps taken so far.
     pub fn step_index(&self) -> u64 {
         self.step_index
     }
@@ -560,6 +572,7 @@ impl Sim {
         }
     }
 
+    /// Every contact episode of the robot so far, oldest first.
     pub fn collisions(&self) -> &[Collision] {
         &self.collisions
     }

@@ -37,6 +37,7 @@ const LOST_FACTOR: f64 = 8.0;
 pub struct Command {
     /// Wheel motor targets, rad/s.
     pub left: f64,
+    /// Right wheel motor target, rad/s.
     pub right: f64,
 }
 
@@ -44,12 +45,17 @@ pub struct Command {
 /// This is the stack's word, never truth.
 #[derive(Debug, Clone)]
 pub struct TickReport {
+    /// What the wheels are told to do.
     pub command: Command,
+    /// The navigator's status after this tick.
     pub status: NavStatus,
     /// The localiser's pose estimate and its 1-sigma position (m) and heading (rad) spread.
     pub estimate: Pose2,
+    /// 1-sigma position spread of the estimate, metres.
     pub sigma_pos: f64,
+    /// 1-sigma heading spread of the estimate, radians.
     pub sigma_yaw: f64,
+    /// Whether the localiser considers itself converged (its word).
     pub localised: bool,
     /// The path made this tick, if a new one was.
     pub new_plan: Option<Vec<[f64; 2]>>,
@@ -64,9 +70,12 @@ pub struct TickReport {
     pub obstacle_cells: Option<Vec<[f64; 2]>>,
     /// Bar-code bearings the localiser used and gated out, so far.
     pub bearings_used: u64,
+    /// Bearings the localiser gated out, so far.
     pub bearings_gated: u64,
 }
 
+/// The robot's navigation software: EKF localiser, vision, costmap, planner and path follower. It
+/// sees only [`Observation`]s and the robot's nominal model, never truth.
 pub struct Stack {
     ekf: Ekf,
     nav: Navigator,
@@ -83,6 +92,7 @@ pub struct Stack {
 }
 
 impl Stack {
+    /// A stack for the factory map, the robot's nominal model and the mission.
     pub fn new(
         factory: &FactoryModel,
         robot: &RobotModel,
@@ -105,6 +115,8 @@ impl Stack {
         }
     }
 
+    /// One control tick: take the observation's measurements, update the estimate and the map,
+    /// re-plan if needed, and return the wheel command with the stack's view of itself.
     pub fn tick(&mut self, obs: &Observation) -> TickReport {
         let dt = self
             .last_time
@@ -186,10 +198,12 @@ impl Stack {
         done
     }
 
+    /// The localiser's current pose estimate, world frame.
     pub fn estimate(&self) -> Pose2 {
         self.ekf.pose()
     }
 
+    /// The navigator's current status.
     pub fn status(&self) -> &NavStatus {
         &self.nav.status
     }

@@ -37,10 +37,14 @@ pub struct StageTimes {
 pub struct Evidence {
     /// The physics step the pair was taken at.
     pub step: u64,
+    /// The estimated world pose of the left optical frame (x right, y down, z forward) when the
+    /// pair was taken.
     pub world_from_left: Isometry3<f64>,
+    /// The perceived points in the world frame, for the obstacle layer.
     pub points: Vec<SeenPoint>,
     /// The image's size, pixels.
     pub width: u32,
+    /// The image's height, pixels.
     pub height: u32,
 }
 
@@ -50,12 +54,15 @@ pub struct Evidence {
 /// optic flow of the left camera from one pair to the next (seed §6), for the recording so far
 /// (time to contact will use it).
 pub struct Vision {
+    /// Corners, stereo matching and triangulation.
     pub stereo: SparseStereo,
     /// The optic flow, if the robot file asks for it.
     pub flow: Option<EdgeFlow>,
     /// DROID, if it is an obstacle source.
     pub droid: Option<Droid>,
+    /// Parameters of DROID's drivable-surface estimate.
     pub surface_params: SurfaceParams,
+    /// What feeds the obstacle layer.
     pub sources: ObstacleSources,
     robot_from_left: Isometry3<f64>,
     /// Frames processed.
@@ -65,7 +72,9 @@ pub struct Vision {
 /// One processed stereo frame, in the stack's own estimate of the world.
 #[derive(Debug, Clone)]
 pub struct VisionFrame {
+    /// The physics step the pair was taken at.
     pub step: u64,
+    /// Corners, matches and points of the pair.
     pub frame: StereoFrame,
     /// The estimated world pose of the left camera when the pair was taken.
     pub world_from_left: Isometry3<f64>,
@@ -80,17 +89,22 @@ pub struct VisionFrame {
     /// DROID's state after this frame (None with DROID off, or while the robot is not
     /// localised).
     pub droid: Option<DroidFrame>,
+    /// Wall time of each stage.
     pub times: StageTimes,
 }
 
 /// DROID after one frame, for the recorder and the run's figures.
 #[derive(Debug, Clone)]
 pub struct DroidFrame {
+    /// DROID's points after the frame.
     pub tracks: Vec<Track>,
+    /// The surface DROID's points span, with its drivable facets.
     pub surface: Surface,
+    /// What the frame did to DROID's point set.
     pub stats: DroidStats,
     /// Its points that went to the obstacle layer as obstacles and as floor.
     pub obstacle_points: usize,
+    /// Of those, the ones sent as floor.
     pub floor_points: usize,
 }
 

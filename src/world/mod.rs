@@ -31,12 +31,16 @@ pub const MATERIALS: &[&str] = &[
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// What a [`Solid`] is: a wall or one of the box kinds.
 pub enum SolidKind {
+    /// A wall from `[[factory.walls]]`.
     Wall,
+    /// A box of the given kind.
     Box(BoxKind),
 }
 
 impl SolidKind {
+    /// The name used in reports ("wall", or the box kind's name).
     pub fn name(self) -> &'static str {
         match self {
             SolidKind::Wall => "wall",
@@ -48,6 +52,7 @@ impl SolidKind {
 /// An oriented box standing on (or above) the floor: every wall, rack, pallet and crate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Solid {
+    /// What the solid is.
     pub kind: SolidKind,
     /// Centre of the box in the world frame, metres.
     pub center: [f64; 3],
@@ -55,6 +60,7 @@ pub struct Solid {
     pub half: [f64; 3],
     /// Rotation about +z, radians.
     pub yaw: f64,
+    /// Render material by name (one of `MATERIALS`).
     pub material: String,
 }
 
@@ -82,19 +88,27 @@ impl Solid {
 /// A bar-coded retroreflective target at a surveyed position.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Target {
+    /// The bar code's number.
     pub id: u32,
+    /// Surveyed position (x, y) in the world frame, metres.
     pub position: [f64; 2],
+    /// Height of the target's centre above the floor, metres.
     pub height: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// The drivable floor: an axis-aligned rectangle in the world frame.
 pub struct Floor {
+    /// Lower-left corner (x, y), metres.
     pub min: [f64; 2],
+    /// Upper-right corner (x, y), metres.
     pub max: [f64; 2],
+    /// Render material by name.
     pub material: String,
 }
 
 impl Floor {
+    /// Is the world point `p` (x, y, metres) on the floor (edges included)?
     pub fn contains(&self, p: [f64; 2]) -> bool {
         p[0] >= self.min[0] && p[0] <= self.max[0] && p[1] >= self.min[1] && p[1] <= self.max[1]
     }
@@ -103,8 +117,11 @@ impl Floor {
 /// The factory layout the robot's software holds: what the stack is allowed to know.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FactoryModel {
+    /// The drivable floor.
     pub floor: Floor,
+    /// Walls and fixed boxes the map knows.
     pub solids: Vec<Solid>,
+    /// Localiser targets at their surveyed positions.
     pub targets: Vec<Target>,
 }
 
@@ -113,13 +130,18 @@ pub struct FactoryModel {
 pub struct Mover {
     /// The body (its centre's x, y are taken from the path; z and yaw from motion).
     pub solid: Solid,
+    /// Path points (x, y) in the world frame, metres.
     pub path: Vec<[f64; 2]>,
+    /// Speed along the track, m/s.
     pub speed: f64,
+    /// What the mover does at the end of the path.
     pub mode: MoverMode,
+    /// Sim seconds before the mover sets off.
     pub start_delay: f64,
     /// The polyline actually driven (`path`, closed for [`MoverMode::Loop`]) and its length:
     /// computed once, since `pose_at` runs every physics step.
     pub track: Vec<[f64; 2]>,
+    /// Length of `track`, metres.
     pub track_length: f64,
 }
 
@@ -169,11 +191,14 @@ impl Mover {
 /// The mission handed to the stack.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mission {
+    /// Points (x, y) in the world frame to visit in order, metres; never empty, the last is the goal.
     pub waypoints: Vec<[f64; 2]>,
+    /// Distance at which the goal counts as reached, metres.
     pub goal_tolerance: f64,
 }
 
 impl Mission {
+    /// The goal: the last waypoint.
     pub fn goal(&self) -> [f64; 2] {
         // Validation guarantees at least one waypoint.
         self.waypoints.last().copied().unwrap_or([0.0, 0.0])
@@ -183,32 +208,46 @@ impl Mission {
 /// What the scenario must achieve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Expectations {
+    /// Whether the robot must reach the goal or stop short of it.
     pub outcome: ExpectedOutcome,
+    /// Sim seconds within which the outcome must happen.
     pub within_s: f64,
     /// The localisation error counts from the first tick after this (sim seconds).
     pub localise_within_s: f64,
+    /// Most collisions allowed.
     pub max_collisions: u32,
+    /// Smallest allowed distance between the chassis and anything in the world, metres.
     pub min_clearance: f64,
+    /// Largest allowed localisation position error after `localise_within_s`, metres.
     pub max_position_error: f64,
+    /// Largest allowed heading error after `localise_within_s`, radians.
     pub max_heading_error: f64,
 }
 
 /// A whole world as loaded from a file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct World {
+    /// Short name of the scenario.
     pub name: String,
+    /// Free text saying what the scenario tests.
     pub description: String,
+    /// The file the world was loaded from.
     pub path: PathBuf,
+    /// Physics steps per second, Hz.
     pub step_hz: f64,
+    /// What the robot's software knows of the factory.
     pub factory: FactoryModel,
     /// Static obstacles that are not in the factory model.
     pub unexpected: Vec<Solid>,
+    /// Boxes that move along paths.
     pub movers: Vec<Mover>,
     /// The AGV's true start pose.
     pub start: Pose2,
     /// Standard deviation of the operator's start-pose guess: metres, radians.
     pub guess_sigma: [f64; 2],
+    /// The waypoints to visit.
     pub mission: Mission,
+    /// The pass criteria.
     pub expect: Expectations,
     /// The corner detector this world asks for (`[perception] detector`), over the robot
     /// file's; `agv run --detector` overrides both.
@@ -219,6 +258,7 @@ pub struct World {
 }
 
 impl World {
+    /// Load and validate a world file; errors point at the offending key.
     pub fn load(path: &Path) -> Result<World, FileError> {
         let text = std::fs::read_to_string(path).map_err(|e| {
             FileError::new(

@@ -6,19 +6,29 @@ use toml::Spanned;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A world file as written on disk (one TOML file in `worlds/`), before validation.
 pub struct WorldFile {
+    /// Short name of the scenario.
     pub name: String,
     #[serde(default)]
+    /// Free text saying what the scenario tests.
     pub description: String,
     #[serde(default)]
+    /// `[sim]`: physics settings.
     pub sim: SimSpec,
+    /// `[floor]`: the rectangle the robot may drive on.
     pub floor: Spanned<FloorSpec>,
     #[serde(default)]
+    /// `[factory]`: what the robot's map knows: walls, fixed boxes and localiser targets.
     pub factory: FactorySpec,
     #[serde(default)]
+    /// `[unexpected]`: obstacles that exist only in the world, not in the robot's map.
     pub unexpected: UnexpectedSpec,
+    /// `[start]`: the robot's true start pose and the operator's guess of it.
     pub start: Spanned<StartSpec>,
+    /// `[mission]`: the waypoints to visit.
     pub mission: Spanned<MissionSpec>,
+    /// `[expect]`: what the run must achieve to pass.
     pub expect: Spanned<ExpectSpec>,
     /// Choices of the vision stack that this world makes over the robot file's.
     #[serde(default)]
@@ -37,6 +47,7 @@ pub struct WorldPerceptionSpec {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[sim]`: settings of the physics simulation.
 pub struct SimSpec {
     /// Physics steps per second.
     #[serde(default = "default_step_hz")]
@@ -61,10 +72,14 @@ fn default_step_hz() -> Spanned<f64> {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[floor]`: an axis-aligned rectangle in the world frame.
 pub struct FloorSpec {
+    /// Lower-left corner (x, y), metres.
     pub min: [f64; 2],
+    /// Upper-right corner (x, y), metres.
     pub max: [f64; 2],
     #[serde(default = "default_floor_material")]
+    /// Render material of the floor by name (one of `world::MATERIALS`).
     pub material: String,
 }
 
@@ -74,25 +89,35 @@ fn default_floor_material() -> String {
 
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[factory]`: the structure the robot's software knows.
 pub struct FactorySpec {
     #[serde(default)]
+    /// `[[factory.walls]]`: straight walls.
     pub walls: Vec<Spanned<WallSpec>>,
     #[serde(default)]
+    /// `[[factory.boxes]]`: racks, pallets and other fixed boxes.
     pub boxes: Vec<Spanned<BoxSpec>>,
     #[serde(default)]
+    /// `[[factory.targets]]`: bar-coded retroreflectors for the IR localiser.
     pub targets: Vec<Spanned<TargetSpec>>,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A straight wall segment standing on the floor.
 pub struct WallSpec {
+    /// Start of the wall's centre line (x, y), metres.
     pub from: [f64; 2],
+    /// End of the wall's centre line (x, y), metres.
     pub to: [f64; 2],
     #[serde(default = "default_wall_thickness")]
+    /// Wall thickness, metres (default 0.2).
     pub thickness: f64,
     #[serde(default = "default_wall_height")]
+    /// Wall height, metres (default 3.0).
     pub height: f64,
     #[serde(default = "default_wall_material")]
+    /// Render material by name (default "wall_paint").
     pub material: String,
 }
 
@@ -108,16 +133,24 @@ fn default_wall_material() -> String {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// What a box in the world is; sets its default material and its name in reports.
 pub enum BoxKind {
+    /// Storage racking.
     Rack,
+    /// A loading pallet.
     Pallet,
+    /// A crate or carton.
     Crate,
+    /// A building column.
     Column,
+    /// A trolley (often used as a mover).
     Trolley,
+    /// A work bench.
     Bench,
 }
 
 impl BoxKind {
+    /// Render material used when the box names none.
     pub fn default_material(self) -> &'static str {
         match self {
             BoxKind::Rack => "racking",
@@ -129,6 +162,7 @@ impl BoxKind {
         }
     }
 
+    /// The kind as written in world files (snake_case).
     pub fn name(self) -> &'static str {
         match self {
             BoxKind::Rack => "rack",
@@ -143,23 +177,29 @@ impl BoxKind {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// An oriented box on (or above) the floor.
 pub struct BoxSpec {
+    /// What the box is.
     pub kind: BoxKind,
     /// Centre of the footprint on the floor, metres.
     pub center: [f64; 2],
     /// Length (along its own x), width, height in metres.
     pub size: [f64; 3],
     #[serde(default)]
+    /// Rotation about +z, degrees.
     pub yaw_deg: f64,
     /// Height of the underside above the floor (0 = standing on it).
     #[serde(default)]
     pub base: f64,
+    /// Render material by name; None: the kind's default.
     pub material: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A bar-coded retroreflective target of the IR localiser.
 pub struct TargetSpec {
+    /// The bar code's number; unique within a world.
     pub id: u32,
     /// Surveyed position of the retroreflector, metres.
     pub position: [f64; 2],
@@ -169,15 +209,19 @@ pub struct TargetSpec {
 
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[unexpected]`: what exists in the world but not in the robot's map.
 pub struct UnexpectedSpec {
     #[serde(default)]
+    /// Static boxes the robot has to discover.
     pub boxes: Vec<Spanned<BoxSpec>>,
     #[serde(default)]
+    /// Boxes that move along a path.
     pub movers: Vec<Spanned<MoverSpec>>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// How a mover behaves at the end of its path.
 pub enum MoverMode {
     /// Back to the first point after the last.
     Loop,
@@ -189,17 +233,23 @@ pub enum MoverMode {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A box that drives along a polyline at constant speed.
 pub struct MoverSpec {
+    /// What the mover is.
     pub kind: BoxKind,
+    /// Length (along its own x), width, height, metres.
     pub size: [f64; 3],
+    /// Points of the path (x, y) in the world frame, metres.
     pub path: Vec<[f64; 2]>,
     /// Metres per second along the path.
     pub speed: f64,
     #[serde(default = "default_mover_mode")]
+    /// What the mover does at the end of its path (default: ping-pong).
     pub mode: MoverMode,
     /// Seconds of sim time before the mover sets off.
     #[serde(default)]
     pub start_delay: f64,
+    /// Render material by name; None: the kind's default.
     pub material: Option<String>,
 }
 
@@ -209,6 +259,7 @@ fn default_mover_mode() -> MoverMode {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[start]`: where the robot truly starts and how well the operator knows it.
 pub struct StartSpec {
     /// `[x, y, yaw_deg]`: where the AGV truly stands at t = 0.
     pub pose: [f64; 3],
@@ -223,6 +274,7 @@ fn default_guess_sigma() -> [f64; 2] {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[mission]`: what the stack is asked to do.
 pub struct MissionSpec {
     /// Points to visit in order; the last is the goal.
     pub waypoints: Vec<[f64; 2]>,
@@ -237,6 +289,7 @@ fn default_goal_tolerance() -> f64 {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// The outcome a scenario expects of the run.
 pub enum ExpectedOutcome {
     /// The AGV reaches the goal.
     Reached,
@@ -246,11 +299,14 @@ pub enum ExpectedOutcome {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[expect]`: the pass criteria of a scenario.
 pub struct ExpectSpec {
+    /// Whether the robot must reach the goal or must stop short of it.
     pub outcome: ExpectedOutcome,
     /// Sim seconds within which the outcome must happen.
     pub within_s: f64,
     #[serde(default)]
+    /// Most collisions allowed (default 0).
     pub max_collisions: u32,
     /// Smallest allowed distance between the chassis and anything in the world, metres.
     #[serde(default)]

@@ -47,10 +47,12 @@ impl Accuracy {
             .count();
     }
 
+    /// Share of detections that hit a true corner (0..1; 0 with no detections).
     pub fn precision(&self) -> f64 {
         self.hits as f64 / self.found.max(1) as f64
     }
 
+    /// Share of true corners that were detected (0..1; 0 with no true corners).
     pub fn recall(&self) -> f64 {
         self.recalled as f64 / self.truths.max(1) as f64
     }
@@ -107,6 +109,7 @@ impl Repeatability {
         self.possible += mapped.len().min(nb);
     }
 
+    /// Repeatability rate `repeated / possible` (0..1; 0 when nothing was possible).
     pub fn rate(&self) -> f64 {
         self.repeated as f64 / self.possible.max(1) as f64
     }

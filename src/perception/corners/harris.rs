@@ -9,24 +9,31 @@ use crate::perception::image::{Gaussian, ImageF32};
 use crate::perception::simd::{self, AlignedBuf, Lanes};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
+/// The corner strength computed from the smoothed gradient matrix.
 pub enum Response {
     /// λ1λ2 / (λ1 + λ2): the harmonic mean form the seed uses.
     Harmonic,
     /// det - k trace² (Harris & Stephens' original).
-    DetMinusKTrace { k: f32 },
+    DetMinusKTrace {
+        /// Harris & Stephens' sensitivity k (dimensionless, typically 0.04 to 0.06).
+        k: f32,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// Parameters of the [`Harris`] detector; the defaults are the seed's settings.
 pub struct HarrisParams {
     /// Smoothing before differentiation, pixels (0 = none).
     pub sigma_d: f32,
     /// Integration scale of the gradient products, pixels.
     pub sigma_i: f32,
+    /// Which corner strength to compute.
     pub response: Response,
     /// Keep responses above this fraction of the frame's largest response...
     pub relative_threshold: f32,
     /// ... and above this absolute value (gray levels² for the harmonic response).
     pub absolute_threshold: f32,
+    /// Most corners kept per frame, spread over the buckets.
     pub max_corners: usize,
     /// Buckets across and down for the spread of the kept corners.
     pub buckets: (usize, usize),
@@ -60,6 +67,7 @@ impl Default for HarrisParams {
 
 /// A Harris detector with its working buffers.
 pub struct Harris {
+    /// The detector's settings.
     pub params: HarrisParams,
     gd: Gaussian,
     gi: Gaussian,
@@ -484,6 +492,9 @@ unsafe fn fold_row_at<V: Lanes, const R: usize>(
     wv: &[V; MAX_RADIUS + 1],
 ) {
     let r = radius::<R>(r);
+    // SAFETY: the caller upholds this function's contract: `c - r .. c + r + N` is readable and
+    // `o .. o + N` writable. The loop reads `c + k` and `c - k` with `k <= r`, N lanes
+    // each, and the store writes `o .. o + N`, all inside those ranges.
     unsafe {
         let mut acc = wv[0].mul(V::load(c));
         // An index loop: the iterator adapters (`skip`, `take`) are functions of their own
@@ -566,6 +577,9 @@ unsafe fn fold_column_at<V: Lanes, const R: usize>(
 ) -> V {
     let r = radius::<R>(r);
     const M: usize = MAX_RADIUS;
+    // SAFETY: the caller upholds this function's contract: rows `ptrs[M - r ..= M + r]` are
+    // readable at `x .. x + N`. The loads touch only `ptrs[M]` and `ptrs[M - k]`,
+    // `ptrs[M + k]` with `k <= r`, each at `x .. x + N`.
     unsafe {
         let mut acc = wv[0].mul(V::load(ptrs[M].add(x)));
         for k in 1..=r {
@@ -616,6 +630,10 @@ fn products<V: Lanes>(
     let (ox, oy, oxy) = (xx.as_mut_ptr(), yy.as_mut_ptr(), xy.as_mut_ptr());
     #[inline(always)]
     unsafe fn at_x<V: Lanes>(p: [*const f32; 3], o: [*mut f32; 3], x: usize, i: usize, scale: f32) {
+        // SAFETY: `at_x` is only called from the loop below, whose bounds keep `x - 1` and
+        // `x + 1 + N` inside each of the three rows (first + i >= 1 and first + i + N < len
+        // between the one-sided ends) and `i .. i + N` inside each of the three outputs,
+        // which are all this touches.
         unsafe {
             let gx = V::splat(0.5).mul(V::load(p[1].add(x + 1)).sub(V::load(p[1].add(x - 1))));
             let gy = V::splat(scale).mul(V::load(p[2].add(x)).sub(V::load(p[0].add(x))));
@@ -673,6 +691,10 @@ fn response_row<V: Lanes, const R: usize>(
         o: *mut f32,
         f: *mut u8,
     ) -> V {
+        // SAFETY: `at_x` is only called from the loop below with `x + N <= w <= ws`, so the loads
+        // at `x`, `x + ws` and `x + 2 ws` stay inside the `3 ws` floats of `acc`, and the
+        // response store at `o + x` and the `N` flag bytes at `f + x` inside the `w`-long
+        // `resp` and `flags`.
         unsafe {
             let a = V::load(p.add(x));
             let b = V::load(p.add(x + ws));

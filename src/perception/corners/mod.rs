@@ -13,13 +13,17 @@ use super::simd::{self, Lanes};
 /// A detected corner: subpixel position (pixel centres at integers) and the detector's score.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Corner {
+    /// Horizontal position, pixels (x right).
     pub x: f32,
+    /// Vertical position, pixels (y down).
     pub y: f32,
+    /// The detector's response at the corner; larger is stronger (scales differ between detectors).
     pub score: f32,
 }
 
 /// A corner detector that keeps its buffers between frames.
 pub trait CornerDetector {
+    /// The detector's name as used on the command line and in files ("harris", ...).
     fn name(&self) -> &'static str;
     /// Corners of `img`, best score first.
     fn detect(&mut self, img: &ImageF32) -> Vec<Corner>;
@@ -96,6 +100,7 @@ pub fn select_spread(
 /// takes in more of the neighbouring structure in a real image; 4 / 2 is the one that meets the
 /// 0.5 px target.
 pub const REFINE_RADIUS: isize = 4;
+/// See [`REFINE_RADIUS`]: the Gaussian sigma of the refinement window, pixels.
 pub const REFINE_SIGMA: f32 = 2.0;
 /// The refinement needs gradient directions that meet: det / trace² of the window's weighted
 /// gradient matrix at least this (0.25 for two equal eigenvalues). Two edges meeting at 150°
@@ -398,6 +403,9 @@ fn maxima_impl<V: Lanes>(
         x: usize,
         tv: V,
     ) -> u32 {
+        // SAFETY: `max_bits` is only called from the loop below, where border >= 1 and x + N <= w -
+        // border, so the loads `x - 1 .. x + N + 1` stay inside each of the three w-long
+        // rows.
         unsafe {
             let v = V::load(row.add(x));
             let mut m = v.gt_bits(tv);

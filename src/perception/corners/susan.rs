@@ -23,6 +23,7 @@ const MASK_PIXELS: u32 = 37;
 const MASK_MOMENT: f32 = 108.0 / 37.0;
 
 #[derive(Debug, Clone, PartialEq)]
+/// Parameters of the [`Susan`] detector (Smith & Brady's SUSAN with the 37-pixel circular mask).
 pub struct SusanParams {
     /// Brightness threshold t, gray levels (Smith's default for 8-bit images is 20; at about
     /// t the similarity falls from 1 to 0).
@@ -40,7 +41,9 @@ pub struct SusanParams {
     /// examples/corner_suite.rs it lifts precision from 52% to 57% at the same recall, and from
     /// 12% to 28% at twice the robot's noise.
     pub max_spread: f32,
+    /// Most corners kept per frame, spread over the buckets.
     pub max_corners: usize,
+    /// Buckets across and down for the spread of the kept corners.
     pub buckets: (usize, usize),
     /// The gradient-line refinement after the quadratic fit.
     pub refine: bool,
@@ -71,6 +74,7 @@ const SXY: usize = 5;
 
 /// A SUSAN detector with its lookup table and working buffers.
 pub struct Susan {
+    /// The detector's settings.
     pub params: SusanParams,
     /// c(|I − I₀|) · 255, rounded; zero from `lut_len` on.
     lut: [u8; 256],
@@ -82,6 +86,7 @@ pub struct Susan {
 }
 
 impl Susan {
+    /// A detector with its brightness lookup table built from `params.t`.
     pub fn new(params: SusanParams) -> Susan {
         let t = params.t.max(1e-3);
         let mut lut = [0u8; 256];
@@ -202,6 +207,10 @@ impl Susan {
             // The last block is moved back to end at x1 (it repeats a few nuclei, same values).
             let xs = if x + 32 > x1 { x1 - 32 } else { x };
             // SAFETY (all loads): rows y-3..=y+3 exist and columns xs-3 .. xs+32+3 <= w.
+            // SAFETY: this runs inside `moments_row_avx2`, which `compute_moments` calls only after
+            // `is_x86_feature_detected!("avx2")`; the load reads the 32 nucleus bytes
+            // `y * w + xs .. y * w + xs + 32` of row y, inside the image since xs + 32 <=
+            // x1 = w - 3.
             let i0 = unsafe { _mm256_loadu_si256(g.add(y * w + xs) as *const _) };
             let mut acc = [[zero; 2]; 6];
             // One mask row of similarities at a time, its half-width a constant so the loop
@@ -266,6 +275,11 @@ impl Susan {
             for &(dy, hw) in &MASK {
                 // SAFETY: the row's block and its mask lie inside the image.
                 let p = unsafe { g.add((y as isize + dy) as usize * w + xs) };
+                // SAFETY: `row` needs AVX2, which this function's caller checked
+                // (`is_x86_feature_detected!`); `p` is the block's first nucleus in row y +
+                // dy (|dy| <= 3, so inside the image), and `row` reads
+                // `p - hw .. p + 32 + hw` with hw <= 3 <= xs and xs + 32 + 3 <= w, inside
+                // that row.
                 let [r, sx, sxx] = unsafe {
                     match hw {
                         1 => row::<1, K>(p, i0, bias, &tables),
@@ -292,7 +306,11 @@ impl Susan {
             for (plane, [lo, hi]) in self.moments.iter_mut().zip(acc) {
                 let a = _mm256_permute2x128_si256(lo, hi, 0x20);
                 let b = _mm256_permute2x128_si256(lo, hi, 0x31);
+                // SAFETY: each plane holds w * h values (resized in `compute_moments`) and y * w +
+                // xs + 32 <= y * w + w - 3, so the offset stays inside the plane.
                 let out = unsafe { plane.as_mut_ptr().add(y * w + xs) };
+                // SAFETY: the two unaligned 16-lane i16 stores write `out .. out + 32`, inside the
+                // plane as shown above; AVX2 was checked by this function's caller.
                 unsafe {
                     _mm256_storeu_si256(out as *mut _, a);
                     _mm256_storeu_si256(out.add(16) as *mut _, b);

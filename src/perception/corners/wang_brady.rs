@@ -25,14 +25,24 @@ use super::{Corner, CornerDetector, finish, maxima_3x3};
 use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
+/// The corner test of the [`WangBrady`] detector on the tangential second derivative D²ₜI.
 pub enum Measure {
     /// The seed's test, |D²ₜI| > ω |∇I|; maxima of |D²ₜI|. ω is a curvature in 1/px.
-    Seed { omega: f32 },
+    Seed {
+        /// ω, the curvature threshold, 1/px.
+        omega: f32,
+    },
     /// Γ = (D²ₜI)² − s |∇I|² > `threshold` (gray levels² / px⁴); maxima of Γ.
-    Gamma { s: f32, threshold: f32 },
+    Gamma {
+        /// s, the weight of the edge penalty |∇I|² (1/px²).
+        s: f32,
+        /// The threshold on Γ, gray levels² / px⁴.
+        threshold: f32,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// Parameters of the [`WangBrady`] detector (Wang & Brady's curvature-based corners).
 pub struct WangBradyParams {
     /// Gaussian smoothing before differentiation and interpolation, pixels: the detector's scale.
     /// At 1.0 the stair steps of rendered (not anti-aliased) edges are corners to it: 117
@@ -41,8 +51,11 @@ pub struct WangBradyParams {
     pub sigma: f32,
     /// |∇I| of the smoothed image must exceed this, gray levels per pixel.
     pub gradient_threshold: f32,
+    /// Which corner test and threshold to apply.
     pub measure: Measure,
+    /// Most corners kept per frame, spread over the buckets.
     pub max_corners: usize,
+    /// Buckets across and down for the spread of the kept corners.
     pub buckets: (usize, usize),
     /// The gradient-line refinement after the quadratic fit.
     pub refine: bool,
@@ -79,6 +92,7 @@ impl WangBradyParams {
 
 /// A Wang–Brady detector with its working buffers.
 pub struct WangBrady {
+    /// The detector's settings.
     pub params: WangBradyParams,
     g: Gaussian,
     tmp: ImageF32,
@@ -89,6 +103,7 @@ pub struct WangBrady {
 }
 
 impl WangBrady {
+    /// A detector with empty working buffers; they grow to the first image's size.
     pub fn new(params: WangBradyParams) -> WangBrady {
         let e = || ImageF32::new(1, 1);
         WangBrady {

@@ -42,9 +42,13 @@ use crate::perception::image::ImageF32;
 /// Pinhole intrinsics, pixels (pixel centres at integers; x right, y down, z forward).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pinhole {
+    /// Horizontal focal length, pixels.
     pub fx: f64,
+    /// Vertical focal length, pixels.
     pub fy: f64,
+    /// Principal point x, pixels.
     pub cx: f64,
+    /// Principal point y, pixels.
     pub cy: f64,
 }
 
@@ -74,6 +78,7 @@ pub struct PointFilter {
     pub anchor: Isometry3<f64>,
     /// (a, b, ρ): normalised coordinates in the anchor and inverse depth (1/m).
     pub x: Vector3<f64>,
+    /// Covariance of `x` in the anchor's frame.
     pub p: Matrix3<f64>,
     /// How far the anchor's pose may be off, 1-sigma rotation (radians, each axis) and
     /// translation (metres, each axis): a *consider* term (Schmidt). The filter works in the

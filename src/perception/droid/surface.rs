@@ -29,6 +29,7 @@ pub struct SurfaceParams {
     /// The drivable region starts at the floor facet under the point this far ahead of the
     /// camera (metres), or the floor facet nearest it within `seed_radius`.
     pub seed_ahead: f64,
+    /// Radius of the search for a floor facet near that point, metres.
     pub seed_radius: f64,
     /// A vertex is obstacle evidence only once matched in this many frames and its longest
     /// 1-sigma is below this (metres): stricter than taking part in the surface, because the
@@ -38,6 +39,7 @@ pub struct SurfaceParams {
     /// seen fewer than 8 times, against 27 % of the rest) and less certain (75 % with a sigma
     /// over 8 cm, against 36 %).
     pub obstacle_min_seen: u32,
+    /// See `obstacle_min_seen`: the largest longest-axis 1-sigma of an obstacle vertex, metres.
     pub obstacle_max_sigma: f64,
 }
 
@@ -63,9 +65,11 @@ pub struct SurfaceVertex {
     pub id: u64,
     /// Its image position (pixels) and world position (metres).
     pub px: [f64; 2],
+    /// Its world position, metres.
     pub p: [f64; 3],
     /// Its position's longest 1-sigma and its height's 1-sigma, metres.
     pub sigma: f64,
+    /// Its height's 1-sigma, metres.
     pub sigma_z: f64,
     /// Frames it has been matched in.
     pub seen: u32,
@@ -89,7 +93,9 @@ pub struct Facet {
 /// The triangulated surface of one frame.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Surface {
+    /// The vertices: DROID's points that took part.
     pub vertices: Vec<SurfaceVertex>,
+    /// The triangles over the vertices.
     pub facets: Vec<Facet>,
 }
 

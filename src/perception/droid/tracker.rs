@@ -27,12 +27,14 @@ pub struct DroidParams {
     /// [`Droid::step`]); the 1-sigma prior on the correction, radians and metres (how far the
     /// robot's estimate of its camera may be off).
     pub refine_pose: bool,
+    /// 1-sigma prior on the pose correction: rotation (radians), translation (metres).
     pub pose_prior: [f64; 2],
     /// Fewer matches than this leave the pose as the robot estimated it.
     pub min_refine_matches: usize,
     /// The prior inverse depth of a point seen without a stereo match, and its 1-sigma (1/m):
     /// 0.25 ± 0.25 puts 1 sigma at 2 m to infinity and 2 sigma at 1.33 m to infinity.
     pub ray_rho: f64,
+    /// 1-sigma of the prior inverse depth `ray_rho`, 1/m.
     pub ray_sigma_rho: f64,
     /// A point not matched for more than this many frames in a row is dropped.
     pub keep_invisible: u32,
@@ -41,6 +43,7 @@ pub struct DroidParams {
     /// different depths slides along its edges; a wrong match keeps pulling). 3.75 is about
     /// the 99 % point of a mean of 10 χ²(2).
     pub max_innovation: f64,
+    /// Matches over which the innovations' running mean is taken (see `max_innovation`).
     pub quality_frames: u32,
     /// New points are spawned only on corners at least this far (pixels) from every point's
     /// last position, so two points do not track one corner.
@@ -60,6 +63,7 @@ pub struct DroidParams {
     /// A new point takes a stereo match's depth when the match's left corner is within this many
     /// pixels of it.
     pub stereo_within: f64,
+    /// How predicted points are searched for and matched in a new frame.
     pub matching: MatchParams,
 }
 
@@ -127,9 +131,11 @@ impl DroidParams {
 /// A stereo match offered to the loop for starting a point: its left pixel and depth.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StereoSeed {
+    /// The match's left pixel (x right, y down).
     pub px: [f64; 2],
     /// Depth along the left optical axis and its 1-sigma, metres.
     pub z: f64,
+    /// 1-sigma of `z`, metres.
     pub sigma_z: f64,
 }
 
@@ -153,6 +159,7 @@ impl StereoSeed {
 pub struct Track {
     /// Unique over the loop's life.
     pub id: u64,
+    /// The point's inverse-depth filter (state and covariance).
     pub filter: PointFilter,
     /// Its look in the last frame it was matched in.
     pub desc: Description,
@@ -168,6 +175,7 @@ pub struct Track {
     pub from_stereo: bool,
     /// The frame it was first seen in (counted from 0 by [`Droid::step`]) and where.
     pub born: u64,
+    /// The pixel it was first seen at in frame `born`.
     pub first_px: [f64; 2],
     /// The running mean of its innovations' squared Mahalanobis distances (a χ² of 2 degrees
     /// of freedom each, so about 2 while the point moves as a rigid point should).
@@ -211,12 +219,17 @@ impl Track {
 pub struct DroidStats {
     /// Points predicted inside the image, and of those matched.
     pub in_view: usize,
+    /// Of the points in view, those matched.
     pub matched: usize,
+    /// New points started this frame.
     pub spawned: usize,
+    /// Of the new points, those started from a stereo match's depth.
     pub spawned_stereo: usize,
+    /// Points dropped this frame (unseen too long, inconsistent, or behind the camera).
     pub dropped: usize,
     /// Points held after the frame, and of those visible.
     pub points: usize,
+    /// Of the points held, those matched in this frame.
     pub visible: usize,
     /// Mean squared Mahalanobis distance of the matched innovations (2 for a consistent filter).
     pub mean_innovation: f64,
@@ -227,7 +240,9 @@ pub struct DroidStats {
 
 /// DROID's point set and its loop.
 pub struct Droid {
+    /// The loop's settings.
     pub params: DroidParams,
+    /// The left camera's intrinsics.
     pub k: Pinhole,
     tracks: Vec<Track>,
     next_id: u64,
@@ -235,10 +250,12 @@ pub struct Droid {
     pub camera: Isometry3<f64>,
     /// Frames stepped.
     pub frames: u64,
+    /// What the last frame did.
     pub stats: DroidStats,
 }
 
 impl Droid {
+    /// An empty point set for a camera `k`; fails if the parameters are inconsistent.
     pub fn new(params: DroidParams, k: Pinhole) -> Result<Droid, String> {
         params.validate()?;
         Ok(Droid {

@@ -10,6 +10,7 @@ pub struct LkParams {
     pub half_window: usize,
     /// Pyramid levels above the image (3 as OpenCV's maxLevel 3: four images in all).
     pub levels: usize,
+    /// Most Gauss–Newton iterations per level.
     pub max_iterations: usize,
     /// Stop iterating when the update is smaller than this, pixels.
     pub epsilon: f32,
@@ -37,6 +38,7 @@ impl Default for LkParams {
 /// Pyramidal Lucas–Kanade: the full flow at chosen points (the seed's corners), coarse to fine,
 /// with its pyramids kept between calls.
 pub struct PyramidLk {
+    /// The tracker's settings.
     pub params: LkParams,
     /// Per frame, per level: image, x and y gradient (Scharr, divided by 32).
     pyr: [Vec<[ImageF32; 3]>; 2],
@@ -48,6 +50,7 @@ pub struct PyramidLk {
 }
 
 impl PyramidLk {
+    /// A tracker with empty pyramids; they are built on the first frames.
     pub fn new(params: LkParams) -> PyramidLk {
         PyramidLk {
             params,

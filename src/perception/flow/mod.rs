@@ -37,6 +37,7 @@ use stretches::{Stretch, on_contours, stretches};
 pub type PriorFlow = Vec<Option<(f32, f32)>>;
 
 #[derive(Debug, Clone, PartialEq)]
+/// Parameters of the normal-flow measurement along the contours.
 pub struct NormalFlowParams {
     /// Edgels whose mean gradient magnitude is below this get no normal flow (NaN), gray
     /// levels per pixel.
@@ -69,6 +70,7 @@ impl Default for NormalFlowParams {
 
 /// The normal flow of the contours of one frame into the next, with its working buffers.
 pub struct NormalFlow {
+    /// The measurement's settings.
     pub params: NormalFlowParams,
     g: Option<Gaussian>,
     buf: GradientBuffers,
@@ -80,6 +82,7 @@ pub struct NormalFlow {
 }
 
 impl NormalFlow {
+    /// A measurement with empty buffers; they grow to the first frame's size.
     pub fn new(params: NormalFlowParams) -> NormalFlow {
         let e = || ImageF32::new(1, 1);
         NormalFlow {
@@ -405,8 +408,11 @@ impl NormalFlow {
 /// Parameters of the whole edge-based flow ([`EdgeFlow`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlowParams {
+    /// Edge detection (the contours the flow lives on).
     pub canny: CannyParams,
+    /// Normal flow along the contours.
     pub normal: NormalFlowParams,
+    /// Pyramidal Lucas–Kanade tracking of the corners.
     pub lk: LkParams,
     /// A corner lies on a contour when an edgel of it is this close, pixels.
     pub on_contour: f32,
@@ -440,16 +446,22 @@ impl Default for FlowParams {
 /// into frame 1, pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CornerFlow {
+    /// Corner x in frame 0, pixels (x right).
     pub x: f32,
+    /// Corner y in frame 0, pixels (y down).
     pub y: f32,
+    /// Displacement along x into frame 1, pixels.
     pub u: f32,
+    /// Displacement along y into frame 1, pixels.
     pub v: f32,
 }
 
 /// The flow at an edgel after propagation, and the normal flow measured there.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgelFlow {
+    /// Propagated flow along x, pixels per frame.
     pub u: f32,
+    /// Propagated flow along y, pixels per frame.
     pub v: f32,
     /// The measured normal component along the edgel's (nx, ny), NaN where the gradient was
     /// too weak.
@@ -470,9 +482,11 @@ pub struct FlowField {
     pub corners: Vec<CornerFlow>,
     /// Corners detected, and those lying on a contour that the tracker lost.
     pub detected: usize,
+    /// Corners lying on a contour that the tracker lost.
     pub lost: usize,
     /// The most iterations (sweeps or wave steps) any contour took, and their sum.
     pub max_iterations: usize,
+    /// Sum of the iterations over the contours.
     pub total_iterations: usize,
 }
 
@@ -481,6 +495,7 @@ pub struct FlowField {
 /// the contours (and the second-order measurement for Gong–Brady); the corners' flow
 /// propagated along each contour by the chosen scheme. Buffers are kept between calls.
 pub struct EdgeFlow {
+    /// The flow's settings.
     pub params: FlowParams,
     canny: Canny,
     normal: NormalFlow,
@@ -500,6 +515,7 @@ pub struct EdgeFlow {
 }
 
 impl EdgeFlow {
+    /// A flow pipeline with its corner detector and propagation scheme.
     pub fn new(
         params: FlowParams,
         detector: Box<dyn CornerDetector>,
@@ -520,10 +536,12 @@ impl EdgeFlow {
         }
     }
 
+    /// The corner detector's name.
     pub fn detector(&self) -> &str {
         self.detector.name()
     }
 
+    /// The propagation scheme's name.
     pub fn method(&self) -> &str {
         self.method.name()
     }

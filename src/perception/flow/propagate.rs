@@ -85,7 +85,9 @@ pub fn method_by_name(name: &str) -> Option<Box<dyn Propagation + Send>> {
 pub struct Hildreth {
     /// Weight of the normal-flow term against smoothness (per px²).
     pub lambda: f32,
+    /// Stop sweeping when no flow moves by more than this, pixels per frame.
     pub tolerance: f32,
+    /// Most Gauss–Seidel sweeps per contour.
     pub max_iterations: usize,
 }
 
@@ -149,6 +151,7 @@ impl Hildreth {
 /// ([`super::NormalFlow::tangential`]) is taken at the coarser scale `sigma`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GongBrady {
+    /// Weight of the normal-flow term against smoothness (per px²), as in [`Hildreth`].
     pub lambda: f32,
     /// The Gaussian scale of the second-order measurement, pixels. Coarser than the edges'
     /// (1): its Taylor expansion is in the displacement against the scale, and at σ 1 the
@@ -163,7 +166,9 @@ pub struct GongBrady {
     /// The |tᵀHt| (gray levels / px²) at which the second-order term has half its weight: below
     /// it the measurement's error grows as 1/|tᵀHt|.
     pub epsilon: f32,
+    /// Stop sweeping when no flow moves by more than this, pixels per frame.
     pub tolerance: f32,
+    /// Most Gauss–Seidel sweeps per contour.
     pub max_iterations: usize,
 }
 
