@@ -91,7 +91,7 @@ pub struct Odometry {
 
 /// The rotating IR bar-code scanner.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Localiser {
+pub struct Scanner {
     /// Scanner head centre in the robot frame.
     pub position: Vector3<f64>,
     /// Revolutions of the scanning head per second, Hz.
@@ -166,7 +166,7 @@ pub struct RobotModel {
     /// Nominal encoder model.
     pub odometry: Odometry,
     /// Nominal IR scanner model and mount.
-    pub localiser: Localiser,
+    pub localiser: Scanner,
     /// The stereo pair.
     pub cameras: StereoRig,
     /// What the vision stack runs on the images.
@@ -497,6 +497,7 @@ fn positive<T>(ctx: &Ctx, s: &Spanned<T>, field: &str, v: f64) -> Result<f64, Fi
     }
 }
 
+/// Turn a parsed robot file and its URDF into a validated [`Robot`], one section at a time.
 fn build(
     toml_path: &Path,
     toml_text: &str,
@@ -513,375 +514,25 @@ fn build(
         urdf_text,
         robot,
     };
-    for j in &ctx.robot.joints {
-        for l in [&j.parent.link, &j.child.link] {
-            if ctx.link(l).is_none() {
-                return Err(ctx.urdf_err(
-                    &format!("name=\"{}\"", j.name),
-                    format!("joint `{}` names link `{l}`, which does not exist", j.name),
-                ));
-            }
-        }
-    }
-    let roots: Vec<&str> = ctx
-        .robot
-        .links
-        .iter()
-        .filter(|l| !ctx.robot.joints.iter().any(|j| j.child.link == l.name))
-        .map(|l| l.name.as_str())
-        .collect();
-    if roots.len() != 1 {
-        return Err(ctx.urdf_err(
-            "<robot",
-            format!("the URDF must have exactly one root link (base_link); found {roots:?}"),
-        ));
-    }
-    let chassis = ctx.box_of(roots[0])?;
-    if chassis.half.x < 0.2 || chassis.half.y < 0.15 {
-        return Err(ctx.urdf_err(
-            &format!("name=\"{}\"", roots[0]),
-            "the chassis box must be at least 0.4 x 0.3 m",
-        ));
-    }
-
-    let d = f.drive.get_ref();
-    let left_wheel = ctx.wheel(&d.left_wheel_joint, &f.drive, "left_wheel_joint")?;
-    let right_wheel = ctx.wheel(&d.right_wheel_joint, &f.drive, "right_wheel_joint")?;
-    if left_wheel.position.y <= right_wheel.position.y + 0.05 {
-        return Err(ctx.toml_err(
-            &f.drive,
-            "drive",
-            format!(
-                "the left wheel (y = {:.3}) must be left of the right wheel (y = {:.3}) by more than 5 cm: are the joints swapped?",
-                left_wheel.position.y, right_wheel.position.y
-            ),
-        ));
-    }
-    let drive = Drive {
-        max_wheel_speed: positive(&ctx, &f.drive, "drive.max_wheel_speed", d.max_wheel_speed)?,
-        max_wheel_torque: positive(&ctx, &f.drive, "drive.max_wheel_torque", d.max_wheel_torque)?,
-        wheel_friction: positive(&ctx, &f.drive, "drive.wheel_friction", d.wheel_friction)?,
-    };
-
-    let mut casters = Vec::new();
-    let mut body = Vec::new();
-    for j in &ctx.robot.joints {
-        if j.joint_type != urdf_rs::JointType::Fixed {
-            continue;
-        }
-        let Some(link) = ctx.link(&j.child.link) else {
-            continue;
-        };
-        match link.collision.first().map(|c| &c.geometry) {
-            Some(urdf_rs::Geometry::Sphere { radius }) => {
-                let root_from = ctx.root_from(&link.name)?;
-                casters.push(Caster {
-                    link: link.name.clone(),
-                    center: root_from.translation.vector,
-                    radius: *radius,
-                });
-            }
-            Some(urdf_rs::Geometry::Box { .. }) => body.push(ctx.box_of(&link.name)?),
-            _ => {}
-        }
-    }
-
-    let c = f.control.get_ref();
-    let control = Control {
-        rate_hz: positive(&ctx, &f.control, "control.rate_hz", c.rate_hz)?,
-        max_speed: positive(&ctx, &f.control, "control.max_speed", c.max_speed)?,
-        max_yaw_rate: positive(&ctx, &f.control, "control.max_yaw_rate", c.max_yaw_rate)?,
-        max_accel: positive(&ctx, &f.control, "control.max_accel", c.max_accel)?,
-        max_yaw_accel: positive(&ctx, &f.control, "control.max_yaw_accel", c.max_yaw_accel)?,
-    };
-    let wheel_r = 0.5 * (left_wheel.radius + right_wheel.radius);
-    if control.max_speed > drive.max_wheel_speed * wheel_r {
-        return Err(ctx.toml_err(
-            &f.control,
-            "control.max_speed",
-            format!(
-                "{} m/s is faster than the wheels can go ({:.2} m/s = max_wheel_speed x wheel radius)",
-                control.max_speed,
-                drive.max_wheel_speed * wheel_r
-            ),
-        ));
-    }
-
-    let o = f.odometry.get_ref();
-    if o.ticks_per_rev < 16 {
-        return Err(ctx.toml_err(&f.odometry, "odometry.ticks_per_rev", "must be at least 16"));
-    }
-    if !(o.slip_sigma.is_finite() && (0.0..0.2).contains(&o.slip_sigma)) {
-        return Err(ctx.toml_err(&f.odometry, "odometry.slip_sigma", "must be in [0, 0.2)"));
-    }
-    let odometry = Odometry {
-        ticks_per_rev: o.ticks_per_rev,
-        slip_sigma: o.slip_sigma,
-    };
-
-    let l = f.localiser.get_ref();
-    let scanner = ctx.mount(&l.link, &f.localiser, "localiser.link")?;
-    let min_range = positive(&ctx, &f.localiser, "localiser.min_range", l.min_range)?;
-    let max_range = positive(&ctx, &f.localiser, "localiser.max_range", l.max_range)?;
-    if max_range <= min_range {
-        return Err(ctx.toml_err(&f.localiser, "localiser.max_range", "must exceed min_range"));
-    }
-    let vfov = positive(
-        &ctx,
-        &f.localiser,
-        "localiser.vertical_fov_deg",
-        l.vertical_fov_deg,
-    )?;
-    if vfov >= 180.0 {
-        return Err(ctx.toml_err(
-            &f.localiser,
-            "localiser.vertical_fov_deg",
-            "must be below 180 degrees",
-        ));
-    }
-    if !(l.bearing_sigma_deg.is_finite() && l.bearing_sigma_deg >= 0.0 && l.bearing_sigma_deg < 5.0)
-    {
-        return Err(ctx.toml_err(
-            &f.localiser,
-            "localiser.bearing_sigma_deg",
-            "must be in [0, 5) degrees",
-        ));
-    }
-    if !(l.dropout.is_finite() && (0.0..1.0).contains(&l.dropout)) {
-        return Err(ctx.toml_err(
-            &f.localiser,
-            "localiser.dropout",
-            "must be a probability in [0, 1)",
-        ));
-    }
-    let localiser = Localiser {
-        position: scanner.translation.vector,
-        rotation_hz: positive(&ctx, &f.localiser, "localiser.rotation_hz", l.rotation_hz)?,
-        min_range,
-        max_range,
-        half_vertical_fov: (vfov / 2.0).to_radians(),
-        bearing_sigma: l.bearing_sigma_deg.to_radians(),
-        dropout: l.dropout,
-    };
-
-    let cs = f.cameras.get_ref();
-    if cs.width < 16 || cs.height < 16 || cs.width > 8192 || cs.height > 8192 {
-        return Err(ctx.toml_err(
-            &f.cameras,
-            "cameras.width",
-            "image sizes must be in 16..=8192 pixels",
-        ));
-    }
-    let intrinsics = Intrinsics {
-        width: cs.width,
-        height: cs.height,
-        fx: positive(&ctx, &f.cameras, "cameras.fx", cs.fx)?,
-        fy: positive(&ctx, &f.cameras, "cameras.fy", cs.fy)?,
-        cx: cs.cx,
-        cy: cs.cy,
-    };
-    if !(cs.cx >= 0.0 && cs.cx < cs.width as f64 && cs.cy >= 0.0 && cs.cy < cs.height as f64) {
-        return Err(ctx.toml_err(
-            &f.cameras,
-            "cameras.cx",
-            "the principal point must lie inside the image",
-        ));
-    }
-    // Link frame (x forward, y left, z up) from optical frame (x right, y down, z forward).
-    let link_from_optical =
-        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::new(
-            0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0,
-        )));
-    let optical = Isometry3::from_parts(Translation3::identity(), link_from_optical);
-    let robot_from_left = ctx.mount(&cs.left_link, &f.cameras, "cameras.left_link")? * optical;
-    let robot_from_right = ctx.mount(&cs.right_link, &f.cameras, "cameras.right_link")? * optical;
-    // Rectified like the seed's fig. 6: the right camera sits on the left camera's x axis.
-    let left_from_right = robot_from_left.inverse() * robot_from_right;
-    let t = left_from_right.translation.vector;
-    if t.x <= 0.0 || t.y.abs() > 1e-6 || t.z.abs() > 1e-6 || left_from_right.rotation.angle() > 1e-6
-    {
-        return Err(ctx.toml_err(
-            &f.cameras,
-            "cameras",
-            format!(
-                "the camera links must form a rectified pair (right camera on the left camera's +x axis, same orientation); left_from_right translation is {:?}",
-                [t.x, t.y, t.z]
-            ),
-        ));
-    }
-    let cameras = StereoRig {
-        intrinsics,
-        robot_from_left,
-        robot_from_right,
-        baseline: t.x,
-        rate_hz: positive(&ctx, &f.cameras, "cameras.rate_hz", cs.rate_hz)?,
-    };
-
-    let m = f.camera_model.get_ref();
-    let nonneg = |field: &str, v: f64, max: f64| {
-        if v.is_finite() && (0.0..=max).contains(&v) {
-            Ok(v)
-        } else {
-            Err(ctx.toml_err(
-                &f.camera_model,
-                field,
-                format!("must be in [0, {max}], got {v}"),
-            ))
-        }
-    };
-    let bounded = |field: &str, v: f64, max: f64| {
-        if v.is_finite() && v.abs() <= max {
-            Ok(v)
-        } else {
-            Err(ctx.toml_err(
-                &f.camera_model,
-                field,
-                format!("must be within +-{max}, got {v}"),
-            ))
-        }
-    };
-    let rot = m.right_rotation_error_deg;
-    for r in rot {
-        bounded("camera_model.right_rotation_error_deg", r, 5.0)?;
-    }
-    let camera_model = CameraModel {
-        noise_sigma: nonneg("camera_model.noise_sigma", m.noise_sigma, 50.0)?,
-        shot_noise: nonneg("camera_model.shot_noise", m.shot_noise, 5.0)?,
-        blur_sigma: nonneg("camera_model.blur_sigma", m.blur_sigma, 10.0)?,
-        vibration: nonneg("camera_model.vibration_deg", m.vibration_deg, 2.0)?.to_radians(),
-        right_rotation_error: rot.map(f64::to_radians),
-        baseline_error: bounded("camera_model.baseline_error", m.baseline_error, 0.05)?,
-        focal_error: bounded("camera_model.focal_error", m.focal_error, 0.2)?,
-    };
-
-    let default_perception;
-    let pspan = match &f.perception {
-        Some(p) => p,
-        None => {
-            default_perception = toml::Spanned::new(0..0, spec::PerceptionSpec::default());
-            &default_perception
-        }
-    };
-    let ps = pspan.get_ref();
-    let perr = |field: &str, msg: String| ctx.toml_err(pspan, field, msg);
-    if !crate::perception::corners::DETECTORS.contains(&ps.detector.as_str()) {
-        return Err(perr(
-            "perception.detector",
-            format!(
-                "unknown corner detector `{}`; use one of: {}",
-                ps.detector,
-                crate::perception::corners::DETECTORS.join(", ")
-            ),
-        ));
-    }
-    if ps.flow != "off" && !crate::perception::flow::METHODS.contains(&ps.flow.as_str()) {
-        return Err(perr(
-            "perception.flow",
-            format!(
-                "unknown optic-flow method `{}`; use one of: {}, or off",
-                ps.flow,
-                crate::perception::flow::METHODS.join(", ")
-            ),
-        ));
-    }
-    let Some(sources) = crate::perception::ObstacleSources::by_name(&ps.obstacle_sources) else {
-        return Err(perr(
-            "perception.obstacle_sources",
-            crate::perception::ObstacleSources::unknown(&ps.obstacle_sources),
-        ));
-    };
-    if !(10..=5000).contains(&ps.max_corners) {
-        return Err(perr(
-            "perception.max_corners",
-            format!("must be 10..=5000, got {}", ps.max_corners),
-        ));
-    }
-    let stereo = crate::perception::stereo::StereoParams {
-        max_disparity: ps.max_disparity as f32,
-        min_ncc: ps.min_ncc as f32,
-        dgl_limit: ps.dgl_limit as f32,
-        ..Default::default()
-    };
-    if let Err(e) = stereo.validate() {
-        let field = e.split(' ').next().unwrap_or("perception");
-        return Err(perr(&format!("perception.{field}"), e));
-    }
-    if !(ps.obstacle_range.is_finite() && ps.obstacle_range > 0.5 && ps.obstacle_range <= 50.0) {
-        return Err(perr(
-            "perception.obstacle_range",
-            format!("must be in (0.5, 50] metres, got {}", ps.obstacle_range),
-        ));
-    }
-    let latency_s = ps.latency_s.unwrap_or(1.0 / cameras.rate_hz);
-    if !(latency_s.is_finite() && (0.0..=2.0).contains(&latency_s)) {
-        return Err(perr(
-            "perception.latency_s",
-            format!("must be in [0, 2] seconds, got {latency_s}"),
-        ));
-    }
-    let perception = Perception {
-        latency_s,
-        detector: ps.detector.clone(),
-        flow: (ps.flow != "off").then(|| ps.flow.clone()),
-        sources,
-        max_corners: ps.max_corners,
-        stereo,
-        obstacles: crate::nav::costmap::ObstacleParams {
-            max_range: ps.obstacle_range,
-            ..Default::default()
-        },
-    };
-
-    let default_truth;
-    let tspan = match &f.truth {
-        Some(t) => t,
-        None => {
-            default_truth = toml::Spanned::new(0..0, spec::TruthSpec::default());
-            &default_truth
-        }
-    };
-    let ts = tspan.get_ref();
-    let relative = |field: &str, v: f64| {
-        if v.is_finite() && v.abs() <= 0.05 {
-            Ok(v)
-        } else {
-            Err(ctx.toml_err(
-                tspan,
-                field,
-                format!("must be a relative error within +-0.05, got {v}"),
-            ))
-        }
-    };
-    let slip_sigma = ts.slip_sigma.unwrap_or(1.25 * odometry.slip_sigma);
-    if !(slip_sigma.is_finite() && (0.0..0.2).contains(&slip_sigma)) {
-        return Err(ctx.toml_err(tspan, "truth.slip_sigma", "must be in [0, 0.2)"));
-    }
-    let bearing_sigma = ts
-        .bearing_sigma_deg
-        .map_or(1.2 * localiser.bearing_sigma, f64::to_radians);
-    if !(bearing_sigma.is_finite() && (0.0..5f64.to_radians()).contains(&bearing_sigma)) {
-        return Err(ctx.toml_err(
-            tspan,
-            "truth.bearing_sigma_deg",
-            "must be in [0, 5) degrees",
-        ));
-    }
-    let track = (left_wheel.position.y - right_wheel.position.y).abs();
-    let truth = RobotTruth {
-        left_wheel_radius: left_wheel.radius
-            * (1.0 + relative("truth.left_wheel_radius_error", ts.left_wheel_radius_error)?),
-        right_wheel_radius: right_wheel.radius
-            * (1.0
-                + relative(
-                    "truth.right_wheel_radius_error",
-                    ts.right_wheel_radius_error,
-                )?),
-        track: track * (1.0 + relative("truth.track_error", ts.track_error)?),
-        slip_sigma,
-        bearing_sigma,
+    ctx.check_joint_links()?;
+    let chassis = ctx.chassis()?;
+    let (left_wheel, right_wheel) = ctx.wheels(f)?;
+    let drive = ctx.drive(f)?;
+    let (casters, body) = ctx.fixed_links()?;
+    let control = ctx.control(f, &drive, &left_wheel, &right_wheel)?;
+    let odometry = ctx.odometry(f)?;
+    let localiser = ctx.scanner(f)?;
+    let cameras = ctx.cameras(f)?;
+    let camera_model = ctx.camera_model(f)?;
+    let perception = ctx.perception(f, &cameras)?;
+    let truth = ctx.truth(
+        f,
+        &left_wheel,
+        &right_wheel,
+        &odometry,
+        &localiser,
         camera_model,
-    };
-
+    )?;
     let model = RobotModel {
         name: ctx.robot.name.clone(),
         urdf_path: urdf_path.to_path_buf(),
@@ -898,6 +549,474 @@ fn build(
         perception,
     };
     Ok(Robot { model, truth })
+}
+
+/// The build steps, in the order `build` runs them (the first failing check is the one reported).
+impl Ctx<'_> {
+    /// Every URDF joint names a parent and a child link that exist.
+    fn check_joint_links(&self) -> Result<(), FileError> {
+        for j in &self.robot.joints {
+            for l in [&j.parent.link, &j.child.link] {
+                if self.link(l).is_none() {
+                    return Err(self.urdf_err(
+                        &format!("name=\"{}\"", j.name),
+                        format!("joint `{}` names link `{l}`, which does not exist", j.name),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The URDF has exactly one root link, a box of at least 0.4 x 0.3 m: the chassis.
+    fn chassis(&self) -> Result<BodyBox, FileError> {
+        let roots: Vec<&str> = self
+            .robot
+            .links
+            .iter()
+            .filter(|l| !self.robot.joints.iter().any(|j| j.child.link == l.name))
+            .map(|l| l.name.as_str())
+            .collect();
+        if roots.len() != 1 {
+            return Err(self.urdf_err(
+                "<robot",
+                format!("the URDF must have exactly one root link (base_link); found {roots:?}"),
+            ));
+        }
+        let chassis = self.box_of(roots[0])?;
+        if chassis.half.x < 0.2 || chassis.half.y < 0.15 {
+            return Err(self.urdf_err(
+                &format!("name=\"{}\"", roots[0]),
+                "the chassis box must be at least 0.4 x 0.3 m",
+            ));
+        }
+        Ok(chassis)
+    }
+
+    /// `[drive]` wheel joints: both valid wheels, the left one left of the right one.
+    fn wheels(&self, f: &spec::RobotFile) -> Result<(Wheel, Wheel), FileError> {
+        let d = f.drive.get_ref();
+        let left_wheel = self.wheel(&d.left_wheel_joint, &f.drive, "left_wheel_joint")?;
+        let right_wheel = self.wheel(&d.right_wheel_joint, &f.drive, "right_wheel_joint")?;
+        if left_wheel.position.y <= right_wheel.position.y + 0.05 {
+            return Err(self.toml_err(
+                &f.drive,
+                "drive",
+                format!(
+                    "the left wheel (y = {:.3}) must be left of the right wheel (y = {:.3}) by more than 5 cm: are the joints swapped?",
+                    left_wheel.position.y, right_wheel.position.y
+                ),
+            ));
+        }
+        Ok((left_wheel, right_wheel))
+    }
+
+    /// `[drive]` motor limits and friction: all positive.
+    fn drive(&self, f: &spec::RobotFile) -> Result<Drive, FileError> {
+        let d = f.drive.get_ref();
+        Ok(Drive {
+            max_wheel_speed: positive(self, &f.drive, "drive.max_wheel_speed", d.max_wheel_speed)?,
+            max_wheel_torque: positive(
+                self,
+                &f.drive,
+                "drive.max_wheel_torque",
+                d.max_wheel_torque,
+            )?,
+            wheel_friction: positive(self, &f.drive, "drive.wheel_friction", d.wheel_friction)?,
+        })
+    }
+
+    /// Links on fixed joints: sphere collisions are casters, box collisions body boxes.
+    fn fixed_links(&self) -> Result<(Vec<Caster>, Vec<BodyBox>), FileError> {
+        let mut casters = Vec::new();
+        let mut body = Vec::new();
+        for j in &self.robot.joints {
+            if j.joint_type != urdf_rs::JointType::Fixed {
+                continue;
+            }
+            let Some(link) = self.link(&j.child.link) else {
+                continue;
+            };
+            match link.collision.first().map(|c| &c.geometry) {
+                Some(urdf_rs::Geometry::Sphere { radius }) => {
+                    let root_from = self.root_from(&link.name)?;
+                    casters.push(Caster {
+                        link: link.name.clone(),
+                        center: root_from.translation.vector,
+                        radius: *radius,
+                    });
+                }
+                Some(urdf_rs::Geometry::Box { .. }) => body.push(self.box_of(&link.name)?),
+                _ => {}
+            }
+        }
+        Ok((casters, body))
+    }
+
+    /// `[control]`: positive limits, and no faster than the wheels can go.
+    fn control(
+        &self,
+        f: &spec::RobotFile,
+        drive: &Drive,
+        left_wheel: &Wheel,
+        right_wheel: &Wheel,
+    ) -> Result<Control, FileError> {
+        let c = f.control.get_ref();
+        let control = Control {
+            rate_hz: positive(self, &f.control, "control.rate_hz", c.rate_hz)?,
+            max_speed: positive(self, &f.control, "control.max_speed", c.max_speed)?,
+            max_yaw_rate: positive(self, &f.control, "control.max_yaw_rate", c.max_yaw_rate)?,
+            max_accel: positive(self, &f.control, "control.max_accel", c.max_accel)?,
+            max_yaw_accel: positive(self, &f.control, "control.max_yaw_accel", c.max_yaw_accel)?,
+        };
+        let wheel_r = 0.5 * (left_wheel.radius + right_wheel.radius);
+        if control.max_speed > drive.max_wheel_speed * wheel_r {
+            return Err(self.toml_err(
+                &f.control,
+                "control.max_speed",
+                format!(
+                    "{} m/s is faster than the wheels can go ({:.2} m/s = max_wheel_speed x wheel radius)",
+                    control.max_speed,
+                    drive.max_wheel_speed * wheel_r
+                ),
+            ));
+        }
+        Ok(control)
+    }
+
+    /// `[odometry]`: at least 16 ticks per revolution, slip in [0, 0.2).
+    fn odometry(&self, f: &spec::RobotFile) -> Result<Odometry, FileError> {
+        let o = f.odometry.get_ref();
+        if o.ticks_per_rev < 16 {
+            return Err(self.toml_err(
+                &f.odometry,
+                "odometry.ticks_per_rev",
+                "must be at least 16",
+            ));
+        }
+        if !(o.slip_sigma.is_finite() && (0.0..0.2).contains(&o.slip_sigma)) {
+            return Err(self.toml_err(&f.odometry, "odometry.slip_sigma", "must be in [0, 0.2)"));
+        }
+        Ok(Odometry {
+            ticks_per_rev: o.ticks_per_rev,
+            slip_sigma: o.slip_sigma,
+        })
+    }
+
+    /// `[localiser]` (the IR scanner): mount link, ranges, vertical acceptance and noise.
+    fn scanner(&self, f: &spec::RobotFile) -> Result<Scanner, FileError> {
+        let l = f.localiser.get_ref();
+        let scanner = self.mount(&l.link, &f.localiser, "localiser.link")?;
+        let min_range = positive(self, &f.localiser, "localiser.min_range", l.min_range)?;
+        let max_range = positive(self, &f.localiser, "localiser.max_range", l.max_range)?;
+        if max_range <= min_range {
+            return Err(self.toml_err(
+                &f.localiser,
+                "localiser.max_range",
+                "must exceed min_range",
+            ));
+        }
+        let vfov = positive(
+            self,
+            &f.localiser,
+            "localiser.vertical_fov_deg",
+            l.vertical_fov_deg,
+        )?;
+        if vfov >= 180.0 {
+            return Err(self.toml_err(
+                &f.localiser,
+                "localiser.vertical_fov_deg",
+                "must be below 180 degrees",
+            ));
+        }
+        if !(l.bearing_sigma_deg.is_finite()
+            && l.bearing_sigma_deg >= 0.0
+            && l.bearing_sigma_deg < 5.0)
+        {
+            return Err(self.toml_err(
+                &f.localiser,
+                "localiser.bearing_sigma_deg",
+                "must be in [0, 5) degrees",
+            ));
+        }
+        if !(l.dropout.is_finite() && (0.0..1.0).contains(&l.dropout)) {
+            return Err(self.toml_err(
+                &f.localiser,
+                "localiser.dropout",
+                "must be a probability in [0, 1)",
+            ));
+        }
+        Ok(Scanner {
+            position: scanner.translation.vector,
+            rotation_hz: positive(self, &f.localiser, "localiser.rotation_hz", l.rotation_hz)?,
+            min_range,
+            max_range,
+            half_vertical_fov: (vfov / 2.0).to_radians(),
+            bearing_sigma: l.bearing_sigma_deg.to_radians(),
+            dropout: l.dropout,
+        })
+    }
+
+    /// `[cameras]`: image size, intrinsics, a rectified pair of mounts and a positive rate.
+    fn cameras(&self, f: &spec::RobotFile) -> Result<StereoRig, FileError> {
+        let cs = f.cameras.get_ref();
+        if cs.width < 16 || cs.height < 16 || cs.width > 8192 || cs.height > 8192 {
+            return Err(self.toml_err(
+                &f.cameras,
+                "cameras.width",
+                "image sizes must be in 16..=8192 pixels",
+            ));
+        }
+        let intrinsics = Intrinsics {
+            width: cs.width,
+            height: cs.height,
+            fx: positive(self, &f.cameras, "cameras.fx", cs.fx)?,
+            fy: positive(self, &f.cameras, "cameras.fy", cs.fy)?,
+            cx: cs.cx,
+            cy: cs.cy,
+        };
+        if !(cs.cx >= 0.0 && cs.cx < cs.width as f64 && cs.cy >= 0.0 && cs.cy < cs.height as f64) {
+            return Err(self.toml_err(
+                &f.cameras,
+                "cameras.cx",
+                "the principal point must lie inside the image",
+            ));
+        }
+        let (robot_from_left, robot_from_right, baseline) = self.rectified_pair(f)?;
+        Ok(StereoRig {
+            intrinsics,
+            robot_from_left,
+            robot_from_right,
+            baseline,
+            rate_hz: positive(self, &f.cameras, "cameras.rate_hz", cs.rate_hz)?,
+        })
+    }
+
+    /// `[cameras]` links: both exist and form a rectified pair. Returns the left and right
+    /// optical frames in the robot frame and the baseline.
+    fn rectified_pair(
+        &self,
+        f: &spec::RobotFile,
+    ) -> Result<(Isometry3<f64>, Isometry3<f64>, f64), FileError> {
+        let cs = f.cameras.get_ref();
+        // Link frame (x forward, y left, z up) from optical frame (x right, y down, z forward).
+        let link_from_optical =
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::new(
+                0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0,
+            )));
+        let optical = Isometry3::from_parts(Translation3::identity(), link_from_optical);
+        let robot_from_left = self.mount(&cs.left_link, &f.cameras, "cameras.left_link")? * optical;
+        let robot_from_right =
+            self.mount(&cs.right_link, &f.cameras, "cameras.right_link")? * optical;
+        // Rectified like the seed's fig. 6: the right camera sits on the left camera's x axis.
+        let left_from_right = robot_from_left.inverse() * robot_from_right;
+        let t = left_from_right.translation.vector;
+        if t.x <= 0.0
+            || t.y.abs() > 1e-6
+            || t.z.abs() > 1e-6
+            || left_from_right.rotation.angle() > 1e-6
+        {
+            return Err(self.toml_err(
+                &f.cameras,
+                "cameras",
+                format!(
+                    "the camera links must form a rectified pair (right camera on the left camera's +x axis, same orientation); left_from_right translation is {:?}",
+                    [t.x, t.y, t.z]
+                ),
+            ));
+        }
+        Ok((robot_from_left, robot_from_right, t.x))
+    }
+
+    /// `[camera_model]`: noise, blur and vibration in range, calibration errors bounded.
+    fn camera_model(&self, f: &spec::RobotFile) -> Result<CameraModel, FileError> {
+        let m = f.camera_model.get_ref();
+        let nonneg = |field: &str, v: f64, max: f64| {
+            if v.is_finite() && (0.0..=max).contains(&v) {
+                Ok(v)
+            } else {
+                Err(self.toml_err(
+                    &f.camera_model,
+                    field,
+                    format!("must be in [0, {max}], got {v}"),
+                ))
+            }
+        };
+        let bounded = |field: &str, v: f64, max: f64| {
+            if v.is_finite() && v.abs() <= max {
+                Ok(v)
+            } else {
+                Err(self.toml_err(
+                    &f.camera_model,
+                    field,
+                    format!("must be within +-{max}, got {v}"),
+                ))
+            }
+        };
+        let rot = m.right_rotation_error_deg;
+        for r in rot {
+            bounded("camera_model.right_rotation_error_deg", r, 5.0)?;
+        }
+        Ok(CameraModel {
+            noise_sigma: nonneg("camera_model.noise_sigma", m.noise_sigma, 50.0)?,
+            shot_noise: nonneg("camera_model.shot_noise", m.shot_noise, 5.0)?,
+            blur_sigma: nonneg("camera_model.blur_sigma", m.blur_sigma, 10.0)?,
+            vibration: nonneg("camera_model.vibration_deg", m.vibration_deg, 2.0)?.to_radians(),
+            right_rotation_error: rot.map(f64::to_radians),
+            baseline_error: bounded("camera_model.baseline_error", m.baseline_error, 0.05)?,
+            focal_error: bounded("camera_model.focal_error", m.focal_error, 0.2)?,
+        })
+    }
+
+    /// `[perception]` (optional): known detector, flow method and obstacle sources, stereo
+    /// and obstacle parameters in range, latency in [0, 2] s (default: one camera frame).
+    fn perception(
+        &self,
+        f: &spec::RobotFile,
+        cameras: &StereoRig,
+    ) -> Result<Perception, FileError> {
+        let default_perception;
+        let pspan = match &f.perception {
+            Some(p) => p,
+            None => {
+                default_perception = toml::Spanned::new(0..0, spec::PerceptionSpec::default());
+                &default_perception
+            }
+        };
+        let ps = pspan.get_ref();
+        let perr = |field: &str, msg: String| self.toml_err(pspan, field, msg);
+        if !crate::perception::corners::DETECTORS.contains(&ps.detector.as_str()) {
+            return Err(perr(
+                "perception.detector",
+                format!(
+                    "unknown corner detector `{}`; use one of: {}",
+                    ps.detector,
+                    crate::perception::corners::DETECTORS.join(", ")
+                ),
+            ));
+        }
+        if ps.flow != "off" && !crate::perception::flow::METHODS.contains(&ps.flow.as_str()) {
+            return Err(perr(
+                "perception.flow",
+                format!(
+                    "unknown optic-flow method `{}`; use one of: {}, or off",
+                    ps.flow,
+                    crate::perception::flow::METHODS.join(", ")
+                ),
+            ));
+        }
+        let Some(sources) = crate::perception::ObstacleSources::by_name(&ps.obstacle_sources)
+        else {
+            return Err(perr(
+                "perception.obstacle_sources",
+                crate::perception::ObstacleSources::unknown(&ps.obstacle_sources),
+            ));
+        };
+        if !(10..=5000).contains(&ps.max_corners) {
+            return Err(perr(
+                "perception.max_corners",
+                format!("must be 10..=5000, got {}", ps.max_corners),
+            ));
+        }
+        let stereo = crate::perception::stereo::StereoParams {
+            max_disparity: ps.max_disparity as f32,
+            min_ncc: ps.min_ncc as f32,
+            dgl_limit: ps.dgl_limit as f32,
+            ..Default::default()
+        };
+        if let Err(e) = stereo.validate() {
+            let field = e.split(' ').next().unwrap_or("perception");
+            return Err(perr(&format!("perception.{field}"), e));
+        }
+        if !(ps.obstacle_range.is_finite() && ps.obstacle_range > 0.5 && ps.obstacle_range <= 50.0)
+        {
+            return Err(perr(
+                "perception.obstacle_range",
+                format!("must be in (0.5, 50] metres, got {}", ps.obstacle_range),
+            ));
+        }
+        let latency_s = ps.latency_s.unwrap_or(1.0 / cameras.rate_hz);
+        if !(latency_s.is_finite() && (0.0..=2.0).contains(&latency_s)) {
+            return Err(perr(
+                "perception.latency_s",
+                format!("must be in [0, 2] seconds, got {latency_s}"),
+            ));
+        }
+        Ok(Perception {
+            latency_s,
+            detector: ps.detector.clone(),
+            flow: (ps.flow != "off").then(|| ps.flow.clone()),
+            sources,
+            max_corners: ps.max_corners,
+            stereo,
+            obstacles: crate::nav::costmap::ObstacleParams {
+                max_range: ps.obstacle_range,
+                ..Default::default()
+            },
+        })
+    }
+
+    /// `[truth]` (optional): the true robot's relative errors within +-0.05, slip and bearing
+    /// noise in range (defaults: somewhat worse than the nominal model).
+    fn truth(
+        &self,
+        f: &spec::RobotFile,
+        left_wheel: &Wheel,
+        right_wheel: &Wheel,
+        odometry: &Odometry,
+        scanner: &Scanner,
+        camera_model: CameraModel,
+    ) -> Result<RobotTruth, FileError> {
+        let default_truth;
+        let tspan = match &f.truth {
+            Some(t) => t,
+            None => {
+                default_truth = toml::Spanned::new(0..0, spec::TruthSpec::default());
+                &default_truth
+            }
+        };
+        let ts = tspan.get_ref();
+        let relative = |field: &str, v: f64| {
+            if v.is_finite() && v.abs() <= 0.05 {
+                Ok(v)
+            } else {
+                Err(self.toml_err(
+                    tspan,
+                    field,
+                    format!("must be a relative error within +-0.05, got {v}"),
+                ))
+            }
+        };
+        let slip_sigma = ts.slip_sigma.unwrap_or(1.25 * odometry.slip_sigma);
+        if !(slip_sigma.is_finite() && (0.0..0.2).contains(&slip_sigma)) {
+            return Err(self.toml_err(tspan, "truth.slip_sigma", "must be in [0, 0.2)"));
+        }
+        let bearing_sigma = ts
+            .bearing_sigma_deg
+            .map_or(1.2 * scanner.bearing_sigma, f64::to_radians);
+        if !(bearing_sigma.is_finite() && (0.0..5f64.to_radians()).contains(&bearing_sigma)) {
+            return Err(self.toml_err(
+                tspan,
+                "truth.bearing_sigma_deg",
+                "must be in [0, 5) degrees",
+            ));
+        }
+        let track = (left_wheel.position.y - right_wheel.position.y).abs();
+        Ok(RobotTruth {
+            left_wheel_radius: left_wheel.radius
+                * (1.0 + relative("truth.left_wheel_radius_error", ts.left_wheel_radius_error)?),
+            right_wheel_radius: right_wheel.radius
+                * (1.0
+                    + relative(
+                        "truth.right_wheel_radius_error",
+                        ts.right_wheel_radius_error,
+                    )?),
+            track: track * (1.0 + relative("truth.track_error", ts.track_error)?),
+            slip_sigma,
+            bearing_sigma,
+            camera_model,
+        })
+    }
 }
 
 #[cfg(test)]

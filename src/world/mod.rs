@@ -366,7 +366,41 @@ impl Builder<'_> {
         })
     }
 
+    /// Validate a parsed world file section by section and assemble the [`World`].
     fn build(&self, f: spec::WorldFile) -> Result<World, FileError> {
+        let step_hz = self.name_and_rate(&f)?;
+        let floor = self.floor(&f)?;
+        let solids = self.factory_solids(&f, &floor)?;
+        let targets = self.targets(&f, &floor)?;
+        let unexpected = self.unexpected_boxes(&f, &floor)?;
+        let movers = self.movers(&f, &floor)?;
+        let (start, guess_sigma) = self.start(&f, &floor, &solids, &unexpected)?;
+        let mission = self.mission(&f, &floor)?;
+        let expect = self.expect(&f)?;
+        let (detector, obstacle_sources) = self.perception(&f)?;
+        Ok(World {
+            detector,
+            obstacle_sources,
+            name: f.name,
+            description: f.description,
+            path: self.path.to_path_buf(),
+            step_hz,
+            factory: FactoryModel {
+                floor,
+                solids,
+                targets,
+            },
+            unexpected,
+            movers,
+            start,
+            guess_sigma,
+            mission,
+            expect,
+        })
+    }
+
+    /// A non-empty name and a physics rate of 50 to 2000 Hz (`[sim] step_hz`), returned.
+    fn name_and_rate(&self, f: &spec::WorldFile) -> Result<f64, FileError> {
         if f.name.trim().is_empty() {
             return Err(
                 FileError::new(self.path, "the world needs a non-empty name").field("name"),
@@ -383,6 +417,11 @@ impl Builder<'_> {
                 ),
             ));
         }
+        Ok(*step.get_ref())
+    }
+
+    /// `[floor]`: finite corners, max beyond min in x and y, a known material.
+    fn floor(&self, f: &spec::WorldFile) -> Result<Floor, FileError> {
         let fl = f.floor.get_ref();
         self.finite(
             &f.floor,
@@ -399,57 +438,68 @@ impl Builder<'_> {
                 ),
             ));
         }
-        let floor = Floor {
+        Ok(Floor {
             min: fl.min,
             max: fl.max,
             material: self.material(&f.floor, "floor.material".into(), &fl.material)?,
-        };
+        })
+    }
 
+    /// `[[factory.walls]]` then `[[factory.boxes]]`: the solids the map knows.
+    fn factory_solids(&self, f: &spec::WorldFile, floor: &Floor) -> Result<Vec<Solid>, FileError> {
         let mut solids = Vec::new();
         for (i, w) in f.factory.walls.iter().enumerate() {
-            let at = format!("factory.walls[{i}]");
-            let v = w.get_ref();
-            self.finite(
-                w,
-                &at,
-                &[
-                    v.from[0],
-                    v.from[1],
-                    v.to[0],
-                    v.to[1],
-                    v.thickness,
-                    v.height,
-                ],
-            )?;
-            let len = (v.to[0] - v.from[0]).hypot(v.to[1] - v.from[1]);
-            if len < 1e-6 {
-                return Err(self.err(w, format!("{at}.to"), "a wall needs `from` and `to` apart"));
-            }
-            if v.thickness <= 0.0 || v.height <= 0.0 {
-                return Err(self.err(w, at, "`thickness` and `height` must be positive (metres)"));
-            }
-            let material = self.material(w, format!("{at}.material"), &v.material)?;
-            solids.push(Solid {
-                kind: SolidKind::Wall,
-                center: [
-                    (v.from[0] + v.to[0]) / 2.0,
-                    (v.from[1] + v.to[1]) / 2.0,
-                    v.height / 2.0,
-                ],
-                // Walls overlap by half their thickness at the ends, so corners close.
-                half: [
-                    len / 2.0 + v.thickness / 2.0,
-                    v.thickness / 2.0,
-                    v.height / 2.0,
-                ],
-                yaw: (v.to[1] - v.from[1]).atan2(v.to[0] - v.from[0]),
-                material,
-            });
+            solids.push(self.wall(w, format!("factory.walls[{i}]"))?);
         }
         for (i, b) in f.factory.boxes.iter().enumerate() {
-            solids.push(self.solid_from_box(b, &format!("factory.boxes[{i}]"), &floor)?);
+            solids.push(self.solid_from_box(b, &format!("factory.boxes[{i}]"), floor)?);
         }
+        Ok(solids)
+    }
 
+    /// One wall: finite, `from` and `to` apart, positive thickness and height, known material.
+    fn wall(&self, w: &Spanned<spec::WallSpec>, at: String) -> Result<Solid, FileError> {
+        let v = w.get_ref();
+        self.finite(
+            w,
+            &at,
+            &[
+                v.from[0],
+                v.from[1],
+                v.to[0],
+                v.to[1],
+                v.thickness,
+                v.height,
+            ],
+        )?;
+        let len = (v.to[0] - v.from[0]).hypot(v.to[1] - v.from[1]);
+        if len < 1e-6 {
+            return Err(self.err(w, format!("{at}.to"), "a wall needs `from` and `to` apart"));
+        }
+        if v.thickness <= 0.0 || v.height <= 0.0 {
+            return Err(self.err(w, at, "`thickness` and `height` must be positive (metres)"));
+        }
+        let material = self.material(w, format!("{at}.material"), &v.material)?;
+        Ok(Solid {
+            kind: SolidKind::Wall,
+            center: [
+                (v.from[0] + v.to[0]) / 2.0,
+                (v.from[1] + v.to[1]) / 2.0,
+                v.height / 2.0,
+            ],
+            // Walls overlap by half their thickness at the ends, so corners close.
+            half: [
+                len / 2.0 + v.thickness / 2.0,
+                v.thickness / 2.0,
+                v.height / 2.0,
+            ],
+            yaw: (v.to[1] - v.from[1]).atan2(v.to[0] - v.from[0]),
+            material,
+        })
+    }
+
+    /// `[[factory.targets]]`: finite, unique ids, positive heights, on the floor.
+    fn targets(&self, f: &spec::WorldFile, floor: &Floor) -> Result<Vec<Target>, FileError> {
         let mut targets: Vec<Target> = Vec::new();
         for (i, t) in f.factory.targets.iter().enumerate() {
             let at = format!("factory.targets[{i}]");
@@ -478,73 +528,111 @@ impl Builder<'_> {
                 height: v.height,
             });
         }
+        Ok(targets)
+    }
 
+    /// `[[unexpected.boxes]]`: static obstacles the map does not know.
+    fn unexpected_boxes(
+        &self,
+        f: &spec::WorldFile,
+        floor: &Floor,
+    ) -> Result<Vec<Solid>, FileError> {
         let mut unexpected = Vec::new();
         for (i, b) in f.unexpected.boxes.iter().enumerate() {
-            unexpected.push(self.solid_from_box(b, &format!("unexpected.boxes[{i}]"), &floor)?);
+            unexpected.push(self.solid_from_box(b, &format!("unexpected.boxes[{i}]"), floor)?);
         }
+        Ok(unexpected)
+    }
+
+    /// `[[unexpected.movers]]`: each a valid mover.
+    fn movers(&self, f: &spec::WorldFile, floor: &Floor) -> Result<Vec<Mover>, FileError> {
         let mut movers = Vec::new();
         for (i, m) in f.unexpected.movers.iter().enumerate() {
-            let at = format!("unexpected.movers[{i}]");
-            let v = m.get_ref();
-            self.finite(m, &at, &v.size)?;
-            self.finite(m, &at, &[v.speed, v.start_delay])?;
-            if v.path.len() < 2 {
-                return Err(self.err(m, format!("{at}.path"), "a mover needs at least two points"));
-            }
-            for p in &v.path {
-                self.finite(m, &format!("{at}.path"), p)?;
-                if !floor.contains(*p) {
-                    return Err(self.err(
-                        m,
-                        format!("{at}.path"),
-                        format!("point {p:?} lies outside the floor"),
-                    ));
-                }
-            }
-            if v.speed <= 0.0 || v.speed > 5.0 {
+            movers.push(self.mover(m, format!("unexpected.movers[{i}]"), floor)?);
+        }
+        Ok(movers)
+    }
+
+    /// One mover: finite, a path of two or more floor points with non-zero length, speed in
+    /// (0, 5] m/s, extents in (0, 4] m, a non-negative start delay, a known material.
+    fn mover(
+        &self,
+        m: &Spanned<spec::MoverSpec>,
+        at: String,
+        floor: &Floor,
+    ) -> Result<Mover, FileError> {
+        let v = m.get_ref();
+        self.finite(m, &at, &v.size)?;
+        self.finite(m, &at, &[v.speed, v.start_delay])?;
+        if v.path.len() < 2 {
+            return Err(self.err(m, format!("{at}.path"), "a mover needs at least two points"));
+        }
+        for p in &v.path {
+            self.finite(m, &format!("{at}.path"), p)?;
+            if !floor.contains(*p) {
                 return Err(self.err(
                     m,
-                    format!("{at}.speed"),
-                    format!("must be in (0, 5] m/s, got {}", v.speed),
+                    format!("{at}.path"),
+                    format!("point {p:?} lies outside the floor"),
                 ));
             }
-            if v.size.iter().any(|s| *s <= 0.0 || *s > 4.0) {
-                return Err(self.err(m, format!("{at}.size"), "every extent must be positive and at most 4 m (a mover is a vehicle or a load)"));
-            }
-            if v.start_delay < 0.0 {
-                return Err(self.err(m, format!("{at}.start_delay"), "must be >= 0 seconds"));
-            }
-            let material = match &v.material {
-                Some(x) => self.material(m, format!("{at}.material"), x)?,
-                None => v.kind.default_material().to_string(),
-            };
-            let mut track = v.path.clone();
-            if v.mode == MoverMode::Loop {
-                track.push(v.path[0]);
-            }
-            let track_length = crate::math::polyline_length(&track);
-            let mover = Mover {
-                solid: Solid {
-                    kind: SolidKind::Box(v.kind),
-                    center: [v.path[0][0], v.path[0][1], v.size[2] / 2.0],
-                    half: [v.size[0] / 2.0, v.size[1] / 2.0, v.size[2] / 2.0],
-                    yaw: 0.0,
-                    material,
-                },
-                path: v.path.clone(),
-                speed: v.speed,
-                mode: v.mode,
-                start_delay: v.start_delay,
-                track,
-                track_length,
-            };
-            if crate::math::polyline_length(&mover.path) < 1e-6 {
-                return Err(self.err(m, format!("{at}.path"), "the path has zero length"));
-            }
-            movers.push(mover);
         }
+        if v.speed <= 0.0 || v.speed > 5.0 {
+            return Err(self.err(
+                m,
+                format!("{at}.speed"),
+                format!("must be in (0, 5] m/s, got {}", v.speed),
+            ));
+        }
+        if v.size.iter().any(|s| *s <= 0.0 || *s > 4.0) {
+            return Err(self.err(
+                m,
+                format!("{at}.size"),
+                "every extent must be positive and at most 4 m (a mover is a vehicle or a load)",
+            ));
+        }
+        if v.start_delay < 0.0 {
+            return Err(self.err(m, format!("{at}.start_delay"), "must be >= 0 seconds"));
+        }
+        let material = match &v.material {
+            Some(x) => self.material(m, format!("{at}.material"), x)?,
+            None => v.kind.default_material().to_string(),
+        };
+        let mut track = v.path.clone();
+        if v.mode == MoverMode::Loop {
+            track.push(v.path[0]);
+        }
+        let track_length = crate::math::polyline_length(&track);
+        let mover = Mover {
+            solid: Solid {
+                kind: SolidKind::Box(v.kind),
+                center: [v.path[0][0], v.path[0][1], v.size[2] / 2.0],
+                half: [v.size[0] / 2.0, v.size[1] / 2.0, v.size[2] / 2.0],
+                yaw: 0.0,
+                material,
+            },
+            path: v.path.clone(),
+            speed: v.speed,
+            mode: v.mode,
+            start_delay: v.start_delay,
+            track,
+            track_length,
+        };
+        if crate::math::polyline_length(&mover.path) < 1e-6 {
+            return Err(self.err(m, format!("{at}.path"), "the path has zero length"));
+        }
+        Ok(mover)
+    }
 
+    /// `[start]`: a finite pose on free floor (outside every solid) and a guess sigma of
+    /// [metres in [0, 2], degrees >= 0]. Returns the start pose and the sigma (metres, radians).
+    fn start(
+        &self,
+        f: &spec::WorldFile,
+        floor: &Floor,
+        solids: &[Solid],
+        unexpected: &[Solid],
+    ) -> Result<(Pose2, [f64; 2]), FileError> {
         let st = f.start.get_ref();
         self.finite(&f.start, "start.pose", &st.pose)?;
         self.finite(&f.start, "start.guess_sigma", &st.guess_sigma)?;
@@ -565,7 +653,7 @@ impl Builder<'_> {
         let start_xy = [st.pose[0], st.pose[1]];
         if let Some(s) = solids
             .iter()
-            .chain(&unexpected)
+            .chain(unexpected)
             .find(|s| s.contains_xy(start_xy))
         {
             return Err(self.err(
@@ -577,7 +665,14 @@ impl Builder<'_> {
                 ),
             ));
         }
+        Ok((
+            Pose2::new(st.pose[0], st.pose[1], st.pose[2].to_radians()),
+            [st.guess_sigma[0], st.guess_sigma[1].to_radians()],
+        ))
+    }
 
+    /// `[mission]`: at least one finite waypoint, all on the floor, goal tolerance in (0, 2] m.
+    fn mission(&self, f: &spec::WorldFile, floor: &Floor) -> Result<Mission, FileError> {
         let mi = f.mission.get_ref();
         if mi.waypoints.is_empty() {
             return Err(self.err(
@@ -603,7 +698,15 @@ impl Builder<'_> {
                 "must be in (0, 2] metres",
             ));
         }
+        Ok(Mission {
+            waypoints: mi.waypoints.clone(),
+            goal_tolerance: mi.goal_tolerance,
+        })
+    }
 
+    /// `[expect]`: finite, a time limit in (0, 3600] s, the localisation window inside it,
+    /// non-negative clearance and positive error bounds.
+    fn expect(&self, f: &spec::WorldFile) -> Result<Expectations, FileError> {
         let ex = f.expect.get_ref();
         self.finite(
             &f.expect,
@@ -638,7 +741,22 @@ impl Builder<'_> {
                 "`min_clearance` must be >= 0, `max_position_error` and `max_heading_error_deg` > 0",
             ));
         }
+        Ok(Expectations {
+            outcome: ex.outcome,
+            within_s: ex.within_s,
+            localise_within_s: ex.localise_within_s,
+            max_collisions: ex.max_collisions,
+            min_clearance: ex.min_clearance,
+            max_position_error: ex.max_position_error,
+            max_heading_error: ex.max_heading_error_deg.to_radians(),
+        })
+    }
 
+    /// `[perception]` (optional): a known corner detector and known obstacle sources.
+    fn perception(
+        &self,
+        f: &spec::WorldFile,
+    ) -> Result<(Option<String>, Option<crate::perception::ObstacleSources>), FileError> {
         let detector = match &f.perception {
             Some(p) => match &p.get_ref().detector {
                 Some(d) if !crate::perception::corners::DETECTORS.contains(&d.as_str()) => {
@@ -670,35 +788,6 @@ impl Builder<'_> {
             },
             None => None,
         };
-        Ok(World {
-            detector,
-            obstacle_sources,
-            name: f.name,
-            description: f.description,
-            path: self.path.to_path_buf(),
-            step_hz: *step.get_ref(),
-            factory: FactoryModel {
-                floor,
-                solids,
-                targets,
-            },
-            unexpected,
-            movers,
-            start: Pose2::new(st.pose[0], st.pose[1], st.pose[2].to_radians()),
-            guess_sigma: [st.guess_sigma[0], st.guess_sigma[1].to_radians()],
-            mission: Mission {
-                waypoints: mi.waypoints.clone(),
-                goal_tolerance: mi.goal_tolerance,
-            },
-            expect: Expectations {
-                outcome: ex.outcome,
-                within_s: ex.within_s,
-                localise_within_s: ex.localise_within_s,
-                max_collisions: ex.max_collisions,
-                min_clearance: ex.min_clearance,
-                max_position_error: ex.max_position_error,
-                max_heading_error: ex.max_heading_error_deg.to_radians(),
-            },
-        })
+        Ok((detector, obstacle_sources))
     }
 }
