@@ -108,302 +108,16 @@ impl Gpu {
         views: usize,
         dynamic_capacity: usize,
     ) -> Result<Gpu, RenderError> {
-        // No API validation (wgpu turns it on in debug builds, which the test profile is): it
-        // costs several milliseconds a frame on lavapipe. WGPU_VALIDATION=1 turns it back on.
-        // Backends: Vulkan, Metal or DX12 unless WGPU_BACKEND says otherwise. Never GL by
-        // default: through EGL it cannot render to R32Float or copy depth (STACK.md).
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.flags = wgpu::InstanceFlags::empty();
-        desc.backends = wgpu::Backends::PRIMARY;
-        let instance = wgpu::Instance::new(desc.with_env());
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            force_fallback_adapter: false,
-            compatible_surface: None,
-            apply_limit_buckets: false,
-        }))
-        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
-        let info = adapter.get_info();
-        let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("agv"),
-            required_features: wgpu::Features::empty(),
-            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
-            ..Default::default()
-        }))
-        .map_err(|e| RenderError::Device(e.to_string()))?;
-        if intrinsics.width > device.limits().max_texture_dimension_2d
-            || intrinsics.height > device.limits().max_texture_dimension_2d
-        {
-            return Err(RenderError::Device(format!(
-                "{} x {} images exceed this adapter's texture limit {}",
-                intrinsics.width,
-                intrinsics.height,
-                device.limits().max_texture_dimension_2d
-            )));
-        }
-
-        // Material textures: one array layer each, with a full mip chain (box filtered).
-        let mips = TEXTURE_SIZE.ilog2() + 1;
-        let albedo = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("albedo"),
-            size: wgpu::Extent3d {
-                width: TEXTURE_SIZE,
-                height: TEXTURE_SIZE,
-                depth_or_array_layers: ALL.len() as u32,
-            },
-            mip_level_count: mips,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::R8Unorm,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
-        for (layer, m) in ALL.iter().enumerate() {
-            let img = image::load_from_memory_with_format(m.png(), image::ImageFormat::Png)
-                .map_err(|e| RenderError::Asset(format!("texture {}: {e}", m.name())))?
-                .to_luma8();
-            if img.width() != TEXTURE_SIZE || img.height() != TEXTURE_SIZE {
-                return Err(RenderError::Asset(format!(
-                    "texture {} must be {TEXTURE_SIZE} px square",
-                    m.name()
-                )));
-            }
-            let mut level: Vec<u8> = img.into_raw();
-            let mut size = TEXTURE_SIZE;
-            for mip in 0..mips {
-                queue.write_texture(
-                    wgpu::TexelCopyTextureInfo {
-                        texture: &albedo,
-                        mip_level: mip,
-                        origin: wgpu::Origin3d {
-                            x: 0,
-                            y: 0,
-                            z: layer as u32,
-                        },
-                        aspect: wgpu::TextureAspect::All,
-                    },
-                    &level,
-                    wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(size),
-                        rows_per_image: Some(size),
-                    },
-                    wgpu::Extent3d {
-                        width: size,
-                        height: size,
-                        depth_or_array_layers: 1,
-                    },
-                );
-                if size > 1 {
-                    let half = size / 2;
-                    let s = size as usize;
-                    level = (0..(half * half) as usize)
-                        .map(|k| {
-                            let (x, y) = (2 * (k % half as usize), 2 * (k / half as usize));
-                            let sum = level[y * s + x] as u32
-                                + level[y * s + x + 1] as u32
-                                + level[(y + 1) * s + x] as u32
-                                + level[(y + 1) * s + x + 1] as u32;
-                            ((sum + 2) / 4) as u8
-                        })
-                        .collect();
-                    size = half;
-                }
-            }
-        }
-        let albedo_view = albedo.create_view(&wgpu::TextureViewDescriptor {
-            dimension: Some(wgpu::TextureViewDimension::D2Array),
-            ..Default::default()
-        });
-        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("albedo"),
-            address_mode_u: wgpu::AddressMode::Repeat,
-            address_mode_v: wgpu::AddressMode::Repeat,
-            address_mode_w: wgpu::AddressMode::Repeat,
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            mipmap_filter: wgpu::MipmapFilterMode::Linear,
-            anisotropy_clamp: 1,
-            ..Default::default()
-        });
-
-        let bgl = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("scene"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                        view_dimension: wgpu::TextureViewDimension::D2Array,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-            ],
-        });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("scene"),
-            bind_group_layouts: &[Some(&bgl)],
-            immediate_size: 0,
-        });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("scene"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
-        });
-        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Uint32, 4 => Uint32];
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<Vertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &attrs,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: wgpu::TextureFormat::Depth32Float,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: wgpu::StencilState::default(),
-                bias: wgpu::DepthBiasState::default(),
-            }),
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[
-                    Some(wgpu::TextureFormat::R8Unorm.into()),
-                    Some(wgpu::TextureFormat::R32Float.into()),
-                    Some(wgpu::TextureFormat::R32Uint.into()),
-                ],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-
-        // Buffers may not be empty: a bare renderer gets one unused vertex and index.
-        let vertices = if scene.vertices.is_empty() {
-            vec![Vertex::zeroed_vertex()]
-        } else {
-            scene.vertices.clone()
-        };
-        let indices = if scene.indices.is_empty() {
-            vec![0u32]
-        } else {
-            scene.indices.clone()
-        };
-        let static_vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("static vertices"),
-            contents: bytemuck::cast_slice(&vertices),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        let static_indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("static indices"),
-            contents: bytemuck::cast_slice(&indices),
-            usage: wgpu::BufferUsages::INDEX,
-        });
+        let (device, queue, adapter_name) = open_device(intrinsics)?;
+        let (albedo_view, sampler) = material_textures(&device, &queue)?;
+        let bgl = scene_bind_group_layout(&device);
+        let pipeline = scene_pipeline(&device, &bgl);
+        let (static_vertices, static_indices) = static_buffers(&device, scene);
         let dynamic_capacity = dynamic_capacity.max(1);
-        let dynamic_vertices = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("dynamic vertices"),
-            size: (dynamic_capacity * MOVER_VERTICES * std::mem::size_of::<Vertex>()) as u64,
-            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let dynamic_indices = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("dynamic indices"),
-            size: (dynamic_capacity * MOVER_INDICES * 4) as u64,
-            usage: wgpu::BufferUsages::INDEX | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-
+        let (dynamic_vertices, dynamic_indices) = dynamic_buffers(&device, dynamic_capacity);
         let (w, h) = (intrinsics.width, intrinsics.height);
-        let target = |label: &str, format| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d {
-                    width: w,
-                    height: h,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-                view_formats: &[],
-            })
-        };
-        let readback = |bpp: u32| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("readback"),
-                size: (padded_row(w, bpp) * h) as u64,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
         let views = (0..views)
-            .map(|_| {
-                let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("uniforms"),
-                    size: std::mem::size_of::<Uniforms>() as u64,
-                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
-                let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("scene"),
-                    layout: &bgl,
-                    entries: &[
-                        wgpu::BindGroupEntry {
-                            binding: 0,
-                            resource: uniforms.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 1,
-                            resource: wgpu::BindingResource::TextureView(&albedo_view),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 2,
-                            resource: wgpu::BindingResource::Sampler(&sampler),
-                        },
-                    ],
-                });
-                Targets {
-                    gray: target("gray", wgpu::TextureFormat::R8Unorm),
-                    depth: target("depth", wgpu::TextureFormat::R32Float),
-                    ids: target("ids", wgpu::TextureFormat::R32Uint),
-                    zbuf: target("zbuf", wgpu::TextureFormat::Depth32Float),
-                    uniforms,
-                    bind_group,
-                    readback: [readback(1), readback(4), readback(4)],
-                }
-            })
+            .map(|_| view_targets(&device, &bgl, &albedo_view, &sampler, w, h))
             .collect();
         Ok(Gpu {
             device,
@@ -432,10 +146,36 @@ impl Gpu {
         dynamic: &Mesh,
         truth: bool,
     ) -> Result<Vec<View>, RenderError> {
-        if poses.len() > self.views.len() {
+        self.check_room(poses.len(), dynamic)?;
+        self.upload_dynamic(dynamic);
+        let proj = clip_from_camera(&self.intrinsics);
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame"),
+            });
+        for (view, pose) in self.views.iter().zip(poses) {
+            self.write_uniforms(view, &proj, pose);
+            self.encode_pass(&mut encoder, view, dynamic);
+            self.encode_copies(&mut encoder, view);
+        }
+        let idx = self.queue.submit([encoder.finish()]);
+        let n = poses.len();
+        let per_view = if truth { 3 } else { 1 };
+        self.map_readbacks(n, per_view, idx)?;
+        let (w, h) = (self.intrinsics.width, self.intrinsics.height);
+        self.views[..n]
+            .iter()
+            .map(|view| read_view(view, w, h, truth, per_view))
+            .collect()
+    }
+
+    /// Refuse more poses than views made, or moving boxes beyond the dynamic buffers' room.
+    fn check_room(&self, poses: usize, dynamic: &Mesh) -> Result<(), RenderError> {
+        if poses > self.views.len() {
             return Err(RenderError::Device(format!(
                 "{} views asked, {} made",
-                poses.len(),
+                poses,
                 self.views.len()
             )));
         }
@@ -448,6 +188,11 @@ impl Gpu {
                 self.dynamic_capacity * MOVER_VERTICES
             )));
         }
+        Ok(())
+    }
+
+    /// Write the moving boxes into the dynamic buffers, if there are any.
+    fn upload_dynamic(&self, dynamic: &Mesh) {
         if !dynamic.indices.is_empty() {
             self.queue.write_buffer(
                 &self.dynamic_vertices,
@@ -460,119 +205,125 @@ impl Gpu {
                 bytemuck::cast_slice(&dynamic.indices),
             );
         }
-        let proj = clip_from_camera(&self.intrinsics);
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("frame"),
-            });
-        let (w, h) = (self.intrinsics.width, self.intrinsics.height);
-        for (view, pose) in self.views.iter().zip(poses) {
-            let cam = pose.to_homogeneous();
-            let u = Uniforms {
-                clip_from_world: to_cols(&(proj * cam)),
-                camera_from_world: to_cols(&cam),
-                lamps: self.lamps,
-                key: [0.35, 0.25, 0.9, 0.45],
-                ambient: [0.3, 0.0, 0.0, 0.0],
-            };
-            self.queue
-                .write_buffer(&view.uniforms, 0, bytemuck::bytes_of(&u));
-            let tv = |t: &wgpu::Texture| t.create_view(&wgpu::TextureViewDescriptor::default());
-            let (gv, dv, iv, zv) = (
-                tv(&view.gray),
-                tv(&view.depth),
-                tv(&view.ids),
-                tv(&view.zbuf),
-            );
-            {
-                let clear = |c| wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(c),
-                    store: wgpu::StoreOp::Store,
-                };
-                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("scene"),
-                    color_attachments: &[
-                        Some(wgpu::RenderPassColorAttachment {
-                            view: &gv,
-                            depth_slice: None,
-                            resolve_target: None,
-                            ops: clear(wgpu::Color {
-                                r: 0.0,
-                                g: 0.0,
-                                b: 0.0,
-                                a: 1.0,
-                            }),
-                        }),
-                        Some(wgpu::RenderPassColorAttachment {
-                            view: &dv,
-                            depth_slice: None,
-                            resolve_target: None,
-                            ops: clear(wgpu::Color::TRANSPARENT),
-                        }),
-                        Some(wgpu::RenderPassColorAttachment {
-                            view: &iv,
-                            depth_slice: None,
-                            resolve_target: None,
-                            ops: clear(wgpu::Color::TRANSPARENT),
-                        }),
-                    ],
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &zv,
-                        depth_ops: Some(wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(1.0),
-                            store: wgpu::StoreOp::Store,
-                        }),
-                        stencil_ops: None,
+    }
+
+    /// Write one view's uniforms for the camera at `pose` (`camera_from_world`).
+    fn write_uniforms(&self, view: &Targets, proj: &Matrix4<f64>, pose: &Isometry3<f64>) {
+        let cam = pose.to_homogeneous();
+        let u = Uniforms {
+            clip_from_world: to_cols(&(proj * cam)),
+            camera_from_world: to_cols(&cam),
+            lamps: self.lamps,
+            key: [0.35, 0.25, 0.9, 0.45],
+            ambient: [0.3, 0.0, 0.0, 0.0],
+        };
+        self.queue
+            .write_buffer(&view.uniforms, 0, bytemuck::bytes_of(&u));
+    }
+
+    /// Encode one view's render pass: clear the targets, draw the static scene and the movers.
+    fn encode_pass(&self, encoder: &mut wgpu::CommandEncoder, view: &Targets, dynamic: &Mesh) {
+        let tv = |t: &wgpu::Texture| t.create_view(&wgpu::TextureViewDescriptor::default());
+        let (gv, dv, iv, zv) = (
+            tv(&view.gray),
+            tv(&view.depth),
+            tv(&view.ids),
+            tv(&view.zbuf),
+        );
+        let clear = |c| wgpu::Operations {
+            load: wgpu::LoadOp::Clear(c),
+            store: wgpu::StoreOp::Store,
+        };
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("scene"),
+            color_attachments: &[
+                Some(wgpu::RenderPassColorAttachment {
+                    view: &gv,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: clear(wgpu::Color {
+                        r: 0.0,
+                        g: 0.0,
+                        b: 0.0,
+                        a: 1.0,
                     }),
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
-                pass.set_pipeline(&self.pipeline);
-                pass.set_bind_group(0, &view.bind_group, &[]);
-                pass.set_vertex_buffer(0, self.static_vertices.slice(..));
-                pass.set_index_buffer(self.static_indices.slice(..), wgpu::IndexFormat::Uint32);
-                if self.static_count > 0 {
-                    pass.draw_indexed(0..self.static_count, 0, 0..1);
-                }
-                if !dynamic.indices.is_empty() {
-                    pass.set_vertex_buffer(0, self.dynamic_vertices.slice(..));
-                    pass.set_index_buffer(
-                        self.dynamic_indices.slice(..),
-                        wgpu::IndexFormat::Uint32,
-                    );
-                    pass.draw_indexed(0..dynamic.indices.len() as u32, 0, 0..1);
-                }
-            }
-            let extent = wgpu::Extent3d {
-                width: w,
-                height: h,
-                depth_or_array_layers: 1,
-            };
-            for (tex, buf, bpp) in [
-                (&view.gray, &view.readback[0], 1),
-                (&view.depth, &view.readback[1], 4),
-                (&view.ids, &view.readback[2], 4),
-            ] {
-                encoder.copy_texture_to_buffer(
-                    tex.as_image_copy(),
-                    wgpu::TexelCopyBufferInfo {
-                        buffer: buf,
-                        layout: wgpu::TexelCopyBufferLayout {
-                            offset: 0,
-                            bytes_per_row: Some(padded_row(w, bpp)),
-                            rows_per_image: Some(h),
-                        },
-                    },
-                    extent,
-                );
-            }
+                }),
+                Some(wgpu::RenderPassColorAttachment {
+                    view: &dv,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: clear(wgpu::Color::TRANSPARENT),
+                }),
+                Some(wgpu::RenderPassColorAttachment {
+                    view: &iv,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: clear(wgpu::Color::TRANSPARENT),
+                }),
+            ],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &zv,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &view.bind_group, &[]);
+        pass.set_vertex_buffer(0, self.static_vertices.slice(..));
+        pass.set_index_buffer(self.static_indices.slice(..), wgpu::IndexFormat::Uint32);
+        if self.static_count > 0 {
+            pass.draw_indexed(0..self.static_count, 0, 0..1);
         }
-        let idx = self.queue.submit([encoder.finish()]);
-        let n = poses.len();
+        if !dynamic.indices.is_empty() {
+            pass.set_vertex_buffer(0, self.dynamic_vertices.slice(..));
+            pass.set_index_buffer(self.dynamic_indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..dynamic.indices.len() as u32, 0, 0..1);
+        }
+    }
+
+    /// Encode the copies of one view's gray, depth and id targets into its readback buffers.
+    fn encode_copies(&self, encoder: &mut wgpu::CommandEncoder, view: &Targets) {
+        let (w, h) = (self.intrinsics.width, self.intrinsics.height);
+        let extent = wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        };
+        for (tex, buf, bpp) in [
+            (&view.gray, &view.readback[0], 1),
+            (&view.depth, &view.readback[1], 4),
+            (&view.ids, &view.readback[2], 4),
+        ] {
+            encoder.copy_texture_to_buffer(
+                tex.as_image_copy(),
+                wgpu::TexelCopyBufferInfo {
+                    buffer: buf,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(padded_row(w, bpp)),
+                        rows_per_image: Some(h),
+                    },
+                },
+                extent,
+            );
+        }
+    }
+
+    /// Map the first `per_view` readback buffers of the first `n` views and wait for submission
+    /// `idx` and every mapping.
+    fn map_readbacks(
+        &self,
+        n: usize,
+        per_view: usize,
+        idx: wgpu::SubmissionIndex,
+    ) -> Result<(), RenderError> {
         let (tx, rx) = std::sync::mpsc::channel();
-        let per_view = if truth { 3 } else { 1 };
         for view in &self.views[..n] {
             for b in view.readback.iter().take(per_view) {
                 let tx = tx.clone();
@@ -592,46 +343,397 @@ impl Gpu {
                 .map_err(|e| RenderError::Device(e.to_string()))?
                 .map_err(|e| RenderError::Device(e.to_string()))?;
         }
-        let mut out = Vec::with_capacity(n);
-        for view in &self.views[..n] {
-            let strip = |b: &wgpu::Buffer, bpp: u32| -> Result<Vec<u8>, RenderError> {
-                let data = b
-                    .slice(..)
-                    .get_mapped_range()
-                    .map_err(|e| RenderError::Device(e.to_string()))?;
-                let row = padded_row(w, bpp) as usize;
-                let tight = (w * bpp) as usize;
-                let mut v = Vec::with_capacity(tight * h as usize);
-                for y in 0..h as usize {
-                    v.extend_from_slice(&data[y * row..y * row + tight]);
-                }
-                Ok(v)
-            };
-            let gray = strip(&view.readback[0], 1)?;
-            let (depth, ids) = if truth {
-                let depth: Vec<f32> = strip(&view.readback[1], 4)?
-                    .chunks_exact(4)
-                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                    .collect();
-                let ids: Vec<u32> = strip(&view.readback[2], 4)?
-                    .chunks_exact(4)
-                    .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                    .collect();
-                (depth, ids)
-            } else {
-                (Vec::new(), Vec::new())
-            };
-            for b in view.readback.iter().take(per_view) {
-                b.unmap();
-            }
-            out.push(View {
+        Ok(())
+    }
+}
+
+/// Instance, adapter and device, checked against the image size; also the adapter's name.
+fn open_device(
+    intrinsics: &Intrinsics,
+) -> Result<(wgpu::Device, wgpu::Queue, String), RenderError> {
+    // No API validation (wgpu turns it on in debug builds, which the test profile is): it
+    // costs several milliseconds a frame on lavapipe. WGPU_VALIDATION=1 turns it back on.
+    // Backends: Vulkan, Metal or DX12 unless WGPU_BACKEND says otherwise. Never GL by
+    // default: through EGL it cannot render to R32Float or copy depth (STACK.md).
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.flags = wgpu::InstanceFlags::empty();
+    desc.backends = wgpu::Backends::PRIMARY;
+    let instance = wgpu::Instance::new(desc.with_env());
+    let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+        power_preference: wgpu::PowerPreference::HighPerformance,
+        force_fallback_adapter: false,
+        compatible_surface: None,
+        apply_limit_buckets: false,
+    }))
+    .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+    let info = adapter.get_info();
+    let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("agv"),
+        required_features: wgpu::Features::empty(),
+        required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+        ..Default::default()
+    }))
+    .map_err(|e| RenderError::Device(e.to_string()))?;
+    if intrinsics.width > device.limits().max_texture_dimension_2d
+        || intrinsics.height > device.limits().max_texture_dimension_2d
+    {
+        return Err(RenderError::Device(format!(
+            "{} x {} images exceed this adapter's texture limit {}",
+            intrinsics.width,
+            intrinsics.height,
+            device.limits().max_texture_dimension_2d
+        )));
+    }
+    Ok((device, queue, adapter_name))
+}
+
+/// The material texture array, uploaded with its mips, its array view and its sampler.
+fn material_textures(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+) -> Result<(wgpu::TextureView, wgpu::Sampler), RenderError> {
+    // Material textures: one array layer each, with a full mip chain (box filtered).
+    let mips = TEXTURE_SIZE.ilog2() + 1;
+    let albedo = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("albedo"),
+        size: wgpu::Extent3d {
+            width: TEXTURE_SIZE,
+            height: TEXTURE_SIZE,
+            depth_or_array_layers: ALL.len() as u32,
+        },
+        mip_level_count: mips,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::R8Unorm,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    for (layer, m) in ALL.iter().enumerate() {
+        let img = image::load_from_memory_with_format(m.png(), image::ImageFormat::Png)
+            .map_err(|e| RenderError::Asset(format!("texture {}: {e}", m.name())))?
+            .to_luma8();
+        if img.width() != TEXTURE_SIZE || img.height() != TEXTURE_SIZE {
+            return Err(RenderError::Asset(format!(
+                "texture {} must be {TEXTURE_SIZE} px square",
+                m.name()
+            )));
+        }
+        upload_mip_chain(queue, &albedo, layer as u32, mips, img.into_raw());
+    }
+    let albedo_view = albedo.create_view(&wgpu::TextureViewDescriptor {
+        dimension: Some(wgpu::TextureViewDimension::D2Array),
+        ..Default::default()
+    });
+    let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+        label: Some("albedo"),
+        address_mode_u: wgpu::AddressMode::Repeat,
+        address_mode_v: wgpu::AddressMode::Repeat,
+        address_mode_w: wgpu::AddressMode::Repeat,
+        mag_filter: wgpu::FilterMode::Linear,
+        min_filter: wgpu::FilterMode::Linear,
+        mipmap_filter: wgpu::MipmapFilterMode::Linear,
+        anisotropy_clamp: 1,
+        ..Default::default()
+    });
+    Ok((albedo_view, sampler))
+}
+
+/// Write `level` (TEXTURE_SIZE px square) and its `mips - 1` box-filtered halvings into
+/// array layer `layer` of `albedo`.
+fn upload_mip_chain(
+    queue: &wgpu::Queue,
+    albedo: &wgpu::Texture,
+    layer: u32,
+    mips: u32,
+    mut level: Vec<u8>,
+) {
+    let mut size = TEXTURE_SIZE;
+    for mip in 0..mips {
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: albedo,
+                mip_level: mip,
+                origin: wgpu::Origin3d {
+                    x: 0,
+                    y: 0,
+                    z: layer,
+                },
+                aspect: wgpu::TextureAspect::All,
+            },
+            &level,
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(size),
+                rows_per_image: Some(size),
+            },
+            wgpu::Extent3d {
+                width: size,
+                height: size,
+                depth_or_array_layers: 1,
+            },
+        );
+        if size > 1 {
+            let half = size / 2;
+            let s = size as usize;
+            level = (0..(half * half) as usize)
+                .map(|k| {
+                    let (x, y) = (2 * (k % half as usize), 2 * (k / half as usize));
+                    let sum = level[y * s + x] as u32
+                        + level[y * s + x + 1] as u32
+                        + level[(y + 1) * s + x] as u32
+                        + level[(y + 1) * s + x + 1] as u32;
+                    ((sum + 2) / 4) as u8
+                })
+                .collect();
+            size = half;
+        }
+    }
+}
+
+/// The scene's bind group layout: uniforms, material texture array, sampler.
+fn scene_bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("scene"),
+        entries: &[
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 1,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                    view_dimension: wgpu::TextureViewDimension::D2Array,
+                    multisampled: false,
+                },
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 2,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                count: None,
+            },
+        ],
+    })
+}
+
+/// The scene pipeline: its layout, the shader, and gray, depth and id targets with a z-buffer.
+fn scene_pipeline(device: &wgpu::Device, bgl: &wgpu::BindGroupLayout) -> wgpu::RenderPipeline {
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("scene"),
+        bind_group_layouts: &[Some(bgl)],
+        immediate_size: 0,
+    });
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("scene"),
+        source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
+    });
+    let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Uint32, 4 => Uint32];
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("scene"),
+        layout: Some(&layout),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<Vertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attrs,
+            })],
+        },
+        primitive: wgpu::PrimitiveState {
+            cull_mode: None,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: wgpu::TextureFormat::Depth32Float,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: wgpu::StencilState::default(),
+            bias: wgpu::DepthBiasState::default(),
+        }),
+        multisample: wgpu::MultisampleState::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[
+                Some(wgpu::TextureFormat::R8Unorm.into()),
+                Some(wgpu::TextureFormat::R32Float.into()),
+                Some(wgpu::TextureFormat::R32Uint.into()),
+            ],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// The static scene's vertex and index buffers.
+fn static_buffers(device: &wgpu::Device, scene: &Mesh) -> (wgpu::Buffer, wgpu::Buffer) {
+    // Buffers may not be empty: a bare renderer gets one unused vertex and index.
+    let vertices = if scene.vertices.is_empty() {
+        vec![Vertex::zeroed_vertex()]
+    } else {
+        scene.vertices.clone()
+    };
+    let indices = if scene.indices.is_empty() {
+        vec![0u32]
+    } else {
+        scene.indices.clone()
+    };
+    let static_vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("static vertices"),
+        contents: bytemuck::cast_slice(&vertices),
+        usage: wgpu::BufferUsages::VERTEX,
+    });
+    let static_indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("static indices"),
+        contents: bytemuck::cast_slice(&indices),
+        usage: wgpu::BufferUsages::INDEX,
+    });
+    (static_vertices, static_indices)
+}
+
+/// Vertex and index buffers with room for `dynamic_capacity` movers.
+fn dynamic_buffers(device: &wgpu::Device, dynamic_capacity: usize) -> (wgpu::Buffer, wgpu::Buffer) {
+    let dynamic_vertices = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("dynamic vertices"),
+        size: (dynamic_capacity * MOVER_VERTICES * std::mem::size_of::<Vertex>()) as u64,
+        usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let dynamic_indices = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("dynamic indices"),
+        size: (dynamic_capacity * MOVER_INDICES * 4) as u64,
+        usage: wgpu::BufferUsages::INDEX | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    (dynamic_vertices, dynamic_indices)
+}
+
+/// One camera's uniforms, bind group, render targets and readback buffers.
+fn view_targets(
+    device: &wgpu::Device,
+    bgl: &wgpu::BindGroupLayout,
+    albedo_view: &wgpu::TextureView,
+    sampler: &wgpu::Sampler,
+    w: u32,
+    h: u32,
+) -> Targets {
+    let target = |label: &str, format| {
+        device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
+            size: wgpu::Extent3d {
                 width: w,
                 height: h,
-                gray,
-                depth,
-                ids,
-            });
-        }
-        Ok(out)
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        })
+    };
+    let readback = |bpp: u32| {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: (padded_row(w, bpp) * h) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    };
+    let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("uniforms"),
+        size: std::mem::size_of::<Uniforms>() as u64,
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("scene"),
+        layout: bgl,
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniforms.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::TextureView(albedo_view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: wgpu::BindingResource::Sampler(sampler),
+            },
+        ],
+    });
+    Targets {
+        gray: target("gray", wgpu::TextureFormat::R8Unorm),
+        depth: target("depth", wgpu::TextureFormat::R32Float),
+        ids: target("ids", wgpu::TextureFormat::R32Uint),
+        zbuf: target("zbuf", wgpu::TextureFormat::Depth32Float),
+        uniforms,
+        bind_group,
+        readback: [readback(1), readback(4), readback(4)],
     }
+}
+
+/// The mapped contents of a readback buffer with the row padding stripped.
+fn strip(b: &wgpu::Buffer, w: u32, h: u32, bpp: u32) -> Result<Vec<u8>, RenderError> {
+    let data = b
+        .slice(..)
+        .get_mapped_range()
+        .map_err(|e| RenderError::Device(e.to_string()))?;
+    let row = padded_row(w, bpp) as usize;
+    let tight = (w * bpp) as usize;
+    let mut v = Vec::with_capacity(tight * h as usize);
+    for y in 0..h as usize {
+        v.extend_from_slice(&data[y * row..y * row + tight]);
+    }
+    Ok(v)
+}
+
+/// Read one view's mapped buffers (gray, and depth and ids with `truth`) and unmap them.
+fn read_view(
+    view: &Targets,
+    w: u32,
+    h: u32,
+    truth: bool,
+    per_view: usize,
+) -> Result<View, RenderError> {
+    let gray = strip(&view.readback[0], w, h, 1)?;
+    let (depth, ids) = if truth {
+        let depth: Vec<f32> = strip(&view.readback[1], w, h, 4)?
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let ids: Vec<u32> = strip(&view.readback[2], w, h, 4)?
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        (depth, ids)
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    for b in view.readback.iter().take(per_view) {
+        b.unmap();
+    }
+    Ok(View {
+        width: w,
+        height: h,
+        gray,
+        depth,
+        ids,
+    })
 }

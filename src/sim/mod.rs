@@ -131,234 +131,347 @@ fn cuboid_of(s: &Solid) -> ColliderBuilder {
         .friction(0.6)
 }
 
+/// Collision events asked of every robot collider.
+const ROBOT_EVENTS: ActiveEvents = ActiveEvents::COLLISION_EVENTS;
+
+/// Where the robot's parts hang: the chassis body and the start pose of its base_link frame.
+struct Mount {
+    chassis: RigidBodyHandle,
+    base: Vector,
+    rot: Rotation,
+}
+
+/// The solver settings for `world`'s step rate.
+fn integration_parameters(world: &World) -> IntegrationParameters {
+    IntegrationParameters {
+        dt: (1.0 / world.step_hz) as f32,
+        // Coulomb friction per contact point. The default simplified model adds a "twist"
+        // constraint that resists a wheel pivoting on its contact patch, which stole 10 % of
+        // every turn on the spot from what the encoders measured.
+        friction_model: FrictionModel::Coulomb,
+        // Three stabilisation passes per solver iteration instead of one: with one, the
+        // robot standing still wandered sideways at up to 6 cm/s (10 cm in 9 s, the wheels
+        // not turning), which no encoder sees; with three it creeps 2 mm in 9 s
+        // (`examples/creep_probe.rs`). The cost is not measurable beside the cameras.
+        num_internal_stabilization_iterations: 3,
+        ..IntegrationParameters::default()
+    }
+}
+
+/// Insert the floor collider.
+fn insert_floor(colliders: &mut ColliderSet, world: &World) {
+    // The floor: a thick slab whose top face is z = 0.
+    let fl = &world.factory.floor;
+    let (cx, cy) = ((fl.min[0] + fl.max[0]) / 2.0, (fl.min[1] + fl.max[1]) / 2.0);
+    let (hx, hy) = (
+        (fl.max[0] - fl.min[0]) / 2.0 + 1.0,
+        (fl.max[1] - fl.min[1]) / 2.0 + 1.0,
+    );
+    colliders.insert(
+        ColliderBuilder::cuboid(hx as f32, hy as f32, 0.5)
+            .translation(Vector::new(cx as f32, cy as f32, -0.5))
+            .friction(1.0)
+            .user_data(Tag::Floor.encode()),
+    );
+}
+
+/// Insert one fixed solid as the next thing.
+fn add_fixed(
+    things: &mut Vec<Thing>,
+    colliders: &mut ColliderSet,
+    s: &Solid,
+    origin: Origin,
+    label: String,
+) {
+    let idx = things.len();
+    let h = colliders.insert(cuboid_of(s).user_data(Tag::Thing(idx).encode()));
+    things.push(Thing {
+        label,
+        origin,
+        solid: s.clone(),
+        collider: h,
+        body: None,
+    });
+}
+
+/// Insert the fixed things: the factory's solids, then the unexpected ones.
+fn insert_fixed_things(things: &mut Vec<Thing>, colliders: &mut ColliderSet, world: &World) {
+    for (i, s) in world.factory.solids.iter().enumerate() {
+        add_fixed(
+            things,
+            colliders,
+            s,
+            Origin::Factory,
+            format!("{}#{i}", s.kind.name()),
+        );
+    }
+    for (i, s) in world.unexpected.iter().enumerate() {
+        add_fixed(
+            things,
+            colliders,
+            s,
+            Origin::Unexpected,
+            format!("unexpected {}#{i}", s.kind.name()),
+        );
+    }
+}
+
+/// Insert the movers as kinematic bodies with their colliders; returns them by thing index.
+fn insert_movers(
+    things: &mut Vec<Thing>,
+    bodies: &mut RigidBodySet,
+    colliders: &mut ColliderSet,
+    world: &World,
+) -> Vec<(usize, crate::world::Mover)> {
+    let mut movers = Vec::new();
+    for (i, m) in world.movers.iter().enumerate() {
+        let p = m.pose_at(0.0);
+        let body = bodies.insert(RigidBodyBuilder::kinematic_position_based().pose(
+            Pose::from_parts(
+                Vector::new(p.x as f32, p.y as f32, m.solid.center[2] as f32),
+                Rotation::from_rotation_z(p.yaw as f32),
+            ),
+        ));
+        let idx = things.len();
+        let h = colliders.insert_with_parent(
+            ColliderBuilder::cuboid(
+                m.solid.half[0] as f32,
+                m.solid.half[1] as f32,
+                m.solid.half[2] as f32,
+            )
+            .friction(0.6)
+            .user_data(Tag::Thing(idx).encode()),
+            body,
+            bodies,
+        );
+        things.push(Thing {
+            label: format!("mover {}#{i}", m.solid.kind.name()),
+            origin: Origin::Mover,
+            solid: m.solid.clone(),
+            collider: h,
+            body: Some(body),
+        });
+        movers.push((idx, m.clone()));
+    }
+    movers
+}
+
+/// Insert the chassis body at `base`, `rot` with its chassis and body box colliders; returns the
+/// body and the chassis box's collider.
+fn insert_chassis(
+    bodies: &mut RigidBodySet,
+    colliders: &mut ColliderSet,
+    robot: &Robot,
+    base: Vector,
+    rot: Rotation,
+) -> (RigidBodyHandle, ColliderHandle) {
+    let chassis = bodies.insert(
+        RigidBodyBuilder::dynamic()
+            .pose(Pose::from_parts(base, rot))
+            .can_sleep(false)
+            .angular_damping(0.5)
+            .linear_damping(0.05),
+    );
+    let c = &robot.chassis;
+    let chassis_collider = colliders.insert_with_parent(
+        ColliderBuilder::cuboid(c.half.x as f32, c.half.y as f32, c.half.z as f32)
+            .translation(Vector::new(
+                c.center.x as f32,
+                c.center.y as f32,
+                c.center.z as f32,
+            ))
+            .mass(c.mass as f32)
+            .friction(0.3)
+            .active_events(ROBOT_EVENTS)
+            .user_data(Tag::Robot.encode()),
+        chassis,
+        bodies,
+    );
+    for b in &robot.body {
+        colliders.insert_with_parent(
+            ColliderBuilder::cuboid(b.half.x as f32, b.half.y as f32, b.half.z as f32)
+                .translation(Vector::new(
+                    b.center.x as f32,
+                    b.center.y as f32,
+                    b.center.z as f32,
+                ))
+                .mass(b.mass as f32)
+                .friction(0.3)
+                .active_events(ROBOT_EVENTS)
+                .user_data(Tag::Robot.encode()),
+            chassis,
+            bodies,
+        );
+    }
+    (chassis, chassis_collider)
+}
+
+/// Insert the casters, each a ball body on a sprung prismatic joint to the chassis.
+fn insert_casters(
+    bodies: &mut RigidBodySet,
+    colliders: &mut ColliderSet,
+    impulse_joints: &mut ImpulseJointSet,
+    mount: &Mount,
+    robot: &Robot,
+) {
+    let (chassis, base, rot) = (mount.chassis, mount.base, mount.rot);
+    // Casters on stiff preloaded springs (vertical prismatic joints): a rigid four-point stance
+    // is statically indeterminate and let the casters take the load off the drive wheels,
+    // which then slipped in every turn. Sprung, they carry a set share and the chassis stays
+    // within a milliradian of level.
+    for k in &robot.casters {
+        let anchor = Vector::new(k.center.x as f32, k.center.y as f32, k.center.z as f32);
+        let body = bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .pose(Pose::from_parts(base + rot * anchor, rot))
+                .can_sleep(false),
+        );
+        colliders.insert_with_parent(
+            ColliderBuilder::ball(k.radius as f32)
+                .mass(3.0)
+                .friction(0.0)
+                // Min, not the default average with the floor's 1.0: a caster must not drag.
+                .friction_combine_rule(CoefficientCombineRule::Min)
+                .active_events(ROBOT_EVENTS)
+                .user_data(Tag::Robot.encode()),
+            body,
+            bodies,
+        );
+        let spring = PrismaticJointBuilder::new(Vector::Z)
+            .local_anchor1(anchor)
+            .local_anchor2(Vector::ZERO)
+            .limits([-0.02, 0.02])
+            .motor_model(MotorModel::ForceBased)
+            .motor_position(
+                -CASTER_PRELOAD_TRAVEL as f32,
+                CASTER_STIFFNESS as f32,
+                CASTER_DAMPING as f32,
+            )
+            .contacts_enabled(false);
+        impulse_joints.insert(chassis, body, spring, true);
+    }
+}
+
+/// Insert the left and then the right drive wheel as they truly are.
+fn insert_wheels(
+    bodies: &mut RigidBodySet,
+    colliders: &mut ColliderSet,
+    impulse_joints: &mut ImpulseJointSet,
+    mount: &Mount,
+    robot: &Robot,
+) -> (Drive, Drive) {
+    // The wheels as they truly are: their rolling radii and the track differ from the
+    // nominal values the stack uses (a few tenths of a percent, as on a real robot).
+    let track_scale = robot.truth.track / robot.track();
+    let truly = |w: &crate::robot::Wheel, radius: f64| {
+        let mut w = w.clone();
+        w.radius = radius;
+        w.position.y *= track_scale;
+        w
+    };
+    let left = insert_wheel(
+        bodies,
+        colliders,
+        impulse_joints,
+        mount,
+        robot,
+        &truly(&robot.left_wheel, robot.truth.left_wheel_radius),
+    );
+    let right = insert_wheel(
+        bodies,
+        colliders,
+        impulse_joints,
+        mount,
+        robot,
+        &truly(&robot.right_wheel, robot.truth.right_wheel_radius),
+    );
+    (left, right)
+}
+
+/// Insert one drive wheel `w`: a rounded cylinder body on a revolute joint with a velocity motor
+/// limited to the wheel torque.
+fn insert_wheel(
+    bodies: &mut RigidBodySet,
+    colliders: &mut ColliderSet,
+    impulse_joints: &mut ImpulseJointSet,
+    mount: &Mount,
+    robot: &Robot,
+    w: &crate::robot::Wheel,
+) -> Drive {
+    let (chassis, base, rot) = (mount.chassis, mount.base, mount.rot);
+    let max_torque = robot.drive.max_wheel_torque as f32;
+    let anchor = Vector::new(
+        w.position.x as f32,
+        w.position.y as f32,
+        w.position.z as f32,
+    );
+    let body = bodies.insert(
+        RigidBodyBuilder::dynamic()
+            .pose(Pose::from_parts(base + rot * anchor, rot))
+            .can_sleep(false),
+    );
+    colliders.insert_with_parent(
+        // A rounded cylinder rolls smoothly; a sharp one's polyhedral contact is bumpy.
+        ColliderBuilder::round_cylinder(
+            (w.width / 2.0 - WHEEL_ROUNDING) as f32,
+            (w.radius - WHEEL_ROUNDING) as f32,
+            WHEEL_ROUNDING as f32,
+        )
+        .mass(w.mass as f32)
+        .friction(robot.drive.wheel_friction as f32)
+        .active_events(ROBOT_EVENTS)
+        .user_data(Tag::Robot.encode()),
+        body,
+        bodies,
+    );
+    let joint = RevoluteJointBuilder::new(Vector::Y)
+        .local_anchor1(anchor)
+        .local_anchor2(Vector::ZERO)
+        .motor_model(MotorModel::ForceBased)
+        .motor_velocity(0.0, 200.0)
+        .motor_max_force(max_torque)
+        .contacts_enabled(false);
+    let joint = impulse_joints.insert(chassis, body, joint, true);
+    Drive {
+        joint,
+        prev_angle: 0.0,
+        angle: 0.0,
+    }
+}
+
 impl Sim {
     /// Build the physics of `world` with `robot` at the world's true start pose.
     pub fn new(world: &World, robot: &Robot) -> Sim {
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
-        let params = IntegrationParameters {
-            dt: (1.0 / world.step_hz) as f32,
-            // Coulomb friction per contact point. The default simplified model adds a "twist"
-            // constraint that resists a wheel pivoting on its contact patch, which stole 10 % of
-            // every turn on the spot from what the encoders measured.
-            friction_model: FrictionModel::Coulomb,
-            // Three stabilisation passes per solver iteration instead of one: with one, the
-            // robot standing still wandered sideways at up to 6 cm/s (10 cm in 9 s, the wheels
-            // not turning), which no encoder sees; with three it creeps 2 mm in 9 s
-            // (`examples/creep_probe.rs`). The cost is not measurable beside the cameras.
-            num_internal_stabilization_iterations: 3,
-            ..IntegrationParameters::default()
-        };
-
-        // The floor: a thick slab whose top face is z = 0.
-        let fl = &world.factory.floor;
-        let (cx, cy) = ((fl.min[0] + fl.max[0]) / 2.0, (fl.min[1] + fl.max[1]) / 2.0);
-        let (hx, hy) = (
-            (fl.max[0] - fl.min[0]) / 2.0 + 1.0,
-            (fl.max[1] - fl.min[1]) / 2.0 + 1.0,
-        );
-        colliders.insert(
-            ColliderBuilder::cuboid(hx as f32, hy as f32, 0.5)
-                .translation(Vector::new(cx as f32, cy as f32, -0.5))
-                .friction(1.0)
-                .user_data(Tag::Floor.encode()),
-        );
-
+        let params = integration_parameters(world);
+        insert_floor(&mut colliders, world);
         let mut things = Vec::new();
-        let add_fixed = |things: &mut Vec<Thing>,
-                         colliders: &mut ColliderSet,
-                         s: &Solid,
-                         origin: Origin,
-                         label: String| {
-            let idx = things.len();
-            let h = colliders.insert(cuboid_of(s).user_data(Tag::Thing(idx).encode()));
-            things.push(Thing {
-                label,
-                origin,
-                solid: s.clone(),
-                collider: h,
-                body: None,
-            });
-        };
-        for (i, s) in world.factory.solids.iter().enumerate() {
-            add_fixed(
-                &mut things,
-                &mut colliders,
-                s,
-                Origin::Factory,
-                format!("{}#{i}", s.kind.name()),
-            );
-        }
-        for (i, s) in world.unexpected.iter().enumerate() {
-            add_fixed(
-                &mut things,
-                &mut colliders,
-                s,
-                Origin::Unexpected,
-                format!("unexpected {}#{i}", s.kind.name()),
-            );
-        }
-        let mut movers = Vec::new();
-        for (i, m) in world.movers.iter().enumerate() {
-            let p = m.pose_at(0.0);
-            let body = bodies.insert(RigidBodyBuilder::kinematic_position_based().pose(
-                Pose::from_parts(
-                    Vector::new(p.x as f32, p.y as f32, m.solid.center[2] as f32),
-                    Rotation::from_rotation_z(p.yaw as f32),
-                ),
-            ));
-            let idx = things.len();
-            let h = colliders.insert_with_parent(
-                ColliderBuilder::cuboid(
-                    m.solid.half[0] as f32,
-                    m.solid.half[1] as f32,
-                    m.solid.half[2] as f32,
-                )
-                .friction(0.6)
-                .user_data(Tag::Thing(idx).encode()),
-                body,
-                &mut bodies,
-            );
-            things.push(Thing {
-                label: format!("mover {}#{i}", m.solid.kind.name()),
-                origin: Origin::Mover,
-                solid: m.solid.clone(),
-                collider: h,
-                body: Some(body),
-            });
-            movers.push((idx, m.clone()));
-        }
+        insert_fixed_things(&mut things, &mut colliders, world);
+        let movers = insert_movers(&mut things, &mut bodies, &mut colliders, world);
 
         // The robot, with its base_link frame on the floor at the start pose.
         let start = world.start;
         let rot = Rotation::from_rotation_z(start.yaw as f32);
         let base = Vector::new(start.x as f32, start.y as f32, 0.002);
-        let chassis = bodies.insert(
-            RigidBodyBuilder::dynamic()
-                .pose(Pose::from_parts(base, rot))
-                .can_sleep(false)
-                .angular_damping(0.5)
-                .linear_damping(0.05),
-        );
-        let robot_events = ActiveEvents::COLLISION_EVENTS;
-        let c = &robot.chassis;
-        let chassis_collider = colliders.insert_with_parent(
-            ColliderBuilder::cuboid(c.half.x as f32, c.half.y as f32, c.half.z as f32)
-                .translation(Vector::new(
-                    c.center.x as f32,
-                    c.center.y as f32,
-                    c.center.z as f32,
-                ))
-                .mass(c.mass as f32)
-                .friction(0.3)
-                .active_events(robot_events)
-                .user_data(Tag::Robot.encode()),
-            chassis,
-            &mut bodies,
-        );
-        for b in &robot.body {
-            colliders.insert_with_parent(
-                ColliderBuilder::cuboid(b.half.x as f32, b.half.y as f32, b.half.z as f32)
-                    .translation(Vector::new(
-                        b.center.x as f32,
-                        b.center.y as f32,
-                        b.center.z as f32,
-                    ))
-                    .mass(b.mass as f32)
-                    .friction(0.3)
-                    .active_events(robot_events)
-                    .user_data(Tag::Robot.encode()),
-                chassis,
-                &mut bodies,
-            );
-        }
+        let (chassis, chassis_collider) =
+            insert_chassis(&mut bodies, &mut colliders, robot, base, rot);
+        let mount = Mount { chassis, base, rot };
         let mut impulse_joints = ImpulseJointSet::new();
-        // Casters on stiff preloaded springs (vertical prismatic joints): a rigid four-point stance
-        // is statically indeterminate and let the casters take the load off the drive wheels,
-        // which then slipped in every turn. Sprung, they carry a set share and the chassis stays
-        // within a milliradian of level.
-        for k in &robot.casters {
-            let anchor = Vector::new(k.center.x as f32, k.center.y as f32, k.center.z as f32);
-            let body = bodies.insert(
-                RigidBodyBuilder::dynamic()
-                    .pose(Pose::from_parts(base + rot * anchor, rot))
-                    .can_sleep(false),
-            );
-            colliders.insert_with_parent(
-                ColliderBuilder::ball(k.radius as f32)
-                    .mass(3.0)
-                    .friction(0.0)
-                    // Min, not the default average with the floor's 1.0: a caster must not drag.
-                    .friction_combine_rule(CoefficientCombineRule::Min)
-                    .active_events(robot_events)
-                    .user_data(Tag::Robot.encode()),
-                body,
-                &mut bodies,
-            );
-            let spring = PrismaticJointBuilder::new(Vector::Z)
-                .local_anchor1(anchor)
-                .local_anchor2(Vector::ZERO)
-                .limits([-0.02, 0.02])
-                .motor_model(MotorModel::ForceBased)
-                .motor_position(
-                    -CASTER_PRELOAD_TRAVEL as f32,
-                    CASTER_STIFFNESS as f32,
-                    CASTER_DAMPING as f32,
-                )
-                .contacts_enabled(false);
-            impulse_joints.insert(chassis, body, spring, true);
-        }
-        let max_torque = robot.drive.max_wheel_torque as f32;
-        let mut wheel = |w: &crate::robot::Wheel| {
-            let anchor = Vector::new(
-                w.position.x as f32,
-                w.position.y as f32,
-                w.position.z as f32,
-            );
-            let body = bodies.insert(
-                RigidBodyBuilder::dynamic()
-                    .pose(Pose::from_parts(base + rot * anchor, rot))
-                    .can_sleep(false),
-            );
-            colliders.insert_with_parent(
-                // A rounded cylinder rolls smoothly; a sharp one's polyhedral contact is bumpy.
-                ColliderBuilder::round_cylinder(
-                    (w.width / 2.0 - WHEEL_ROUNDING) as f32,
-                    (w.radius - WHEEL_ROUNDING) as f32,
-                    WHEEL_ROUNDING as f32,
-                )
-                .mass(w.mass as f32)
-                .friction(robot.drive.wheel_friction as f32)
-                .active_events(robot_events)
-                .user_data(Tag::Robot.encode()),
-                body,
-                &mut bodies,
-            );
-            let joint = RevoluteJointBuilder::new(Vector::Y)
-                .local_anchor1(anchor)
-                .local_anchor2(Vector::ZERO)
-                .motor_model(MotorModel::ForceBased)
-                .motor_velocity(0.0, 200.0)
-                .motor_max_force(max_torque)
-                .contacts_enabled(false);
-            let joint = impulse_joints.insert(chassis, body, joint, true);
-            Drive {
-                joint,
-                prev_angle: 0.0,
-                angle: 0.0,
-            }
-        };
-        // The wheels as they truly are: their rolling radii and the track differ from the
-        // nominal values the stack uses (a few tenths of a percent, as on a real robot).
-        let track_scale = robot.truth.track / robot.track();
-        let truly = |w: &crate::robot::Wheel, radius: f64| {
-            let mut w = w.clone();
-            w.radius = radius;
-            w.position.y *= track_scale;
-            w
-        };
-        let left = wheel(&truly(&robot.left_wheel, robot.truth.left_wheel_radius));
-        let right = wheel(&truly(&robot.right_wheel, robot.truth.right_wheel_radius));
+        insert_casters(
+            &mut bodies,
+            &mut colliders,
+            &mut impulse_joints,
+            &mount,
+            robot,
+        );
+        let (left, right) = insert_wheels(
+            &mut bodies,
+            &mut colliders,
+            &mut impulse_joints,
+            &mount,
+            robot,
+        );
 
         let (cs, collision_rx) = channel();
         let (fs, force_rx) = channel();
