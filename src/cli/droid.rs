@@ -4,13 +4,13 @@
 //! truth (true poses, depth), their error against it.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-use agv::perception::corners;
 use agv::perception::droid::{Droid, DroidParams, Pinhole, StereoSeed, Track};
 use agv::perception::stereo::{Rectified, SparseStereo, StereoParams};
-use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion};
+use agv::run::frames::{CameraJson, FramesIndex};
+use nalgebra::{Isometry3, Point3};
 use serde_json::{Value, json};
 
 use super::DetectorArg;
@@ -33,109 +33,11 @@ pub struct DroidArgs {
     stereo: bool,
 }
 
-struct Camera {
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    baseline: f64,
-    width: usize,
-    height: usize,
-}
-
-fn field<'a>(v: &'a Value, key: &str, at: &dyn Fn() -> String) -> Result<&'a Value, String> {
-    v.get(key)
-        .ok_or_else(|| format!("{}: `{key}` is missing", at()))
-}
-
-fn number(v: &Value, key: &str, at: &dyn Fn() -> String) -> Result<f64, String> {
-    field(v, key, at)?
-        .as_f64()
-        .filter(|x| x.is_finite())
-        .ok_or_else(|| format!("{}.{key}: must be a number", at()))
-}
-
-fn camera(v: &Value, key: &str, at: &dyn Fn() -> String) -> Result<Camera, String> {
-    let c = field(v, key, at)?;
-    let at = || format!("{}.{key}", at());
-    let size = |k: &str| -> Result<usize, String> {
-        let x = number(c, k, &at)?;
-        if x >= 8.0 && x.fract() == 0.0 {
-            Ok(x as usize)
-        } else {
-            Err(format!(
-                "{}.{k}: must be a whole number of pixels, at least 8",
-                at()
-            ))
-        }
-    };
-    let cam = Camera {
-        fx: number(c, "fx", &at)?,
-        fy: number(c, "fy", &at)?,
-        cx: number(c, "cx", &at)?,
-        cy: number(c, "cy", &at)?,
-        baseline: number(c, "baseline", &at)?,
-        width: size("width")?,
-        height: size("height")?,
-    };
-    if cam.fx <= 0.0 || cam.fy <= 0.0 {
-        return Err(format!("{}: fx and fy must be positive", at()));
-    }
-    Ok(cam)
-}
-
-/// A 4 x 4 row-major rigid transform, checked to be one.
-fn pose(v: &Value, key: &str, at: &dyn Fn() -> String) -> Result<Isometry3<f64>, String> {
-    let rows = field(v, key, at)?
-        .as_array()
-        .filter(|r| r.len() == 4)
-        .ok_or_else(|| format!("{}.{key}: must be a 4 x 4 matrix (4 rows)", at()))?;
-    let mut m = Matrix4::<f64>::zeros();
-    for (i, r) in rows.iter().enumerate() {
-        let r = r
-            .as_array()
-            .filter(|r| r.len() == 4)
-            .ok_or_else(|| format!("{}.{key}[{i}]: must be a row of 4 numbers", at()))?;
-        for (j, x) in r.iter().enumerate() {
-            m[(i, j)] = x
-                .as_f64()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| format!("{}.{key}[{i}][{j}]: must be a number", at()))?;
-        }
-    }
-    let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
-    let orth = (r.transpose() * r - Matrix3::identity()).abs().max();
-    if orth > 1e-6
-        || r.determinant() < 0.0
-        || (m.row(3) - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0))
-            .abs()
-            .max()
-            > 1e-9
-    {
-        return Err(format!(
-            "{}.{key}: not a rigid transform (its rotation part is off orthonormal by {orth:.2e}, or its last row is not 0 0 0 1)",
-            at()
-        ));
-    }
-    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    Ok(Isometry3::from_parts(
-        Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
-        rot,
-    ))
-}
-
-fn file(dir: &Path, v: &Value, key: &str, at: &dyn Fn() -> String) -> Result<PathBuf, String> {
-    let name = field(v, key, at)?
-        .as_str()
-        .ok_or_else(|| format!("{}.{key}: must be a file name", at()))?;
-    Ok(dir.join(name))
-}
-
 /// The true point behind a pixel, from a 16-bit depth PNG in millimetres (0 = nothing) and the
 /// true camera.
 fn depth_point(
     depth: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>,
-    k: &Camera,
+    k: &CameraJson,
     world_from_left: &Isometry3<f64>,
     px: [f64; 2],
 ) -> Option<Point3<f64>> {
@@ -177,27 +79,11 @@ impl DroidArgs {
     /// Run DROID over the folder's frames, print the points at the end (and their error where
     /// the folder has the truth) and write them with `--json`; 2 on bad input.
     pub fn run(&self) -> Result<ExitCode, String> {
-        let (index, doc) = self.read_index()?;
-        let top = || index.display().to_string();
-        let k = camera(&doc, "camera", &top)?;
-        // The truth, where the folder has it (agv render writes it).
-        let true_k = doc
-            .get("true_camera")
-            .map(|_| camera(&doc, "true_camera", &top))
-            .transpose()?;
-        let frames = field(&doc, "frames", &top)?
-            .as_array()
-            .ok_or_else(|| format!("{}: `frames` must be a list", top()))?;
-        if frames.is_empty() {
-            return Err(format!("{}: `frames` is empty", top()));
-        }
-        let detector = corners::by_name(&self.detector.detector, self.max).ok_or_else(|| {
-            format!(
-                "--detector: unknown corner detector `{}`; choose one of: {}",
-                self.detector.detector,
-                corners::DETECTORS.join(", ")
-            )
-        })?;
+        let index = FramesIndex::read(&self.dir)?;
+        let k = &index.camera;
+        let (width, height) = (k.width as usize, k.height as usize);
+        let index_path = self.dir.join("frames.json");
+        let detector = self.detector.detector.build(self.max);
         let rect = Rectified {
             fx: k.fx,
             fy: k.fy,
@@ -209,26 +95,27 @@ impl DroidArgs {
         let mut droid = Droid::new(DroidParams::default(), Pinhole::from(&rect))?;
         let mut truths: std::collections::BTreeMap<u64, Option<Point3<f64>>> = Default::default();
         let mut ms = 0.0;
-        for (i, f) in frames.iter().enumerate() {
-            let at = || format!("{}: frames[{i}]", index.display());
-            let left_path = file(&self.dir, f, "left", &at)?;
-            let cam = pose(f, "world_from_left_estimated", &at)?;
+        for (i, f) in index.frames.iter().enumerate() {
+            let left_path = self.dir.join(&f.left);
+            let cam = f.estimated_pose();
             let left = image::open(&left_path)
                 .map_err(|e| format!("{}: cannot read the image: {e}", left_path.display()))?
                 .to_luma8();
-            if (left.width() as usize, left.height() as usize) != (k.width, k.height) {
+            if (left.width() as usize, left.height() as usize) != (width, height) {
                 return Err(format!(
                     "{}: is {}x{}, but the camera in {} is {}x{}",
                     left_path.display(),
                     left.width(),
                     left.height(),
-                    index.display(),
+                    index_path.display(),
                     k.width,
                     k.height
                 ));
             }
             let frame = if self.stereo {
-                let right_path = file(&self.dir, f, "right", &at)?;
+                let right_path = self.dir.join(f.right.as_deref().ok_or_else(|| {
+                    format!("{}: frames[{i}]: `right` is missing", index_path.display())
+                })?);
                 let right = image::open(&right_path)
                     .map_err(|e| format!("{}: cannot read the image: {e}", right_path.display()))?
                     .to_luma8();
@@ -242,9 +129,9 @@ impl DroidArgs {
                         left.height()
                     ));
                 }
-                stereo.process_u8(k.width, k.height, left.as_raw(), right.as_raw())
+                stereo.process_u8(width, height, left.as_raw(), right.as_raw())
             } else {
-                stereo.process_left_u8(k.width, k.height, left.as_raw())
+                stereo.process_left_u8(width, height, left.as_raw())
             }
             .map_err(|e| format!("{}: {e}", left_path.display()))?;
             let seeds: Vec<StereoSeed> = StereoSeed::from_frame(&frame);
@@ -253,8 +140,8 @@ impl DroidArgs {
             ms += t0.elapsed().as_secs_f64() * 1e3;
             // The truth of new points: the depth under their first sighting, through the true
             // camera, where the folder has both.
-            if let (Some(tk), Some(_), Some(_)) =
-                (&true_k, f.get("depth"), f.get("world_from_left"))
+            if let (Some(tk), Some(depth), Some(truth_pose)) =
+                (&index.true_camera, &f.depth, f.true_pose())
             {
                 let new: Vec<(u64, [f64; 2])> = droid
                     .tracks()
@@ -263,39 +150,18 @@ impl DroidArgs {
                     .map(|t| (t.id, t.first_px))
                     .collect();
                 if !new.is_empty() {
-                    let dp = file(&self.dir, f, "depth", &at)?;
+                    let dp = self.dir.join(depth);
                     let depth = image::open(&dp)
                         .map_err(|e| format!("{}: cannot read the depth image: {e}", dp.display()))?
                         .to_luma16();
-                    let truth_pose = pose(f, "world_from_left", &at)?;
                     for (id, px) in new {
                         truths.insert(id, depth_point(&depth, tk, &truth_pose, px));
                     }
                 }
             }
         }
-        self.report(&droid, &truths, frames, ms)?;
+        self.report(&droid, &truths, index.frames.len(), ms)?;
         Ok(ExitCode::SUCCESS)
-    }
-
-    /// The folder's `frames.json`, its path and its document.
-    fn read_index(&self) -> Result<(PathBuf, Value), String> {
-        let index = self.dir.join("frames.json");
-        let text = std::fs::read_to_string(&index).map_err(|e| {
-            format!(
-                "{}: cannot read: {e} (a folder written by `agv render`)",
-                index.display()
-            )
-        })?;
-        let doc: Value = serde_json::from_str(&text).map_err(|e| {
-            format!(
-                "{}:{}:{}: not valid JSON: {e}",
-                index.display(),
-                e.line(),
-                e.column()
-            )
-        })?;
-        Ok((index, doc))
     }
 
     /// Print the points at the end and their error against the truth where there is one;
@@ -304,7 +170,7 @@ impl DroidArgs {
         &self,
         droid: &Droid,
         truths: &BTreeMap<u64, Option<Point3<f64>>>,
-        frames: &[Value],
+        frames: usize,
         ms: f64,
     ) -> Result<(), String> {
         let tracks = droid.tracks();
@@ -315,10 +181,10 @@ impl DroidArgs {
         let visible = tracks.iter().filter(|t| t.visible).count();
         println!(
             "droid      {} frames of {}: {} points at the end ({visible} visible), {:.2} ms a frame",
-            frames.len(),
+            frames,
             self.dir.display(),
             tracks.len(),
-            ms / frames.len() as f64
+            ms / frames as f64
         );
         let mut errs: Vec<f64> = tracks
             .iter()
@@ -336,7 +202,7 @@ impl DroidArgs {
         }
         if let Some(p) = &self.json {
             let doc = json!({
-                "frames": frames.len(),
+                "frames": frames,
                 "conventions": "world frame of the poses in frames.json; position in metres, covariance 3 x 3 in m^2 (its principal axes are the uncertainty ellipsoid's); px in pixels of the last frame it was seen or predicted in; inverse_depth_state is (a, b, rho) in its anchor camera, the one of first_frame; error against the render's truth, null without it",
                 "points": tracks.iter().map(|t| track_json(t, error(t))).collect::<Vec<_>>(),
             });

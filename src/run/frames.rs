@@ -5,8 +5,8 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use nalgebra::Isometry3;
-use serde_json::{Value, json};
+use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
+use serde::{Deserialize, Deserializer, Serialize};
 
 use super::{FrameSink, RunError};
 use crate::error::FileError;
@@ -16,6 +16,267 @@ use crate::render::truth;
 use crate::robot::{Intrinsics, Robot};
 use crate::sensors::StereoCapture;
 use crate::world::{Solid, World};
+
+/// `frames.json`, the index of a frame folder: written by `agv render`, read by `agv droid DIR`.
+/// Only `camera` and `frames` are required, so that a user can lay out a folder from their own
+/// camera by hand; the rest is what the render adds (its provenance and its truth).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FramesIndex {
+    /// Name of the world rendered.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world: Option<String>,
+    /// Seed of the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// The GPU adapter that rendered the frames.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adapter: Option<String>,
+    /// The camera as the robot knows it (its calibration): what to run on the frames with.
+    pub camera: CameraJson,
+    /// The camera the frames were really rendered with (the truth, for errors against it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub true_camera: Option<CameraJson>,
+    /// Frames and units of everything in the file, in words.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conventions: Option<String>,
+    /// What each kind of file in the folder holds, in words.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub files: Option<FileKinds>,
+    /// One record a frame, in order.
+    pub frames: Vec<FrameRecord>,
+}
+
+/// A pinhole stereo camera in `frames.json`: intrinsics in pixels, baseline in metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CameraJson {
+    /// Horizontal focal length, pixels (positive).
+    pub fx: f64,
+    /// Vertical focal length, pixels (positive).
+    pub fy: f64,
+    /// Principal point x, pixels.
+    pub cx: f64,
+    /// Principal point y, pixels.
+    pub cy: f64,
+    /// Distance from the left to the right camera, metres.
+    pub baseline: f64,
+    /// Image width, a whole number of pixels, at least 8.
+    #[serde(deserialize_with = "whole_pixels")]
+    pub width: u32,
+    /// Image height, a whole number of pixels, at least 8.
+    #[serde(deserialize_with = "whole_pixels")]
+    pub height: u32,
+}
+
+/// The `files` entry of `frames.json`: what each kind of file holds, in words.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FileKinds {
+    /// The left and right images.
+    #[serde(rename = "left/right")]
+    pub left_right: String,
+    /// The depth images.
+    pub depth: String,
+    /// The instance id images.
+    pub ids: String,
+    /// The optical flow files.
+    pub flow: String,
+}
+
+/// A 4 x 4 row-major homogeneous transform, `world_from_camera`, as `frames.json` holds it.
+pub type PoseRows = [[f64; 4]; 4];
+
+/// One frame of `frames.json`: its files (names inside the folder) and camera poses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    /// Frame number, from 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub index: Option<usize>,
+    /// Simulated time of the frame, seconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t: Option<f64>,
+    /// The left image (8-bit gray PNG).
+    pub left: String,
+    /// The right image (8-bit gray PNG); needed only for stereo.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub right: Option<String>,
+    /// The true depth along the left optical axis (16-bit PNG, millimetres, 0 = nothing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<String>,
+    /// The instance ids of the left image (16-bit PNG).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ids: Option<String>,
+    /// The true flow of the left image to the next frame (Middlebury `.flo`); null on the last
+    /// frame, until the next one is written.
+    #[serde(default)]
+    pub flow: Option<String>,
+    /// True pose of the left camera.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world_from_left: Option<PoseRows>,
+    /// True pose of the right camera.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world_from_right: Option<PoseRows>,
+    /// Pose of the left camera as the robot estimated it (its pose estimate through the
+    /// calibrated rig): the pose to run on the frames with.
+    pub world_from_left_estimated: PoseRows,
+    /// The true corners of the world's boxes seen in the frame.
+    #[serde(default)]
+    pub corners: Vec<CornerRecord>,
+}
+
+/// A true box corner of a frame in `frames.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CornerRecord {
+    /// Pixel position in the left image (x right, y down).
+    pub left: [f64; 2],
+    /// Pixel position in the right image.
+    pub right: [f64; 2],
+    /// Depth along the left camera's optical axis, metres.
+    pub depth: f64,
+    /// Position in the world frame, metres.
+    pub world: [f64; 3],
+    /// Instance id of the box it belongs to.
+    pub id: u32,
+}
+
+impl From<&truth::TrueCorner> for CornerRecord {
+    fn from(k: &truth::TrueCorner) -> CornerRecord {
+        CornerRecord {
+            left: k.left,
+            right: k.right,
+            depth: k.depth,
+            world: k.world,
+            id: k.id,
+        }
+    }
+}
+
+fn whole_pixels<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    let x = f64::deserialize(d)?;
+    if x >= 8.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
+        Ok(x as u32)
+    } else {
+        Err(serde::de::Error::custom(
+            "must be a whole number of pixels, at least 8",
+        ))
+    }
+}
+
+fn pose_rows(iso: &Isometry3<f64>) -> PoseRows {
+    let m = iso.to_homogeneous();
+    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]))
+}
+
+/// The transform of 4 x 4 rows, taking its rotation part as it is (see [`rigid_error`]).
+fn pose_isometry(rows: &PoseRows) -> Isometry3<f64> {
+    let m = Matrix4::from_fn(|r, c| rows[r][c]);
+    let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    Isometry3::from_parts(Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]), rot)
+}
+
+/// Why 4 x 4 rows are not a rigid transform, if they are not.
+fn rigid_error(rows: &PoseRows) -> Option<String> {
+    let m = Matrix4::from_fn(|r, c| rows[r][c]);
+    let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+    let orth = (r.transpose() * r - Matrix3::identity()).abs().max();
+    (orth > 1e-6
+        || r.determinant() < 0.0
+        || (m.row(3) - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0))
+            .abs()
+            .max()
+            > 1e-9)
+        .then(|| {
+            format!(
+                "not a rigid transform (its rotation part is off orthonormal by {orth:.2e}, or its last row is not 0 0 0 1)"
+            )
+        })
+}
+
+impl FrameRecord {
+    /// [`world_from_left_estimated`](Self::world_from_left_estimated) as a transform (checked
+    /// rigid by [`FramesIndex::read`]).
+    pub fn estimated_pose(&self) -> Isometry3<f64> {
+        pose_isometry(&self.world_from_left_estimated)
+    }
+
+    /// [`world_from_left`](Self::world_from_left) as a transform, where the frame has it.
+    pub fn true_pose(&self) -> Option<Isometry3<f64>> {
+        self.world_from_left.as_ref().map(pose_isometry)
+    }
+}
+
+impl CameraJson {
+    fn check(&self, at: &str) -> Result<(), String> {
+        if self.fx > 0.0 && self.fy > 0.0 {
+            Ok(())
+        } else {
+            Err(format!("{at}: fx and fy must be positive"))
+        }
+    }
+}
+
+impl FramesIndex {
+    /// Read and check `dir/frames.json`: every error names the file and, for a field, its place
+    /// in the document (`frames[3]`, `camera.width`).
+    pub fn read(dir: &Path) -> Result<FramesIndex, String> {
+        let path = dir.join("frames.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            format!(
+                "{}: cannot read: {e} (a folder written by `agv render`)",
+                path.display()
+            )
+        })?;
+        let de = &mut serde_json::Deserializer::from_str(&text);
+        let index: FramesIndex = serde_path_to_error::deserialize(de).map_err(|e| {
+            let at = e.path().to_string();
+            let e = e.into_inner();
+            let (line, column) = (e.line(), e.column());
+            if e.is_data() {
+                // serde_json's message ends with where it is; that goes in front.
+                let text = e.to_string();
+                let suffix = format!(" at line {line} column {column}");
+                let msg = text.strip_suffix(&suffix).unwrap_or(&text);
+                if at == "." {
+                    format!("{}:{line}:{column}: {msg}", path.display())
+                } else {
+                    format!("{}:{line}:{column}: {at}: {msg}", path.display())
+                }
+            } else {
+                format!("{}:{line}:{column}: not valid JSON: {e}", path.display())
+            }
+        })?;
+        index
+            .check()
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(index)
+    }
+
+    /// What the types cannot say: positive focal lengths, some frames, rigid poses.
+    fn check(&self) -> Result<(), String> {
+        self.camera.check("camera")?;
+        if let Some(k) = &self.true_camera {
+            k.check("true_camera")?;
+        }
+        if self.frames.is_empty() {
+            return Err("`frames` is empty".into());
+        }
+        for (i, f) in self.frames.iter().enumerate() {
+            let poses = [
+                (
+                    "world_from_left_estimated",
+                    Some(&f.world_from_left_estimated),
+                ),
+                ("world_from_left", f.world_from_left.as_ref()),
+                ("world_from_right", f.world_from_right.as_ref()),
+            ];
+            for (key, rows) in poses {
+                if let Some(e) = rows.and_then(rigid_error) {
+                    return Err(format!("frames[{i}].{key}: {e}"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
 
 /// Writes every stereo frame of a run into a folder (`agv render`): gray images, depth, ids, dense
 /// flow and `frames.json`. A [`FrameSink`](super::FrameSink).
@@ -27,20 +288,10 @@ pub struct FrameWriter {
     robot_from_left_calib: Isometry3<f64>,
     solids: Vec<(usize, Solid)>,
     first_mover: usize,
-    header: Value,
-    records: Vec<Value>,
+    index: FramesIndex,
     previous: Option<StereoCapture>,
     /// Wall milliseconds spent writing files, for the report.
     pub write_ms: f64,
-}
-
-fn iso_json(iso: &Isometry3<f64>) -> Value {
-    let m = iso.to_homogeneous();
-    json!(
-        (0..4)
-            .map(|r| (0..4).map(|c| m[(r, c)]).collect::<Vec<f64>>())
-            .collect::<Vec<_>>()
-    )
 }
 
 fn io(p: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
@@ -68,21 +319,30 @@ impl FrameWriter {
         let c = &robot.cameras;
         let (_, tl, tr) = robot.truth.camera_model.true_rig(c);
         let k = &c.intrinsics;
-        let header = json!({
-            "world": world.name,
-            "seed": seed,
-            "adapter": adapter,
-            "camera": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "baseline": c.baseline, "width": k.width, "height": k.height},
-            "true_camera": {"fx": true_k.fx, "fy": true_k.fy, "cx": true_k.cx, "cy": true_k.cy,
-                "baseline": (tl.inverse() * tr).translation.vector.norm(), "width": true_k.width, "height": true_k.height},
-            "conventions": "camera frame x right, y down, z forward; pixel centres at integer coordinates; poses are 4x4 world_from_camera, row-major",
-            "files": {
-                "left/right": "8-bit gray PNG after the camera model",
-                "depth": "16-bit PNG, depth along the left optical axis in millimetres (0 = nothing)",
-                "ids": "16-bit PNG of the left camera: 0 nothing, 1 floor, 2+i world solid i (factory solids, then unexpected, then movers), 32768+n bar-code target n",
-                "flow": "Middlebury .flo, left camera, displacement to the next frame in pixels (1e9 = unknown)"
-            },
-        });
+        let camera = |k: &Intrinsics, baseline: f64| CameraJson {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            baseline,
+            width: k.width,
+            height: k.height,
+        };
+        let index = FramesIndex {
+            world: Some(world.name.clone()),
+            seed: Some(seed),
+            adapter: Some(adapter.to_string()),
+            camera: camera(k, c.baseline),
+            true_camera: Some(camera(true_k, (tl.inverse() * tr).translation.vector.norm())),
+            conventions: Some("camera frame x right, y down, z forward; pixel centres at integer coordinates; poses are 4x4 world_from_camera, row-major".into()),
+            files: Some(FileKinds {
+                left_right: "8-bit gray PNG after the camera model".into(),
+                depth: "16-bit PNG, depth along the left optical axis in millimetres (0 = nothing)".into(),
+                ids: "16-bit PNG of the left camera: 0 nothing, 1 floor, 2+i world solid i (factory solids, then unexpected, then movers), 32768+n bar-code target n".into(),
+                flow: "Middlebury .flo, left camera, displacement to the next frame in pixels (1e9 = unknown)".into(),
+            }),
+            frames: Vec::new(),
+        };
         let mut solids: Vec<(usize, Solid)> = world
             .factory
             .solids
@@ -100,8 +360,7 @@ impl FrameWriter {
             robot_from_left_calib: c.robot_from_left,
             solids,
             first_mover: world.factory.solids.len() + world.unexpected.len(),
-            header,
-            records: Vec::new(),
+            index,
             previous: None,
             write_ms: 0.0,
         })
@@ -124,11 +383,9 @@ impl FrameWriter {
     }
 
     fn save_json(&self) -> Result<(), RunError> {
-        let mut doc = self.header.clone();
-        doc["frames"] = Value::Array(self.records.clone());
         let p = self.dir.join("frames.json");
-        let text =
-            serde_json::to_string_pretty(&doc).map_err(|e| RunError::Config(e.to_string()))?;
+        let text = serde_json::to_string_pretty(&self.index)
+            .map_err(|e| RunError::Config(e.to_string()))?;
         std::fs::write(&p, text).map_err(io(&p))
     }
 }
@@ -185,8 +442,8 @@ impl FrameSink for FrameWriter {
             );
             let p = self.dir.join(format!("flow_{:04}.flo", n - 1));
             self.write_flow(&p, &flow)?;
-            if let Some(r) = self.records.last_mut() {
-                r["flow"] = json!(format!("flow_{:04}.flo", n - 1));
+            if let Some(r) = self.index.frames.last_mut() {
+                r.flow = Some(format!("flow_{:04}.flo", n - 1));
             }
         }
         let mut solids = self.solids.clone();
@@ -207,19 +464,19 @@ impl FrameSink for FrameWriter {
             (&c.right, &c.right_from_world),
         );
         let world_from_left_est = estimate.to_isometry3(0.0) * self.robot_from_left_calib;
-        self.records.push(json!({
-            "index": n,
-            "t": c.time,
-            "left": name("left"),
-            "right": name("right"),
-            "depth": name("depth"),
-            "ids": name("ids"),
-            "flow": Value::Null,
-            "world_from_left": iso_json(&c.left_from_world.inverse()),
-            "world_from_right": iso_json(&c.right_from_world.inverse()),
-            "world_from_left_estimated": iso_json(&world_from_left_est),
-            "corners": corners.iter().map(|k| json!({"left": k.left, "right": k.right, "depth": k.depth, "world": k.world, "id": k.id})).collect::<Vec<_>>(),
-        }));
+        self.index.frames.push(FrameRecord {
+            index: Some(n),
+            t: Some(c.time),
+            left: name("left"),
+            right: Some(name("right")),
+            depth: Some(name("depth")),
+            ids: Some(name("ids")),
+            flow: None,
+            world_from_left: Some(pose_rows(&c.left_from_world.inverse())),
+            world_from_right: Some(pose_rows(&c.right_from_world.inverse())),
+            world_from_left_estimated: pose_rows(&world_from_left_est),
+            corners: corners.iter().map(CornerRecord::from).collect(),
+        });
         self.save_json()?;
         self.previous = Some(c.clone());
         self.written += 1;
