@@ -474,7 +474,12 @@ fn corners_on_a_file_that_is_not_an_image_is_a_clear_error() {
         .arg(&p)
         .output()
         .expect("agv runs");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown detector `moravec`"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--detector") && err.contains("unknown corner detector `moravec`"),
+        "{err}"
+    );
 }
 
 /// `agv ARGS`: its exit code and standard error.

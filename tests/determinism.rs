@@ -15,7 +15,7 @@ fn trajectory_bits(seed: u64) -> (Vec<[u64; 7]>, u64, u64) {
     let opts = RunOptions {
         seed,
         max_time: Some(25.0),
-        obstacle_sources: Some("both".into()),
+        obstacle_sources: Some("both".parse().expect("sources")),
         ..RunOptions::default()
     };
     let r = run(&world, &robot, &opts).expect("run");

@@ -4,6 +4,7 @@ mod common;
 
 use agv::nav::NavStatus;
 use agv::observation::Observation;
+use agv::perception::corners::DetectorKind;
 use agv::run::{
     Autonomy, Outcome, RunOptions, SeedRange, TrueReach, run, run_with_autonomy, scenarios,
 };
@@ -155,12 +156,12 @@ fn the_truth_judged_verdict_passes_an_honest_blind_run() {
 #[test]
 fn the_detector_is_chosen_by_run_then_world_then_robot() {
     let robot = common::robot();
-    assert_eq!(robot.perception.detector, "harris");
+    assert_eq!(robot.perception.detector, DetectorKind::Harris);
     let world = common::world("boxes_in_aisle");
-    assert_eq!(world.detector.as_deref(), Some("susan"));
+    assert_eq!(world.detector, Some(DetectorKind::Susan));
     let short = |detector: Option<&str>| RunOptions {
         max_time: Some(0.6),
-        detector: detector.map(str::to_string),
+        detector: detector.map(|d| d.parse().expect("a detector")),
         ..RunOptions::default()
     };
     let r = run(&world, &robot, &short(None)).expect("run");
@@ -214,7 +215,7 @@ fn droid_alone_finds_the_pallet_and_sources_are_chosen_by_run_then_world_then_ro
     assert!(on * 10 >= v.final_cells.len() * 7, "cells off the pallet");
     let short = |s: &str| RunOptions {
         max_time: Some(0.6),
-        obstacle_sources: Some(s.into()),
+        obstacle_sources: Some(s.parse().expect("sources")),
         ..RunOptions::default()
     };
     let r = run(&world, &robot, &short("stereo")).expect("run");
@@ -229,5 +230,5 @@ fn droid_alone_finds_the_pallet_and_sources_are_chosen_by_run_then_world_then_ro
     )
     .expect("run");
     assert_eq!(r.vision.sources, "both");
-    assert!(run(&world, &robot, &short("sonar")).is_err());
+    assert!("sonar".parse::<agv::perception::ObstacleSources>().is_err());
 }

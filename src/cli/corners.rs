@@ -1,6 +1,7 @@
 //! `agv corners IMAGE`: the corners a detector finds in one image, as JSON, timed on request and
 //! drawn on request.
 
+use agv::perception::corners::DetectorKind;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -10,8 +11,9 @@ use super::{load_gray, median};
 #[derive(clap::Args)]
 pub struct CornersArgs {
     image: PathBuf,
-    #[arg(long, default_value = "harris")]
-    detector: String,
+    /// The corner detector (harris, wang-brady, susan).
+    #[arg(long, default_value = "harris", value_parser = str::parse::<DetectorKind>)]
+    detector: DetectorKind,
     #[arg(long, default_value_t = 500)]
     max: usize,
     /// Write {"corners": [[x, y, score], ...]} here (pixel centres at integers, best first).
@@ -29,18 +31,12 @@ pub struct CornersArgs {
 impl CornersArgs {
     /// Detect the corners and write (or print) them; 2 on bad input.
     pub fn run(&self) -> Result<ExitCode, String> {
-        let (path, detector, max, repeat) =
-            (&self.image, self.detector.as_str(), self.max, self.repeat);
+        let (path, detector, max, repeat) = (&self.image, self.detector, self.max, self.repeat);
         let (json, draw) = (self.json.as_deref(), self.draw.as_deref());
         if max == 0 || repeat == 0 {
             return Err("--max and --repeat must be at least 1".into());
         }
-        let mut det = agv::perception::corners::by_name(detector, max).ok_or_else(|| {
-            format!(
-                "unknown detector `{detector}`; choose one of: {}",
-                agv::perception::corners::DETECTORS.join(", ")
-            )
-        })?;
+        let mut det = detector.build(max);
         let img = load_gray(path)?;
         let mut ms = Vec::with_capacity(repeat);
         let mut found = Vec::new();

@@ -13,8 +13,12 @@ pub struct FlowArgs {
     frame1: PathBuf,
     /// Propagation along the contours: wave (Gong–Brady–Wang wave–diffusion), hildreth, or
     /// gong-brady (Hildreth's with the second-order constraint).
-    #[arg(long, default_value = "wave")]
-    method: String,
+    #[arg(
+        long,
+        default_value = "wave",
+        value_parser = str::parse::<agv::perception::flow::FlowMethod>
+    )]
+    method: agv::perception::flow::FlowMethod,
     #[command(flatten)]
     detector: DetectorArg,
     /// Corners detected in FRAME0 (those on a contour are tracked).
@@ -43,11 +47,7 @@ impl FlowArgs {
     pub fn run(&self) -> Result<ExitCode, String> {
         use agv::perception::flow::{self, EdgeFlow, FlowParams};
         let paths = [self.frame0.as_path(), self.frame1.as_path()];
-        let (method, detector, max) = (
-            self.method.as_str(),
-            self.detector.detector.as_str(),
-            self.max,
-        );
+        let (method, detector, max) = (self.method, self.detector.detector, self.max);
         let (json, repeat) = (self.json.as_deref(), self.repeat);
         let draw = self.draw.as_deref().map(|p| (p, self.scale));
         if max == 0 || repeat == 0 {
@@ -58,18 +58,8 @@ impl FlowArgs {
         {
             return Err(format!("--scale {scale}: must be a positive number"));
         }
-        let propagation = flow::method_by_name(method).ok_or_else(|| {
-            format!(
-                "--method: unknown method `{method}`; choose one of: {}",
-                flow::METHODS.join(", ")
-            )
-        })?;
-        let det = agv::perception::corners::by_name(detector, max).ok_or_else(|| {
-            format!(
-                "--detector: unknown detector `{detector}`; choose one of: {}",
-                agv::perception::corners::DETECTORS.join(", ")
-            )
-        })?;
+        let propagation = method.build();
+        let det = detector.build(max);
         let [f0, f1] = load_pair(paths, "the two frames must be of one size")?;
         let mut ef = EdgeFlow::new(FlowParams::default(), det, propagation);
         let mut ms = Vec::with_capacity(repeat);

@@ -27,8 +27,12 @@ pub struct SeedArg {
 #[derive(clap::Args)]
 pub struct DetectorArg {
     /// The corner detector (harris, wang-brady, susan).
-    #[arg(long, default_value = "harris")]
-    detector: String,
+    #[arg(
+        long,
+        default_value = "harris",
+        value_parser = str::parse::<agv::perception::corners::DetectorKind>
+    )]
+    detector: agv::perception::corners::DetectorKind,
 }
 
 /// The `worlds/` folder of this checkout: where `agv run` and `agv scenarios` look by default.

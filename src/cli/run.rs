@@ -6,6 +6,9 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use agv::perception::ObstacleSources;
+use agv::perception::corners::DetectorKind;
+use agv::perception::flow::FlowMethod;
 use agv::run::{RunOptions, RunReport, run};
 use agv::world::World;
 
@@ -40,23 +43,36 @@ pub struct RunArgs {
     ideal_cameras: bool,
     /// The corner detector of the vision stack (harris, wang-brady, susan), over the
     /// world's `[perception] detector` and the robot file's.
-    #[arg(long, value_name = "NAME")]
-    detector: Option<String>,
+    #[arg(long, value_name = "NAME", value_parser = str::parse::<DetectorKind>)]
+    detector: Option<DetectorKind>,
     /// The optic flow of the left camera (wave, hildreth, gong-brady, or off), over the
     /// robot file's `[perception] flow`.
-    #[arg(long, value_name = "METHOD")]
-    flow: Option<String>,
+    #[arg(long, value_name = "METHOD", value_parser = parse_flow)]
+    flow: Option<FlowChoice>,
     /// What feeds the obstacle layer: stereo, droid (DROID alone, stereo matching off) or
     /// both; over the world's and the robot file's `[perception] obstacle_sources`.
-    #[arg(long, value_name = "SOURCES")]
-    obstacle_sources: Option<String>,
+    #[arg(long, value_name = "SOURCES", value_parser = str::parse::<ObstacleSources>)]
+    obstacle_sources: Option<ObstacleSources>,
+}
+
+/// `--flow`: a propagation scheme, or `off`.
+#[derive(Debug, Clone, Copy)]
+struct FlowChoice(Option<FlowMethod>);
+
+fn parse_flow(s: &str) -> Result<FlowChoice, String> {
+    match s {
+        "off" => Ok(FlowChoice(None)),
+        m => m
+            .parse()
+            .map(|m| FlowChoice(Some(m)))
+            .map_err(|e| format!("{e}, or off")),
+    }
 }
 
 impl RunArgs {
     /// Run the world with the robot of `--robot` (or the default robot): 0 when the verdict
     /// passes, 1 when it fails, 130 when interrupted, 2 when the run could not be done.
     pub fn run(self, robot: Option<&Path>) -> Result<ExitCode, String> {
-        self.check_names()?;
         let RunArgs {
             world,
             seed: SeedArg { seed },
@@ -87,7 +103,7 @@ impl RunArgs {
             blind,
             ideal_cameras,
             detector,
-            flow,
+            flow: flow.map(|f| f.0),
             obstacle_sources,
         };
         let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
@@ -110,43 +126,6 @@ impl RunArgs {
             );
         }
         Ok(exit_code(&report))
-    }
-
-    /// The names of `--flow`, `--detector` and `--obstacle-sources`, checked before anything
-    /// is loaded.
-    fn check_names(&self) -> Result<(), String> {
-        let RunArgs {
-            detector,
-            flow,
-            obstacle_sources,
-            ..
-        } = self;
-        if let Some(f) = &flow
-            && f != "off"
-            && !agv::perception::flow::METHODS.contains(&f.as_str())
-        {
-            return Err(format!(
-                "--flow: unknown optic-flow method `{f}`; choose one of: {}, or off",
-                agv::perception::flow::METHODS.join(", ")
-            ));
-        }
-        if let Some(d) = &detector
-            && !agv::perception::corners::DETECTORS.contains(&d.as_str())
-        {
-            return Err(format!(
-                "--detector: unknown corner detector `{d}`; choose one of: {}",
-                agv::perception::corners::DETECTORS.join(", ")
-            ));
-        }
-        if let Some(o) = &obstacle_sources
-            && agv::perception::ObstacleSources::by_name(o).is_none()
-        {
-            return Err(format!(
-                "--obstacle-sources: {}",
-                agv::perception::ObstacleSources::unknown(o)
-            ));
-        }
-        Ok(())
     }
 }
 

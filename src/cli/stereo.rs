@@ -1,6 +1,7 @@
 //! `agv stereo LEFT RIGHT`: corners matched between a rectified stereo pair (seed §4), as JSON,
 //! timed on request.
 
+use agv::perception::corners::DetectorKind;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -14,8 +15,9 @@ pub struct StereoArgs {
     /// Largest disparity searched, pixels.
     #[arg(long, default_value_t = 160.0)]
     max_disparity: f32,
-    #[arg(long, default_value = "harris")]
-    detector: String,
+    /// The corner detector (harris, wang-brady, susan).
+    #[arg(long, default_value = "harris", value_parser = str::parse::<DetectorKind>)]
+    detector: DetectorKind,
     /// Corners per image.
     #[arg(long, default_value_t = 500)]
     max: usize,
@@ -41,7 +43,7 @@ impl StereoArgs {
     pub fn run(&self) -> Result<ExitCode, String> {
         use agv::perception::stereo::{StereoMatcher, StereoParams};
         let paths = [self.left.as_path(), self.right.as_path()];
-        let (detector, max) = (self.detector.as_str(), self.max);
+        let (detector, max) = (self.detector, self.max);
         let (json, repeat) = (self.json.as_deref(), self.repeat);
         if max == 0 || repeat == 0 || self.candidates == 0 {
             return Err("--max, --repeat and --candidates must be at least 1".into());
@@ -57,12 +59,7 @@ impl StereoArgs {
         params
             .validate()
             .map_err(|e| format!("--max-disparity: {e}"))?;
-        let mut det = agv::perception::corners::by_name(detector, max).ok_or_else(|| {
-            format!(
-                "unknown detector `{detector}`; choose one of: {}",
-                agv::perception::corners::DETECTORS.join(", ")
-            )
-        })?;
+        let mut det = detector.build(max);
         let [l, r] = load_pair(paths, "a rectified pair has two images of one size")?;
         let (lc, rc) = (det.detect(&l), det.detect(&r));
         let mut matcher = StereoMatcher::new(params);

@@ -29,6 +29,20 @@ pub struct ObstacleSources {
 /// The names [`ObstacleSources::by_name`] takes.
 pub const OBSTACLE_SOURCES: [&str; 3] = ["stereo", "droid", "both"];
 
+impl std::str::FromStr for ObstacleSources {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<ObstacleSources, String> {
+        ObstacleSources::by_name(s).ok_or_else(|| ObstacleSources::unknown(s))
+    }
+}
+
+impl std::fmt::Display for ObstacleSources {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl ObstacleSources {
     /// The sources for a name of [`OBSTACLE_SOURCES`]; None for any other.
     pub fn by_name(name: &str) -> Option<ObstacleSources> {

@@ -177,10 +177,10 @@ pub struct RobotModel {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Perception {
     /// Corner detector by name (`perception::corners::DETECTORS`).
-    pub detector: String,
+    pub detector: crate::perception::corners::DetectorKind,
     /// The optic-flow propagation scheme on the left camera by name
     /// (`perception::flow::METHODS`), None for no flow.
-    pub flow: Option<String>,
+    pub flow: Option<crate::perception::flow::FlowMethod>,
     /// What feeds the navigator's obstacle layer.
     pub sources: crate::perception::ObstacleSources,
     /// Most corners kept per image, spread over the frame.
@@ -885,26 +885,17 @@ impl Ctx<'_> {
         };
         let ps = pspan.get_ref();
         let perr = |field: &str, msg: String| self.toml_err(pspan, field, msg);
-        if !crate::perception::corners::DETECTORS.contains(&ps.detector.as_str()) {
-            return Err(perr(
-                "perception.detector",
-                format!(
-                    "unknown corner detector `{}`; use one of: {}",
-                    ps.detector,
-                    crate::perception::corners::DETECTORS.join(", ")
-                ),
-            ));
-        }
-        if ps.flow != "off" && !crate::perception::flow::METHODS.contains(&ps.flow.as_str()) {
-            return Err(perr(
-                "perception.flow",
-                format!(
-                    "unknown optic-flow method `{}`; use one of: {}, or off",
-                    ps.flow,
-                    crate::perception::flow::METHODS.join(", ")
-                ),
-            ));
-        }
+        let detector: crate::perception::corners::DetectorKind = ps
+            .detector
+            .parse()
+            .map_err(|e: String| perr("perception.detector", e))?;
+        let flow = match ps.flow.as_str() {
+            "off" => None,
+            f => Some(
+                f.parse::<crate::perception::flow::FlowMethod>()
+                    .map_err(|e| perr("perception.flow", format!("{e}, or off")))?,
+            ),
+        };
         let Some(sources) = crate::perception::ObstacleSources::by_name(&ps.obstacle_sources)
         else {
             return Err(perr(
@@ -944,8 +935,8 @@ impl Ctx<'_> {
         }
         Ok(Perception {
             latency_s,
-            detector: ps.detector.clone(),
-            flow: (ps.flow != "off").then(|| ps.flow.clone()),
+            detector,
+            flow,
             sources,
             max_corners: ps.max_corners,
             stereo,

@@ -48,14 +48,14 @@ pub struct RunOptions {
     pub blind: bool,
     /// Switch the camera model off: no noise, blur, vibration or calibration error.
     pub ideal_cameras: bool,
-    /// The corner detector by name, over the world's `[perception] detector` and the robot
-    /// file's.
-    pub detector: Option<String>,
-    /// The optic-flow scheme by name, or "off", over the robot file's `[perception] flow`.
-    pub flow: Option<String>,
-    /// The obstacle sources ("stereo", "droid" or "both"), over the world's and the robot
-    /// file's `[perception] obstacle_sources`.
-    pub obstacle_sources: Option<String>,
+    /// The corner detector, over the world's `[perception] detector` and the robot file's.
+    pub detector: Option<crate::perception::corners::DetectorKind>,
+    /// The optic-flow scheme (`Some(None)`: flow off), over the robot file's
+    /// `[perception] flow`.
+    pub flow: Option<Option<crate::perception::flow::FlowMethod>>,
+    /// The obstacle sources, over the world's and the robot file's
+    /// `[perception] obstacle_sources`.
+    pub obstacle_sources: Option<crate::perception::ObstacleSources>,
 }
 
 /// Receives every stereo frame of a run with its truth and the stack's estimate of the robot
@@ -237,7 +237,7 @@ pub fn run_with_autonomy(
     sink: Option<&mut dyn FrameSink>,
     wrap: &dyn Fn(Stack) -> Box<dyn Autonomy>,
 ) -> Result<RunReport, RunError> {
-    let robot = resolve_perception(world, robot, opts)?;
+    let robot = resolve_perception(world, robot, opts);
     let mut run = Loop::new(world, robot, opts, sink, wrap)?;
     let failure = run.drive();
     run.finish(failure)
@@ -245,39 +245,19 @@ pub fn run_with_autonomy(
 
 /// The vision stack's choices: the run's, else the world's, else the robot file's (detector
 /// and obstacle sources; the flow has no world setting).
-fn resolve_perception(world: &World, robot: &Robot, opts: &RunOptions) -> Result<Robot, RunError> {
+fn resolve_perception(world: &World, robot: &Robot, opts: &RunOptions) -> Robot {
     let mut robot = robot.clone();
     let perception = &mut robot.perception;
-    if let Some(d) = opts.detector.as_ref().or(world.detector.as_ref()) {
-        if !crate::perception::corners::DETECTORS.contains(&d.as_str()) {
-            return Err(RunError::Config(format!(
-                "unknown corner detector `{d}`; use one of: {}",
-                crate::perception::corners::DETECTORS.join(", ")
-            )));
-        }
-        perception.detector = d.clone();
+    if let Some(d) = opts.detector.or(world.detector) {
+        perception.detector = d;
     }
-    if let Some(f) = &opts.flow {
-        if f != "off" && !crate::perception::flow::METHODS.contains(&f.as_str()) {
-            return Err(RunError::Config(format!(
-                "unknown optic-flow method `{f}`; use one of: {}, or off",
-                crate::perception::flow::METHODS.join(", ")
-            )));
-        }
-        perception.flow = (f != "off").then(|| f.clone());
+    if let Some(f) = opts.flow {
+        perception.flow = f;
     }
-    match &opts.obstacle_sources {
-        Some(o) => {
-            perception.sources = crate::perception::ObstacleSources::by_name(o)
-                .ok_or_else(|| RunError::Config(crate::perception::ObstacleSources::unknown(o)))?;
-        }
-        None => {
-            if let Some(s) = world.obstacle_sources {
-                perception.sources = s;
-            }
-        }
+    if let Some(s) = opts.obstacle_sources.or(world.obstacle_sources) {
+        perception.sources = s;
     }
-    Ok(robot)
+    robot
 }
 
 /// One closed-loop run in progress: the simulation and its sensors, the stack, and everything
@@ -742,12 +722,11 @@ impl VisionTally {
     fn new(robot: &RobotModel) -> VisionTally {
         VisionTally {
             v: VisionSummary {
-                detector: robot.perception.detector.clone(),
+                detector: robot.perception.detector.name().into(),
                 flow: robot
                     .perception
                     .flow
-                    .clone()
-                    .unwrap_or_else(|| "off".into()),
+                    .map_or_else(|| "off".into(), |f| f.name().into()),
                 flow_digest: 0xcbf2_9ce4_8422_2325,
                 droid_digest: 0xcbf2_9ce4_8422_2325,
                 sources: robot.perception.sources.name().into(),

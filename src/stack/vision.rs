@@ -9,11 +9,10 @@ use crate::math::Pose2;
 use crate::nav::costmap::{Integration, SeenPoint};
 use crate::observation::StereoImages;
 use crate::perception::ObstacleSources;
-use crate::perception::corners;
 use crate::perception::droid::{
     Droid, DroidParams, DroidStats, Pinhole, StereoSeed, Surface, SurfaceParams, Track,
 };
-use crate::perception::flow::{self, EdgeFlow, FlowField, FlowParams};
+use crate::perception::flow::{EdgeFlow, FlowField, FlowParams};
 use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame};
 use crate::robot::RobotModel;
 
@@ -119,16 +118,13 @@ impl Vision {
             cy: k.cy,
             baseline: robot.cameras.baseline,
         };
-        // The robot file was validated, so the name is known; Harris is the fallback all the same.
-        let detector = corners::by_name(&p.detector, p.max_corners)
-            .or_else(|| corners::by_name("harris", p.max_corners))
-            .unwrap_or_else(|| unreachable!("harris is always a detector"));
-        let flow = p.flow.as_deref().and_then(|m| {
-            Some(EdgeFlow::new(
+        let detector = p.detector.build(p.max_corners);
+        let flow = p.flow.map(|m| {
+            EdgeFlow::new(
                 FlowParams::default(),
-                corners::by_name(&p.detector, p.max_corners)?,
-                flow::method_by_name(m)?,
-            ))
+                p.detector.build(p.max_corners),
+                m.build(),
+            )
         });
         let droid = p.sources.droid.then(|| {
             Droid::new(DroidParams::default(), Pinhole::from(&rect))

@@ -251,7 +251,7 @@ pub struct World {
     pub expect: Expectations,
     /// The corner detector this world asks for (`[perception] detector`), over the robot
     /// file's; `agv run --detector` overrides both.
-    pub detector: Option<String>,
+    pub detector: Option<crate::perception::corners::DetectorKind>,
     /// The obstacle sources this world asks for (`[perception] obstacle_sources`), over the
     /// robot file's; `agv run --obstacle-sources` overrides both.
     pub obstacle_sources: Option<crate::perception::ObstacleSources>,
@@ -756,20 +756,20 @@ impl Builder<'_> {
     fn perception(
         &self,
         f: &spec::WorldFile,
-    ) -> Result<(Option<String>, Option<crate::perception::ObstacleSources>), FileError> {
+    ) -> Result<
+        (
+            Option<crate::perception::corners::DetectorKind>,
+            Option<crate::perception::ObstacleSources>,
+        ),
+        FileError,
+    > {
         let detector = match &f.perception {
             Some(p) => match &p.get_ref().detector {
-                Some(d) if !crate::perception::corners::DETECTORS.contains(&d.as_str()) => {
-                    return Err(self.err(
-                        p,
-                        "perception.detector".into(),
-                        format!(
-                            "unknown corner detector `{d}`; use one of: {}",
-                            crate::perception::corners::DETECTORS.join(", ")
-                        ),
-                    ));
-                }
-                d => d.clone(),
+                Some(d) => Some(
+                    d.parse()
+                        .map_err(|e: String| self.err(p, "perception.detector".into(), e))?,
+                ),
+                None => None,
             },
             None => None,
         };

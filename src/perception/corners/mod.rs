@@ -29,28 +29,86 @@ pub trait CornerDetector {
     fn detect(&mut self, img: &ImageF32) -> Vec<Corner>;
 }
 
-/// The detectors there are, by name.
+/// The detectors there are, by name (the names [`DetectorKind`] parses).
 pub const DETECTORS: &[&str] = &["harris", "wang-brady", "susan"];
+
+/// Which corner detector: parsed once from a file or the command line (by the names of
+/// [`DETECTORS`]), then passed around as this.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DetectorKind {
+    /// Harris & Stephens (the seed's §3.1), `harris`.
+    Harris,
+    /// Wang & Brady's curvature-based detector (§3.2), `wang-brady`.
+    WangBrady,
+    /// Smith & Brady's SUSAN (§3.3), `susan`.
+    Susan,
+}
+
+impl DetectorKind {
+    /// Every detector, in the order of [`DETECTORS`].
+    pub const ALL: [DetectorKind; 3] = [
+        DetectorKind::Harris,
+        DetectorKind::WangBrady,
+        DetectorKind::Susan,
+    ];
+
+    /// The name files and the command line use.
+    pub fn name(self) -> &'static str {
+        match self {
+            DetectorKind::Harris => "harris",
+            DetectorKind::WangBrady => "wang-brady",
+            DetectorKind::Susan => "susan",
+        }
+    }
+
+    /// The detector with its default parameters and at most `max_corners` corners.
+    pub fn build(self, max_corners: usize) -> Box<dyn CornerDetector> {
+        match self {
+            DetectorKind::Harris => Box::new(harris::Harris::new(harris::HarrisParams {
+                max_corners,
+                ..Default::default()
+            })),
+            DetectorKind::WangBrady => {
+                Box::new(wang_brady::WangBrady::new(wang_brady::WangBradyParams {
+                    max_corners,
+                    ..Default::default()
+                }))
+            }
+            DetectorKind::Susan => Box::new(susan::Susan::new(susan::SusanParams {
+                max_corners,
+                ..Default::default()
+            })),
+        }
+    }
+}
+
+impl std::fmt::Display for DetectorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for DetectorKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<DetectorKind, String> {
+        DetectorKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown corner detector `{s}`; use one of: {}",
+                    DETECTORS.join(", ")
+                )
+            })
+    }
+}
 
 /// A detector by name, with its default parameters.
 pub fn by_name(name: &str, max_corners: usize) -> Option<Box<dyn CornerDetector>> {
-    match name {
-        "harris" => Some(Box::new(harris::Harris::new(harris::HarrisParams {
-            max_corners,
-            ..Default::default()
-        }))),
-        "wang-brady" => Some(Box::new(wang_brady::WangBrady::new(
-            wang_brady::WangBradyParams {
-                max_corners,
-                ..Default::default()
-            },
-        ))),
-        "susan" => Some(Box::new(susan::Susan::new(susan::SusanParams {
-            max_corners,
-            ..Default::default()
-        }))),
-        _ => None,
-    }
+    name.parse::<DetectorKind>()
+        .ok()
+        .map(|k| k.build(max_corners))
 }
 
 /// Keep at most `max` of `cands` (sorted best first) with good spatial spread: the image is cut

@@ -25,7 +25,8 @@ mod stretches;
 
 pub use lk::{LkParams, PyramidLk};
 pub use propagate::{
-    GongBrady, Hildreth, METHODS, Measured, Propagation, Tangential, WaveDiffusion, method_by_name,
+    FlowMethod, GongBrady, Hildreth, METHODS, Measured, Propagation, Tangential, WaveDiffusion,
+    method_by_name,
 };
 
 use super::corners::{Corner, CornerDetector};

@@ -66,14 +66,70 @@ pub trait Propagation {
 /// The names of the schemes, for `--method` and world files.
 pub const METHODS: [&str; 3] = ["wave", "hildreth", "gong-brady"];
 
+/// Which propagation scheme: parsed once from a file or the command line (by the names of
+/// [`METHODS`]), then passed around as this.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FlowMethod {
+    /// The wave–diffusion scheme, `wave`.
+    Wave,
+    /// Hildreth's (1984) smoothest flow, `hildreth`.
+    Hildreth,
+    /// Gong & Brady's second-order scheme, `gong-brady`.
+    GongBrady,
+}
+
+impl FlowMethod {
+    /// Every scheme, in the order of [`METHODS`].
+    pub const ALL: [FlowMethod; 3] = [
+        FlowMethod::Wave,
+        FlowMethod::Hildreth,
+        FlowMethod::GongBrady,
+    ];
+
+    /// The name files and the command line use.
+    pub fn name(self) -> &'static str {
+        match self {
+            FlowMethod::Wave => "wave",
+            FlowMethod::Hildreth => "hildreth",
+            FlowMethod::GongBrady => "gong-brady",
+        }
+    }
+
+    /// The scheme with its default parameters.
+    pub fn build(self) -> Box<dyn Propagation + Send> {
+        match self {
+            FlowMethod::Wave => Box::new(WaveDiffusion::default()),
+            FlowMethod::Hildreth => Box::new(Hildreth::default()),
+            FlowMethod::GongBrady => Box::new(GongBrady::default()),
+        }
+    }
+}
+
+impl std::fmt::Display for FlowMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for FlowMethod {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<FlowMethod, String> {
+        FlowMethod::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown optic-flow method `{s}`; use one of: {}",
+                    METHODS.join(", ")
+                )
+            })
+    }
+}
+
 /// A scheme by name (one of [`METHODS`]) with its default parameters.
 pub fn method_by_name(name: &str) -> Option<Box<dyn Propagation + Send>> {
-    match name {
-        "wave" => Some(Box::new(WaveDiffusion::default())),
-        "hildreth" => Some(Box::new(Hildreth::default())),
-        "gong-brady" => Some(Box::new(GongBrady::default())),
-        _ => None,
-    }
+    name.parse::<FlowMethod>().ok().map(FlowMethod::build)
 }
 
 /// Hildreth (1984): the flow μ(s) minimising ∮ (∂μₓ/∂s)² + (∂μᵧ/∂s)² + λ (μ·n − μ⊥)² ds,
