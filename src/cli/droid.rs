@@ -79,7 +79,7 @@ impl DroidArgs {
     /// Run DROID over the folder's frames, print the points at the end (and their error where
     /// the folder has the truth) and write them with `--json`; 2 on bad input.
     pub fn run(&self) -> Result<ExitCode, String> {
-        let index = FramesIndex::read(&self.dir)?;
+        let index = FramesIndex::read(&self.dir).map_err(|e| e.to_string())?;
         let k = &index.camera;
         let (width, height) = (k.width as usize, k.height as usize);
         let index_path = self.dir.join("frames.json");

@@ -12,6 +12,7 @@
 //! closed contours.
 
 use super::image::{Gaussian, ImageF32, gaussian_blur, gradients, vmax};
+use crate::perception::PerceptionError;
 
 #[derive(Debug, Clone, PartialEq)]
 /// Parameters of the [`Canny`] edge detector and contour linking.
@@ -44,11 +45,11 @@ impl Default for CannyParams {
 
 impl CannyParams {
     /// What is wrong with these parameters, if anything (field name first).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), PerceptionError> {
         if !(self.sigma.is_finite() && self.sigma >= 0.0 && self.sigma <= 10.0) {
-            return Err(format!(
-                "sigma must be between 0 and 10 pixels, got {}",
-                self.sigma
+            return Err(PerceptionError::parameter(
+                "sigma",
+                format!("must be between 0 and 10 pixels, got {}", self.sigma),
             ));
         }
         if !(self.low.is_finite()
@@ -56,9 +57,12 @@ impl CannyParams {
             && self.high.is_finite()
             && self.high >= self.low)
         {
-            return Err(format!(
-                "low must be positive and high at least low, got low {} and high {}",
-                self.low, self.high
+            return Err(PerceptionError::parameter(
+                "low",
+                format!(
+                    "must be positive and high at least low, got low {} and high {}",
+                    self.low, self.high
+                ),
             ));
         }
         Ok(())

@@ -17,6 +17,58 @@ pub mod image;
 pub mod simd;
 pub mod stereo;
 
+/// Why a perception call could not run: its inputs or its parameters, never the scene (a scene
+/// with nothing to see gives empty results, not an error).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PerceptionError {
+    /// Two images that must share a size do not.
+    #[error("the frames differ in size: {}x{} and {}x{}", .first.0, .first.1, .second.0, .second.1)]
+    SizeMismatch {
+        /// Width and height of the first, pixels.
+        first: (usize, usize),
+        /// Width and height of the second, pixels.
+        second: (usize, usize),
+    },
+    /// A frame of a sequence is not the size of the ones before it.
+    #[error("a frame of {}x{} in a sequence of {}x{}", .frame.0, .frame.1, .sequence.0, .sequence.1)]
+    SequenceSize {
+        /// Width and height of the frame, pixels.
+        frame: (usize, usize),
+        /// Width and height of the sequence, pixels.
+        sequence: (usize, usize),
+    },
+    /// A parameter outside its range: the field, then what it must be and what it was.
+    #[error("{field} {reason}")]
+    Parameter {
+        /// The parameter's name as in the params struct (`sigma`, `max_disparity`, ...).
+        field: String,
+        /// What it must be and what it was ("must be a positive number, got -1").
+        reason: String,
+    },
+}
+
+impl PerceptionError {
+    /// A parameter error: `field` and the rest of the sentence.
+    pub fn parameter(field: impl Into<String>, reason: impl Into<String>) -> PerceptionError {
+        PerceptionError::Parameter {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// Two sizes that differ, as (width, height).
+    pub fn size_mismatch(first: (usize, usize), second: (usize, usize)) -> PerceptionError {
+        PerceptionError::SizeMismatch { first, second }
+    }
+}
+
+/// For callers whose errors are messages (the command line): the error's text.
+impl From<PerceptionError> for String {
+    fn from(e: PerceptionError) -> String {
+        e.to_string()
+    }
+}
+
 /// Which perception feeds the navigator's obstacle layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ObstacleSources {

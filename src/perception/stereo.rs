@@ -16,6 +16,7 @@
 //! Accepted matches triangulate into 3-D points in the left optical frame (x right, y down, z
 //! forward) with a covariance propagated from the pixel and disparity uncertainty.
 
+use crate::perception::PerceptionError;
 use nalgebra::{Matrix3, Vector3};
 
 use super::corners::{Corner, CornerDetector};
@@ -77,42 +78,51 @@ impl Default for StereoParams {
 
 impl StereoParams {
     /// Check the parameters; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), PerceptionError> {
         let pos = |v: f32, name: &str| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name} must be a positive number, got {v}"))
+                Err(PerceptionError::parameter(
+                    name,
+                    format!("must be a positive number, got {v}"),
+                ))
             }
         };
         pos(self.max_disparity, "max_disparity")?;
         pos(self.dgl_limit, "dgl_limit")?;
         pos(self.support_radius, "support_radius")?;
         if !(self.epipolar_tolerance.is_finite() && self.epipolar_tolerance >= 0.0) {
-            return Err(format!(
-                "epipolar_tolerance must be 0 or more pixels, got {}",
-                self.epipolar_tolerance
+            return Err(PerceptionError::parameter(
+                "epipolar_tolerance",
+                format!("must be 0 or more pixels, got {}", self.epipolar_tolerance),
             ));
         }
         if !(self.min_disparity.is_finite() && self.min_disparity < self.max_disparity) {
-            return Err(format!(
-                "min_disparity ({}) must be below max_disparity ({})",
-                self.min_disparity, self.max_disparity
+            return Err(PerceptionError::parameter(
+                "min_disparity",
+                format!(
+                    "({}) must be below max_disparity ({})",
+                    self.min_disparity, self.max_disparity
+                ),
             ));
         }
         if !(-1.0..=1.0).contains(&self.min_ncc) {
-            return Err(format!("min_ncc must lie in [-1, 1], got {}", self.min_ncc));
+            return Err(PerceptionError::parameter(
+                "min_ncc",
+                format!("must lie in [-1, 1], got {}", self.min_ncc),
+            ));
         }
         if self.half_window == 0 || self.half_window > 32 {
-            return Err(format!(
-                "half_window must be 1..=32 pixels, got {}",
-                self.half_window
+            return Err(PerceptionError::parameter(
+                "half_window",
+                format!("must be 1..=32 pixels, got {}", self.half_window),
             ));
         }
         if !(0.0..=1.0).contains(&self.min_support_fraction) {
-            return Err(format!(
-                "min_support_fraction must lie in [0, 1], got {}",
-                self.min_support_fraction
+            return Err(PerceptionError::parameter(
+                "min_support_fraction",
+                format!("must lie in [0, 1], got {}", self.min_support_fraction),
             ));
         }
         Ok(())

@@ -916,8 +916,11 @@ impl Ctx<'_> {
             ..Default::default()
         };
         if let Err(e) = stereo.validate() {
-            let field = e.split(' ').next().unwrap_or("perception");
-            return Err(perr(&format!("perception.{field}"), e));
+            let field = match &e {
+                crate::perception::PerceptionError::Parameter { field, .. } => field.as_str(),
+                _ => "stereo",
+            };
+            return Err(perr(&format!("perception.{field}"), e.to_string()));
         }
         if !(ps.obstacle_range.is_finite() && ps.obstacle_range > 0.5 && ps.obstacle_range <= 50.0)
         {

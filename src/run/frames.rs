@@ -217,12 +217,12 @@ impl CameraJson {
 impl FramesIndex {
     /// Read and check `dir/frames.json`: every error names the file and, for a field, its place
     /// in the document (`frames[3]`, `camera.width`).
-    pub fn read(dir: &Path) -> Result<FramesIndex, String> {
+    pub fn read(dir: &Path) -> Result<FramesIndex, FileError> {
         let path = dir.join("frames.json");
         let text = std::fs::read_to_string(&path).map_err(|e| {
-            format!(
-                "{}: cannot read: {e} (a folder written by `agv render`)",
-                path.display()
+            FileError::new(
+                &path,
+                format!("cannot read: {e} (a folder written by `agv render`)"),
             )
         })?;
         let de = &mut serde_json::Deserializer::from_str(&text);
@@ -235,18 +235,13 @@ impl FramesIndex {
                 let text = e.to_string();
                 let suffix = format!(" at line {line} column {column}");
                 let msg = text.strip_suffix(&suffix).unwrap_or(&text);
-                if at == "." {
-                    format!("{}:{line}:{column}: {msg}", path.display())
-                } else {
-                    format!("{}:{line}:{column}: {at}: {msg}", path.display())
-                }
+                let err = FileError::new(&path, msg).at(Some((line, column)));
+                if at == "." { err } else { err.field(at) }
             } else {
-                format!("{}:{line}:{column}: not valid JSON: {e}", path.display())
+                FileError::new(&path, format!("not valid JSON: {e}")).at(Some((line, column)))
             }
         })?;
-        index
-            .check()
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+        index.check().map_err(|e| FileError::new(&path, e))?;
         Ok(index)
     }
 

@@ -5,6 +5,7 @@
 //! them after a few frames, and spawn new points on unclaimed corners to keep the count up, from a
 //! stereo match where the caller has one and from the viewing ray otherwise.
 
+use crate::perception::PerceptionError;
 use nalgebra::{Isometry3, Matrix3, Point3, SMatrix, SVector, Vector2, Vector3};
 
 use super::{Description, MatchParams, Pinhole, PointFilter, correspond};
@@ -93,7 +94,7 @@ impl Default for DroidParams {
 
 impl DroidParams {
     /// Why these parameters cannot work, if they cannot.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), PerceptionError> {
         let positive = [
             ("sigma_px", self.sigma_px),
             ("search_sigma_px", self.search_sigma_px),
@@ -106,22 +107,34 @@ impl DroidParams {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be a positive number, got {v}"));
+                return Err(PerceptionError::parameter(
+                    name,
+                    format!("must be a positive number, got {v}"),
+                ));
             }
         }
         if !(self.ray_rho.is_finite() && self.ray_rho >= 0.0) {
-            return Err(format!(
-                "ray_rho must be an inverse depth of 0 or more, got {}",
-                self.ray_rho
+            return Err(PerceptionError::parameter(
+                "ray_rho",
+                format!(
+                    "must be an inverse depth of 0 or more, got {}",
+                    self.ray_rho
+                ),
             ));
         }
         if self.max_points == 0 {
-            return Err("max_points must be at least 1".into());
+            return Err(PerceptionError::parameter(
+                "max_points",
+                "must be at least 1",
+            ));
         }
         if !(self.border.is_finite() && self.border >= 4.0) {
-            return Err(format!(
-                "border must be at least 4 pixels (a description's patch), got {}",
-                self.border
+            return Err(PerceptionError::parameter(
+                "border",
+                format!(
+                    "must be at least 4 pixels (a description's patch), got {}",
+                    self.border
+                ),
             ));
         }
         Ok(())
@@ -256,7 +269,7 @@ pub struct Droid {
 
 impl Droid {
     /// An empty point set for a camera `k`; fails if the parameters are inconsistent.
-    pub fn new(params: DroidParams, k: Pinhole) -> Result<Droid, String> {
+    pub fn new(params: DroidParams, k: Pinhole) -> Result<Droid, PerceptionError> {
         params.validate()?;
         Ok(Droid {
             params,

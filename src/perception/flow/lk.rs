@@ -1,5 +1,6 @@
 //! Pyramidal Lucas–Kanade: the full flow at corners (seed §6, the first step).
 
+use crate::perception::PerceptionError;
 use crate::perception::image::ImageF32;
 
 /// Parameters of the pyramidal Lucas–Kanade tracker (Bouguet's formulation, as OpenCV's
@@ -67,11 +68,11 @@ impl PyramidLk {
         frame0: &ImageF32,
         frame1: &ImageF32,
         points: &[(f32, f32)],
-    ) -> Result<Vec<Option<(f32, f32)>>, String> {
+    ) -> Result<Vec<Option<(f32, f32)>>, PerceptionError> {
         if (frame0.width, frame0.height) != (frame1.width, frame1.height) {
-            return Err(format!(
-                "the frames differ in size: {}x{} and {}x{}",
-                frame0.width, frame0.height, frame1.width, frame1.height
+            return Err(PerceptionError::size_mismatch(
+                (frame0.width, frame0.height),
+                (frame1.width, frame1.height),
             ));
         }
         let levels = self.params.levels;

@@ -29,6 +29,7 @@ pub use propagate::{
     method_by_name,
 };
 
+use super::PerceptionError;
 use super::corners::{Corner, CornerDetector};
 use super::edges::{Canny, CannyParams, Contour};
 use super::image::{Gaussian, GradientBuffers, ImageF32, gaussian_gradient};
@@ -106,7 +107,7 @@ impl NormalFlow {
         frame1: &ImageF32,
         sigma: f32,
         contours: &[Contour],
-    ) -> Result<Vec<Vec<f32>>, String> {
+    ) -> Result<Vec<Vec<f32>>, PerceptionError> {
         self.compute_coarse_to_fine(frame0, frame1, sigma, contours, None, None)
     }
 
@@ -131,11 +132,11 @@ impl NormalFlow {
         contours: &[Contour],
         pyramids: Option<[&[[ImageF32; 3]]; 2]>,
         prior: Option<&[PriorFlow]>,
-    ) -> Result<Vec<Vec<f32>>, String> {
+    ) -> Result<Vec<Vec<f32>>, PerceptionError> {
         if (frame0.width, frame0.height) != (frame1.width, frame1.height) {
-            return Err(format!(
-                "the frames differ in size: {}x{} and {}x{}",
-                frame0.width, frame0.height, frame1.width, frame1.height
+            return Err(PerceptionError::size_mismatch(
+                (frame0.width, frame0.height),
+                (frame1.width, frame1.height),
             ));
         }
         let sigma = sigma.max(0.3);
@@ -548,7 +549,11 @@ impl EdgeFlow {
     }
 
     /// The flow from `frame0` to `frame1` (same size).
-    pub fn compute(&mut self, frame0: &ImageF32, frame1: &ImageF32) -> Result<FlowField, String> {
+    pub fn compute(
+        &mut self,
+        frame0: &ImageF32,
+        frame1: &ImageF32,
+    ) -> Result<FlowField, PerceptionError> {
         // The trackers now hold these frames, not the sequence's.
         self.sequence = false;
         self.compute_with(frame0, frame1, None)
@@ -562,14 +567,14 @@ impl EdgeFlow {
         &mut self,
         frame: &ImageF32,
         corners: Option<Vec<Corner>>,
-    ) -> Result<Option<FlowField>, String> {
+    ) -> Result<Option<FlowField>, PerceptionError> {
         let out = match self.previous.take() {
             Some((f0, c0)) => {
                 if (f0.width, f0.height) != (frame.width, frame.height) {
-                    return Err(format!(
-                        "a frame of {}x{} in a sequence of {}x{}",
-                        frame.width, frame.height, f0.width, f0.height
-                    ));
+                    return Err(PerceptionError::SequenceSize {
+                        frame: (frame.width, frame.height),
+                        sequence: (f0.width, f0.height),
+                    });
                 }
                 self.lk.reuse_first = self.sequence;
                 self.normal.reuse_first = self.sequence;
@@ -608,11 +613,11 @@ impl EdgeFlow {
         frame0: &ImageF32,
         frame1: &ImageF32,
         corners0: Option<Vec<Corner>>,
-    ) -> Result<FlowField, String> {
+    ) -> Result<FlowField, PerceptionError> {
         if (frame0.width, frame0.height) != (frame1.width, frame1.height) {
-            return Err(format!(
-                "the frames differ in size: {}x{} and {}x{}",
-                frame0.width, frame0.height, frame1.width, frame1.height
+            return Err(PerceptionError::size_mismatch(
+                (frame0.width, frame0.height),
+                (frame1.width, frame1.height),
             ));
         }
         let mut clock = Clock::start();
