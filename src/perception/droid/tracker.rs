@@ -348,6 +348,71 @@ impl Droid {
         cam
     }
 
+    /// Step 7, spawning: new points on the strongest corners of `described` that no point
+    /// claimed (`taken`) and that lie `spawn_spacing` from every point held, up to
+    /// `max_points`; from a stereo match within `stereo_within` where there is one, else from
+    /// the viewing ray.
+    fn spawn(
+        &mut self,
+        described: &[(Corner, Option<Description>)],
+        taken: &[bool],
+        stereo: &[StereoSeed],
+        world_from_camera: &Isometry3<f64>,
+        stats: &mut DroidStats,
+    ) {
+        let p = &self.params;
+        let spacing2 = p.spawn_spacing * p.spawn_spacing;
+        for (k, (c, d)) in described.iter().enumerate() {
+            if self.tracks.len() >= p.max_points {
+                break;
+            }
+            let Some(d) = d else { continue };
+            if taken[k] {
+                continue;
+            }
+            let px = [c.x as f64, c.y as f64];
+            let near = |q: [f64; 2]| (q[0] - px[0]).powi(2) + (q[1] - px[1]).powi(2) < spacing2;
+            if self.tracks.iter().any(|t| near(t.px)) {
+                continue;
+            }
+            let seed = stereo.iter().find(|s| {
+                (s.px[0] - px[0]).powi(2) + (s.px[1] - px[1]).powi(2)
+                    <= p.stereo_within * p.stereo_within
+            });
+            let filter = match seed {
+                Some(s) if s.z > 0.0 && s.sigma_z > 0.0 => PointFilter::from_stereo(
+                    &self.k,
+                    *world_from_camera,
+                    px,
+                    p.sigma_px,
+                    s.z,
+                    s.sigma_z,
+                ),
+                _ => PointFilter::from_ray(
+                    &self.k,
+                    *world_from_camera,
+                    px,
+                    p.sigma_px,
+                    p.ray_rho,
+                    p.ray_sigma_rho,
+                ),
+            };
+            let mut filter = filter;
+            filter.anchor_sigma = p.anchor_sigma;
+            stats.spawned += 1;
+            stats.spawned_stereo += usize::from(seed.is_some());
+            self.tracks.push(Track::new(
+                self.next_id,
+                filter,
+                d.clone(),
+                px,
+                seed.is_some(),
+                self.frames,
+            ));
+            self.next_id += 1;
+        }
+    }
+
     /// One frame: `img` with its `corners` (best first), seen from `world_from_camera` (the
     /// robot's estimate), and any stereo matches of it for starting new points.
     pub fn step(
@@ -476,56 +541,7 @@ impl Droid {
         });
         stats.dropped = before - self.tracks.len();
         // Spawning: the strongest unclaimed corners, away from every point held.
-        let spacing2 = p.spawn_spacing * p.spawn_spacing;
-        for (k, (c, d)) in described.iter().enumerate() {
-            if self.tracks.len() >= p.max_points {
-                break;
-            }
-            let Some(d) = d else { continue };
-            if taken[k] {
-                continue;
-            }
-            let px = [c.x as f64, c.y as f64];
-            let near = |q: [f64; 2]| (q[0] - px[0]).powi(2) + (q[1] - px[1]).powi(2) < spacing2;
-            if self.tracks.iter().any(|t| near(t.px)) {
-                continue;
-            }
-            let seed = stereo.iter().find(|s| {
-                (s.px[0] - px[0]).powi(2) + (s.px[1] - px[1]).powi(2)
-                    <= p.stereo_within * p.stereo_within
-            });
-            let filter = match seed {
-                Some(s) if s.z > 0.0 && s.sigma_z > 0.0 => PointFilter::from_stereo(
-                    &self.k,
-                    *world_from_camera,
-                    px,
-                    p.sigma_px,
-                    s.z,
-                    s.sigma_z,
-                ),
-                _ => PointFilter::from_ray(
-                    &self.k,
-                    *world_from_camera,
-                    px,
-                    p.sigma_px,
-                    p.ray_rho,
-                    p.ray_sigma_rho,
-                ),
-            };
-            let mut filter = filter;
-            filter.anchor_sigma = p.anchor_sigma;
-            stats.spawned += 1;
-            stats.spawned_stereo += usize::from(seed.is_some());
-            self.tracks.push(Track::new(
-                self.next_id,
-                filter,
-                d.clone(),
-                px,
-                seed.is_some(),
-                self.frames,
-            ));
-            self.next_id += 1;
-        }
+        self.spawn(&described, &taken, stereo, world_from_camera, &mut stats);
         stats.points = self.tracks.len();
         stats.visible = self.tracks.iter().filter(|t| t.visible).count();
         self.frames += 1;
