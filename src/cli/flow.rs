@@ -63,7 +63,7 @@ impl FlowArgs {
         let [f0, f1] = load_pair(paths, "the two frames must be of one size")?;
         let mut ef = EdgeFlow::new(FlowParams::default(), det, propagation);
         let mut ms = Vec::with_capacity(repeat);
-        let mut stages: Vec<[f64; 5]> = Vec::with_capacity(repeat);
+        let mut stages: Vec<flow::FlowStepTimes> = Vec::with_capacity(repeat);
         let mut field = Default::default();
         for _ in 0..repeat {
             let t = std::time::Instant::now();
@@ -107,7 +107,7 @@ impl FlowArgs {
             field.max_iterations
         );
         if repeat > 1 {
-            let stage = |k: usize| median(stages.iter().map(|s| s[k]).collect());
+            let stage = |k: usize| median(stages.iter().map(|s| s.named()[k].1).collect());
             println!(
                 "median {:.3} ms over {repeat} runs (edge flow, {}): edges {:.3}, normal flow {:.3}, corners {:.3}, tracking {} corners {:.3}, propagation {:.3}",
                 median(ms),

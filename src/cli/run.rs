@@ -242,22 +242,22 @@ fn print_report(r: &RunReport) {
         };
         println!(
             "stages     {stereo} {:.1} ms a pair (at most {:.1}), flow {:.1} ms a frame (at most {:.1}), droid {:.1} (at most {:.1}): {:.0} %, {:.0} % and {:.0} % of the {:.1} ms a frame has at 3x real time",
-            v.stereo_ms[0],
-            v.stereo_ms[1],
-            v.flow_ms[0],
-            v.flow_ms[1],
-            v.droid_ms[0],
-            v.droid_ms[1],
-            100.0 * v.stereo_ms[0] / budget,
-            100.0 * v.flow_ms[0] / budget,
-            100.0 * v.droid_ms[0] / budget,
+            v.stereo_ms.mean,
+            v.stereo_ms.max,
+            v.flow_ms.mean,
+            v.flow_ms.max,
+            v.droid_ms.mean,
+            v.droid_ms.max,
+            100.0 * v.stereo_ms.mean / budget,
+            100.0 * v.flow_ms.mean / budget,
+            100.0 * v.droid_ms.mean / budget,
             budget
         );
         if v.flow_frames > 0 {
             let s = v.flow_steps_ms;
             println!(
                 "flow steps edges {:.1} ms, normal flow {:.1}, corners {:.1}, tracking {:.1}, propagation {:.1}",
-                s[0], s[1], s[2], s[3], s[4]
+                s.edges_ms, s.normal_ms, s.corners_ms, s.tracking_ms, s.propagation_ms
             );
         }
     } else {

@@ -154,15 +154,14 @@ pub struct VisionSummary {
     /// A digest of every flow vector of the run (FNV-1a over their bits), for determinism.
     pub flow_digest: u64,
     /// Wall milliseconds per frame of the stereo stage (corners of both images, matching,
-    /// triangulation) and of the flow stage, mean and largest: figures, not results.
-    pub stereo_ms: [f64; 2],
-    /// Wall milliseconds per frame of the flow stage, mean and largest.
-    pub flow_ms: [f64; 2],
+    /// triangulation): figures, not results.
+    pub stereo_ms: StageFigure,
+    /// Wall milliseconds per frame of the flow stage.
+    pub flow_ms: StageFigure,
     /// Stereo pairs a second.
     pub camera_hz: f64,
-    /// Mean wall milliseconds of the flow's steps: edges, normal flow, corners, tracking,
-    /// propagation.
-    pub flow_steps_ms: [f64; 5],
+    /// Mean wall milliseconds of the flow's steps.
+    pub flow_steps_ms: crate::perception::flow::FlowStepTimes,
     /// The obstacle sources ("stereo", "droid" or "both").
     pub sources: String,
     /// Frames DROID ran on (localised), and per frame the mean points held, visible, matched
@@ -189,8 +188,24 @@ pub struct VisionSummary {
     pub droid_innovation: f64,
     /// A digest of every DROID point's state and covariance over the run, for determinism.
     pub droid_digest: u64,
-    /// Wall milliseconds per frame of the DROID stage (with the surface), mean and largest.
-    pub droid_ms: [f64; 2],
+    /// Wall milliseconds per frame of the DROID stage (with the surface).
+    pub droid_ms: StageFigure,
+}
+
+/// A stage's wall time per frame over a run: figures, not results.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageFigure {
+    /// Mean milliseconds (a sum until the run ends).
+    pub mean: f64,
+    /// Largest milliseconds.
+    pub max: f64,
+}
+
+impl StageFigure {
+    fn add(&mut self, ms: f64) {
+        self.mean += ms;
+        self.max = self.max.max(ms);
+    }
 }
 
 /// The navigation software the loop drives: the real [`Stack`], or a test double wrapped round
@@ -754,16 +769,12 @@ impl VisionTally {
         vision.mean_corners += v.frame.left_corners.len() as f64;
         vision.mean_matches += v.frame.matches.len() as f64;
         let ms = v.times;
-        vision.stereo_ms[0] += ms.stereo_ms;
-        vision.stereo_ms[1] = vision.stereo_ms[1].max(ms.stereo_ms);
+        vision.stereo_ms.add(ms.stereo_ms);
         if let Some(f) = &v.flow {
             vision.flow_frames += 1;
-            vision.flow_ms[0] += ms.flow_ms;
-            vision.flow_ms[1] = vision.flow_ms[1].max(ms.flow_ms);
+            vision.flow_ms.add(ms.flow_ms);
             vision.mean_flow_corners += f.corners.len() as f64;
-            for (a, b) in vision.flow_steps_ms.iter_mut().zip(ms.flow_steps_ms) {
-                *a += b;
-            }
+            vision.flow_steps_ms = vision.flow_steps_ms.add(&ms.flow_steps);
             let h = &mut vision.flow_digest;
             for c in &f.corners {
                 digest(h, [c.u.to_bits() as u64, c.v.to_bits() as u64], 4);
@@ -776,8 +787,7 @@ impl VisionTally {
         }
         if let Some(d) = &v.droid {
             vision.droid_frames += 1;
-            vision.droid_ms[0] += ms.droid_ms;
-            vision.droid_ms[1] = vision.droid_ms[1].max(ms.droid_ms);
+            vision.droid_ms.add(ms.droid_ms);
             let st = &d.stats;
             vision.droid_points += st.points as f64;
             vision.droid_visible += st.visible as f64;
@@ -805,17 +815,15 @@ impl VisionTally {
         if vision.frames > 0 {
             vision.mean_corners /= vision.frames as f64;
             vision.mean_matches /= vision.frames as f64;
-            vision.stereo_ms[0] /= vision.frames as f64;
+            vision.stereo_ms.mean /= vision.frames as f64;
         }
         if vision.flow_frames > 0 {
             let n = vision.flow_frames as f64;
             vision.mean_flow_corners /= n;
             vision.mean_flow_edgels = self.reached.1 as f64 / n;
             vision.flow_reached = self.reached.0 as f64 / self.reached.1.max(1) as f64;
-            vision.flow_ms[0] /= n;
-            for a in &mut vision.flow_steps_ms {
-                *a /= n;
-            }
+            vision.flow_ms.mean /= n;
+            vision.flow_steps_ms = vision.flow_steps_ms.scale(1.0 / n);
         }
         if vision.droid_frames > 0 {
             let n = vision.droid_frames as f64;
@@ -832,7 +840,7 @@ impl VisionTally {
             ] {
                 *a /= n;
             }
-            vision.droid_ms[0] /= n;
+            vision.droid_ms.mean /= n;
         }
         vision.obstacle_cells = final_cells.len();
         vision.final_cells = final_cells;

@@ -12,7 +12,7 @@ use crate::perception::ObstacleSources;
 use crate::perception::droid::{
     Droid, DroidParams, DroidStats, Pinhole, StereoSeed, Surface, SurfaceParams, Track,
 };
-use crate::perception::flow::{EdgeFlow, FlowField, FlowParams};
+use crate::perception::flow::{EdgeFlow, FlowField, FlowParams, FlowStepTimes};
 use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame};
 use crate::robot::RobotModel;
 
@@ -26,8 +26,8 @@ pub struct StageTimes {
     pub flow_ms: f64,
     /// DROID with its surface.
     pub droid_ms: f64,
-    /// The flow's own steps: edges, normal flow, corners, tracking, propagation.
-    pub flow_steps_ms: [f64; 5],
+    /// The flow's own steps.
+    pub flow_steps: FlowStepTimes,
 }
 
 /// What a frame gives the map: points in the world seen from the left camera, to be folded in
@@ -252,12 +252,15 @@ impl Vision {
             }
             None => None,
         };
-        let flow_steps_ms = self.flow.as_ref().map_or([0.0; 5], |f| f.stage_ms);
+        let flow_steps = self
+            .flow
+            .as_ref()
+            .map_or_else(FlowStepTimes::default, |f| f.stage_ms);
         let times = StageTimes {
             stereo_ms: (t1 - t0).as_secs_f64() * 1e3,
             flow_ms: (t2 - t1).as_secs_f64() * 1e3,
             droid_ms: t2.elapsed().as_secs_f64() * 1e3,
-            flow_steps_ms,
+            flow_steps,
         };
         self.frames += 1;
         let evidence = localised.then_some(Evidence {

@@ -35,6 +35,56 @@ use super::edges::{Canny, CannyParams, Contour};
 use super::image::{Gaussian, GradientBuffers, ImageF32, gaussian_gradient};
 use stretches::{Stretch, on_contours, stretches};
 
+/// Wall milliseconds of the edge flow's steps for one frame: figures, not results.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FlowStepTimes {
+    /// Canny edges and contours of frame 0.
+    pub edges_ms: f64,
+    /// The normal flow along the contours.
+    pub normal_ms: f64,
+    /// Corners of frame 0 (zero when the caller gives them).
+    pub corners_ms: f64,
+    /// Lucas–Kanade tracking of the corners.
+    pub tracking_ms: f64,
+    /// Propagation of the corners' flow along the contours.
+    pub propagation_ms: f64,
+}
+
+impl FlowStepTimes {
+    /// Each step with its name, in the order they run.
+    pub fn named(&self) -> [(&'static str, f64); 5] {
+        [
+            ("edges", self.edges_ms),
+            ("normal flow", self.normal_ms),
+            ("corners", self.corners_ms),
+            ("tracking", self.tracking_ms),
+            ("propagation", self.propagation_ms),
+        ]
+    }
+
+    /// The sum of `self` and `other`, step by step.
+    pub fn add(&self, other: &FlowStepTimes) -> FlowStepTimes {
+        FlowStepTimes {
+            edges_ms: self.edges_ms + other.edges_ms,
+            normal_ms: self.normal_ms + other.normal_ms,
+            corners_ms: self.corners_ms + other.corners_ms,
+            tracking_ms: self.tracking_ms + other.tracking_ms,
+            propagation_ms: self.propagation_ms + other.propagation_ms,
+        }
+    }
+
+    /// Every step's time times `k`.
+    pub fn scale(&self, k: f64) -> FlowStepTimes {
+        FlowStepTimes {
+            edges_ms: self.edges_ms * k,
+            normal_ms: self.normal_ms * k,
+            corners_ms: self.corners_ms * k,
+            tracking_ms: self.tracking_ms * k,
+            propagation_ms: self.propagation_ms * k,
+        }
+    }
+}
+
 /// Per edgel of a contour, a flow to start measuring from (None where there is none).
 pub type PriorFlow = Vec<Option<(f32, f32)>>;
 
@@ -506,9 +556,9 @@ pub struct EdgeFlow {
     lk: PyramidLk,
     detector: Box<dyn CornerDetector>,
     method: Box<dyn Propagation>,
-    /// Milliseconds of the last call's stages: edges, normal flow, corners, tracking,
-    /// propagation (for the figures `agv flow --repeat` prints; not part of the result).
-    pub stage_ms: [f64; 5],
+    /// Milliseconds of the last call's steps (for the figures `agv flow --repeat` and the run
+    /// summary print; not part of the result).
+    pub stage_ms: FlowStepTimes,
     /// The last frame pushed and its corners, if given; a spare buffer for the next.
     previous: Option<(ImageF32, Option<Vec<Corner>>)>,
     spare: Option<ImageF32>,
@@ -531,7 +581,7 @@ impl EdgeFlow {
             detector,
             method,
             params,
-            stage_ms: [0.0; 5],
+            stage_ms: FlowStepTimes::default(),
             previous: None,
             spare: None,
             sequence: false,
@@ -622,12 +672,12 @@ impl EdgeFlow {
         }
         let mut clock = Clock::start();
         let contours = self.canny.contours(frame0);
-        self.stage_ms[0] = clock.lap();
+        self.stage_ms.edges_ms = clock.lap();
         let detected = match corners0 {
             Some(c) => c,
             None => self.detector.detect(frame0),
         };
-        self.stage_ms[2] = clock.lap();
+        self.stage_ms.corners_ms = clock.lap();
         let on = on_contours(&contours, &detected, self.params.on_contour);
         // Track the corners that lie on some contour.
         let mut on_some = vec![false; detected.len()];
@@ -642,7 +692,7 @@ impl EdgeFlow {
         let tracked = self.lk.track(frame0, frame1, &pts)?;
         // Frame 1's gradients: for the normal flow's coarse-to-fine steps, and the next frame.
         self.lk.complete();
-        self.stage_ms[3] = clock.lap();
+        self.stage_ms.tracking_ms = clock.lap();
         let mut flow_of = vec![None; detected.len()];
         let mut corners = Vec::new();
         for ((&k, p), t) in keep.iter().zip(&pts).zip(&tracked) {
@@ -687,7 +737,7 @@ impl EdgeFlow {
             }
             None => Vec::new(),
         };
-        self.stage_ms[1] = clock.lap();
+        self.stage_ms.normal_ms = clock.lap();
         let mut field = FlowField {
             detected: detected.len(),
             lost: pts.len() - corners.len(),
@@ -755,7 +805,7 @@ impl EdgeFlow {
                 }
             }
         }
-        self.stage_ms[4] = clock.lap();
+        self.stage_ms.propagation_ms = clock.lap();
         field.contours = contours;
         Ok(field)
     }
