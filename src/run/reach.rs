@@ -151,12 +151,17 @@ impl TrueOccupancy {
         }
     }
 
-    /// Exact distance from a floor point to the nearest solid (the floor's edge counts as one).
-    pub fn distance(&self, p: [f64; 2]) -> f64 {
-        let edge = (p[0] - self.floor_min[0])
+    /// Distance from a floor point to the floor's edge (negative outside).
+    fn edge_distance(&self, p: [f64; 2]) -> f64 {
+        (p[0] - self.floor_min[0])
             .min(self.floor_max[0] - p[0])
             .min(p[1] - self.floor_min[1])
-            .min(self.floor_max[1] - p[1]);
+            .min(self.floor_max[1] - p[1])
+    }
+
+    /// Exact distance from a floor point to the nearest solid (the floor's edge counts as one).
+    pub fn distance(&self, p: [f64; 2]) -> f64 {
+        let edge = self.edge_distance(p);
         self.rects
             .iter()
             .map(|r| r.distance(p))
@@ -165,10 +170,7 @@ impl TrueOccupancy {
 
     /// Is the point farther than `d` from every solid and from the floor's edge?
     fn clear_of(&self, p: [f64; 2], d: f64) -> bool {
-        let edge = (p[0] - self.floor_min[0])
-            .min(self.floor_max[0] - p[0])
-            .min(p[1] - self.floor_min[1])
-            .min(self.floor_max[1] - p[1]);
+        let edge = self.edge_distance(p);
         if edge <= d {
             return false;
         }
@@ -474,10 +476,7 @@ impl TrueOccupancy {
             return 0.0;
         }
         let node = self.field[iy * self.nx + ix] as f64;
-        let edge = (p[0] - self.floor_min[0])
-            .min(self.floor_max[0] - p[0])
-            .min(p[1] - self.floor_min[1])
-            .min(self.floor_max[1] - p[1]);
+        let edge = self.edge_distance(p);
         if node >= FIELD_CAP - 1e-6 {
             return edge.min(FIELD_CAP);
         }

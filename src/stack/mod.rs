@@ -144,12 +144,12 @@ impl Stack {
             }
         }
         let integrated = self.integrate_due(obs.time);
-        if let (Some(v), Some((_, i))) = (vision.as_mut(), integrated.last())
-            && integrated.last().is_some_and(|(s, _)| *s == v.step)
+        // With no latency, this frame's own evidence reached the map this tick.
+        if let (Some(v), Some((step, i))) = (vision.as_mut(), integrated.last())
+            && *step == v.step
         {
             v.integration = Some(*i);
         }
-        let changed = integrated.iter().any(|(_, i)| i.marked + i.cleared > 0);
         let (left, right) = self
             .nav
             .tick(&self.ekf.pose(), self.localised, obs.time, dt);
@@ -163,7 +163,7 @@ impl Stack {
             new_plan: self.nav.replanned.then(|| self.nav.path.clone()),
             plans: self.nav.plans,
             vision,
-            obstacle_cells: (changed || !integrated.is_empty())
+            obstacle_cells: (!integrated.is_empty())
                 .then(|| self.nav.map.obstacles.cells(&self.nav.map.spec)),
             integrated,
             bearings_used: self.ekf.accepted,
