@@ -37,6 +37,10 @@ enum Command {
     /// flow at corners on them (pyramidal Lucas–Kanade), the normal flow along them, and the
     /// corners' flow propagated along each contour.
     Flow(cli::flow::FlowArgs),
+    /// Time to contact (seed §7) from the optic flow of two frames of a camera approaching a
+    /// surface: divergence, curl and deformation of the dominant surface, of coplanar groups of
+    /// corners and of closed contours; τ = 2 / divergence for a frontal approach.
+    Ttc(cli::ttc::TtcArgs),
     /// DROID (seed §4) on a folder written by `agv render`: every frame's left image with the
     /// camera pose the robot estimated (`world_from_left_estimated` in frames.json), corners
     /// tracked by a Kalman filter per point; prints the points at the end and, where the folder
@@ -70,6 +74,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
         Command::Corners(args) => args.run(),
         Command::Stereo(args) => args.run(),
         Command::Flow(args) => args.run(),
+        Command::Ttc(args) => args.run(),
         Command::Droid(args) => args.run(),
         Command::Track(args) => args.run(),
         Command::Check(args) => args.run(),

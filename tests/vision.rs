@@ -599,7 +599,7 @@ fn edge_flow_follows_the_true_motion_of_a_driving_robot() {
                         continue;
                     };
                     let err = (f.u - t[0]).hypot(f.v - t[1]);
-                    if f.anchored {
+                    if f.anchored() {
                         eerr.push(err);
                     } else {
                         free_err.push(err);

@@ -24,9 +24,13 @@ pub struct FlowArgs {
     /// Corners detected in FRAME0 (those on a contour are tracked).
     #[arg(long, default_value_t = 500)]
     max: usize,
-    /// Write {"corners": [[x, y, u, v], ...], "edges": [[x, y, u, v, nx, ny, normal], ...]}
-    /// here: (u, v) the displacement from FRAME0 to FRAME1, pixels; (nx, ny) the unit
-    /// gradient; `normal` the measured normal component (null where too weak).
+    /// Write {"corners": [[x, y, u, v], ...], "edges": [[x, y, u, v, nx, ny, normal, source],
+    /// ...]} here: (u, v) the displacement from FRAME0 to FRAME1, pixels (null where the edgel
+    /// has no estimate); (nx, ny) the unit gradient; `normal` the measured normal component
+    /// (null where it could not be measured); `source` where (u, v) comes from: "contour"
+    /// (propagated from a corner along the contour), "neighbours" (the normal flow with the
+    /// nearest corners' tangential component), "normal-only" (no corner reaches it: the
+    /// tangential component is the smoothest guess), "none" (no estimate).
     #[arg(long, value_name = "FILE.json")]
     json: Option<PathBuf>,
     /// Compute this many times and print the median milliseconds of the flow computation
@@ -79,7 +83,8 @@ impl FlowArgs {
             .flat_map(|(c, fl)| {
                 c.edgels.iter().zip(fl).map(|(e, f)| {
                     let normal = f.normal.is_finite().then_some(f.normal);
-                    serde_json::json!([e.x, e.y, f.u, f.v, e.nx, e.ny, normal])
+                    let (u, v) = f.flow().unzip();
+                    serde_json::json!([e.x, e.y, u, v, e.nx, e.ny, normal, f.source.name()])
                 })
             })
             .collect();
@@ -170,7 +175,9 @@ fn draw_flow(
             put(e.x, e.y, [80, 140, 255]);
         }
         for (e, f) in c.edgels.iter().zip(fl).step_by(4) {
-            line(&mut put, e.x, e.y, f.u * scale, f.v * scale, [60, 230, 60]);
+            if let Some((u, v)) = f.flow() {
+                line(&mut put, e.x, e.y, u * scale, v * scale, [60, 230, 60]);
+            }
         }
     }
     for c in &field.corners {

@@ -15,6 +15,7 @@ pub mod run;
 pub mod scenarios;
 pub mod stereo;
 pub mod track;
+pub mod ttc;
 
 /// `--seed`: the seed of a simulated run (`agv run`, `agv render`).
 #[derive(clap::Args)]

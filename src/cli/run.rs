@@ -260,6 +260,18 @@ fn print_report(r: &RunReport) {
                 s.edges_ms, s.normal_ms, s.corners_ms, s.tracking_ms, s.propagation_ms
             );
         }
+        if v.ttc_frames > 0 {
+            println!(
+                "ttc        {} frames: {:.1} coplanar groups and closed contours a frame, {:.1} ms a frame (at most {:.1}) on top of the flow; a surface approaching in the corridor on {} frames; reflex fired {} time(s), braking or holding for {:.1} s",
+                v.ttc_frames,
+                v.mean_ttc_regions,
+                v.ttc_ms.mean,
+                v.ttc_ms.max,
+                v.sighting_frames,
+                v.reflex_fired,
+                v.reflex_ticks as f64 / v.control_hz
+            );
+        }
     } else {
         println!("vision     off (--blind): the factory map only");
     }

@@ -53,6 +53,8 @@ pub struct Follower {
     pub v: f64,
     /// Last commanded yaw rate, rad/s.
     pub w: f64,
+    /// The most forward speed allowed this tick (the time-to-contact reflex's), m/s.
+    pub speed_cap: Option<f64>,
     closest: usize,
 }
 
@@ -63,6 +65,7 @@ impl Follower {
             params,
             v: 0.0,
             w: 0.0,
+            speed_cap: None,
             closest: 0,
         }
     }
@@ -70,6 +73,11 @@ impl Follower {
     /// A new path: restart the search for the closest point.
     pub fn reset_path(&mut self) {
         self.closest = 0;
+    }
+
+    /// The index of the path point nearest the robot, where following has got to.
+    pub fn closest(&self) -> usize {
+        self.closest
     }
 
     /// Distance from the robot to the path near where it is being followed.
@@ -150,6 +158,9 @@ impl Follower {
                 .sqrt()
                 .max(p.min_approach_speed),
         );
+        if let Some(cap) = self.speed_cap {
+            v = v.min(cap.max(0.0));
+        }
         let mut w = v * curvature;
         if w.abs() > l.max_yaw_rate {
             v *= l.max_yaw_rate / w.abs();

@@ -5,10 +5,12 @@
 pub mod costmap;
 pub mod follow;
 pub mod planner;
+pub mod reflex;
 
 use costmap::{Costmap, Inflation};
 use follow::{Follower, FollowerParams};
 use planner::{PlanError, Planner};
+use reflex::{Reflex, Sighting};
 
 use crate::math::Pose2;
 use crate::robot::RobotModel;
@@ -80,7 +82,20 @@ pub struct Navigator {
     wheel_radius: f64,
     track: f64,
     max_wheel_speed: f64,
+    /// The time-to-contact reflex: a speed cap that bypasses the map and the planner.
+    pub reflex: Reflex,
+    /// Distance driven along the heading (signed), from the pose estimate, metres.
+    pub odometer: f64,
+    /// Forward speed from the odometer, m/s.
+    pub speed: f64,
+    last_pose: Option<Pose2>,
+    /// The footprint's front (metres ahead of the robot origin) and half width.
+    front: f64,
+    half_width: f64,
 }
+
+/// How far along the path the reflex's corridor reaches, metres.
+const REFLEX_REACH: f64 = 6.0;
 
 impl Navigator {
     /// A navigator for the factory map, the robot's footprint and limits, and the mission.
@@ -106,7 +121,75 @@ impl Navigator {
             wheel_radius: robot.wheel_radius(),
             track: robot.track(),
             max_wheel_speed: robot.drive.max_wheel_speed,
+            reflex: Reflex::new(robot.reflex.clone(), robot.control.max_accel),
+            odometer: 0.0,
+            speed: 0.0,
+            last_pose: None,
+            front: robot.footprint().1,
+            half_width: robot.footprint().2,
         }
+    }
+
+    /// Take sightings of the time-to-contact reflex (a frame's, once its latency has passed):
+    /// those in the swept corridor of the path ahead (the footprint's half width plus the
+    /// reflex's margin either side of it, up to the path's end), each placed at its distance
+    /// along the path.
+    pub fn observe_contact(&mut self, time: f64, sightings: &[Sighting]) {
+        let Some(pose) = self.last_pose else {
+            return;
+        };
+        let on_path: Vec<Sighting> = sightings
+            .iter()
+            .filter_map(|s| {
+                let along = self.along_path(&pose, s.at)?;
+                let ahead = (along - self.front).max(0.0);
+                // Measured from where the robot is now (the surface is where it was seen).
+                Some(Sighting {
+                    ahead,
+                    odometer: self.odometer,
+                    tau_s: if s.moving {
+                        s.tau_s
+                    } else {
+                        ahead / self.speed.max(1e-3)
+                    },
+                    ..*s
+                })
+            })
+            .collect();
+        self.reflex
+            .observe(time, (self.odometer, self.speed, pose.yaw), &on_path);
+    }
+
+    /// The distance along the path ahead from the robot to the point nearest `p`, where `p` lies
+    /// within the corridor's half width of it; None off the corridor or with no path.
+    fn along_path(&self, pose: &Pose2, p: [f64; 2]) -> Option<f64> {
+        let half = self.half_width + self.reflex.params.corridor_margin;
+        let path = &self.path;
+        let start = self.follower.closest().min(path.len().saturating_sub(1));
+        let mut s = 0.0;
+        let mut prev = [pose.x, pose.y];
+        let mut best: Option<(f64, f64)> = None;
+        for q in path.iter().skip(start) {
+            // Each segment from the last point: its nearest point to p.
+            let (dx, dy) = (q[0] - prev[0], q[1] - prev[1]);
+            let len2 = dx * dx + dy * dy;
+            let t = if len2 > 1e-12 {
+                (((p[0] - prev[0]) * dx + (p[1] - prev[1]) * dy) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let (cx, cy) = (prev[0] + t * dx, prev[1] + t * dy);
+            let d = (p[0] - cx).hypot(p[1] - cy);
+            if d <= half && best.is_none_or(|b| d < b.0) {
+                best = Some((d, s + t * len2.sqrt()));
+            }
+            s += len2.sqrt();
+            prev = *q;
+            if s > REFLEX_REACH {
+                break;
+            }
+        }
+        best.map(|b| b.1)
     }
 
     fn plan(&mut self, pose: &Pose2) -> Result<(), PlanError> {
@@ -144,6 +227,14 @@ impl Navigator {
     /// One control tick: returns wheel speeds (left, right), rad/s.
     pub fn tick(&mut self, pose: &Pose2, localised: bool, time: f64, dt: f64) -> (f64, f64) {
         self.replanned = false;
+        if let Some(last) = self.last_pose {
+            let (c, s) = (last.yaw.cos(), last.yaw.sin());
+            let ds = (pose.x - last.x) * c + (pose.y - last.y) * s;
+            self.odometer += ds;
+            self.speed = ds / dt.max(1e-6);
+        }
+        self.last_pose = Some(*pose);
+        self.follower.speed_cap = self.reflex.cap(time, (self.odometer, self.speed, pose.yaw));
         let (v, w) = self.body_command(pose, localised, time, dt);
         let half = 0.5 * self.track;
         let mut wl = (v - w * half) / self.wheel_radius;
@@ -177,6 +268,15 @@ impl Navigator {
                     "perceived obstacles block every path to the goal (waited {BLOCKED_PATIENCE:.0} s)"
                 ));
             }
+            return self.follower.stop(dt);
+        }
+        if let Some(since) = self.reflex.holding_since()
+            && time - since >= self.reflex.params.patience_s
+        {
+            self.status = NavStatus::Unreachable(format!(
+                "the time-to-contact reflex held the robot for {:.0} s short of a surface ahead that the map does not show",
+                self.reflex.params.patience_s
+            ));
             return self.follower.stop(dt);
         }
         self.status = NavStatus::Driving;

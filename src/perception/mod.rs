@@ -16,6 +16,7 @@ pub mod flow;
 pub mod image;
 pub mod simd;
 pub mod stereo;
+pub mod ttc;
 
 /// Why a perception call could not run: its inputs or its parameters, never the scene (a scene
 /// with nothing to see gives empty results, not an error).
@@ -79,7 +80,7 @@ pub struct ObstacleSources {
 }
 
 /// The names [`ObstacleSources::by_name`] takes.
-pub const OBSTACLE_SOURCES: [&str; 3] = ["stereo", "droid", "both"];
+pub const OBSTACLE_SOURCES: [&str; 4] = ["stereo", "droid", "both", "none"];
 
 impl std::str::FromStr for ObstacleSources {
     type Err = String;
@@ -111,6 +112,12 @@ impl ObstacleSources {
                 stereo: true,
                 droid: true,
             }),
+            // No vision into the obstacle layer: the time-to-contact reflex alone keeps the
+            // robot off what the map does not show.
+            "none" => Some(ObstacleSources {
+                stereo: false,
+                droid: false,
+            }),
             _ => None,
         }
     }
@@ -120,7 +127,8 @@ impl ObstacleSources {
         match (self.stereo, self.droid) {
             (true, false) => "stereo",
             (false, true) => "droid",
-            _ => "both",
+            (true, true) => "both",
+            (false, false) => "none",
         }
     }
 

@@ -659,18 +659,23 @@ impl Recorder {
                 c.edgels
                     .iter()
                     .zip(f)
-                    .map(|(e, m)| [e.x + m.u + 0.5, e.y + m.v + 0.5])
+                    .map(|(e, m)| {
+                        let (u, v) = m.flow().unwrap_or((0.0, 0.0));
+                        [e.x + u + 0.5, e.y + v + 0.5]
+                    })
                     .collect(),
             );
-            let reached = f.iter().any(|m| m.anchored);
+            let reached = f.iter().any(|m| m.anchored());
             strip_colours.push(if reached {
                 [80u8, 150, 255, 255]
             } else {
                 [150, 150, 150, 255]
             });
             for (e, m) in c.edgels.iter().zip(f).step_by(4) {
-                o.push([e.x + 0.5, e.y + 0.5]);
-                d.push([m.u, m.v]);
+                if let Some((u, v)) = m.flow() {
+                    o.push([e.x + 0.5, e.y + 0.5]);
+                    d.push([u, v]);
+                }
                 if m.normal.is_finite() {
                     no.push([e.x + 0.5, e.y + 0.5]);
                     nd.push([m.normal * e.nx, m.normal * e.ny]);

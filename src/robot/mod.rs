@@ -171,6 +171,8 @@ pub struct RobotModel {
     pub cameras: StereoRig,
     /// What the vision stack runs on the images.
     pub perception: Perception,
+    /// The time-to-contact reflex's thresholds.
+    pub reflex: crate::nav::reflex::ReflexParams,
 }
 
 /// The vision stack's choices from `[perception]`.
@@ -525,6 +527,7 @@ fn build(
     let cameras = ctx.cameras(f)?;
     let camera_model = ctx.camera_model(f)?;
     let perception = ctx.perception(f, &cameras)?;
+    let reflex = ctx.reflex(f)?;
     let truth = ctx.truth(
         f,
         &left_wheel,
@@ -547,6 +550,7 @@ fn build(
         localiser,
         cameras,
         perception,
+        reflex,
     };
     Ok(Robot { model, truth })
 }
@@ -947,6 +951,35 @@ impl Ctx<'_> {
                 max_range: ps.obstacle_range,
                 ..Default::default()
             },
+        })
+    }
+
+    /// `[reflex]` (optional): every threshold positive and in a range a robot could use.
+    fn reflex(&self, f: &spec::RobotFile) -> Result<crate::nav::reflex::ReflexParams, FileError> {
+        let default_spec;
+        let span = match &f.reflex {
+            Some(r) => r,
+            None => {
+                default_spec = toml::Spanned::new(0..0, spec::ReflexSpec::default());
+                &default_spec
+            }
+        };
+        let r = span.get_ref();
+        let check = |field: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(v)
+            } else {
+                Err(self.toml_err(span, field, format!("must be in [{lo}, {hi}], got {v}")))
+            }
+        };
+        Ok(crate::nav::reflex::ReflexParams {
+            enabled: r.enabled,
+            tau_s: check("reflex.tau_s", r.tau_s, 0.1, 10.0)?,
+            clearance: check("reflex.clearance", r.clearance, 0.0, 3.0)?,
+            corridor_margin: check("reflex.corridor_margin", r.corridor_margin, 0.0, 2.0)?,
+            min_height: check("reflex.min_height", r.min_height, 0.0, 1.0)?,
+            release_s: check("reflex.release_s", r.release_s, 0.0, 60.0)?,
+            patience_s: check("reflex.patience_s", r.patience_s, 0.5, 600.0)?,
         })
     }
 

@@ -160,6 +160,8 @@ pub struct VisionSummary {
     pub flow_ms: StageFigure,
     /// Stereo pairs a second.
     pub camera_hz: f64,
+    /// Stack ticks per second (for turning tick counts into seconds).
+    pub control_hz: f64,
     /// Mean wall milliseconds of the flow's steps.
     pub flow_steps_ms: crate::perception::flow::FlowStepTimes,
     /// The obstacle sources ("stereo", "droid" or "both").
@@ -190,6 +192,23 @@ pub struct VisionSummary {
     pub droid_digest: u64,
     /// Wall milliseconds per frame of the DROID stage (with the surface).
     pub droid_ms: StageFigure,
+    /// Frames the time to contact ran on.
+    pub ttc_frames: u64,
+    /// Mean coplanar groups and closed contours with a time to contact, a frame.
+    pub mean_ttc_regions: f64,
+    /// Wall milliseconds per frame of the time-to-contact stage (on top of the flow).
+    pub ttc_ms: StageFigure,
+    /// Frames with a surface approaching in the reflex's corridor.
+    pub sighting_frames: u64,
+    /// Times the time-to-contact reflex fired.
+    pub reflex_fired: u32,
+    /// Control ticks the reflex braked or held the robot.
+    pub reflex_ticks: u64,
+}
+
+/// A frame's stage times.
+fn ms_of(v: &crate::stack::VisionFrame) -> crate::stack::StageTimes {
+    v.times
 }
 
 /// A stage's wall time per frame over a run: figures, not results.
@@ -271,6 +290,9 @@ fn resolve_perception(world: &World, robot: &Robot, opts: &RunOptions) -> Robot 
     }
     if let Some(s) = opts.obstacle_sources.or(world.obstacle_sources) {
         perception.sources = s;
+    }
+    if let Some(on) = world.reflex {
+        robot.model.reflex.enabled = on;
     }
     robot
 }
@@ -746,6 +768,7 @@ impl VisionTally {
                 droid_digest: 0xcbf2_9ce4_8422_2325,
                 sources: robot.perception.sources.name().into(),
                 camera_hz: robot.cameras.rate_hz,
+                control_hz: robot.control.rate_hz,
                 ..VisionSummary::default()
             },
             reached: (0, 0),
@@ -762,10 +785,18 @@ impl VisionTally {
             vision.max_obstacle_cells = c.len();
             vision.peak_cells.clone_from(c);
         }
+        vision.reflex_fired = r.reflex.1;
+        vision.reflex_ticks += u64::from(r.reflex.0 != crate::nav::reflex::ReflexState::Idle);
         let Some(v) = &r.vision else {
             return;
         };
         vision.frames += 1;
+        if let Some(t) = &v.ttc {
+            vision.ttc_frames += 1;
+            vision.ttc_ms.add(ms_of(v).ttc_ms);
+            vision.mean_ttc_regions += (t.groups.len() + t.contours.len()) as f64;
+            vision.sighting_frames += u64::from(!v.sightings.is_empty());
+        }
         vision.mean_corners += v.frame.left_corners.len() as f64;
         vision.mean_matches += v.frame.matches.len() as f64;
         let ms = v.times;
@@ -781,7 +812,7 @@ impl VisionTally {
             }
             for e in f.edgels.iter().flatten() {
                 digest(h, [e.u.to_bits() as u64, e.v.to_bits() as u64], 4);
-                self.reached.0 += usize::from(e.anchored);
+                self.reached.0 += usize::from(e.anchored());
                 self.reached.1 += 1;
             }
         }
@@ -824,6 +855,11 @@ impl VisionTally {
             vision.flow_reached = self.reached.0 as f64 / self.reached.1.max(1) as f64;
             vision.flow_ms.mean /= n;
             vision.flow_steps_ms = vision.flow_steps_ms.scale(1.0 / n);
+        }
+        if vision.ttc_frames > 0 {
+            let n = vision.ttc_frames as f64;
+            vision.mean_ttc_regions /= n;
+            vision.ttc_ms.mean /= n;
         }
         if vision.droid_frames > 0 {
             let n = vision.droid_frames as f64;

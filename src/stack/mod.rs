@@ -16,11 +16,12 @@ use std::collections::VecDeque;
 use crate::localise::Ekf;
 use crate::math::Pose2;
 use crate::nav::costmap::Integration;
+use crate::nav::reflex::{ReflexState, Sighting};
 use crate::nav::{NavStatus, Navigator};
 use crate::observation::Observation;
 use crate::robot::RobotModel;
 use crate::world::{FactoryModel, Mission};
-pub use vision::{DroidFrame, Evidence, StageTimes, Vision, VisionFrame};
+pub use vision::{DroidFrame, Evidence, FrameMotion, StageTimes, Vision, VisionFrame};
 
 /// Localised once the 1-sigma position uncertainty is below this (metres)...
 const LOCALISED_POS_SIGMA: f64 = 0.01;
@@ -72,6 +73,8 @@ pub struct TickReport {
     pub bearings_used: u64,
     /// Bearings the localiser gated out, so far.
     pub bearings_gated: u64,
+    /// The time-to-contact reflex's state after this tick, and how often it has fired.
+    pub reflex: (ReflexState, u32),
 }
 
 /// The robot's navigation software: EKF localiser, vision, costmap, planner and path follower. It
@@ -89,6 +92,11 @@ pub struct Stack {
     /// Seconds from a pair's capture until its evidence may reach the map.
     latency: f64,
     pending: VecDeque<Evidence>,
+    /// Each frame's sightings for the reflex, with the step it was taken at, until its latency
+    /// has passed.
+    pending_contact: VecDeque<(u64, Vec<Sighting>)>,
+    /// The step of the last pair taken.
+    last_pair: Option<u64>,
 }
 
 impl Stack {
@@ -112,6 +120,8 @@ impl Stack {
             step_hz,
             latency: robot.perception.latency_s,
             pending: VecDeque::new(),
+            pending_contact: VecDeque::new(),
+            last_pair: None,
         }
     }
 
@@ -138,9 +148,29 @@ impl Stack {
         let mut vision = None;
         if let Some(img) = &obs.stereo {
             let pose = self.ekf.pose();
-            if let Some((frame, evidence)) = self.vision.process(img, &pose, self.localised) {
+            let motion = FrameMotion {
+                odometer: self.nav.odometer,
+                speed: self.nav.speed,
+                frame_dt: self
+                    .last_pair
+                    .map_or(0.0, |s| img.step.saturating_sub(s) as f64 / self.step_hz),
+            };
+            self.last_pair = Some(img.step);
+            if let Some((frame, evidence)) = self.vision.process(img, &pose, self.localised, motion)
+            {
                 self.pending.extend(evidence);
+                self.pending_contact
+                    .push_back((frame.step, frame.sightings.clone()));
                 vision = Some(frame);
+            }
+        }
+        // The reflex acts on a frame once its latency has passed, as the map does.
+        while let Some((step, _)) = self.pending_contact.front() {
+            if *step as f64 / self.step_hz + self.latency > obs.time + 1e-6 {
+                break;
+            }
+            if let Some((_, s)) = self.pending_contact.pop_front() {
+                self.nav.observe_contact(obs.time, &s);
             }
         }
         let integrated = self.integrate_due(obs.time);
@@ -168,6 +198,7 @@ impl Stack {
             integrated,
             bearings_used: self.ekf.accepted,
             bearings_gated: self.ekf.rejected,
+            reflex: (self.nav.reflex.state, self.nav.reflex.fired),
         }
     }
 

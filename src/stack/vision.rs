@@ -7,6 +7,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::math::Pose2;
 use crate::nav::costmap::{Integration, SeenPoint};
+use crate::nav::reflex::Sighting;
 use crate::observation::StereoImages;
 use crate::perception::ObstacleSources;
 use crate::perception::droid::{
@@ -14,6 +15,7 @@ use crate::perception::droid::{
 };
 use crate::perception::flow::{EdgeFlow, FlowField, FlowParams, FlowStepTimes};
 use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame};
+use crate::perception::ttc::{Focal, TimeToContact, TtcFrame, TtcParams};
 use crate::robot::RobotModel;
 
 /// Wall milliseconds of one frame's vision stages: figures, not results.
@@ -26,6 +28,8 @@ pub struct StageTimes {
     pub flow_ms: f64,
     /// DROID with its surface.
     pub droid_ms: f64,
+    /// Time to contact on the flow.
+    pub ttc_ms: f64,
     /// The flow's own steps.
     pub flow_steps: FlowStepTimes,
 }
@@ -59,6 +63,10 @@ pub struct Vision {
     pub flow: Option<EdgeFlow>,
     /// DROID, if it is an obstacle source.
     pub droid: Option<Droid>,
+    /// Time to contact on the flow (with the flow).
+    pub ttc: Option<TimeToContact>,
+    /// The reflex's corridor and the camera's nominal intrinsics, to place what approaches.
+    corridor: Corridor,
     /// Parameters of DROID's drivable-surface estimate.
     pub surface_params: SurfaceParams,
     /// What feeds the obstacle layer.
@@ -88,6 +96,11 @@ pub struct VisionFrame {
     /// DROID's state after this frame (None with DROID off, or while the robot is not
     /// localised).
     pub droid: Option<DroidFrame>,
+    /// Time to contact of the flow's regions (None without flow).
+    pub ttc: Option<TtcFrame>,
+    /// What approaches in the robot's corridor with its time to contact, for the reflex (after
+    /// the frame's latency).
+    pub sightings: Vec<Sighting>,
     /// Wall time of each stage.
     pub times: StageTimes,
 }
@@ -130,7 +143,24 @@ impl Vision {
             Droid::new(DroidParams::default(), Pinhole::from(&rect))
                 .unwrap_or_else(|e| unreachable!("the default DROID parameters are valid: {e}"))
         });
+        let (xmin, xmax, _) = robot.footprint();
+        let corridor = Corridor {
+            focal: Focal {
+                f: k.fx,
+                cx: k.cx,
+                cy: k.cy,
+            },
+            fy: k.fy,
+            front: xmax,
+            back: xmin,
+            min_height: robot.reflex.min_height,
+            assumed_closing: robot.control.max_speed,
+        };
         Vision {
+            ttc: flow
+                .is_some()
+                .then(|| TimeToContact::new(TtcParams::default())),
+            corridor,
             flow,
             droid,
             surface_params: SurfaceParams::default(),
@@ -149,6 +179,7 @@ impl Vision {
         img: &StereoImages,
         pose: &Pose2,
         localised: bool,
+        motion: FrameMotion,
     ) -> Option<(VisionFrame, Option<Evidence>)> {
         let t0 = std::time::Instant::now();
         let (w, h) = (img.width as usize, img.height as usize);
@@ -180,6 +211,15 @@ impl Vision {
             }
         });
         let t2 = std::time::Instant::now();
+        let ttc = match (&self.ttc, &flow) {
+            (Some(t), Some(f)) => Some(t.process(f, Some(self.corridor.focal))),
+            _ => None,
+        };
+        let sightings = ttc.as_ref().map_or_else(Vec::new, |t| {
+            self.corridor
+                .sightings(t, &self.robot_from_left, pose, motion)
+        });
+        let t3 = std::time::Instant::now();
         let world_from_robot = Isometry3::new(
             Vector3::new(pose.x, pose.y, 0.0),
             Vector3::new(0.0, 0.0, pose.yaw),
@@ -259,7 +299,8 @@ impl Vision {
         let times = StageTimes {
             stereo_ms: (t1 - t0).as_secs_f64() * 1e3,
             flow_ms: (t2 - t1).as_secs_f64() * 1e3,
-            droid_ms: t2.elapsed().as_secs_f64() * 1e3,
+            ttc_ms: (t3 - t2).as_secs_f64() * 1e3,
+            droid_ms: t3.elapsed().as_secs_f64() * 1e3,
             flow_steps,
         };
         self.frames += 1;
@@ -279,6 +320,8 @@ impl Vision {
                 integration: None,
                 flow,
                 droid,
+                ttc,
+                sightings,
                 times,
             },
             evidence,
@@ -300,5 +343,121 @@ impl Vision {
             let (u, v) = (g.fx * c.x / c.z + g.cx, g.fy * c.y / c.z + g.cy);
             u > 10.0 && v > 10.0 && u < w - 10.0 && v < h - 10.0
         }
+    }
+}
+
+/// The robot's motion when a pair was taken, from its own estimate: for placing what the time to
+/// contact sees.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameMotion {
+    /// Odometer reading (distance driven along the heading), metres.
+    pub odometer: f64,
+    /// Forward speed, m/s.
+    pub speed: f64,
+    /// Seconds between the flow's two frames.
+    pub frame_dt: f64,
+}
+
+/// The reflex's corridor ahead of the footprint, and the nominal camera that sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Corridor {
+    focal: Focal,
+    fy: f64,
+    /// Footprint front and back, metres along the robot's x.
+    front: f64,
+    back: f64,
+    /// Lowest surface that counts, metres above the floor.
+    min_height: f64,
+    /// The closing speed assumed for a surface that approaches a standing robot, m/s.
+    assumed_closing: f64,
+}
+
+/// A region counts as a surface above the floor only where its depth from the time to contact is
+/// below this share of the floor's depth along the same ray.
+const FLOOR_RATIO: f64 = 0.8;
+
+/// Surfaces farther to the side than this (metres, robot frame) are on no path the robot takes
+/// in the next seconds.
+const LATERAL_REACH: f64 = 3.0;
+
+/// Below this the robot stands and what approaches moves itself, m/s.
+const STANDING_SPEED: f64 = 0.05;
+
+impl Corridor {
+    /// The regions of `ttc` (coplanar groups and closed contours) that approach within the
+    /// corridor, placed with their time to contact and the robot's speed: depth along the
+    /// optical axis Z = τ · V_z (metric without calibration beyond the ray through the region's
+    /// centre), the ray from the nominal intrinsics. A standing robot sees only surfaces that
+    /// move; they are placed as if closing at `assumed_closing`.
+    fn sightings(
+        &self,
+        ttc: &TtcFrame,
+        robot_from_left: &Isometry3<f64>,
+        pose: &Pose2,
+        m: FrameMotion,
+    ) -> Vec<Sighting> {
+        let standing = m.speed.abs() < STANDING_SPEED;
+        // The robot's forward velocity in the camera frame: its component along the optical
+        // axis is what the time to contact measures against.
+        let fwd = robot_from_left.rotation.inverse() * Vector3::x();
+        let vz = if standing {
+            self.assumed_closing
+        } else {
+            m.speed * fwd.z
+        };
+        if vz <= 0.0 || m.frame_dt <= 0.0 {
+            return Vec::new();
+        }
+        let world_from_robot = Isometry3::new(
+            Vector3::new(pose.x, pose.y, 0.0),
+            Vector3::new(0.0, 0.0, pose.yaw),
+        );
+        ttc.regions()
+            .filter_map(|r| {
+                let tau_s = r.tau_frames()? * m.frame_dt;
+                let n = r.points.len() as f64;
+                let (sx, sy) = r.points.iter().fold((0.0, 0.0), |a, p| {
+                    (a.0 + f64::from(p[0]), a.1 + f64::from(p[1]))
+                });
+                let (u, v) = (sx / n, sy / n);
+                let z = tau_s * vz;
+                let ray = Vector3::new(
+                    (u - self.focal.cx) / self.focal.f,
+                    (v - self.focal.cy) / self.fy,
+                    1.0,
+                );
+                let p = robot_from_left * Point3::from(ray * z);
+                // Where the ray would meet the floor, as a depth along the optical axis: a
+                // surface is one only where the flow puts it clearly nearer than that (the
+                // floor itself, slanted, comes out within τ's error of it).
+                let down = -(robot_from_left.rotation * ray).z;
+                let cam_height = robot_from_left.translation.vector.z;
+                let floor_depth = if down > 1e-6 {
+                    cam_height / down
+                } else {
+                    f64::INFINITY
+                };
+                let ahead = p.x - self.front;
+                // Ahead and level with the robot's body; whether it lies on the path ahead is
+                // the navigator's to tell (it knows the path).
+                let inside = ahead > self.back - self.front
+                    && p.y.abs() <= LATERAL_REACH
+                    && p.z >= self.min_height
+                    && p.z <= 2.0
+                    && z < FLOOR_RATIO * floor_depth;
+                let w = world_from_robot * p;
+                inside.then(|| Sighting {
+                    at: [w.x, w.y],
+                    odometer: m.odometer,
+                    ahead: ahead.max(0.0),
+                    tau_s: if standing {
+                        tau_s
+                    } else {
+                        ahead.max(0.0) / m.speed
+                    },
+                    moving: standing,
+                })
+            })
+            .collect()
     }
 }

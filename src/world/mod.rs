@@ -255,6 +255,9 @@ pub struct World {
     /// The obstacle sources this world asks for (`[perception] obstacle_sources`), over the
     /// robot file's; `agv run --obstacle-sources` overrides both.
     pub obstacle_sources: Option<crate::perception::ObstacleSources>,
+    /// Whether this world asks for the time-to-contact reflex (`[perception] reflex`), over
+    /// the robot file's `[reflex] enabled`.
+    pub reflex: Option<bool>,
 }
 
 impl World {
@@ -378,9 +381,11 @@ impl Builder<'_> {
         let mission = self.mission(&f, &floor)?;
         let expect = self.expect(&f)?;
         let (detector, obstacle_sources) = self.perception(&f)?;
+        let reflex = f.perception.as_ref().and_then(|p| p.get_ref().reflex);
         Ok(World {
             detector,
             obstacle_sources,
+            reflex,
             name: f.name,
             description: f.description,
             path: self.path.to_path_buf(),

@@ -41,8 +41,10 @@ pub struct WorldFile {
 pub struct WorldPerceptionSpec {
     /// The corner detector, by name.
     pub detector: Option<String>,
-    /// What feeds the obstacle layer: "stereo", "droid" or "both".
+    /// What feeds the obstacle layer: "stereo", "droid", "both" or "none".
     pub obstacle_sources: Option<String>,
+    /// Whether the time-to-contact reflex acts (over the robot file's `[reflex] enabled`).
+    pub reflex: Option<bool>,
 }
 
 #[derive(Debug, Deserialize)]

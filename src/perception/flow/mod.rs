@@ -20,10 +20,14 @@
 //! coarse to fine on the tracker's pyramids) and corrected there.
 
 mod lk;
+mod neighbours;
 mod propagate;
 mod stretches;
 
 pub use lk::{LkParams, PyramidLk};
+/// A radius, pixels, within which tracked corners carry their flow to an edgel no contour links
+/// them to.
+pub const NEIGHBOUR_RADIUS: f32 = 48.0;
 pub use propagate::{
     FlowMethod, GongBrady, Hildreth, METHODS, Measured, Propagation, Tangential, WaveDiffusion,
     method_by_name,
@@ -33,6 +37,7 @@ use super::PerceptionError;
 use super::corners::{Corner, CornerDetector};
 use super::edges::{Canny, CannyParams, Contour};
 use super::image::{Gaussian, GradientBuffers, ImageF32, gaussian_gradient};
+use neighbours::CornerGrid;
 use stretches::{Stretch, on_contours, stretches};
 
 /// Wall milliseconds of the edge flow's steps for one frame: figures, not results.
@@ -169,11 +174,17 @@ impl NormalFlow {
     /// then only a correction, within the constraint's linear range even where the edge moved
     /// several pixels. Without pyramids the estimate starts at zero.
     ///
-    /// Where `prior` (per contour, per edgel) has a flow, the estimate starts from its normal
-    /// component and goes straight to the last steps: on repetitive structure (racking), the
-    /// pyramid's levels can settle on the neighbouring edge (even the finest one, 0.294 px
-    /// median against 0.311 px with it at 6 px of motion, measured before the tracker's last change), and the
-    /// corners' tracked flow interpolated along the contour between them does not.
+    /// Where `prior` (per contour, per edgel) has a flow, the estimate starts from it and goes
+    /// straight to the last steps, frame 1 sampled at the prior's full displacement and the
+    /// steps taken along the normal from there: on a texture the image varies along an edge
+    /// too, and sampling where the normal component alone puts the edgel compares it with
+    /// another part of the edge (on a photograph zoomed by 5.3 %, the normal flow's median error
+    /// was 0.21 px and half the edgels unmeasured even from the exact normal component; 0.024 px
+    /// and 17 % from the exact full flow). An edgel whose start settles on no edge is not
+    /// measured: coarse to fine along the normal from zero settled on the wrong edge of a
+    /// texture for most of those (90th percentile of the error 1.3 px against 0.18 px without
+    /// it). On repetitive structure (racking) the pyramid's levels can settle on the
+    /// neighbouring edge even without texture, which the prior avoids.
     pub fn compute_coarse_to_fine(
         &mut self,
         frame0: &ImageF32,
@@ -207,10 +218,11 @@ impl NormalFlow {
                 gaussian_gradient(img, g, &mut self.buf, s, gx, gy);
             }
         }
-        let [[s0, g0x, g0y], [s1, g1x, g1y]] = &self.frames;
-        let (w, h) = (frame0.width, frame0.height);
-        let min_g = self.params.min_gradient;
-        let min2 = min_g * min_g;
+        let at = Measure {
+            frames: &self.frames,
+            params: &self.params,
+            pyramids,
+        };
         Ok(contours
             .iter()
             .enumerate()
@@ -219,80 +231,100 @@ impl NormalFlow {
                     .iter()
                     .enumerate()
                     .map(|(ei, e)| {
-                        // At the edgel's pixel: the midpoint form below holds to second order
-                        // anywhere, not only on the edge's centre line, and needs no
-                        // interpolation of a gradient that peaks across the edge.
-                        let (x, y) = (e.x.round(), e.y.round());
-                        if x < 0.0 || y < 0.0 || x as usize >= w || y as usize >= h {
-                            return f32::NAN;
-                        }
-                        let (nx, ny) = (e.nx, e.ny);
                         let start = prior.and_then(|p| p.get(ci)?.get(ei).copied().flatten());
-                        let mut d = start.map_or(0.0, |(u, v)| u * nx + v * ny);
-                        if let Some([p0, p1]) = pyramids {
-                            let top = p0.len().min(p1.len());
-                            let top = if start.is_some() { 1 } else { top };
-                            for l in (1..top).rev() {
-                                let sc = 1.0 / (1u32 << l) as f32;
-                                for _ in 0..2 {
-                                    let at0 = (x * sc, y * sc);
-                                    let at1 = ((x + d * nx) * sc, (y + d * ny) * sc);
-                                    let (Some([a, ax, ay]), Some([b, bx, by])) =
-                                        (sample3(&p0[l], at0), sample3(&p1[l], at1))
-                                    else {
-                                        break;
-                                    };
-                                    let gn = 0.5 * ((ax + bx) * nx + (ay + by) * ny);
-                                    if gn.abs() < min_g {
-                                        break;
-                                    }
-                                    d += (-(b - a) / gn).clamp(-1.0, 1.0) / sc;
-                                }
-                            }
-                        }
-                        let (x, y) = (x as usize, y as usize);
-                        // The last steps at `sigma`. A first step within `linear_range` is
-                        // taken as it is (the midpoint form is accurate to second order in it);
-                        // a larger one is repeated from where it put the edgel in frame 1, until
-                        // the correction is small, and an edgel still moving by more than
-                        // `converged` after `iterations` is not measured (the constraint has
-                        // settled on no edge, or oscillates between two).
-                        let mut step = f32::INFINITY;
-                        for k in 0..self.params.iterations.max(1) {
-                            let at1 = (x as f32 + d * nx, y as f32 + d * ny);
-                            let Some([i1, h1x, h1y]) = bilinear3([s1, g1x, g1y], at1.0, at1.1)
-                            else {
-                                return f32::NAN;
-                            };
-                            let it = i1 - s0.get(x, y);
-                            let ix = 0.5 * (g0x.get(x, y) + h1x);
-                            let iy = 0.5 * (g0y.get(x, y) + h1y);
-                            let m2 = ix * ix + iy * iy;
-                            if m2 < min2 {
-                                return f32::NAN;
-                            }
-                            // μ·∇I = −I_t: along the unit gradient n·μ = −I_t/‖∇I‖, reported
-                            // along the edgel's own normal (the same direction up to a small
-                            // angle).
-                            let m = m2.sqrt();
-                            let along = (ix * nx + iy * ny) / m;
-                            step = -it / m * along.signum();
-                            d += step;
-                            if step.abs() < 0.01
-                                || (k == 0 && step.abs() <= self.params.linear_range)
-                            {
-                                step = 0.0;
-                                break;
-                            }
-                        }
-                        if step.abs() > self.params.converged {
-                            return f32::NAN;
-                        }
-                        d
+                        // From the prior where there is one: coarse to fine along the normal
+                        // from it would compare the edgel with other parts of a textured edge.
+                        at.edgel(e, start)
                     })
                     .collect()
             })
             .collect())
+    }
+}
+
+/// The normal-flow measurement of one edgel on the frames of a [`NormalFlow`].
+struct Measure<'a> {
+    frames: &'a [[ImageF32; 3]; 2],
+    params: &'a NormalFlowParams,
+    pyramids: Option<[&'a [[ImageF32; 3]]; 2]>,
+}
+
+impl Measure<'_> {
+    /// The normal flow of `e`, from the full displacement `start` (straight to the last steps
+    /// at the edges' scale, along the normal from there) or, without one, coarse to fine on the pyramids (from zero
+    /// without them); NaN where it cannot be measured.
+    fn edgel(&self, e: &super::edges::Edgel, start: Option<(f32, f32)>) -> f32 {
+        let [[s0, g0x, g0y], [s1, g1x, g1y]] = self.frames;
+        let (w, h) = (s0.width, s0.height);
+        let min_g = self.params.min_gradient;
+        let min2 = min_g * min_g;
+        // At the edgel's pixel: the midpoint form below holds to second order anywhere, not
+        // only on the edge's centre line, and needs no interpolation of a gradient that peaks
+        // across the edge.
+        let (x, y) = (e.x.round(), e.y.round());
+        if x < 0.0 || y < 0.0 || x as usize >= w || y as usize >= h {
+            return f32::NAN;
+        }
+        let (nx, ny) = (e.nx, e.ny);
+        // Frame 1 is sampled at the start's full displacement p plus d along the normal: on a
+        // texture, the image varies along an edge too, and a start that moved the edgel by its
+        // normal component alone would compare it with another part of the edge.
+        let p = start.unwrap_or((0.0, 0.0));
+        let mut d = 0.0f32;
+        if let (None, Some([p0, p1])) = (start, self.pyramids) {
+            let top = p0.len().min(p1.len());
+            for l in (1..top).rev() {
+                let sc = 1.0 / (1u32 << l) as f32;
+                for _ in 0..2 {
+                    let at0 = (x * sc, y * sc);
+                    let at1 = ((x + d * nx) * sc, (y + d * ny) * sc);
+                    let (Some([a, ax, ay]), Some([b, bx, by])) =
+                        (sample3(&p0[l], at0), sample3(&p1[l], at1))
+                    else {
+                        break;
+                    };
+                    let gn = 0.5 * ((ax + bx) * nx + (ay + by) * ny);
+                    if gn.abs() < min_g {
+                        break;
+                    }
+                    d += (-(b - a) / gn).clamp(-1.0, 1.0) / sc;
+                }
+            }
+        }
+        let (x, y) = (x as usize, y as usize);
+        // The last steps at `sigma`. A first step within `linear_range` is taken as it is (the
+        // midpoint form is accurate to second order in it); a larger one is repeated from where
+        // it put the edgel in frame 1, until the correction is small, and an edgel still moving
+        // by more than `converged` after `iterations` is not measured (the constraint has
+        // settled on no edge, or oscillates between two).
+        let mut step = f32::INFINITY;
+        for k in 0..self.params.iterations.max(1) {
+            let at1 = (x as f32 + p.0 + d * nx, y as f32 + p.1 + d * ny);
+            let Some([i1, h1x, h1y]) = bilinear3([s1, g1x, g1y], at1.0, at1.1) else {
+                return f32::NAN;
+            };
+            let it = i1 - s0.get(x, y);
+            let ix = 0.5 * (g0x.get(x, y) + h1x);
+            let iy = 0.5 * (g0y.get(x, y) + h1y);
+            let m2 = ix * ix + iy * iy;
+            if m2 < min2 {
+                return f32::NAN;
+            }
+            // μ·∇I = −I_t: along the unit gradient n·μ = −I_t/‖∇I‖, reported along the edgel's
+            // own normal (the same direction up to a small angle).
+            let m = m2.sqrt();
+            let along = (ix * nx + iy * ny) / m;
+            step = -it / m * along.signum();
+            d += step;
+            if step.abs() < 0.01 || (k == 0 && step.abs() <= self.params.linear_range) {
+                step = 0.0;
+                break;
+            }
+        }
+        if step.abs() > self.params.converged {
+            return f32::NAN;
+        }
+        p.0 * nx + p.1 * ny + d
     }
 }
 
@@ -508,19 +540,58 @@ pub struct CornerFlow {
     pub v: f32,
 }
 
-/// The flow at an edgel after propagation, and the normal flow measured there.
+/// Where an edgel's full flow comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FlowSource {
+    /// Propagated along its contour from a tracked corner at an end of its stretch (the seed's
+    /// scheme), or a corner's own tracked flow.
+    Contour,
+    /// Its measured normal flow, with the tangential component from the nearest tracked
+    /// corners' (local affine) flow: no stretch of contour links it to a corner.
+    Neighbours,
+    /// Its normal flow alone, propagated along a stretch no corner reaches and none near: the
+    /// aperture problem unsolved, the tangential component unknown (taken as the smoothest).
+    NormalOnly,
+    /// No estimate: (u, v) are NaN (no normal flow measured and no corner to carry).
+    None,
+}
+
+impl FlowSource {
+    /// The source's name in the JSON of `agv flow`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FlowSource::Contour => "contour",
+            FlowSource::Neighbours => "neighbours",
+            FlowSource::NormalOnly => "normal-only",
+            FlowSource::None => "none",
+        }
+    }
+}
+
+/// The flow at an edgel, and the normal flow measured there.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgelFlow {
-    /// Propagated flow along x, pixels per frame.
+    /// Full flow along x, pixels per frame; NaN where there is no estimate (`source` says).
     pub u: f32,
-    /// Propagated flow along y, pixels per frame.
+    /// Full flow along y, pixels per frame; NaN where there is no estimate.
     pub v: f32,
-    /// The measured normal component along the edgel's (nx, ny), NaN where the gradient was
-    /// too weak.
+    /// The measured normal component along the edgel's (nx, ny), NaN where it could not be
+    /// measured (too weak a gradient, or the constraint settled on no edge).
     pub normal: f32,
-    /// Whether a corner's flow reached it: its stretch of contour has a tracked corner at an
-    /// end. Where not, the flow is the normal flow alone (the aperture problem unsolved).
-    pub anchored: bool,
+    /// Where (u, v) comes from.
+    pub source: FlowSource,
+}
+
+impl EdgelFlow {
+    /// Whether a corner's flow reached it along its contour.
+    pub fn anchored(&self) -> bool {
+        self.source == FlowSource::Contour
+    }
+
+    /// The full flow, if there is an estimate.
+    pub fn flow(&self) -> Option<(f32, f32)> {
+        (self.source != FlowSource::None).then_some((self.u, self.v))
+    }
 }
 
 /// The edge-based flow of one frame into the next.
@@ -721,13 +792,40 @@ impl EdgeFlow {
                 prior[p.of][i] = f;
             }
         }
+        // Where no stretch links an edgel to a corner: the nearest corners' flow.
+        let grid = CornerGrid::new(
+            frame0.width,
+            frame0.height,
+            NEIGHBOUR_RADIUS,
+            corners.iter().map(|c| [c.x, c.y, c.u, c.v]).collect(),
+        );
+        let mut near = Vec::new();
+        let neighbour: Vec<PriorFlow> = contours
+            .iter()
+            .zip(&prior)
+            .map(|(c, pr)| {
+                c.edgels
+                    .iter()
+                    .zip(pr)
+                    .map(|(e, p)| match p {
+                        Some(_) => None,
+                        None => grid.flow_at(e.x, e.y, &mut near),
+                    })
+                    .collect()
+            })
+            .collect();
+        let start: Vec<PriorFlow> = prior
+            .iter()
+            .zip(&neighbour)
+            .map(|(a, b)| a.iter().zip(b).map(|(a, b)| a.or(*b)).collect())
+            .collect();
         let normal = self.normal.compute_coarse_to_fine(
             frame0,
             frame1,
             self.params.canny.sigma,
             &contours,
             Some(self.lk.pyramids()),
-            Some(&prior),
+            Some(&start),
         )?;
         let tangential = match self.method.second_order_scale() {
             Some(sigma) => {
@@ -750,10 +848,10 @@ impl EdgeFlow {
                         .iter()
                         .zip(n)
                         .map(|(_, &normal)| EdgelFlow {
-                            u: 0.0,
-                            v: 0.0,
+                            u: f32::NAN,
+                            v: f32::NAN,
                             normal,
-                            anchored: false,
+                            source: FlowSource::None,
                         })
                         .collect()
                 })
@@ -788,11 +886,33 @@ impl EdgeFlow {
             let (mu, it) = self.method.propagate(&p.contour, measured, &p.fixed);
             field.max_iterations = field.max_iterations.max(it);
             field.total_iterations += it;
-            let anchored = !p.fixed.is_empty();
+            let source = if !p.fixed.is_empty() {
+                FlowSource::Contour
+            } else if nb.iter().any(|v| v.is_finite()) {
+                FlowSource::NormalOnly
+            } else {
+                // Nothing measured along it and no corner at its ends: no estimate.
+                continue;
+            };
             for (&i, &(u, v)) in idx.iter().zip(&mu) {
                 let e = &mut field.edgels[*of][i];
-                (e.u, e.v) = (u, v);
-                e.anchored |= anchored;
+                if e.source == FlowSource::Contour || !(u.is_finite() && v.is_finite()) {
+                    continue;
+                }
+                (e.u, e.v, e.source) = (u, v, source);
+            }
+        }
+        // Edgels no corner reached along a contour, with a normal flow and corners near: the
+        // normal flow with the tangential component of the corners' flow.
+        for ((c, fl), nb) in contours.iter().zip(&mut field.edgels).zip(&neighbour) {
+            for ((e, f), p) in c.edgels.iter().zip(fl.iter_mut()).zip(nb) {
+                if let (FlowSource::NormalOnly | FlowSource::None, Some((pu, pv))) = (f.source, p)
+                    && f.normal.is_finite()
+                {
+                    let off = f.normal - (pu * e.nx + pv * e.ny);
+                    (f.u, f.v) = (pu + off * e.nx, pv + off * e.ny);
+                    f.source = FlowSource::Neighbours;
+                }
             }
         }
         // The corners' own edgels: their tracked flow.
@@ -801,7 +921,7 @@ impl EdgeFlow {
                 if let Some((u, v)) = flow_of[k] {
                     let e = &mut field.edgels[ci][i];
                     (e.u, e.v) = (u, v);
-                    e.anchored = true;
+                    e.source = FlowSource::Contour;
                 }
             }
         }
