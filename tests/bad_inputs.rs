@@ -675,13 +675,23 @@ fn flow_and_track_write_their_json() {
         let (u, v) = (c[2].as_f64().expect("u"), c[3].as_f64().expect("v"));
         assert!((u - 1.0).hypot(v - 0.5) < 0.15, "corner flow ({u}, {v})");
     }
+    // [x, y, u, v, nx, ny, normal, source]: (u, v) null exactly where the source is "none".
     let mut errs: Vec<f64> = edges
         .iter()
-        .map(|e| {
-            assert_eq!(e.as_array().expect("row").len(), 7);
-            (e[2].as_f64().expect("u") - 1.0).hypot(e[3].as_f64().expect("v") - 0.5)
+        .filter_map(|e| {
+            assert_eq!(e.as_array().expect("row").len(), 8);
+            let source = e[7].as_str().expect("source");
+            assert!(["contour", "neighbours", "normal-only", "none"].contains(&source));
+            assert_eq!(e[2].is_null(), source == "none", "{e}");
+            Some((e[2].as_f64()? - 1.0).hypot(e[3].as_f64()? - 0.5))
         })
         .collect();
+    assert!(
+        errs.len() * 10 >= edges.len() * 8,
+        "{} of {} edgels with a flow",
+        errs.len(),
+        edges.len()
+    );
     errs.sort_by(f64::total_cmp);
     assert!(
         errs[errs.len() / 2] < 0.15,

@@ -28,6 +28,9 @@ pub use lk::{LkParams, PyramidLk};
 /// A radius, pixels, within which tracked corners carry their flow to an edgel no contour links
 /// them to.
 pub const NEIGHBOUR_RADIUS: f32 = 48.0;
+/// The nearest corners' flow gives an edgel its tangential component only where its normal
+/// component is within this of the edgel's measured normal flow, pixels.
+pub const NEIGHBOUR_AGREEMENT: f32 = 0.3;
 pub use propagate::{
     FlowMethod, GongBrady, Hildreth, METHODS, Measured, Propagation, Tangential, WaveDiffusion,
     method_by_name,
@@ -906,8 +909,12 @@ impl EdgeFlow {
         // normal flow with the tangential component of the corners' flow.
         for ((c, fl), nb) in contours.iter().zip(&mut field.edgels).zip(&neighbour) {
             for ((e, f), p) in c.edgels.iter().zip(fl.iter_mut()).zip(nb) {
+                // The corners' flow must agree with the edgel's own normal flow: where it does
+                // not, they move with another surface (an occluder beside it), and their
+                // tangential component is not this edge's.
                 if let (FlowSource::NormalOnly | FlowSource::None, Some((pu, pv))) = (f.source, p)
                     && f.normal.is_finite()
+                    && (f.normal - (pu * e.nx + pv * e.ny)).abs() <= NEIGHBOUR_AGREEMENT
                 {
                     let off = f.normal - (pu * e.nx + pv * e.ny);
                     (f.u, f.v) = (pu + off * e.nx, pv + off * e.ny);
