@@ -80,24 +80,10 @@ fn draw_corners(
     corners: &[agv::perception::corners::Corner],
     path: &Path,
 ) -> Result<(), String> {
-    let (w, h) = (img.width as u32, img.height as u32);
-    let mut out = image::RgbImage::from_fn(w, h, |x, y| {
-        let v = img.get(x as usize, y as usize).clamp(0.0, 255.0) as u8;
-        image::Rgb([v, v, v])
-    });
-    let mut put = |x: f32, y: f32, c: [u8; 3]| {
-        let (x, y) = (x.round(), y.round());
-        if x >= 0.0 && y >= 0.0 && (x as u32) < w && (y as u32) < h {
-            out.put_pixel(x as u32, y as u32, image::Rgb(c));
-        }
-    };
+    let mut out = super::Canvas::new(img, 1.0);
     for c in corners {
-        for k in 0..24 {
-            let a = k as f32 * std::f32::consts::TAU / 24.0;
-            put(c.x + 3.0 * a.cos(), c.y + 3.0 * a.sin(), [255, 40, 40]);
-        }
-        put(c.x, c.y, [255, 230, 0]);
+        out.ring(c.x, c.y, [255, 40, 40]);
+        out.put(c.x, c.y, [255, 230, 0]);
     }
     out.save(path)
-        .map_err(|e| format!("{}: cannot write: {e}", path.display()))
 }

@@ -137,56 +137,43 @@ fn draw_flow(
     scale: f32,
     path: &Path,
 ) -> Result<(), String> {
-    let (w, h) = (img.width as u32, img.height as u32);
-    let mut out = image::RgbImage::from_fn(w, h, |x, y| {
-        let v = (img.get(x as usize, y as usize).clamp(0.0, 255.0) * 0.6) as u8;
-        image::Rgb([v, v, v])
-    });
-    let mut put = |x: f32, y: f32, c: [u8; 3]| {
-        let (x, y) = (x.round(), y.round());
-        if x >= 0.0 && y >= 0.0 && (x as u32) < w && (y as u32) < h {
-            out.put_pixel(x as u32, y as u32, image::Rgb(c));
-        }
-    };
-    let line = |put: &mut dyn FnMut(f32, f32, [u8; 3]), x: f32, y: f32, u: f32, v: f32, c| {
-        let n = (u.hypot(v).ceil() as usize).clamp(1, 400);
-        for k in 0..=n {
-            let t = k as f32 / n as f32;
-            put(x + t * u, y + t * v, c);
-        }
-        // The head: two short strokes back from the tip.
-        let len = u.hypot(v);
-        if len > 3.0 {
-            let (dx, dy) = (u / len, v / len);
-            for side in [-1.0f32, 1.0] {
-                for k in 0..4 {
-                    let s = k as f32;
-                    put(
-                        x + u - s * (dx + side * 0.5 * -dy),
-                        y + v - s * (dy + side * 0.5 * dx),
-                        c,
-                    );
-                }
-            }
-        }
-    };
+    let mut out = super::Canvas::new(img, 0.6);
     for (c, fl) in field.contours.iter().zip(&field.edgels) {
         for e in &c.edgels {
-            put(e.x, e.y, [80, 140, 255]);
+            out.put(e.x, e.y, [80, 140, 255]);
         }
         for (e, f) in c.edgels.iter().zip(fl).step_by(4) {
             if let Some((u, v)) = f.flow() {
-                line(&mut put, e.x, e.y, u * scale, v * scale, [60, 230, 60]);
+                arrow(&mut out, e.x, e.y, u * scale, v * scale, [60, 230, 60]);
             }
         }
     }
     for c in &field.corners {
-        for k in 0..24 {
-            let a = k as f32 * std::f32::consts::TAU / 24.0;
-            put(c.x + 3.0 * a.cos(), c.y + 3.0 * a.sin(), [255, 40, 40]);
-        }
-        line(&mut put, c.x, c.y, c.u * scale, c.v * scale, [255, 60, 60]);
+        out.ring(c.x, c.y, [255, 40, 40]);
+        arrow(&mut out, c.x, c.y, c.u * scale, c.v * scale, [255, 60, 60]);
     }
     out.save(path)
-        .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
+/// An arrow from (x, y) by (u, v), its head two short strokes back from the tip.
+fn arrow(out: &mut super::Canvas, x: f32, y: f32, u: f32, v: f32, c: [u8; 3]) {
+    let n = (u.hypot(v).ceil() as usize).clamp(1, 400);
+    for k in 0..=n {
+        let t = k as f32 / n as f32;
+        out.put(x + t * u, y + t * v, c);
+    }
+    let len = u.hypot(v);
+    if len > 3.0 {
+        let (dx, dy) = (u / len, v / len);
+        for side in [-1.0f32, 1.0] {
+            for k in 0..4 {
+                let s = k as f32;
+                out.put(
+                    x + u - s * (dx + side * 0.5 * -dy),
+                    y + v - s * (dy + side * 0.5 * dx),
+                    c,
+                );
+            }
+        }
+    }
 }

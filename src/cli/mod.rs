@@ -104,3 +104,42 @@ fn load_pair(
     }
     Ok([a, b])
 }
+
+/// A drawing over a gray image, for the `--draw` of `agv corners`, `agv flow` and `agv ttc`: the
+/// image in colour, dimmed by a factor, with pixels put at subpixel positions (rounded; those
+/// outside ignored).
+struct Canvas(image::RgbImage);
+
+impl Canvas {
+    /// `img` in gray, each level times `dim`.
+    fn new(img: &agv::perception::image::ImageF32, dim: f32) -> Canvas {
+        let (w, h) = (img.width as u32, img.height as u32);
+        Canvas(image::RgbImage::from_fn(w, h, |x, y| {
+            let v = (img.get(x as usize, y as usize).clamp(0.0, 255.0) * dim) as u8;
+            image::Rgb([v, v, v])
+        }))
+    }
+
+    /// Colour the pixel nearest (x, y).
+    fn put(&mut self, x: f32, y: f32, c: [u8; 3]) {
+        let (x, y) = (x.round(), y.round());
+        if x >= 0.0 && y >= 0.0 && (x as u32) < self.0.width() && (y as u32) < self.0.height() {
+            self.0.put_pixel(x as u32, y as u32, image::Rgb(c));
+        }
+    }
+
+    /// A ring of radius 3 about (x, y).
+    fn ring(&mut self, x: f32, y: f32, c: [u8; 3]) {
+        for k in 0..24 {
+            let a = k as f32 * std::f32::consts::TAU / 24.0;
+            self.put(x + 3.0 * a.cos(), y + 3.0 * a.sin(), c);
+        }
+    }
+
+    /// Write it as PNG, with an error that names the file.
+    fn save(&self, path: &Path) -> Result<(), String> {
+        self.0
+            .save(path)
+            .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    }
+}

@@ -165,7 +165,7 @@ fn to_json(frame: &TtcFrame) -> serde_json::Value {
 
 /// The colour of a time to contact: red at 2 frames or less, yellow at 20, green at 200 or
 /// more (logarithmic); grey where not approaching.
-pub fn tau_colour(tau: Option<f64>) -> [u8; 3] {
+fn tau_colour(tau: Option<f64>) -> [u8; 3] {
     let Some(t) = tau else {
         return [150, 150, 150];
     };
@@ -182,26 +182,17 @@ fn draw(
     frame: &TtcFrame,
     path: &Path,
 ) -> Result<(), String> {
+    let mut out = super::Canvas::new(img, 0.5);
     let (w, h) = (img.width as u32, img.height as u32);
-    let mut out = image::RgbImage::from_fn(w, h, |x, y| {
-        let v = (img.get(x as usize, y as usize).clamp(0.0, 255.0) * 0.5) as u8;
-        image::Rgb([v, v, v])
-    });
-    let mut put = |x: f32, y: f32, c: [u8; 3]| {
-        let (x, y) = (x.round(), y.round());
-        if x >= 0.0 && y >= 0.0 && (x as u32) < w && (y as u32) < h {
-            out.put_pixel(x as u32, y as u32, image::Rgb(c));
-        }
-    };
     if let Some(d) = &frame.dominant {
         for p in &d.points {
-            put(p[0], p[1], [90, 160, 255]);
+            out.put(p[0], p[1], [90, 160, 255]);
         }
     }
     for r in &frame.contours {
         let c = tau_colour(r.tau_frames());
         for p in &r.points {
-            put(p[0], p[1], c);
+            out.put(p[0], p[1], c);
         }
     }
     for r in &frame.groups {
@@ -209,24 +200,23 @@ fn draw(
         for p in &r.points {
             for dy in -2..=2 {
                 for dx in -2..=2 {
-                    put(p[0] + dx as f32, p[1] + dy as f32, c);
+                    out.put(p[0] + dx as f32, p[1] + dy as f32, c);
                 }
             }
         }
     }
     if let Some(e) = frame.foe {
         for k in -8..=8 {
-            put(e[0] as f32 + k as f32, e[1] as f32, [255, 255, 255]);
-            put(e[0] as f32, e[1] as f32 + k as f32, [255, 255, 255]);
+            out.put(e[0] as f32 + k as f32, e[1] as f32, [255, 255, 255]);
+            out.put(e[0] as f32, e[1] as f32 + k as f32, [255, 255, 255]);
         }
     }
     // The colour scale along the bottom: 1 to 1000 frames, logarithmic.
     for x in 0..w.min(300) {
         let t = 10f64.powf(3.0 * f64::from(x) / 300.0);
         for y in h.saturating_sub(6)..h {
-            put(x as f32, y as f32, tau_colour(Some(t)));
+            out.put(x as f32, y as f32, tau_colour(Some(t)));
         }
     }
     out.save(path)
-        .map_err(|e| format!("{}: cannot write: {e}", path.display()))
 }

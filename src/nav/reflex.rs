@@ -9,8 +9,10 @@
 //! moved in the corridor while the robot stood (a mover that came on and left) and has not
 //! approached for `release_s`. A hold longer than `patience_s` is the navigator's to report.
 
-/// The reflex's thresholds (the robot file's `[reflex]`).
-#[derive(Debug, Clone, PartialEq)]
+/// The reflex's thresholds: the robot file's `[reflex]` as written (every key optional, these
+/// defaults for the missing ones; `Robot::load` checks their ranges).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct ReflexParams {
     /// Whether the reflex acts at all. Off by default: on the shipped worlds with stereo or
     /// DROID in the map it stopped the robot for surfaces that were not there (the floor's and
@@ -59,11 +61,14 @@ impl Default for ReflexParams {
 pub struct Sighting {
     /// Odometer reading when its frame was taken, metres.
     pub odometer: f64,
-    /// Distance from the footprint's front to the surface along the heading, metres (from the
-    /// time to contact times the robot's own speed; a surface that itself approaches is
-    /// placed nearer than it is, the safe side).
+    /// Distance from the footprint's front to the surface, metres (from the time to contact
+    /// times the robot's own speed; a surface that itself approaches is placed nearer than it
+    /// is, the safe side): straight ahead as the vision places it, along the path once the
+    /// navigator has.
     pub ahead: f64,
-    /// Its time to contact with the footprint's front, seconds.
+    /// Its time to contact, seconds: the region's own as the vision measures it, with the
+    /// footprint's front (the distance along the path over the speed) once the navigator has
+    /// placed a static one.
     pub tau_s: f64,
     /// The robot stood when its frame was taken: the surface itself moves.
     pub moving: bool,

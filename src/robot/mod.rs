@@ -956,31 +956,28 @@ impl Ctx<'_> {
 
     /// `[reflex]` (optional): every threshold positive and in a range a robot could use.
     fn reflex(&self, f: &spec::RobotFile) -> Result<crate::nav::reflex::ReflexParams, FileError> {
-        let default_spec;
-        let span = match &f.reflex {
-            Some(r) => r,
-            None => {
-                default_spec = toml::Spanned::new(0..0, spec::ReflexSpec::default());
-                &default_spec
-            }
+        // The defaults are in range.
+        let Some(span) = &f.reflex else {
+            return Ok(crate::nav::reflex::ReflexParams::default());
         };
         let r = span.get_ref();
-        let check = |field: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(v)
-            } else {
-                Err(self.toml_err(span, field, format!("must be in [{lo}, {hi}], got {v}")))
+        for (field, v, lo, hi) in [
+            ("reflex.tau_s", r.tau_s, 0.1, 10.0),
+            ("reflex.clearance", r.clearance, 0.0, 3.0),
+            ("reflex.corridor_margin", r.corridor_margin, 0.0, 2.0),
+            ("reflex.min_height", r.min_height, 0.0, 1.0),
+            ("reflex.release_s", r.release_s, 0.0, 60.0),
+            ("reflex.patience_s", r.patience_s, 0.5, 600.0),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(self.toml_err(
+                    span,
+                    field,
+                    format!("must be in [{lo}, {hi}], got {v}"),
+                ));
             }
-        };
-        Ok(crate::nav::reflex::ReflexParams {
-            enabled: r.enabled,
-            tau_s: check("reflex.tau_s", r.tau_s, 0.1, 10.0)?,
-            clearance: check("reflex.clearance", r.clearance, 0.0, 3.0)?,
-            corridor_margin: check("reflex.corridor_margin", r.corridor_margin, 0.0, 2.0)?,
-            min_height: check("reflex.min_height", r.min_height, 0.0, 1.0)?,
-            release_s: check("reflex.release_s", r.release_s, 0.0, 60.0)?,
-            patience_s: check("reflex.patience_s", r.patience_s, 0.5, 600.0)?,
-        })
+        }
+        Ok(r.clone())
     }
 
     /// `[truth]` (optional): the true robot's relative errors within +-0.05, slip and bearing

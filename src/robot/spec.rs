@@ -27,43 +27,9 @@ pub struct RobotFile {
     pub truth: Option<Spanned<TruthSpec>>,
     /// Optional: the vision stack's choices (defaults in `PerceptionSpec::default`).
     pub perception: Option<Spanned<PerceptionSpec>>,
-    /// Optional: the time-to-contact reflex's thresholds (defaults in `ReflexSpec::default`).
-    pub reflex: Option<Spanned<ReflexSpec>>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-/// `[reflex]`: the time-to-contact reflex (`nav::reflex`). Every key is optional.
-pub struct ReflexSpec {
-    /// Whether the reflex acts.
-    pub enabled: bool,
-    /// It fires below this time to contact with the footprint's front, seconds.
-    pub tau_s: f64,
-    /// Where it stops short of the surface, metres.
-    pub clearance: f64,
-    /// The corridor's margin beside the footprint, metres.
-    pub corridor_margin: f64,
-    /// Surfaces lower than this are not in the corridor, metres.
-    pub min_height: f64,
-    /// Release of a hold after something moved and stopped approaching, seconds.
-    pub release_s: f64,
-    /// A longer hold makes the goal unreachable, seconds.
-    pub patience_s: f64,
-}
-
-impl Default for ReflexSpec {
-    fn default() -> Self {
-        let r = crate::nav::reflex::ReflexParams::default();
-        ReflexSpec {
-            enabled: r.enabled,
-            tau_s: r.tau_s,
-            clearance: r.clearance,
-            corridor_margin: r.corridor_margin,
-            min_height: r.min_height,
-            release_s: r.release_s,
-            patience_s: r.patience_s,
-        }
-    }
+    /// Optional: the time-to-contact reflex's thresholds (defaults in `ReflexParams::default`;
+    /// every key optional).
+    pub reflex: Option<Spanned<crate::nav::reflex::ReflexParams>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -206,11 +206,6 @@ pub struct VisionSummary {
     pub reflex_ticks: u64,
 }
 
-/// A frame's stage times.
-fn ms_of(v: &crate::stack::VisionFrame) -> crate::stack::StageTimes {
-    v.times
-}
-
 /// A stage's wall time per frame over a run: figures, not results.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageFigure {
@@ -793,7 +788,7 @@ impl VisionTally {
         vision.frames += 1;
         if let Some(t) = &v.ttc {
             vision.ttc_frames += 1;
-            vision.ttc_ms.add(ms_of(v).ttc_ms);
+            vision.ttc_ms.add(v.times.ttc_ms);
             vision.mean_ttc_regions += (t.groups.len() + t.contours.len()) as f64;
             vision.sighting_frames += u64::from(!v.sightings.is_empty());
         }

@@ -166,7 +166,7 @@ impl Stack {
         }
         // The reflex acts on a frame once its latency has passed, as the map does.
         while let Some((step, _)) = self.pending_contact.front() {
-            if *step as f64 / self.step_hz + self.latency > obs.time + 1e-6 {
+            if !self.due(*step, obs.time) {
                 break;
             }
             if let Some((_, s)) = self.pending_contact.pop_front() {
@@ -202,6 +202,13 @@ impl Stack {
         }
     }
 
+    /// Whether what a pair taken at `step` gave may act at `now`: its latency has passed.
+    fn due(&self, step: u64, now: f64) -> bool {
+        // A microsecond of slack: a latency of one camera frame lands on the tick that takes
+        // the next pair, whatever the rounding of the step times.
+        step as f64 / self.step_hz + self.latency <= now + 1e-6
+    }
+
     /// Fold into the map every frame's evidence whose latency has passed by `now`, oldest
     /// first. Evidence waits while the robot is not localised; a lost robot forgets it.
     fn integrate_due(&mut self, now: f64) -> Vec<(u64, Integration)> {
@@ -212,10 +219,7 @@ impl Stack {
         }
         let range = self.nav.map.obstacles.params.max_range;
         while let Some(e) = self.pending.front() {
-            let taken = e.step as f64 / self.step_hz;
-            // A microsecond of slack: a latency of one camera frame lands on the tick that
-            // takes the next pair, whatever the rounding of the step times.
-            if taken + self.latency > now + 1e-6 {
+            if !self.due(e.step, now) {
                 break;
             }
             let Some(e) = self.pending.pop_front() else {

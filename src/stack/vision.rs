@@ -211,19 +211,19 @@ impl Vision {
             }
         });
         let t2 = std::time::Instant::now();
+        let world_from_robot = Isometry3::new(
+            Vector3::new(pose.x, pose.y, 0.0),
+            Vector3::new(0.0, 0.0, pose.yaw),
+        );
         let ttc = match (&self.ttc, &flow) {
             (Some(t), Some(f)) => Some(t.process(f, Some(self.corridor.focal))),
             _ => None,
         };
         let sightings = ttc.as_ref().map_or_else(Vec::new, |t| {
             self.corridor
-                .sightings(t, &self.robot_from_left, pose, motion)
+                .sightings(t, &self.robot_from_left, &world_from_robot, motion)
         });
         let t3 = std::time::Instant::now();
-        let world_from_robot = Isometry3::new(
-            Vector3::new(pose.x, pose.y, 0.0),
-            Vector3::new(0.0, 0.0, pose.yaw),
-        );
         let world_from_left = world_from_robot * self.robot_from_left;
         let rot = world_from_left.rotation.to_rotation_matrix();
         let mut world_points = Vec::with_capacity(frame.points.len());
@@ -393,7 +393,7 @@ impl Corridor {
         &self,
         ttc: &TtcFrame,
         robot_from_left: &Isometry3<f64>,
-        pose: &Pose2,
+        world_from_robot: &Isometry3<f64>,
         m: FrameMotion,
     ) -> Vec<Sighting> {
         let standing = m.speed.abs() < STANDING_SPEED;
@@ -408,10 +408,6 @@ impl Corridor {
         if vz <= 0.0 || m.frame_dt <= 0.0 {
             return Vec::new();
         }
-        let world_from_robot = Isometry3::new(
-            Vector3::new(pose.x, pose.y, 0.0),
-            Vector3::new(0.0, 0.0, pose.yaw),
-        );
         ttc.regions()
             .filter_map(|r| {
                 let tau_s = r.tau_frames()? * m.frame_dt;
@@ -450,11 +446,7 @@ impl Corridor {
                     at: [w.x, w.y],
                     odometer: m.odometer,
                     ahead: ahead.max(0.0),
-                    tau_s: if standing {
-                        tau_s
-                    } else {
-                        ahead.max(0.0) / m.speed
-                    },
+                    tau_s,
                     moving: standing,
                 })
             })

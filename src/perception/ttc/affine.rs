@@ -141,18 +141,22 @@ fn row(c: &FlowConstraint, p0: [f64; 2], scale: f64) -> V6 {
     V6::new(nx, ny, nx * dx, nx * dy, ny * dx, ny * dy)
 }
 
-/// Weighted least squares over `cs` with weights `w`; None where the constraints do not fix
-/// all six parameters.
-fn solve(cs: &[FlowConstraint], w: &[f64], p0: [f64; 2], scale: f64) -> Option<(V6, M6)> {
+/// Weighted least squares over the constraints `(k, weight)` (indices into `rows` and `cs`, in
+/// ascending order); None where they do not fix all six parameters.
+fn solve(
+    rows: &[V6],
+    cs: &[FlowConstraint],
+    weighted: impl Iterator<Item = (usize, f64)>,
+) -> Option<(V6, M6)> {
     let mut m = M6::zeros();
     let mut b = V6::zeros();
-    for (c, &wi) in cs.iter().zip(w) {
+    for (k, wi) in weighted {
         if wi <= 0.0 {
             continue;
         }
-        let r = row(c, p0, scale);
+        let r = &rows[k];
         m += wi * r * r.transpose();
-        b += wi * f64::from(c.value) * r;
+        b += wi * f64::from(cs[k].value) * r;
     }
     let chol = m.cholesky()?;
     let x = chol.solve(&b);
@@ -226,11 +230,9 @@ pub fn fit(cs: &[FlowConstraint], params: &FitParams) -> Option<AffineFit> {
                 }
             }
         }
-        w.iter_mut().for_each(|v| *v = 0.0);
-        for &k in &picked {
-            w[k] = 1.0;
-        }
-        let Some((x, _)) = solve(cs, &w, p0, scale) else {
+        // The sample alone, in index order (the sums' order, so the bits do not depend on it).
+        picked.sort_unstable();
+        let Some((x, _)) = solve(&rows, cs, picked.iter().map(|&k| (k, 1.0))) else {
             continue;
         };
         let support = (0..cs.len())
@@ -266,7 +268,7 @@ pub fn fit(cs: &[FlowConstraint], params: &FitParams) -> Option<AffineFit> {
                 0.0
             };
         }
-        let Some((nx, nc)) = solve(cs, &w, p0, scale) else {
+        let Some((nx, nc)) = solve(&rows, cs, w.iter().copied().enumerate()) else {
             break;
         };
         x = nx;

@@ -148,7 +148,7 @@ pub fn focus_of_expansion(flows: &[[f32; 4]]) -> Option<[f64; 2]> {
             (m[1][1] * r[0] - m[0][1] * r[1]) / det,
             (m[0][0] * r[1] - m[1][0] * r[0]) / det,
         ];
-        let mut d: Vec<f64> = lines
+        let d: Vec<f64> = lines
             .iter()
             .map(|(n, c)| (n[0] * e[0] + n[1] * e[1] - c).abs())
             .collect();
@@ -156,7 +156,7 @@ pub fn focus_of_expansion(flows: &[[f32; 4]]) -> Option<[f64; 2]> {
         let mut sorted = d.clone();
         sorted.select_nth_unstable_by(mid, f64::total_cmp);
         let k = 4.685 * (1.4826 * sorted[mid]).max(if pass == 0 { 20.0 } else { 1.0 });
-        for (wk, dk) in w.iter_mut().zip(d.iter_mut()) {
+        for (wk, dk) in w.iter_mut().zip(&d) {
             let u = *dk / k;
             *wk = if u < 1.0 { (1.0 - u * u).powi(2) } else { 0.0 };
         }

@@ -72,24 +72,14 @@ pub fn homography(pairs: &[Pair]) -> Option<Homography> {
     }
     let mut a = DMatrix::<f64>::zeros(2 * pairs.len(), 8);
     let mut b = DVector::<f64>::zeros(2 * pairs.len());
-    for (k, (p, q)) in pairs.iter().enumerate() {
-        let (x, y) = ((p[0] - c0[0]) * s0, (p[1] - c0[1]) * s0);
-        let (u, v) = ((q[0] - c1[0]) * s1, (q[1] - c1[1]) * s1);
-        let r = 2 * k;
-        for (j, val) in [x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]
-            .into_iter()
-            .enumerate()
-        {
-            a[(r, j)] = val;
+    for (k, pair) in pairs.iter().enumerate() {
+        let (rows, rhs) = dlt_rows(pair, (c0, s0), (c1, s1));
+        for (i, (row, r)) in rows.iter().zip(rhs).enumerate() {
+            for (j, &val) in row.iter().enumerate() {
+                a[(2 * k + i, j)] = val;
+            }
+            b[2 * k + i] = r;
         }
-        for (j, val) in [0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y]
-            .into_iter()
-            .enumerate()
-        {
-            a[(r + 1, j)] = val;
-        }
-        b[r] = u;
-        b[r + 1] = v;
     }
     let svd = a.svd(true, true);
     let sv = &svd.singular_values;
@@ -108,28 +98,32 @@ pub fn homography(pairs: &[Pair]) -> Option<Homography> {
 /// distance from it one.
 type Norm = ([f64; 2], f64);
 
+/// The two rows (and right-hand sides) a pair gives the homography's eight unknowns (h33 = 1),
+/// in the normalised coordinates of each frame.
+fn dlt_rows(&(p, q): &Pair, n0: Norm, n1: Norm) -> ([[f64; 8]; 2], [f64; 2]) {
+    let (x, y) = ((p[0] - n0.0[0]) * n0.1, (p[1] - n0.0[1]) * n0.1);
+    let (u, v) = ((q[0] - n1.0[0]) * n1.1, (q[1] - n1.0[1]) * n1.1);
+    (
+        [
+            [x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y],
+            [0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y],
+        ],
+        [u, v],
+    )
+}
+
 /// The homography of exactly four pairs (an 8 × 8 solve on the stack: the grouping tries many).
 fn exact4(pairs: &[Pair], n0: Norm, n1: Norm) -> Option<Homography> {
     let mut a = nalgebra::SMatrix::<f64, 8, 8>::zeros();
     let mut b = nalgebra::SVector::<f64, 8>::zeros();
-    for (k, (p, q)) in pairs.iter().enumerate() {
-        let (x, y) = ((p[0] - n0.0[0]) * n0.1, (p[1] - n0.0[1]) * n0.1);
-        let (u, v) = ((q[0] - n1.0[0]) * n1.1, (q[1] - n1.0[1]) * n1.1);
-        let r = 2 * k;
-        for (j, val) in [x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]
-            .into_iter()
-            .enumerate()
-        {
-            a[(r, j)] = val;
+    for (k, pair) in pairs.iter().enumerate() {
+        let (rows, rhs) = dlt_rows(pair, n0, n1);
+        for (i, (row, r)) in rows.iter().zip(rhs).enumerate() {
+            for (j, &val) in row.iter().enumerate() {
+                a[(2 * k + i, j)] = val;
+            }
+            b[2 * k + i] = r;
         }
-        for (j, val) in [0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y]
-            .into_iter()
-            .enumerate()
-        {
-            a[(r + 1, j)] = val;
-        }
-        b[r] = u;
-        b[r + 1] = v;
     }
     let h = a.lu().solve(&b)?;
     h.iter()
