@@ -262,7 +262,7 @@ fn print_report(r: &RunReport) {
         }
         if v.ttc_frames > 0 {
             println!(
-                "ttc        {} frames: {:.1} coplanar groups and closed contours a frame, {:.1} ms a frame (at most {:.1}) on top of the flow; a surface approaching in the corridor on {} frames; reflex fired {} time(s), braking or holding for {:.1} s",
+                "ttc        {} frames: {:.1} coplanar groups and closed contours a frame, {:.1} ms a frame (at most {:.1}) on top of the flow; a surface approaching ahead on {} frames; reflex fired {} time(s), braking or holding for {:.1} s",
                 v.ttc_frames,
                 v.mean_ttc_regions,
                 v.ttc_ms.mean,

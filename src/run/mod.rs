@@ -198,7 +198,7 @@ pub struct VisionSummary {
     pub mean_ttc_regions: f64,
     /// Wall milliseconds per frame of the time-to-contact stage (on top of the flow).
     pub ttc_ms: StageFigure,
-    /// Frames with a surface approaching in the reflex's corridor.
+    /// Frames with a surface approaching ahead (before the navigator's test against the path).
     pub sighting_frames: u64,
     /// Times the time-to-contact reflex fired.
     pub reflex_fired: u32,
