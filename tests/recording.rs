@@ -62,6 +62,13 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
         "world/perception/droid/surface",
         "world/perception/droid/drivable",
         "world/robot/truth/left/droid/surface",
+        // Time to contact: the groups and contours with their tau on the left image, the focus
+        // of expansion, tau and the reflex's state over time.
+        "world/robot/truth/left/ttc/groups",
+        "world/robot/truth/left/ttc/contours",
+        "world/robot/truth/left/ttc/foe",
+        "metrics/ttc_dominant_s",
+        "metrics/reflex_state",
     ] {
         assert!(listing.contains(e), "{e} is not in the recording");
     }

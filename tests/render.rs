@@ -329,6 +329,21 @@ fn agv_render_writes_the_same_bytes_twice_and_a_complete_frames_json() {
         c["left"].is_array() && c["right"].is_array() && c["depth"].is_number(),
         "{c}"
     );
+    // The true time to contact of each instance in view: none on the first frame (no previous
+    // one), then each instance with its percentiles, seconds = frames x the frame interval.
+    assert_eq!(frames[0]["surfaces"].as_array().map(Vec::len), Some(0));
+    let dt = frames[3]["t"].as_f64().expect("t") - frames[2]["t"].as_f64().expect("t");
+    let surfaces = frames[3]["surfaces"].as_array().expect("surfaces");
+    assert!(surfaces.len() >= 3, "{surfaces:?}");
+    for sf in surfaces {
+        assert!(sf["id"].is_u64() && sf["pixels"].as_u64().is_some_and(|p| p >= 50));
+        for q in 0..3 {
+            if let Some(f) = sf["tau_frames"][q].as_f64() {
+                let s = sf["tau_s"][q].as_f64().expect("seconds where frames");
+                assert!(f > 0.0 && (s - f * dt).abs() <= 1e-9 * f.max(1.0), "{sf}");
+            }
+        }
+    }
     // The flow file is a Middlebury .flo of the image size.
     let flo = std::fs::read(a.join("flow_0000.flo")).expect("flo");
     assert_eq!(&flo[..4], b"PIEH");

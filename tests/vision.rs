@@ -5,6 +5,8 @@
 
 mod common;
 
+use common::{Frame, frames, frames_with};
+
 use std::path::Path;
 
 use agv::math::Pose2;
@@ -12,62 +14,11 @@ use agv::perception::corners::eval::{Accuracy, Repeatability};
 use agv::perception::corners::{self, Corner, CornerDetector};
 use agv::perception::image::ImageF32;
 use agv::perception::stereo::{StereoMatch, StereoMatcher, StereoParams};
+use agv::render::View;
 use agv::render::truth::{self, project, unproject};
-use agv::render::{Renderer, View};
 use agv::robot::Intrinsics;
-use agv::sensors::noise::{Noise, stream};
 use agv::world::World;
 use nalgebra::{Isometry3, Point3};
-
-struct Frame {
-    views: Vec<View>,
-    /// left_from_world, right_from_world.
-    cams: [Isometry3<f64>; 2],
-    left: ImageF32,
-    right: ImageF32,
-}
-
-/// Render `poses` in `world` through the robot's calibrated (here also true) rig and degrade
-/// both images with the robot's camera model.
-fn frames(world: &World, poses: &[Pose2]) -> (Intrinsics, Vec<Frame>) {
-    frames_with(world, poses, &vec![Vec::new(); poses.len()])
-}
-
-/// As [`frames`], with the world's movers placed at `movers[i]` (solid, pose) in frame i.
-fn frames_with(
-    world: &World,
-    poses: &[Pose2],
-    movers: &[Vec<(agv::world::Solid, Pose2)>],
-) -> (Intrinsics, Vec<Frame>) {
-    let robot = common::robot();
-    let model = robot.truth.camera_model.clone();
-    let (k, l, r) = agv::sensors::camera::CameraModel::ideal().true_rig(&robot.cameras);
-    let mut rd = Renderer::new(world, &k, 2)
-        .expect("renderer (install mesa-vulkan-drivers: scripts/setup.sh)");
-    let mut nl = Noise::new(7, stream::CAMERA_LEFT);
-    let mut nr = Noise::new(7, stream::CAMERA_RIGHT);
-    let out = poses
-        .iter()
-        .zip(movers)
-        .map(|(p, m)| {
-            let w = p.to_isometry3(0.0);
-            let cams = [(w * l).inverse(), (w * r).inverse()];
-            let views = rd.render(&cams, m).expect("render");
-            let (wd, ht) = (k.width as usize, k.height as usize);
-            let mut gl = views[0].gray.clone();
-            let mut gr = views[1].gray.clone();
-            model.degrade(&mut gl, wd, ht, &mut nl);
-            model.degrade(&mut gr, wd, ht, &mut nr);
-            Frame {
-                cams,
-                left: ImageF32::from_u8(wd, ht, &gl).expect("image"),
-                right: ImageF32::from_u8(wd, ht, &gr).expect("image"),
-                views,
-            }
-        })
-        .collect();
-    (k, out)
-}
 
 /// The error of a match's disparity against the truth: the left depth at the pixels round the
 /// corner (a corner on an occluding edge may belong to either side), the point at that depth

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use agv::perception::flow::{EdgeFlow, FlowParams};
-use agv::perception::ttc::{Focal, Region, TimeToContact, TtcFrame, TtcParams};
+use agv::perception::ttc::{Focal, Region, TimeToContact, TtcFrame, TtcParams, tau_colour};
 
 use super::{DetectorArg, load_pair, median};
 
@@ -163,20 +163,6 @@ fn to_json(frame: &TtcFrame) -> serde_json::Value {
     })
 }
 
-/// The colour of a time to contact: red at 2 frames or less, yellow at 20, green at 200 or
-/// more (logarithmic); grey where not approaching.
-fn tau_colour(tau: Option<f64>) -> [u8; 3] {
-    let Some(t) = tau else {
-        return [150, 150, 150];
-    };
-    let k = ((t.max(1e-3).log10() - 2f64.log10()) / 2.0).clamp(0.0, 1.0);
-    if k < 0.5 {
-        [255, (510.0 * k) as u8, 0]
-    } else {
-        [(255.0 * (2.0 - 2.0 * k)) as u8, 255, 0]
-    }
-}
-
 fn draw(
     img: &agv::perception::image::ImageF32,
     frame: &TtcFrame,
@@ -190,13 +176,13 @@ fn draw(
         }
     }
     for r in &frame.contours {
-        let c = tau_colour(r.tau_frames());
+        let c = tau_colour(r.tau_frames(), 2.0);
         for p in &r.points {
             out.put(p[0], p[1], c);
         }
     }
     for r in &frame.groups {
-        let c = tau_colour(r.tau_frames());
+        let c = tau_colour(r.tau_frames(), 2.0);
         for p in &r.points {
             for dy in -2..=2 {
                 for dx in -2..=2 {
@@ -215,7 +201,7 @@ fn draw(
     for x in 0..w.min(300) {
         let t = 10f64.powf(3.0 * f64::from(x) / 300.0);
         for y in h.saturating_sub(6)..h {
-            out.put(x as f32, y as f32, tau_colour(Some(t)));
+            out.put(x as f32, y as f32, tau_colour(Some(t), 2.0));
         }
     }
     out.save(path)

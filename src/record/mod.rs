@@ -16,8 +16,9 @@ use std::path::{Path, PathBuf};
 use image::ImageEncoder;
 use re_sdk::{RecordingStream, RecordingStreamBuilder, log::ChunkBatcherConfig};
 use re_sdk_types::archetypes::{
-    Arrows2D, Boxes3D, Ellipsoids3D, EncodedDepthImage, EncodedImage, LineStrips2D, LineStrips3D,
-    Mesh3D, Pinhole, Points2D, Points3D, Scalars, TextLog, Transform3D, ViewCoordinates,
+    Arrows2D, Boxes2D, Boxes3D, Ellipsoids3D, EncodedDepthImage, EncodedImage, LineStrips2D,
+    LineStrips3D, Mesh3D, Pinhole, Points2D, Points3D, Scalars, TextLog, Transform3D,
+    ViewCoordinates,
 };
 use re_sdk_types::components::{FillMode, MediaType, PinholeProjection, TextLogLevel};
 use re_sdk_types::datatypes::Quaternion;
@@ -98,6 +99,8 @@ pub struct TickRecord<'a> {
     pub speed: f64,
     /// True distance from the chassis to the nearest solid, metres.
     pub clearance: f64,
+    /// The time-to-contact reflex's state after the tick.
+    pub reflex: crate::nav::reflex::ReflexState,
     /// Text events of the tick (status changes, plans, collisions) with their level.
     pub events: Vec<(TextLogLevel, String)>,
 }
@@ -258,6 +261,15 @@ impl Recorder {
             ),
             rec.log("metrics/speed_mps", &Scalars::single(t.speed)),
             rec.log("metrics/clearance_m", &Scalars::single(t.clearance)),
+            // 0 idle, 1 braking, 2 holding.
+            rec.log(
+                "metrics/reflex_state",
+                &Scalars::single(match t.reflex {
+                    crate::nav::reflex::ReflexState::Idle => 0.0,
+                    crate::nav::reflex::ReflexState::Braking { .. } => 1.0,
+                    crate::nav::reflex::ReflexState::Holding { .. } => 2.0,
+                }),
+            ),
         ];
         // Each bearing drawn from the scanner along the measured direction, as far as the target
         // it names lies from the estimated pose: what the stack believes it saw.
@@ -520,6 +532,93 @@ impl Recorder {
         }
         if let Some(d) = &v.droid {
             self.droid(d);
+        }
+        if let Some(t) = &v.ttc {
+            self.ttc(t, v);
+        }
+    }
+
+    /// Time to contact after a frame (seed §7): on the left image the coplanar groups as boxes
+    /// round their corners and the closed contours as outlines, each coloured by its τ (red
+    /// at 0.5 s or less, yellow at 5 s, green at 50 s or more; grey where not approaching) and
+    /// labelled with it, and the focus of expansion; as scalars over time the dominant
+    /// surface's τ and the nearest τ the reflex was handed in its corridor, seconds.
+    fn ttc(&mut self, t: &crate::perception::ttc::TtcFrame, v: &crate::stack::VisionFrame) {
+        use crate::perception::ttc::tau_colour;
+        let rec = self.rec.clone();
+        let dt = v.frame_dt;
+        let seconds = |r: &crate::perception::ttc::Region| r.tau_frames().map(|f| f * dt);
+        let label = |tau: Option<f64>| match tau {
+            Some(s) => format!("τ {s:.1} s"),
+            None => "receding".to_string(),
+        };
+        let colour = |tau: Option<f64>| {
+            let [r, g, b] = tau_colour(tau, 0.5);
+            [r, g, b, 255u8]
+        };
+        let (mut mins, mut sizes, mut cols, mut labels, mut pts, mut pt_cols) = (
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+        );
+        for g in &t.groups {
+            let b = g.bbox();
+            let tau = seconds(g);
+            mins.push([b[0] - 2.0 + 0.5, b[1] - 2.0 + 0.5]);
+            sizes.push([b[2] - b[0] + 4.0, b[3] - b[1] + 4.0]);
+            cols.push(colour(tau));
+            labels.push(label(tau));
+            for p in &g.points {
+                pts.push([p[0] + 0.5, p[1] + 0.5]);
+                pt_cols.push(colour(tau));
+            }
+        }
+        let (mut strips, mut strip_cols) = (Vec::new(), Vec::new());
+        for c in &t.contours {
+            strips.push(
+                c.points
+                    .iter()
+                    .map(|p| [p[0] + 0.5, p[1] + 0.5])
+                    .collect::<Vec<_>>(),
+            );
+            strip_cols.push(colour(seconds(c)));
+        }
+        let base = "world/robot/truth/left/ttc";
+        let mut res = vec![
+            rec.log(
+                format!("{base}/groups"),
+                &Boxes2D::from_mins_and_sizes(mins, sizes)
+                    .with_colors(cols)
+                    .with_labels(labels),
+            ),
+            rec.log(
+                format!("{base}/group_points"),
+                &Points2D::new(pts)
+                    .with_colors(pt_cols)
+                    .with_radii([2.0_f32]),
+            ),
+            rec.log(
+                format!("{base}/contours"),
+                &LineStrips2D::new(strips).with_colors(strip_cols),
+            ),
+            rec.log(
+                format!("{base}/foe"),
+                &Points2D::new(t.foe.map(|e| [e[0] as f32 + 0.5, e[1] as f32 + 0.5]))
+                    .with_colors([[255u8, 255, 255, 255]])
+                    .with_radii([5.0_f32]),
+            ),
+        ];
+        if let Some(tau) = t.dominant.as_ref().and_then(seconds) {
+            res.push(rec.log("metrics/ttc_dominant_s", &Scalars::single(tau)));
+        }
+        if let Some(tau) = v.sightings.iter().map(|s| s.tau_s).reduce(f64::min) {
+            res.push(rec.log("metrics/ttc_corridor_s", &Scalars::single(tau)));
+        }
+        for x in res {
+            self.note(x);
         }
     }
 

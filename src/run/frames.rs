@@ -120,6 +120,25 @@ pub struct FrameRecord {
     /// The true corners of the world's boxes seen in the frame.
     #[serde(default)]
     pub corners: Vec<CornerRecord>,
+    /// The true time to contact of every instance in view, from its motion and the camera's
+    /// since the previous frame (empty on the first frame).
+    #[serde(default)]
+    pub surfaces: Vec<SurfaceRecord>,
+}
+
+/// The true time to contact of one instance in view in `frames.json` (render truth::tau): what
+/// the divergence of its image motion from the previous frame measures.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SurfaceRecord {
+    /// Instance id, as in the ids image (1 is the floor, 2 + i world solid i).
+    pub id: u32,
+    /// Pixels of the left image it covers.
+    pub pixels: usize,
+    /// 10th, 50th and 90th percentile over its pixels of the true time to contact, frame
+    /// intervals; null where that share of its pixels does not approach.
+    pub tau_frames: [Option<f64>; 3],
+    /// The same in seconds.
+    pub tau_s: [Option<f64>; 3],
 }
 
 /// A true box corner of a frame in `frames.json`.
@@ -289,6 +308,15 @@ pub struct FrameWriter {
     pub write_ms: f64,
 }
 
+/// An instance id as the 16-bit ids image holds it (bar-code targets from 32768).
+fn file_id(i: u32) -> u32 {
+    if i & ID_TARGET_BIT != 0 {
+        32768 + (i & 0x7fff)
+    } else {
+        i.min(32767)
+    }
+}
+
 fn io(p: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
     move |e| RunError::File(FileError::new(p, format!("cannot write: {e}")))
 }
@@ -403,18 +431,7 @@ impl FrameSink for FrameWriter {
                 .save(&p)
                 .map_err(png_err(&p))?;
         }
-        let ids: Vec<u16> = c
-            .left
-            .ids
-            .iter()
-            .map(|&i| {
-                if i & ID_TARGET_BIT != 0 {
-                    32768 + (i & 0x7fff) as u16
-                } else {
-                    i.min(32767) as u16
-                }
-            })
-            .collect();
+        let ids: Vec<u16> = c.left.ids.iter().map(|&i| file_id(i) as u16).collect();
         for (kind, data) in [("depth", c.left.depth_mm()), ("ids", ids)] {
             let p = self.dir.join(name(kind));
             image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, data)
@@ -458,6 +475,34 @@ impl FrameSink for FrameWriter {
             (&c.left, &c.left_from_world),
             (&c.right, &c.right_from_world),
         );
+        let surfaces = match &self.previous {
+            Some(prev) => {
+                let m0: Vec<(u32, Pose2)> =
+                    prev.movers.iter().map(|(id, _, p)| (*id, *p)).collect();
+                let m1: Vec<(u32, Pose2)> = c.movers.iter().map(|(id, _, p)| (*id, *p)).collect();
+                let tau = truth::tau(
+                    &self.k,
+                    &c.left,
+                    truth::Grid::Later,
+                    &c.left_from_world,
+                    &prev.left_from_world,
+                    &m1,
+                    &m0,
+                );
+                let dt = c.time - prev.time;
+                let finite = |t: f64| t.is_finite().then_some(t);
+                truth::instance_tau(&c.left.ids, &tau, 50)
+                    .into_iter()
+                    .map(|s| SurfaceRecord {
+                        id: file_id(s.id),
+                        pixels: s.pixels,
+                        tau_frames: s.tau_frames.map(finite),
+                        tau_s: s.tau_frames.map(|t| finite(t * dt)),
+                    })
+                    .collect()
+            }
+            None => Vec::new(),
+        };
         let world_from_left_est = estimate.to_isometry3(0.0) * self.robot_from_left_calib;
         self.index.frames.push(FrameRecord {
             index: Some(n),
@@ -471,6 +516,7 @@ impl FrameSink for FrameWriter {
             world_from_right: Some(pose_rows(&c.right_from_world.inverse())),
             world_from_left_estimated: pose_rows(&world_from_left_est),
             corners: corners.iter().map(CornerRecord::from).collect(),
+            surfaces,
         });
         self.save_json()?;
         self.previous = Some(c.clone());

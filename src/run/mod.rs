@@ -17,6 +17,7 @@ use re_sdk_types::components::TextLogLevel;
 use crate::error::FileError;
 use crate::math::Pose2;
 use crate::nav::NavStatus;
+use crate::nav::reflex::ReflexState;
 use crate::observation::Observation;
 use crate::record::{Recorder, TickRecord};
 use crate::robot::{Robot, RobotModel};
@@ -581,6 +582,18 @@ impl<'a, 's> Loop<'a, 's> {
                     format!("collision with {} at {:.2} s", c.with, c.time),
                 ));
             }
+            let (reflex, fired) = report.reflex;
+            let was = self.last.as_ref().map(|l| l.reflex.0.name());
+            if was.is_some_and(|w| w != reflex.name()) {
+                let text = match reflex {
+                    ReflexState::Braking { .. } => format!(
+                        "reflex #{fired}: braking for a surface approaching in the corridor"
+                    ),
+                    ReflexState::Holding { .. } => "reflex: holding short of the surface".into(),
+                    ReflexState::Idle => "reflex: released".into(),
+                };
+                events.push((TextLogLevel::WARN.into(), text));
+            }
             if let Some(p) = &report.new_plan {
                 events.push((
                     TextLogLevel::DEBUG.into(),
@@ -619,6 +632,7 @@ impl<'a, 's> Loop<'a, 's> {
                     .collect(),
                 speed: truth.linvel.xy().norm(),
                 clearance,
+                reflex,
                 events,
             };
             r.tick(&tick, [l.x, l.y, l.z]);
@@ -781,7 +795,7 @@ impl VisionTally {
             vision.peak_cells.clone_from(c);
         }
         vision.reflex_fired = r.reflex.1;
-        vision.reflex_ticks += u64::from(r.reflex.0 != crate::nav::reflex::ReflexState::Idle);
+        vision.reflex_ticks += u64::from(r.reflex.0 != ReflexState::Idle);
         let Some(v) = &r.vision else {
             return;
         };

@@ -101,6 +101,8 @@ pub struct VisionFrame {
     /// What approaches in the robot's corridor with its time to contact, for the reflex (after
     /// the frame's latency).
     pub sightings: Vec<Sighting>,
+    /// Seconds between the flow's two frames (a time to contact in frames times this is seconds).
+    pub frame_dt: f64,
     /// Wall time of each stage.
     pub times: StageTimes,
 }
@@ -215,10 +217,11 @@ impl Vision {
             Vector3::new(pose.x, pose.y, 0.0),
             Vector3::new(0.0, 0.0, pose.yaw),
         );
-        let ttc = match (&self.ttc, &flow) {
-            (Some(t), Some(f)) => Some(t.process(f, Some(self.corridor.focal))),
-            _ => None,
-        };
+        let focal = self.corridor.focal;
+        let ttc = self
+            .ttc
+            .as_mut()
+            .and_then(|t| t.push(flow.as_ref(), Some(focal)));
         let sightings = ttc.as_ref().map_or_else(Vec::new, |t| {
             self.corridor
                 .sightings(t, &self.robot_from_left, &world_from_robot, motion)
@@ -322,6 +325,7 @@ impl Vision {
                 droid,
                 ttc,
                 sightings,
+                frame_dt: motion.frame_dt,
                 times,
             },
             evidence,
@@ -376,6 +380,14 @@ struct Corridor {
 /// below this share of the floor's depth along the same ray.
 const FLOOR_RATIO: f64 = 0.8;
 
+/// A region whose surface is slanted more than this to its viewing ray, degrees, and comes
+/// nearer downward in the image (its tilt within [`FLOOR_TILT`] of straight down) is the floor
+/// (seen from the camera's height the floor is slanted 60 to 85°; an obstacle's face, less).
+const FLOOR_SLANT: f64 = 50.0;
+
+/// See [`FLOOR_SLANT`], degrees either side of image-down.
+const FLOOR_TILT: f64 = 35.0;
+
 /// Surfaces farther to the side than this (metres, robot frame) are on no path the robot takes
 /// in the next seconds.
 const LATERAL_REACH: f64 = 3.0;
@@ -409,6 +421,12 @@ impl Corridor {
             return Vec::new();
         }
         ttc.regions()
+            .filter(|r| {
+                let c = &r.contact;
+                let floor = c.slant_deg.is_some_and(|s| s > FLOOR_SLANT)
+                    && c.tilt_deg.is_some_and(|t| (t - 90.0).abs() <= FLOOR_TILT);
+                !floor
+            })
             .filter_map(|r| {
                 let tau_s = r.tau_frames()? * m.frame_dt;
                 let n = r.points.len() as f64;

@@ -4,8 +4,13 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use agv::robot::Robot;
+use agv::math::Pose2;
+use agv::perception::image::ImageF32;
+use agv::render::{Renderer, View};
+use agv::robot::{Intrinsics, Robot};
+use agv::sensors::noise::{Noise, stream};
 use agv::world::World;
+use nalgebra::Isometry3;
 
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -98,4 +103,55 @@ pub fn scratch(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).expect("scratch dir");
     d
+}
+
+/// A stereo pair rendered at a chosen pose, with the camera model's noise on its images.
+pub struct Frame {
+    pub views: Vec<View>,
+    /// left_from_world, right_from_world.
+    pub cams: [Isometry3<f64>; 2],
+    pub left: ImageF32,
+    pub right: ImageF32,
+}
+
+/// Render `poses` in `world` through the robot's calibrated (here also true) rig and degrade
+/// both images with the robot's camera model.
+pub fn frames(world: &World, poses: &[Pose2]) -> (Intrinsics, Vec<Frame>) {
+    frames_with(world, poses, &vec![Vec::new(); poses.len()])
+}
+
+/// As [`frames`], with the world's movers placed at `movers[i]` (solid, pose) in frame i.
+pub fn frames_with(
+    world: &World,
+    poses: &[Pose2],
+    movers: &[Vec<(agv::world::Solid, Pose2)>],
+) -> (Intrinsics, Vec<Frame>) {
+    let robot = robot();
+    let model = robot.truth.camera_model.clone();
+    let (k, l, r) = agv::sensors::camera::CameraModel::ideal().true_rig(&robot.cameras);
+    let mut rd = Renderer::new(world, &k, 2)
+        .expect("renderer (install mesa-vulkan-drivers: scripts/setup.sh)");
+    let mut nl = Noise::new(7, stream::CAMERA_LEFT);
+    let mut nr = Noise::new(7, stream::CAMERA_RIGHT);
+    let out = poses
+        .iter()
+        .zip(movers)
+        .map(|(p, m)| {
+            let w = p.to_isometry3(0.0);
+            let cams = [(w * l).inverse(), (w * r).inverse()];
+            let views = rd.render(&cams, m).expect("render");
+            let (wd, ht) = (k.width as usize, k.height as usize);
+            let mut gl = views[0].gray.clone();
+            let mut gr = views[1].gray.clone();
+            model.degrade(&mut gl, wd, ht, &mut nl);
+            model.degrade(&mut gr, wd, ht, &mut nr);
+            Frame {
+                cams,
+                left: ImageF32::from_u8(wd, ht, &gl).expect("image"),
+                right: ImageF32::from_u8(wd, ht, &gr).expect("image"),
+                views,
+            }
+        })
+        .collect();
+    (k, out)
 }

@@ -600,6 +600,8 @@ impl EdgelFlow {
 /// The edge-based flow of one frame into the next.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct FlowField {
+    /// The frames' size, pixels: width, height.
+    pub size: (usize, usize),
     /// The contours of frame 0.
     pub contours: Vec<Contour>,
     /// Per contour, per edgel.
@@ -840,6 +842,7 @@ impl EdgeFlow {
         };
         self.stage_ms.normal_ms = clock.lap();
         let mut field = FlowField {
+            size: (frame0.width, frame0.height),
             detected: detected.len(),
             lost: pts.len() - corners.len(),
             corners,

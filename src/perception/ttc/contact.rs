@@ -56,8 +56,30 @@ pub struct Contact {
 pub const MIN_TRANSLATION_PX: f64 = 0.5;
 
 impl Contact {
-    /// The time to contact and orientation of the surface moving with `a`.
+    /// The time to contact and orientation of the surface moving with `a` between two
+    /// consecutive frames.
     pub fn of(a: &Affine, focal: Option<Focal>) -> Contact {
+        Contact::over(a, focal, 1)
+    }
+
+    /// As [`of`](Self::of) for `a` measured over `frames` frames (a track's first position to
+    /// its last): the rates per frame interval, the times to contact in frame intervals at the
+    /// window's last frame. For a steady approach the displacement over the window is the
+    /// zoom Z₀ / Zₖ − 1 of its ends, so 1 / s counts windows of `frames` frames.
+    pub fn over(a: &Affine, focal: Option<Focal>, frames: usize) -> Contact {
+        let k = frames.max(1) as f64;
+        let c = Contact::measure(a, focal);
+        Contact {
+            divergence: c.divergence / k,
+            curl: c.curl / k,
+            deformation: (c.deformation.0 / k, c.deformation.1),
+            tau_frames: c.tau_frames.map(|t| t * k),
+            tau_plane_frames: c.tau_plane_frames.map(|t| t * k),
+            ..c
+        }
+    }
+
+    fn measure(a: &Affine, focal: Option<Focal>) -> Contact {
         let div = a.divergence();
         let tau_frames = (div > 1e-6).then(|| 2.0 / div);
         let u = a.u0;
