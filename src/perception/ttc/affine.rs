@@ -168,6 +168,9 @@ fn solve(
     (lo > 1e-6 * hi).then(|| (x, chol.inverse()))
 }
 
+/// The random samples of [`fit`] are scored on at most this many of the constraints.
+const SCORED: usize = 800;
+
 /// Deterministic pseudo-random numbers (xorshift64*), so that a fit is a function of its input.
 struct Rng(u64);
 
@@ -207,6 +210,7 @@ pub fn fit(cs: &[FlowConstraint], params: &FitParams) -> Option<AffineFit> {
     let thr = f64::from(params.inlier_px);
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15 ^ cs.len() as u64);
     let mut best: Option<(usize, V6)> = None;
+    let stride = cs.len().div_ceil(SCORED).max(1);
     let mut w = vec![0.0; cs.len()];
     let mut picked = Vec::with_capacity(8);
     for _ in 0..params.rounds {
@@ -235,9 +239,13 @@ pub fn fit(cs: &[FlowConstraint], params: &FitParams) -> Option<AffineFit> {
         let Some((x, _)) = solve(&rows, cs, picked.iter().map(|&k| (k, 1.0))) else {
             continue;
         };
+        // Scored on an even subset of at most SCORED constraints (the best of the rounds is
+        // refined on all of them below).
         let support = (0..cs.len())
+            .step_by(stride)
             .filter(|&k| residual(&x, k).abs() < thr)
-            .count();
+            .count()
+            * stride;
         if best.as_ref().is_none_or(|b| support > b.0) {
             best = Some((support, x));
         }

@@ -209,39 +209,50 @@ pub fn coplanar_groups(pairs: &[Pair], params: &GroupParams) -> Vec<Group> {
         rng ^= rng << 17;
         (rng % n as u64) as usize
     };
-    let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let dist2 = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+    let t2 = params.transfer_px * params.transfer_px;
+    let obeys = |h: &Homography, k: usize| {
+        transfer(h, pairs[k].0).is_some_and(|t| dist2(t, pairs[k].1) <= t2)
+    };
     let members_of = |h: &Homography, free: &[bool], reach: &[usize]| -> Vec<usize> {
         reach
             .iter()
             .copied()
-            .filter(|&k| free[k])
-            .filter(|&k| {
-                transfer(h, pairs[k].0).is_some_and(|t| dist(t, pairs[k].1) <= params.transfer_px)
-            })
+            .filter(|&k| free[k] && obeys(h, k))
             .collect()
     };
+    let (r1, r2) = (
+        params.radius * params.radius,
+        4.0 * params.radius * params.radius,
+    );
     let mut reach = Vec::new();
+    let mut members = Vec::new();
     for seed in 0..pairs.len() {
         if !free[seed] {
             continue;
         }
         // The ungrouped points a group of this seed may take (within twice the radius), and
         // its basis' candidates (within the radius).
+        let at = pairs[seed].0;
         reach.clear();
-        reach.extend(
-            (0..pairs.len())
-                .filter(|&k| free[k] && dist(pairs[k].0, pairs[seed].0) <= 2.0 * params.radius),
-        );
+        reach.extend((0..pairs.len()).filter(|&k| free[k] && dist2(pairs[k].0, at) <= r2));
         let near: Vec<usize> = reach
             .iter()
             .copied()
-            .filter(|&k| k != seed && dist(pairs[k].0, pairs[seed].0) <= params.radius)
+            .filter(|&k| k != seed && dist2(pairs[k].0, at) <= r1)
             .collect();
         if near.len() + 1 < params.min_points {
             continue;
         }
         let mut best: Vec<usize> = Vec::new();
-        for _ in 0..params.bases {
+        // Bases to try: all `bases`, or fewer once the best group is large enough that a basis
+        // of it would have been drawn with 99 % probability by now (the seed and three points
+        // of its `near` neighbours, each on the plane with the best group's share of them).
+        let mut enough = params.bases;
+        for tried in 0..params.bases {
+            if tried >= enough {
+                break;
+            }
             let mut basis = vec![seed];
             while basis.len() < 4 {
                 let k = near[next(near.len())];
@@ -256,9 +267,27 @@ pub fn coplanar_groups(pairs: &[Pair], params: &GroupParams) -> Vec<Group> {
             let Some(h) = homography(&pts) else {
                 continue;
             };
-            let m = members_of(&h, &free, &reach);
-            if m.len() > best.len() && m.contains(&seed) {
-                best = m;
+            if !obeys(&h, seed) {
+                continue;
+            }
+            // Its members, given up as soon as it can no longer beat the best (the choice is
+            // the same as counting them all: a tie keeps the first).
+            members.clear();
+            let need = best.len().max(params.min_points - 1);
+            for (i, &k) in reach.iter().enumerate() {
+                if members.len() + (reach.len() - i) <= need {
+                    break;
+                }
+                if obeys(&h, k) {
+                    members.push(k);
+                }
+            }
+            if members.len() > best.len() && members.len() > need {
+                best.clone_from(&members);
+                let on = near.iter().filter(|k| best.contains(k)).count() as f64;
+                let w = (on / near.len() as f64).clamp(1e-6, 1.0 - 1e-9);
+                let draws = (0.01f64.ln() / (1.0 - w * w * w).ln()).ceil();
+                enough = enough.min(draws.max(1.0) as usize);
             }
         }
         if best.len() < params.min_points {
@@ -278,7 +307,7 @@ pub fn coplanar_groups(pairs: &[Pair], params: &GroupParams) -> Vec<Group> {
         }
         let rms = (members
             .iter()
-            .filter_map(|&k| Some(dist(transfer(&h, pairs[k].0)?, pairs[k].1).powi(2)))
+            .filter_map(|&k| Some(dist2(transfer(&h, pairs[k].0)?, pairs[k].1)))
             .sum::<f64>()
             / members.len() as f64)
             .sqrt();
@@ -296,19 +325,19 @@ pub fn coplanar_groups(pairs: &[Pair], params: &GroupParams) -> Vec<Group> {
 /// of the largest distance between them).
 fn spread(pts: &[Pair]) -> bool {
     let p: Vec<[f64; 2]> = pts.iter().map(|p| p.0).collect();
-    let mut big = 0.0f64;
+    let mut big2 = 0.0f64;
     for a in &p {
         for b in &p {
-            big = big.max((a[0] - b[0]).hypot(a[1] - b[1]));
+            big2 = big2.max((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2));
         }
     }
     let tri = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| {
         0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])).abs()
     };
-    big > 4.0
+    big2 > 16.0
         && [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)]
             .iter()
-            .all(|&(i, j, k)| tri(p[i], p[j], p[k]) >= 0.01 * big * big)
+            .all(|&(i, j, k)| tri(p[i], p[j], p[k]) >= 0.01 * big2)
 }
 
 /// Four well-spread members of a group: the first, the farthest from it, the one making the
