@@ -553,3 +553,173 @@ fn the_focus_of_expansion_is_where_the_camera_heads() {
     );
     assert!(pct(e, 0.5) <= 2.0);
 }
+
+/// The seed's claim (§7), measured: the time to contact comes from image observables alone, so a
+/// focal-length error leaves it where it was, while stereo depth Z = f B / d inherits the error
+/// in full. Approaches to `closed_door`'s door at 2.5, 4 and 6 m, rendered through a rig whose
+/// true focal length is 0, 5 and 10 % longer than the calibration the stack uses, and shaken by
+/// mast vibration of 0.1° and 0.3° a frame. On the door: the median relative error of the coplanar
+/// groups' τ, and of the depth of the stereo points (nominal calibration) against the rendered
+/// depth.
+#[test]
+fn tau_holds_under_a_focal_error_that_stereo_depth_inherits() {
+    use agv::perception::stereo::{Rectified, SparseStereo, StereoParams};
+    use agv::sensors::camera::CameraModel;
+    let robot = common::robot();
+    let world = common::world("closed_door");
+    let (door_x, y) = (11.0 - 0.06, 3.0);
+    let cam_x = robot.cameras.robot_from_left.translation.vector.x;
+    let nominal = robot.cameras.intrinsics;
+    let focal = Focal {
+        f: nominal.fx,
+        cx: nominal.cx,
+        cy: nominal.cy,
+    };
+    let run = |truth: &CameraModel| -> (f64, f64, usize, usize) {
+        let (mut tau_err, mut depth_err) = (Vec::new(), Vec::new());
+        for distance in [2.5, 4.0, 6.0] {
+            let x1 = door_x - distance - cam_x;
+            let poses: Vec<Pose2> = (0..=WINDOW)
+                .map(|i| Pose2::new(x1 - (WINDOW - i) as f64 * STEP, y, 0.0))
+                .collect();
+            let (k, fs) =
+                common::frames_model(&world, &poses, &vec![Vec::new(); poses.len()], truth);
+            let mut ef = EdgeFlow::new(
+                FlowParams::default(),
+                corners::by_name("harris", 500).expect("harris"),
+                agv::perception::flow::FlowMethod::Wave.build(),
+            );
+            let mut stage = TimeToContact::new(TtcParams::default());
+            let mut last = None;
+            for f in &fs {
+                if let Some(field) = ef.push(&f.left, None).expect("same size") {
+                    last = stage.push(Some(&field), Some(focal));
+                }
+            }
+            let frame = last.expect("a frame");
+            let n = fs.len() - 1;
+            let views: Vec<&View> = fs.iter().map(|f| &f.views[0]).collect();
+            // The door's instance: under its centre, 1.2 m up, in the last frame.
+            let c = project(
+                &k,
+                &(fs[n].cams[0] * Point3::new(door_x + 0.01, y, 1.2)).coords,
+            )
+            .expect("ahead");
+            let door = views[n].ids
+                [c[1].round() as usize * views[n].width as usize + c[0].round() as usize];
+            for g in &frame.groups {
+                let v0 = views[n - g.window];
+                let on = g
+                    .points
+                    .iter()
+                    .filter(|p| nearest_pixel(v0, **p).is_some_and(|i| v0.ids[i] == door))
+                    .count();
+                if (on as f64) < 0.8 * g.points.len() as f64 {
+                    continue;
+                }
+                let taus: Vec<f32> = truth::tau(
+                    &k,
+                    v0,
+                    Grid::Earlier,
+                    &fs[n - g.window].cams[0],
+                    &fs[n].cams[0],
+                    &[],
+                    &[],
+                )
+                .into_iter()
+                .map(|t| t * g.window as f32)
+                .collect();
+                if let (Some(t), Some(e)) = (true_tau(v0, &taus, &g.points), g.tau_frames()) {
+                    tau_err.push((e - t).abs() / t);
+                }
+            }
+            // Stereo on the last pair with the calibration the stack has.
+            let mut stereo = SparseStereo::new(
+                corners::by_name("harris", 500).expect("harris"),
+                StereoParams::default(),
+                Rectified {
+                    fx: nominal.fx,
+                    fy: nominal.fy,
+                    cx: nominal.cx,
+                    cy: nominal.cy,
+                    baseline: robot.cameras.baseline,
+                },
+            );
+            let (w, h) = (k.width as usize, k.height as usize);
+            let to_u8 = |im: &agv::perception::image::ImageF32| -> Vec<u8> {
+                (0..h)
+                    .flat_map(|yy| (0..w).map(move |xx| (yy, xx)))
+                    .map(|(yy, xx)| im.get(xx, yy).round().clamp(0.0, 255.0) as u8)
+                    .collect()
+            };
+            let sf = stereo
+                .process_u8(w, h, &to_u8(&fs[n].left), &to_u8(&fs[n].right))
+                .expect("pair");
+            for (m, p) in sf.matches.iter().zip(&sf.points) {
+                let Some(i) = nearest_pixel(views[n], m.left) else {
+                    continue;
+                };
+                if views[n].ids[i] == door {
+                    let z = f64::from(views[n].depth[i]);
+                    depth_err.push((p.p.z - z).abs() / z);
+                }
+            }
+        }
+        (
+            pct(tau_err.clone(), 0.5),
+            pct(depth_err.clone(), 0.5),
+            tau_err.len(),
+            depth_err.len(),
+        )
+    };
+    let mut rows = Vec::new();
+    for (what, model) in [
+        ("none", CameraModel::ideal()),
+        (
+            "focal +5 %",
+            CameraModel {
+                focal_error: 0.05,
+                ..CameraModel::ideal()
+            },
+        ),
+        (
+            "focal +10 %",
+            CameraModel {
+                focal_error: 0.10,
+                ..CameraModel::ideal()
+            },
+        ),
+        (
+            "vibration 0.1°",
+            CameraModel {
+                vibration: 0.1f64.to_radians(),
+                ..CameraModel::ideal()
+            },
+        ),
+        (
+            "vibration 0.3°",
+            CameraModel {
+                vibration: 0.3f64.to_radians(),
+                ..CameraModel::ideal()
+            },
+        ),
+    ] {
+        let (t, d, nt, nd) = run(&model);
+        println!(
+            "{what:<16} tau median error {:5.1} % ({nt} groups), stereo depth median error {:5.1} % ({nd} points)",
+            100.0 * t,
+            100.0 * d
+        );
+        rows.push((t, d, nt, nd));
+    }
+    let (t0, d0, _, _) = rows[0];
+    let (t10, d10, nt, nd) = rows[2];
+    assert!(
+        nt >= 5 && nd >= 20,
+        "{nt} groups, {nd} stereo points on the door"
+    );
+    // The focal error does not reach τ (within its own scatter) ...
+    assert!(t10 <= t0 + 0.03 && t10 <= 0.08, "tau: {t0:.3} -> {t10:.3}");
+    // ... and reaches stereo depth nearly in full (Z scales with the focal length assumed).
+    assert!(d10 >= d0 + 0.06, "stereo depth: {d0:.3} -> {d10:.3}");
+}

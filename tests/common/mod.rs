@@ -126,9 +126,27 @@ pub fn frames_with(
     poses: &[Pose2],
     movers: &[Vec<(agv::world::Solid, Pose2)>],
 ) -> (Intrinsics, Vec<Frame>) {
+    frames_model(
+        world,
+        poses,
+        movers,
+        &agv::sensors::camera::CameraModel::ideal(),
+    )
+}
+
+/// As [`frames_with`], rendered through the true rig of `truth` (its focal, baseline and
+/// right-camera errors against the robot's calibration) and shaken by its mast vibration each
+/// frame (a rotation of the rig about the left camera); the images carry the robot's noise.
+pub fn frames_model(
+    world: &World,
+    poses: &[Pose2],
+    movers: &[Vec<(agv::world::Solid, Pose2)>],
+    truth: &agv::sensors::camera::CameraModel,
+) -> (Intrinsics, Vec<Frame>) {
     let robot = robot();
     let model = robot.truth.camera_model.clone();
-    let (k, l, r) = agv::sensors::camera::CameraModel::ideal().true_rig(&robot.cameras);
+    let (k, l, r) = truth.true_rig(&robot.cameras);
+    let mut shake = Noise::new(7, stream::VIBRATION);
     let mut rd = Renderer::new(world, &k, 2)
         .expect("renderer (install mesa-vulkan-drivers: scripts/setup.sh)");
     let mut nl = Noise::new(7, stream::CAMERA_LEFT);
@@ -138,7 +156,12 @@ pub fn frames_with(
         .zip(movers)
         .map(|(p, m)| {
             let w = p.to_isometry3(0.0);
-            let cams = [(w * l).inverse(), (w * r).inverse()];
+            let cams = if truth.vibration > 0.0 {
+                let left = w * l * truth.shake(&mut shake);
+                [left.inverse(), (left * l.inverse() * r).inverse()]
+            } else {
+                [(w * l).inverse(), (w * r).inverse()]
+            };
             let views = rd.render(&cams, m).expect("render");
             let (wd, ht) = (k.width as usize, k.height as usize);
             let mut gl = views[0].gray.clone();
