@@ -126,8 +126,9 @@ pub struct Reflex {
     moved_while_held: bool,
     /// The heading when it fired, radians.
     heading: f64,
-    /// The last frame's nearest stop line and when it was seen, awaiting confirmation.
-    candidate: Option<(f64, f64)>,
+    /// The nearest stop line seen, when last seen and on how many frames in a row, awaiting
+    /// confirmation.
+    candidate: Option<(f64, f64, u32)>,
     /// Times it fired.
     pub fired: u32,
 }
@@ -135,6 +136,9 @@ pub struct Reflex {
 /// A sighting is confirmed by another within this long (two camera frames at 10 Hz, with some
 /// slack), seconds.
 const CONFIRM_WITHIN: f64 = 0.25;
+
+/// Frames in a row that must put a surface at about the same place before the reflex fires.
+const CONFIRM_FRAMES: u32 = 3;
 
 /// The robot counts as standing below this speed, m/s.
 const STANDING: f64 = 0.03;
@@ -181,17 +185,24 @@ impl Reflex {
             .fold(f64::INFINITY, f64::min);
         match self.state {
             ReflexState::Idle => {
-                // One frame's sighting is not enough: the next frame must put a surface at
-                // about the same place (a single region's τ can be an outlier).
-                let confirmed = self.candidate.is_some_and(|(l, t)| {
-                    time - t <= CONFIRM_WITHIN
-                        && (l - line).abs() <= 0.25 + 0.15 * (line - odometer).abs()
-                });
-                if !confirmed {
-                    self.candidate = Some((line, time));
+                // One frame's sighting is not enough: the next frames must put a surface at
+                // about the same place (a single region's τ can be an outlier, and the floor's
+                // regions come out near for a frame or two while the chassis pitches).
+                let seen = match self.candidate {
+                    Some((l, t, n))
+                        if time - t <= CONFIRM_WITHIN
+                            && (l - line).abs() <= 0.25 + 0.15 * (line - odometer).abs() =>
+                    {
+                        n + 1
+                    }
+                    _ => 1,
+                };
+                let nearest = self.candidate.map_or(line, |c| c.0.min(line));
+                if seen < CONFIRM_FRAMES {
+                    self.candidate = Some((if seen == 1 { line } else { nearest }, time, seen));
                     return;
                 }
-                let line = line.min(self.candidate.map_or(line, |c| c.0));
+                let line = nearest;
                 self.candidate = None;
                 let gap = (line - odometer).max(1e-3);
                 self.decel = (speed * speed / (2.0 * gap)).clamp(0.05, self.max_decel);
@@ -278,10 +289,16 @@ mod tests {
             at: [wall, 0.0],
         };
         r.observe(t, (odo, v, 0.0), &[seen(odo, v)]);
-        assert_eq!(r.fired, 0, "one frame is not enough");
-        assert_eq!(r.cap(t, (odo, v, 0.0)), None);
         r.observe(t + 0.1, (odo, v, 0.0), &[seen(odo, v)]);
-        assert_eq!(r.fired, 1);
+        assert_eq!(r.fired, 0, "two frames are not enough");
+        assert_eq!(r.cap(t, (odo, v, 0.0)), None);
+        // A frame that sees nothing in between starts the count again.
+        r.observe(t + 0.2, (odo, v, 0.0), &[]);
+        r.observe(t + 0.45, (odo, v, 0.0), &[seen(odo, v)]);
+        assert_eq!(r.fired, 0, "seen again too late: a new count");
+        r.observe(t + 0.55, (odo, v, 0.0), &[seen(odo, v)]);
+        r.observe(t + 0.65, (odo, v, 0.0), &[seen(odo, v)]);
+        assert_eq!(r.fired, 1, "three frames in a row");
         let mut taus = Vec::new();
         for _ in 0..200 {
             let cap = r.cap(t, (odo, v, 0.0)).expect("capped");
@@ -320,12 +337,14 @@ mod tests {
             at: [ahead, 0.0],
         };
         r.observe(0.0, (0.0, 0.0, 0.0), &[s(0.4, true)]);
+        r.observe(0.01, (0.0, 0.0, 0.0), &[s(0.4, true)]);
         r.observe(0.02, (0.0, 0.0, 0.0), &[s(0.4, true)]);
         assert_eq!(r.cap(0.05, (0.0, 0.0, 0.0)), Some(0.0));
         r.observe(0.5, (0.0, 0.0, 0.0), &[s(0.3, true)]);
         assert_eq!(r.cap(1.0, (0.0, 0.0, 0.0)), Some(0.0));
         assert_eq!(r.cap(1.6, (0.0, 0.0, 0.0)), None, "released");
         // Turned away from a surface: the line is dropped.
+        r.observe(1.8, (0.0, 0.0, 0.0), &[s(0.3, false)]);
         r.observe(1.9, (0.0, 0.0, 0.0), &[s(0.3, false)]);
         r.observe(2.0, (0.0, 0.0, 0.0), &[s(0.3, false)]);
         assert!(r.cap(2.05, (0.0, 0.0, 0.0)).is_some());
