@@ -2,7 +2,8 @@
 //! camera noise), stored in `benches/data/` so no GPU is needed: each corner detector (Harris,
 //! Wang–Brady, SUSAN) on one image, Canny edges linked into contours on it, stereo matching
 //! (NCC mutual best + DGL verification) of 500 corners per image, and one DROID frame with 300
-//! points held (prediction, correspondence, update, spawning) and its Delaunay surface.
+//! points held (prediction, correspondence, update, spawning) and its Delaunay surface, and the
+//! time to contact on a zoom sequence of the image (pairwise, and over tracks as the loop runs).
 //!
 //!     cargo bench --profile dev --bench vision
 //!
@@ -138,6 +139,82 @@ fn bench(c: &mut Criterion) {
         b.iter(|| matcher.match_pair(&left, &right, &lc, &rc))
     });
     droid(c, &left, &right);
+    ttc(c, &left);
+}
+
+/// The left image warped by `f` (each output pixel samples the image at `f(x, y)`, bilinear).
+fn warp(img: &ImageF32, f: impl Fn(f32, f32) -> (f32, f32)) -> ImageF32 {
+    let mut m = ImageF32::new(img.width, img.height);
+    for y in 0..img.height {
+        for x in 0..img.width {
+            let (u, v) = f(x as f32, y as f32);
+            let (u, v) = (
+                u.clamp(0.0, img.width as f32 - 1.001),
+                v.clamp(0.0, img.height as f32 - 1.001),
+            );
+            let (u0, v0) = (u as usize, v as usize);
+            let (fu, fv) = (u - u0 as f32, v - v0 as f32);
+            let a = img.get(u0, v0) + fu * (img.get(u0 + 1, v0) - img.get(u0, v0));
+            let b = img.get(u0, v0 + 1) + fu * (img.get(u0 + 1, v0 + 1) - img.get(u0, v0 + 1));
+            m.data[y * img.width + x] = a + fv * (b - a);
+        }
+    }
+    m
+}
+
+/// Time to contact (seed §7) on an approach: the bench image zoomed about its centre by 2 % a
+/// frame (τ 50 frames), five frames. `ttc_pair_640x480`: `TimeToContact::process` on the flow
+/// of the first two (the dominant surface, pairwise coplanar groups, closed contours), as
+/// `agv ttc` runs it. `ttc_sequence_4_frames_640x480`: a fresh stage pushed the four fields of
+/// the sequence, the groups formed over the corners' tracks as the loop runs them (divide by 4
+/// for a frame). The flow itself is not in either.
+fn ttc(c: &mut Criterion, left: &ImageF32) {
+    use agv::perception::ttc::{Focal, TimeToContact, TtcParams};
+    let (cx, cy) = (
+        (left.width as f32 - 1.0) / 2.0,
+        (left.height as f32 - 1.0) / 2.0,
+    );
+    let frames: Vec<ImageF32> = (0..5)
+        .map(|i| {
+            let z = 1.02f32.powi(i);
+            warp(left, |x, y| (cx + (x - cx) / z, cy + (y - cy) / z))
+        })
+        .collect();
+    let mut ef = agv::perception::flow::EdgeFlow::new(
+        agv::perception::flow::FlowParams::default(),
+        agv::perception::corners::by_name("harris", 500).expect("harris"),
+        agv::perception::flow::method_by_name("wave").expect("wave"),
+    );
+    let fields: Vec<_> = frames
+        .iter()
+        .filter_map(|f| ef.push(f, None).expect("same size"))
+        .collect();
+    let focal = Some(Focal {
+        f: 500.0,
+        cx: f64::from(cx),
+        cy: f64::from(cy),
+    });
+    let stage = TimeToContact::new(TtcParams::default());
+    let pair = stage.process(&fields[0], focal);
+    eprintln!(
+        "ttc: {} corners, dominant tau {:?} frames (true 50), {} groups, {} contours",
+        fields[0].corners.len(),
+        pair.dominant.as_ref().and_then(|d| d.tau_frames()),
+        pair.groups.len(),
+        pair.contours.len()
+    );
+    c.bench_function("ttc_pair_640x480", |b| {
+        b.iter(|| stage.process(&fields[0], focal))
+    });
+    c.bench_function("ttc_sequence_4_frames_640x480", |b| {
+        b.iter(|| {
+            let mut s = TimeToContact::new(TtcParams::default());
+            fields
+                .iter()
+                .map(|f| s.push(Some(f), focal).map_or(0, |t| t.groups.len()))
+                .sum::<usize>()
+        })
+    });
 }
 
 /// One DROID frame with 300 points held: the left image again and again from a still camera,
