@@ -12,12 +12,13 @@ mod common;
 use agv::math::Pose2;
 use agv::perception::corners;
 use agv::perception::flow::{EdgeFlow, FlowParams};
-use agv::perception::ttc::{Focal, Region, TimeToContact, TtcParams};
+use agv::perception::ttc::{Focal, Region, TimeToContact, TtcFrame, TtcParams};
 use agv::render::View;
 use agv::render::truth::{self, Grid, project, unproject};
 use agv::robot::Intrinsics;
+use agv::sensors::camera::CameraModel;
 use agv::world::World;
-use common::{Frame, frames};
+use common::Frame;
 use nalgebra::{Matrix3, Point3, Vector3};
 
 /// Metres a frame: 1 m/s at 10 Hz.
@@ -105,24 +106,101 @@ fn approaches() -> Vec<Approach> {
     v
 }
 
-/// The pixel round `p` (3 x 3) with the nearest depth: a point on an occluding edge belongs to
-/// the surface in front.
+/// The pixel round `p` that sees the nearest surface (`render::truth::nearest_surface`).
 fn nearest_pixel(view: &View, p: [f32; 2]) -> Option<usize> {
-    let (w, h) = (view.width as i64, view.height as i64);
-    let (cu, cv) = (p[0].round() as i64, p[1].round() as i64);
-    let mut best: Option<(f32, usize)> = None;
-    for v in cv - 1..=cv + 1 {
-        for u in cu - 1..=cu + 1 {
-            if u >= 0 && v >= 0 && u < w && v < h {
-                let i = (v * w + u) as usize;
-                let d = view.depth[i];
-                if d > 0.0 && best.is_none_or(|b| d < b.0) {
-                    best = Some((d, i));
-                }
-            }
+    truth::nearest_surface(view, [f64::from(p[0]), f64::from(p[1])])
+}
+
+/// One approach driven and run through the flow and the time-to-contact stage as the loop runs
+/// them (groups over tracks): WINDOW + 1 frames at STEP a frame, the last with the camera
+/// `distance` short of the surface at x = `surface_x` on the line y, rendered through `rig`.
+struct Approached {
+    k: Intrinsics,
+    fs: Vec<Frame>,
+    /// The stage's result on the last field.
+    frame: TtcFrame,
+    /// The true τ (frames) over each window of 1 ..= WINDOW frames ending at the last, on the
+    /// pixels of the window's first frame.
+    taus: Vec<Vec<f32>>,
+    /// The instance under the surface's centre, 1.2 m up, in the last frame but one.
+    target: u32,
+}
+
+/// See [`Approached`]; None where the drive would start within 0.5 m of the world's x = 0.
+fn approach(
+    world: &World,
+    (surface_x, y): (f64, f64),
+    distance: f64,
+    rig: &CameraModel,
+) -> Option<Approached> {
+    let robot = common::robot();
+    let cam_x = robot.cameras.robot_from_left.translation.vector.x;
+    let nominal = robot.cameras.intrinsics;
+    let focal = Focal {
+        f: nominal.fx,
+        cx: nominal.cx,
+        cy: nominal.cy,
+    };
+    let x1 = surface_x - distance - cam_x;
+    if x1 - WINDOW as f64 * STEP < 0.5 {
+        return None;
+    }
+    let poses: Vec<Pose2> = (0..=WINDOW)
+        .map(|i| Pose2::new(x1 - (WINDOW - i) as f64 * STEP, y, 0.0))
+        .collect();
+    let (k, fs) = common::frames_model(world, &poses, &vec![Vec::new(); poses.len()], rig);
+    let mut ef = EdgeFlow::new(
+        FlowParams::default(),
+        corners::by_name("harris", 500).expect("harris"),
+        agv::perception::flow::FlowMethod::Wave.build(),
+    );
+    let mut stage = TimeToContact::new(TtcParams::default());
+    let mut last = None;
+    for f in &fs {
+        if let Some(field) = ef.push(&f.left, None).expect("same size") {
+            last = stage.push(Some(&field), Some(focal));
         }
     }
-    best.map(|b| b.1)
+    let n = fs.len() - 1;
+    let taus = (1..=WINDOW)
+        .map(|w| {
+            truth::tau(
+                &k,
+                &fs[n - w].views[0],
+                Grid::Earlier,
+                &fs[n - w].cams[0],
+                &fs[n].cams[0],
+                &[],
+                &[],
+            )
+            .into_iter()
+            .map(|t| t * w as f32)
+            .collect()
+        })
+        .collect();
+    let v = &fs[n - 1].views[0];
+    let c = project(
+        &k,
+        &(fs[n - 1].cams[0] * Point3::new(surface_x + 0.01, y, 1.2)).coords,
+    )
+    .expect("ahead");
+    let target = v.ids[c[1].round() as usize * v.width as usize + c[0].round() as usize];
+    Some(Approached {
+        k,
+        fs,
+        frame: last.expect("a frame"),
+        taus,
+        target,
+    })
+}
+
+/// The share of a region's points on instance `id` of `view`.
+fn share_on(view: &View, points: &[[f32; 2]], id: u32) -> f64 {
+    let on = points
+        .iter()
+        .filter(|p| nearest_pixel(view, **p).is_some_and(|i| view.ids[i] == id))
+        .count();
+    on as f64 / points.len() as f64
 }
 
 /// The median of the true τ (frames) at a region's points.
@@ -217,68 +295,30 @@ fn study() -> &'static Study {
 }
 
 fn run_study() -> Study {
-    let robot = common::robot();
     let mut scored = Vec::new();
     let mut foe = Vec::new();
     let list = approaches();
-    let cam_x = robot.cameras.robot_from_left.translation.vector.x;
     for (ai, a) in list.iter().enumerate() {
         for distance in [1.5, 2.5, 4.0, 6.0, 9.0, 13.0, 20.0] {
-            // The camera `distance` short of the surface at the second frame.
-            let x1 = a.surface_x - distance - cam_x;
-            if x1 - WINDOW as f64 * STEP < 0.5 {
+            let Some(Approached {
+                k,
+                fs,
+                frame,
+                taus,
+                target,
+            }) = approach(
+                &a.world,
+                (a.surface_x, a.y),
+                distance,
+                &CameraModel::ideal(),
+            )
+            else {
                 continue;
-            }
-            // WINDOW + 1 frames, the last `distance` short of the surface.
-            let poses: Vec<Pose2> = (0..=WINDOW)
-                .map(|i| Pose2::new(x1 - (WINDOW - i) as f64 * STEP, a.y, 0.0))
-                .collect();
-            let (k, fs): (Intrinsics, Vec<Frame>) = frames(&a.world, &poses);
-            let focal = Focal {
-                f: k.fx,
-                cx: k.cx,
-                cy: k.cy,
             };
-            let mut ef = EdgeFlow::new(
-                FlowParams::default(),
-                corners::by_name("harris", 500).expect("harris"),
-                agv::perception::flow::FlowMethod::Wave.build(),
-            );
-            let mut stage = TimeToContact::new(TtcParams::default());
-            let mut last = None;
-            for f in &fs {
-                let field = ef.push(&f.left, None).expect("same size");
-                if let Some(field) = field {
-                    last = stage.push(Some(&field), Some(focal));
-                }
-            }
-            let frame = last.expect("a frame");
             let n = fs.len() - 1;
-            // The true τ over each window length, on the pixels of the window's first frame.
-            let taus: Vec<Vec<f32>> = (1..=WINDOW)
-                .map(|w| {
-                    truth::tau(
-                        &k,
-                        &fs[n - w].views[0],
-                        Grid::Earlier,
-                        &fs[n - w].cams[0],
-                        &fs[n].cams[0],
-                        &[],
-                        &[],
-                    )
-                    .into_iter()
-                    .map(|t| t * w as f32)
-                    .collect()
-                })
-                .collect();
             let views: Vec<&View> = fs.iter().map(|f| &f.views[0]).collect();
-            let v0 = views[n - 1];
+            // The true focus of expansion: the last camera centre seen from the one before.
             let (c0, c1) = (fs[n - 1].cams[0], fs[n].cams[0]);
-            // The approached surface: the instance under its centre, 1.2 m up.
-            let centre = c0 * Point3::new(a.surface_x + 0.01, a.y, 1.2);
-            let c = project(&k, &centre.coords).expect("ahead");
-            let target = v0.ids[c[1].round() as usize * v0.width as usize + c[0].round() as usize];
-            // The true focus of expansion: the second camera centre seen from the first.
             let c1 = c0 * (c1.inverse() * Point3::origin());
             let true_foe = project(&k, &c1.coords).expect("driving forward");
             foe.push((
@@ -305,13 +345,8 @@ fn run_study() -> Study {
                     }
                     _ => None,
                 };
-                let on = r
-                    .points
-                    .iter()
-                    .filter(|p| nearest_pixel(v0, **p).is_some_and(|i| v0.ids[i] == target))
-                    .count();
                 scored.push(Scored {
-                    on_target: on as f64 / r.points.len() as f64,
+                    on_target: share_on(v0, &r.points, target),
                     approach: ai,
                     distance,
                     kind,
@@ -564,72 +599,24 @@ fn the_focus_of_expansion_is_where_the_camera_heads() {
 #[test]
 fn tau_holds_under_a_focal_error_that_stereo_depth_inherits() {
     use agv::perception::stereo::{Rectified, SparseStereo, StereoParams};
-    use agv::sensors::camera::CameraModel;
     let robot = common::robot();
     let world = common::world("closed_door");
-    let (door_x, y) = (11.0 - 0.06, 3.0);
-    let cam_x = robot.cameras.robot_from_left.translation.vector.x;
+    let door = (11.0 - 0.06, 3.0);
     let nominal = robot.cameras.intrinsics;
-    let focal = Focal {
-        f: nominal.fx,
-        cx: nominal.cx,
-        cy: nominal.cy,
-    };
-    let run = |truth: &CameraModel| -> (f64, f64, usize, usize) {
+    let run = |rig: &CameraModel| -> (f64, f64, usize, usize) {
         let (mut tau_err, mut depth_err) = (Vec::new(), Vec::new());
         for distance in [2.5, 4.0, 6.0] {
-            let x1 = door_x - distance - cam_x;
-            let poses: Vec<Pose2> = (0..=WINDOW)
-                .map(|i| Pose2::new(x1 - (WINDOW - i) as f64 * STEP, y, 0.0))
-                .collect();
-            let (k, fs) =
-                common::frames_model(&world, &poses, &vec![Vec::new(); poses.len()], truth);
-            let mut ef = EdgeFlow::new(
-                FlowParams::default(),
-                corners::by_name("harris", 500).expect("harris"),
-                agv::perception::flow::FlowMethod::Wave.build(),
-            );
-            let mut stage = TimeToContact::new(TtcParams::default());
-            let mut last = None;
-            for f in &fs {
-                if let Some(field) = ef.push(&f.left, None).expect("same size") {
-                    last = stage.push(Some(&field), Some(focal));
-                }
-            }
-            let frame = last.expect("a frame");
+            let a = approach(&world, door, distance, rig).expect("room to drive");
+            let (k, fs) = (&a.k, &a.fs);
             let n = fs.len() - 1;
             let views: Vec<&View> = fs.iter().map(|f| &f.views[0]).collect();
-            // The door's instance: under its centre, 1.2 m up, in the last frame.
-            let c = project(
-                &k,
-                &(fs[n].cams[0] * Point3::new(door_x + 0.01, y, 1.2)).coords,
-            )
-            .expect("ahead");
-            let door = views[n].ids
-                [c[1].round() as usize * views[n].width as usize + c[0].round() as usize];
-            for g in &frame.groups {
+            for g in &a.frame.groups {
                 let v0 = views[n - g.window];
-                let on = g
-                    .points
-                    .iter()
-                    .filter(|p| nearest_pixel(v0, **p).is_some_and(|i| v0.ids[i] == door))
-                    .count();
-                if (on as f64) < 0.8 * g.points.len() as f64 {
+                if share_on(v0, &g.points, a.target) < 0.8 {
                     continue;
                 }
-                let taus: Vec<f32> = truth::tau(
-                    &k,
-                    v0,
-                    Grid::Earlier,
-                    &fs[n - g.window].cams[0],
-                    &fs[n].cams[0],
-                    &[],
-                    &[],
-                )
-                .into_iter()
-                .map(|t| t * g.window as f32)
-                .collect();
-                if let (Some(t), Some(e)) = (true_tau(v0, &taus, &g.points), g.tau_frames()) {
+                let t = true_tau(v0, &a.taus[g.window - 1], &g.points);
+                if let (Some(t), Some(e)) = (t, g.tau_frames()) {
                     tau_err.push((e - t).abs() / t);
                 }
             }
@@ -659,7 +646,7 @@ fn tau_holds_under_a_focal_error_that_stereo_depth_inherits() {
                 let Some(i) = nearest_pixel(views[n], m.left) else {
                     continue;
                 };
-                if views[n].ids[i] == door {
+                if views[n].ids[i] == a.target {
                     let z = f64::from(views[n].depth[i]);
                     depth_err.push((p.p.z - z).abs() / z);
                 }

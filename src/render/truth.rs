@@ -241,6 +241,27 @@ pub fn corners(
     out
 }
 
+/// The pixel of the 3 x 3 round `p` that sees the nearest surface (a point on an occluding
+/// edge belongs to the object in front), as an index into the view's buffers; None where none of
+/// them sees anything.
+pub fn nearest_surface(view: &View, p: [f64; 2]) -> Option<usize> {
+    let (w, h) = (view.width as i64, view.height as i64);
+    let (cu, cv) = (p[0].round() as i64, p[1].round() as i64);
+    let mut best: Option<(f32, usize)> = None;
+    for v in cv - 1..=cv + 1 {
+        for u in cu - 1..=cu + 1 {
+            if u >= 0 && v >= 0 && u < w && v < h {
+                let i = (v * w + u) as usize;
+                let d = view.depth[i];
+                if d > 0.0 && best.is_none_or(|b| d < b.0) {
+                    best = Some((d, i));
+                }
+            }
+        }
+    }
+    best.map(|b| b.1)
+}
+
 /// Where the scene point seen at pixel `p` of one view appears in another: its depth read from
 /// the first view (the nearest surface in the 3 x 3 pixels round `p`, since a corner on an
 /// occluding edge belongs to the object in front), the point projected into the second camera,
@@ -253,22 +274,7 @@ pub fn map_point(
     to: (&View, &Isometry3<f64>),
     p: [f64; 2],
 ) -> Option<[f64; 2]> {
-    let (w, h) = (from.0.width as i64, from.0.height as i64);
-    let (cu, cv) = (p[0].round() as i64, p[1].round() as i64);
-    let mut z = f32::INFINITY;
-    for v in cv - 1..=cv + 1 {
-        for u in cu - 1..=cu + 1 {
-            if u >= 0 && v >= 0 && u < w && v < h {
-                let d = from.0.depth[(v * w + u) as usize];
-                if d > 0.0 {
-                    z = z.min(d);
-                }
-            }
-        }
-    }
-    if !z.is_finite() {
-        return None;
-    }
+    let z = from.0.depth[nearest_surface(from.0, p)?];
     let pc = unproject(k, p[0], p[1], z as f64);
     let pw = from.1.inverse() * Point3::from(pc);
     let q = (to.1 * pw).coords;

@@ -440,7 +440,9 @@ impl FrameSink for FrameWriter {
                 .map_err(png_err(&p))?;
         }
 
-        // Flow from the previous frame to this one, written under the previous frame's number.
+        // Flow from the previous frame to this one, written under the previous frame's number,
+        // and the true time to contact of what this frame sees, from its motion since then.
+        let mut surfaces = Vec::new();
         if let Some(prev) = &self.previous {
             let m0: Vec<(u32, Pose2)> = prev.movers.iter().map(|(id, _, p)| (*id, *p)).collect();
             let m1: Vec<(u32, Pose2)> = c.movers.iter().map(|(id, _, p)| (*id, *p)).collect();
@@ -457,6 +459,26 @@ impl FrameSink for FrameWriter {
             if let Some(r) = self.index.frames.last_mut() {
                 r.flow = Some(format!("flow_{:04}.flo", n - 1));
             }
+            let tau = truth::tau(
+                &self.k,
+                &c.left,
+                truth::Grid::Later,
+                &c.left_from_world,
+                &prev.left_from_world,
+                &m1,
+                &m0,
+            );
+            let dt = c.time - prev.time;
+            let finite = |t: f64| t.is_finite().then_some(t);
+            surfaces = truth::instance_tau(&c.left.ids, &tau, 50)
+                .into_iter()
+                .map(|s| SurfaceRecord {
+                    id: file_id(s.id),
+                    pixels: s.pixels,
+                    tau_frames: s.tau_frames.map(finite),
+                    tau_s: s.tau_frames.map(|t| finite(t * dt)),
+                })
+                .collect();
         }
         let mut solids = self.solids.clone();
         for (k, (_, s, p)) in c.movers.iter().enumerate() {
@@ -475,34 +497,6 @@ impl FrameSink for FrameWriter {
             (&c.left, &c.left_from_world),
             (&c.right, &c.right_from_world),
         );
-        let surfaces = match &self.previous {
-            Some(prev) => {
-                let m0: Vec<(u32, Pose2)> =
-                    prev.movers.iter().map(|(id, _, p)| (*id, *p)).collect();
-                let m1: Vec<(u32, Pose2)> = c.movers.iter().map(|(id, _, p)| (*id, *p)).collect();
-                let tau = truth::tau(
-                    &self.k,
-                    &c.left,
-                    truth::Grid::Later,
-                    &c.left_from_world,
-                    &prev.left_from_world,
-                    &m1,
-                    &m0,
-                );
-                let dt = c.time - prev.time;
-                let finite = |t: f64| t.is_finite().then_some(t);
-                truth::instance_tau(&c.left.ids, &tau, 50)
-                    .into_iter()
-                    .map(|s| SurfaceRecord {
-                        id: file_id(s.id),
-                        pixels: s.pixels,
-                        tau_frames: s.tau_frames.map(finite),
-                        tau_s: s.tau_frames.map(|t| finite(t * dt)),
-                    })
-                    .collect()
-            }
-            None => Vec::new(),
-        };
         let world_from_left_est = estimate.to_isometry3(0.0) * self.robot_from_left_calib;
         self.index.frames.push(FrameRecord {
             index: Some(n),

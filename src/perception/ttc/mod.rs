@@ -226,7 +226,7 @@ impl TimeToContact {
         self.tracks.push(field);
         let mut frame = self.pair(field, focal);
         // The longest windows first: the tracks that reach back `k` frames and are in no group
-        // yet. Where no track reaches back two frames (a sequence's start), the pair alone.
+        // yet. Where no track reaches back that far (a sequence's start), the pair alone.
         let tracks = &self.tracks.tracks;
         let mut grouped = vec![false; tracks.len()];
         for k in (MIN_GROUP_WINDOW..=self.tracks.window).rev() {
@@ -251,7 +251,7 @@ impl TimeToContact {
             }
         }
         if tracks.iter().all(|t| t.age() < MIN_GROUP_WINDOW) {
-            frame.groups = self.process(field, focal).groups;
+            frame.groups = self.pair_groups(field, focal);
         }
         Some(frame)
     }
@@ -259,6 +259,13 @@ impl TimeToContact {
     /// The dominant surface, focus of expansion, coplanar groups and closed contours of one
     /// flow field, each with its time to contact. `focal`, where known, gives the slants.
     pub fn process(&self, field: &FlowField, focal: Option<Focal>) -> TtcFrame {
+        let mut frame = self.pair(field, focal);
+        frame.groups = self.pair_groups(field, focal);
+        frame
+    }
+
+    /// The coplanar groups of one field's corners, over its pair of frames alone.
+    fn pair_groups(&self, field: &FlowField, focal: Option<Focal>) -> Vec<Region> {
         let pairs: Vec<(coplanar::Pair, usize)> = field
             .corners
             .iter()
@@ -268,13 +275,10 @@ impl TimeToContact {
                 (([x, y], [x + f64::from(c.u), y + f64::from(c.v)]), i)
             })
             .collect();
-        let mut frame = self.pair(field, focal);
-        frame.groups = self
-            .groups(&pairs, 1, focal)
+        self.groups(&pairs, 1, focal)
             .into_iter()
             .map(|g| g.0)
-            .collect();
-        frame
+            .collect()
     }
 
     /// All but the groups, from the one field.
