@@ -46,6 +46,7 @@ fn color_of(kind: SolidKind) -> [u8; 4] {
         SolidKind::Box(BoxKind::Column) => [130, 130, 130, 255],
         SolidKind::Box(BoxKind::Trolley) => [90, 160, 90, 255],
         SolidKind::Box(BoxKind::Bench) => [120, 100, 160, 255],
+        SolidKind::Box(BoxKind::Person) => [240, 150, 40, 255],
     }
 }
 
@@ -101,6 +102,8 @@ pub struct TickRecord<'a> {
     pub clearance: f64,
     /// The time-to-contact reflex's state after the tick.
     pub reflex: crate::nav::reflex::ReflexState,
+    /// The collision monitor's zone that acted on the tick's command.
+    pub monitor: crate::nav::monitor::Zone,
     /// Text events of the tick (status changes, plans, collisions) with their level.
     pub events: Vec<(TextLogLevel, String)>,
 }
@@ -270,6 +273,8 @@ impl Recorder {
                     crate::nav::reflex::ReflexState::Holding { .. } => 2.0,
                 }),
             ),
+            // 0 clear, 1 approach, 2 slowdown, 3 stop.
+            rec.log("metrics/monitor_zone", &Scalars::single(t.monitor.level())),
         ];
         // Each bearing drawn from the scanner along the measured direction, as far as the target
         // it names lies from the estimated pose: what the stack believes it saw.

@@ -17,6 +17,9 @@ pub const ID_FLOOR: u32 = 1;
 /// Bit set in the instance id of a bar-code target; the low bits are its bar-code id.
 pub const ID_TARGET_BIT: u32 = 0x8000_0000;
 
+/// A walking person's stride (metres per full gait cycle).
+pub const PERSON_STRIDE: f64 = 1.4;
+
 /// Instance id of the `i`-th simulator thing (factory solids, then unexpected, then movers).
 pub fn thing_id(i: usize) -> u32 {
     2 + i as u32
@@ -144,6 +147,42 @@ impl Mesh {
             layer,
             id,
         );
+    }
+
+    /// A walking person in the box `s` at `pose` (x ahead): two legs, a torso in `material`,
+    /// two arms and a head. The legs and arms swing opposite each other with a stride of
+    /// [`PERSON_STRIDE`] m; the gait's phase is the distance along the heading
+    /// (`x cos yaw + y sin yaw`), so a person standing still stands with still legs and one
+    /// walking straight steps in time with its speed.
+    pub fn add_person(&mut self, s: &Solid, pose: Pose2, material: Material, id: u32) {
+        let [hl, hw, hh] = s.half;
+        let (l, w, h) = (2.0 * hl, 2.0 * hw, 2.0 * hh);
+        let along = pose.x * pose.yaw.cos() + pose.y * pose.yaw.sin();
+        let phase = (2.0 * std::f64::consts::PI * along / PERSON_STRIDE).sin();
+        let swing = 0.3 * l * phase;
+        let z0 = s.center[2] - hh;
+        let leg_h = 0.48 * h;
+        let torso = [0.55 * l, 0.7 * w, 0.34 * h];
+        let mut part = |dx: f64, dy: f64, size: [f64; 3], z_bottom: f64, m: Material| {
+            let c = pose.transform_point([dx, dy]);
+            let solid = Solid {
+                center: [c[0], c[1], z_bottom + 0.5 * size[2]],
+                half: [0.5 * size[0], 0.5 * size[1], 0.5 * size[2]],
+                yaw: pose.yaw,
+                ..s.clone()
+            };
+            self.add_solid(&solid, Pose2::new(c[0], c[1], pose.yaw), m, id);
+        };
+        let leg = [0.35 * l, 0.26 * w, leg_h];
+        part(swing, 0.22 * w, leg, z0, Material::MatteDark);
+        part(-swing, -0.22 * w, leg, z0, Material::MatteDark);
+        part(0.0, 0.0, torso, z0 + leg_h, material);
+        let arm = [0.25 * l, 0.14 * w, 0.36 * h];
+        let arm_z = z0 + leg_h + torso[2] - arm[2];
+        part(-0.7 * swing, 0.42 * w, arm, arm_z, Material::MatteLight);
+        part(0.7 * swing, -0.42 * w, arm, arm_z, Material::MatteLight);
+        let head = [0.5 * l, 0.4 * w, h - leg_h - torso[2]];
+        part(0.0, 0.0, head, z0 + leg_h + torso[2], Material::MatteLight);
     }
 
     /// A bar-code target: a small square column of the bar-code material at the surveyed point.

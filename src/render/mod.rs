@@ -153,12 +153,13 @@ impl Renderer {
                 yaw: p.yaw,
                 ..s.clone()
             };
-            dynamic.add_solid(
-                &placed,
-                *p,
-                materials::Material::from_name(&s.material),
-                mesh::thing_id(self.first_mover_id + k),
-            );
+            let material = materials::Material::from_name(&s.material);
+            let id = mesh::thing_id(self.first_mover_id + k);
+            if s.kind == crate::world::SolidKind::Box(crate::world::BoxKind::Person) {
+                dynamic.add_person(&placed, *p, material, id);
+            } else {
+                dynamic.add_solid(&placed, *p, material, id);
+            }
         }
         self.gpu.render(cameras, &dynamic, truth)
     }

@@ -125,7 +125,8 @@ pub struct FactoryModel {
     pub targets: Vec<Target>,
 }
 
-/// A scripted obstacle moving along a polyline at constant speed.
+/// A scripted obstacle moving along a polyline at constant speed, standing at its points for
+/// the waits the world gives.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mover {
     /// The body (its centre's x, y are taken from the path; z and yaw from motion).
@@ -138,53 +139,107 @@ pub struct Mover {
     pub mode: MoverMode,
     /// Sim seconds before the mover sets off.
     pub start_delay: f64,
-    /// The polyline actually driven (`path`, closed for [`MoverMode::Loop`]) and its length:
-    /// computed once, since `pose_at` runs every physics step.
-    pub track: Vec<[f64; 2]>,
-    /// Length of `track`, metres.
-    pub track_length: f64,
+    /// Seconds it stands at each path point (`wait_s`; zeros when the world gives none).
+    pub waits: Vec<f64>,
+    /// One period of its timetable, from `start_delay` on: the legs driven and the waits, in
+    /// order (for ping-pong out and back; for a loop round to the first point). Computed once,
+    /// since `pose_at` runs every physics step.
+    pub schedule: Vec<Leg>,
+}
+
+/// One piece of a mover's timetable: from `a` at `t0` to `b` at `t1` (a wait when `a == b`),
+/// heading `yaw` throughout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Leg {
+    /// Seconds after `start_delay` at which the leg begins.
+    pub t0: f64,
+    /// ... and ends.
+    pub t1: f64,
+    /// Where it begins (x, y), metres.
+    pub a: [f64; 2],
+    /// Where it ends.
+    pub b: [f64; 2],
+    /// The heading, radians: the leg's direction, or the last one driven for a wait.
+    pub yaw: f64,
 }
 
 impl Mover {
-    /// Where the mover is at sim time `t`: `(x, y, yaw)`; yaw follows the current segment.
-    pub fn pose_at(&self, t: f64) -> Pose2 {
-        let pts = &self.track;
-        let len = self.track_length;
-        let travelled = (t - self.start_delay).max(0.0) * self.speed;
-        let (mut s, reverse) = match self.mode {
-            MoverMode::Once => (travelled.min(len), false),
-            MoverMode::Loop => (travelled % len, false),
-            MoverMode::PingPong => {
-                let m = travelled % (2.0 * len);
-                if m <= len {
-                    (m, false)
-                } else {
-                    (2.0 * len - m, true)
-                }
-            }
+    /// Build the timetable of one period: `order` is the sequence of path indices visited.
+    fn timetable(path: &[[f64; 2]], waits: &[f64], speed: f64, mode: MoverMode) -> Vec<Leg> {
+        let n = path.len();
+        let order: Vec<usize> = match mode {
+            MoverMode::Once => (0..n).collect(),
+            MoverMode::Loop => (0..n).chain([0]).collect(),
+            MoverMode::PingPong => (0..n).chain((0..n - 1).rev()).collect(),
         };
-        let n = pts.len();
-        for (k, w) in pts.windows(2).enumerate() {
-            let seg = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
-            if s <= seg || k + 2 == n {
-                let f = if seg > 0.0 {
-                    (s / seg).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                let mut yaw = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
-                if reverse {
-                    yaw = crate::math::wrap_angle(yaw + std::f64::consts::PI);
+        let heading = |i: usize, j: usize| (path[j][1] - path[i][1]).atan2(path[j][0] - path[i][0]);
+        let mut yaw = heading(order[0], order[1]);
+        let mut legs = Vec::new();
+        let mut t = 0.0;
+        let last = order.len() - 1;
+        for (k, &i) in order.iter().enumerate() {
+            // A loop's or ping-pong's return to the first point waits at the start of the next
+            // period instead; the end of a run once waits for ever, which the clamp gives.
+            if k < last || mode == MoverMode::Once {
+                let w = waits[i];
+                if w > 0.0 {
+                    legs.push(Leg {
+                        t0: t,
+                        t1: t + w,
+                        a: path[i],
+                        b: path[i],
+                        yaw,
+                    });
+                    t += w;
                 }
-                return Pose2::new(
-                    w[0][0] + f * (w[1][0] - w[0][0]),
-                    w[0][1] + f * (w[1][1] - w[0][1]),
-                    yaw,
-                );
             }
-            s -= seg;
+            if k < last {
+                let j = order[k + 1];
+                let d = (path[j][0] - path[i][0]).hypot(path[j][1] - path[i][1]);
+                if d > 0.0 {
+                    yaw = heading(i, j);
+                    legs.push(Leg {
+                        t0: t,
+                        t1: t + d / speed,
+                        a: path[i],
+                        b: path[j],
+                        yaw,
+                    });
+                    t += d / speed;
+                }
+            }
         }
-        Pose2::new(self.path[0][0], self.path[0][1], 0.0)
+        legs
+    }
+
+    /// Where the mover is at sim time `t`: `(x, y, yaw)`; yaw follows the current leg.
+    pub fn pose_at(&self, t: f64) -> Pose2 {
+        let Some(end) = self.schedule.last() else {
+            return Pose2::new(self.path[0][0], self.path[0][1], 0.0);
+        };
+        let period = end.t1;
+        let local = (t - self.start_delay).max(0.0);
+        let local = match self.mode {
+            MoverMode::Once => local.min(period),
+            MoverMode::Loop | MoverMode::PingPong if period > 0.0 => local % period,
+            _ => 0.0,
+        };
+        let leg = self.schedule.iter().find(|l| local <= l.t1).unwrap_or(end);
+        let f = if leg.t1 > leg.t0 {
+            ((local - leg.t0) / (leg.t1 - leg.t0)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        Pose2::new(
+            leg.a[0] + f * (leg.b[0] - leg.a[0]),
+            leg.a[1] + f * (leg.b[1] - leg.a[1]),
+            leg.yaw,
+        )
+    }
+
+    /// Is the mover a walking person (rendered with legs)?
+    pub fn is_person(&self) -> bool {
+        self.solid.kind == SolidKind::Box(BoxKind::Person)
     }
 }
 
@@ -567,7 +622,21 @@ impl Builder<'_> {
         floor: &Floor,
     ) -> Result<Mover, FileError> {
         let v = m.get_ref();
-        self.finite(m, &at, &v.size)?;
+        let size = match (v.size, v.kind) {
+            (Some(s), _) => s,
+            (None, BoxKind::Person) => spec::PERSON_SIZE,
+            (None, k) => {
+                return Err(self.err(
+                    m,
+                    format!("{at}.size"),
+                    format!(
+                        "a {} mover needs `size = [length, width, height]` in metres",
+                        k.name()
+                    ),
+                ));
+            }
+        };
+        self.finite(m, &at, &size)?;
         self.finite(m, &at, &[v.speed, v.start_delay])?;
         if v.path.len() < 2 {
             return Err(self.err(m, format!("{at}.path"), "a mover needs at least two points"));
@@ -589,7 +658,7 @@ impl Builder<'_> {
                 format!("must be in (0, 5] m/s, got {}", v.speed),
             ));
         }
-        if v.size.iter().any(|s| *s <= 0.0 || *s > 4.0) {
+        if size.iter().any(|s| *s <= 0.0 || *s > 4.0) {
             return Err(self.err(
                 m,
                 format!("{at}.size"),
@@ -599,33 +668,53 @@ impl Builder<'_> {
         if v.start_delay < 0.0 {
             return Err(self.err(m, format!("{at}.start_delay"), "must be >= 0 seconds"));
         }
+        let waits = match &v.wait_s {
+            None => vec![0.0; v.path.len()],
+            Some(w) => {
+                self.finite(m, &format!("{at}.wait_s"), w)?;
+                if w.len() != v.path.len() {
+                    return Err(self.err(
+                        m,
+                        format!("{at}.wait_s"),
+                        format!(
+                            "needs one wait per path point: {} given for {} points",
+                            w.len(),
+                            v.path.len()
+                        ),
+                    ));
+                }
+                if let Some(x) = w.iter().find(|x| **x < 0.0) {
+                    return Err(self.err(
+                        m,
+                        format!("{at}.wait_s"),
+                        format!("every wait must be >= 0 seconds, got {x}"),
+                    ));
+                }
+                w.clone()
+            }
+        };
         let material = match &v.material {
             Some(x) => self.material(m, format!("{at}.material"), x)?,
             None => v.kind.default_material().to_string(),
         };
-        let mut track = v.path.clone();
-        if v.mode == MoverMode::Loop {
-            track.push(v.path[0]);
+        if crate::math::polyline_length(&v.path) < 1e-6 {
+            return Err(self.err(m, format!("{at}.path"), "the path has zero length"));
         }
-        let track_length = crate::math::polyline_length(&track);
         let mover = Mover {
             solid: Solid {
                 kind: SolidKind::Box(v.kind),
-                center: [v.path[0][0], v.path[0][1], v.size[2] / 2.0],
-                half: [v.size[0] / 2.0, v.size[1] / 2.0, v.size[2] / 2.0],
+                center: [v.path[0][0], v.path[0][1], size[2] / 2.0],
+                half: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
                 yaw: 0.0,
                 material,
             },
+            schedule: Mover::timetable(&v.path, &waits, v.speed, v.mode),
             path: v.path.clone(),
             speed: v.speed,
             mode: v.mode,
             start_delay: v.start_delay,
-            track,
-            track_length,
+            waits,
         };
-        if crate::math::polyline_length(&mover.path) < 1e-6 {
-            return Err(self.err(m, format!("{at}.path"), "the path has zero length"));
-        }
         Ok(mover)
     }
 
@@ -794,5 +883,84 @@ impl Builder<'_> {
             None => None,
         };
         Ok((detector, obstacle_sources))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mover(path: Vec<[f64; 2]>, waits: Vec<f64>, mode: MoverMode) -> Mover {
+        Mover {
+            solid: Solid {
+                kind: SolidKind::Box(BoxKind::Person),
+                center: [0.0, 0.0, 0.875],
+                half: [0.2, 0.25, 0.875],
+                yaw: 0.0,
+                material: "plastic_crate".into(),
+            },
+            schedule: Mover::timetable(&path, &waits, 1.0, mode),
+            path,
+            speed: 1.0,
+            mode,
+            start_delay: 2.0,
+            waits,
+        }
+    }
+
+    fn at(m: &Mover, t: f64) -> [f64; 3] {
+        let p = m.pose_at(t);
+        [p.x, p.y, p.yaw]
+    }
+
+    #[test]
+    fn a_mover_waits_at_its_points_and_keeps_its_heading() {
+        // 0 -> (4, 0) -> (4, 3), waiting 1 s at the start, 2 s at the corner, 0 at the end.
+        let m = mover(
+            vec![[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]],
+            vec![1.0, 2.0, 0.0],
+            MoverMode::Once,
+        );
+        let close = |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
+        // Before the start delay and during the first wait: at the first point, facing the leg.
+        assert!(close(at(&m, 0.0), [0.0, 0.0, 0.0]));
+        assert!(close(at(&m, 2.9), [0.0, 0.0, 0.0]));
+        // Driving: 1 m/s from t = 3.
+        assert!(close(at(&m, 5.0), [2.0, 0.0, 0.0]));
+        // At the corner from t = 7 to 9, still facing +x.
+        assert!(close(at(&m, 7.5), [4.0, 0.0, 0.0]));
+        assert!(close(at(&m, 8.9), [4.0, 0.0, 0.0]));
+        // Then up +y.
+        let h = std::f64::consts::FRAC_PI_2;
+        assert!(close(at(&m, 10.0), [4.0, 1.0, h]));
+        // Done at t = 12; stays.
+        assert!(close(at(&m, 50.0), [4.0, 3.0, h]));
+    }
+
+    #[test]
+    fn ping_pong_and_loop_periods_include_the_waits() {
+        let pp = mover(
+            vec![[0.0, 0.0], [2.0, 0.0]],
+            vec![1.0, 3.0],
+            MoverMode::PingPong,
+        );
+        // Period: wait 1, drive 2, wait 3, drive back 2 = 8 s.
+        assert_eq!(pp.schedule.last().map(|l| l.t1), Some(8.0));
+        let p = pp.pose_at(2.0 + 1.0 + 2.0 + 1.5);
+        assert!((p.x - 2.0).abs() < 1e-9);
+        let back = pp.pose_at(2.0 + 7.0);
+        assert!((back.x - 1.0).abs() < 1e-9);
+        assert!((back.yaw.abs() - std::f64::consts::PI).abs() < 1e-9);
+        // The next period starts with the first point's wait.
+        assert!(pp.pose_at(2.0 + 8.5).x.abs() < 1e-9);
+        let lp = mover(
+            vec![[0.0, 0.0], [3.0, 0.0], [3.0, 4.0]],
+            vec![0.0, 0.0, 2.0],
+            MoverMode::Loop,
+        );
+        // Round the 3-4-5 triangle (12 m) with 2 s at the last point.
+        assert_eq!(lp.schedule.last().map(|l| l.t1), Some(14.0));
+        let p = lp.pose_at(2.0 + 14.0 + 1.0);
+        assert!((p.x - 1.0).abs() < 1e-9 && p.y.abs() < 1e-9);
     }
 }

@@ -149,6 +149,9 @@ pub enum BoxKind {
     Trolley,
     /// A work bench.
     Bench,
+    /// A person (as a mover, a walking one: rendered with a body and moving legs; about
+    /// 0.4 x 0.5 x 1.75 m, its size's default).
+    Person,
 }
 
 impl BoxKind {
@@ -161,6 +164,7 @@ impl BoxKind {
             BoxKind::Column => "concrete",
             BoxKind::Trolley => "metal",
             BoxKind::Bench => "metal",
+            BoxKind::Person => "plastic_crate",
         }
     }
 
@@ -173,6 +177,7 @@ impl BoxKind {
             BoxKind::Column => "column",
             BoxKind::Trolley => "trolley",
             BoxKind::Bench => "bench",
+            BoxKind::Person => "person",
         }
     }
 }
@@ -239,10 +244,15 @@ pub enum MoverMode {
 pub struct MoverSpec {
     /// What the mover is.
     pub kind: BoxKind,
-    /// Length (along its own x), width, height, metres.
-    pub size: [f64; 3],
+    /// Length (along its own x, the way it goes), width, height, metres; a person's defaults to
+    /// [`PERSON_SIZE`], every other kind must give it.
+    pub size: Option<[f64; 3]>,
     /// Points of the path (x, y) in the world frame, metres.
     pub path: Vec<[f64; 2]>,
+    /// Seconds the mover stands at each path point when it gets there (one per point; the
+    /// first is a wait before it sets off, after `start_delay`). None: it never stops.
+    #[serde(default)]
+    pub wait_s: Option<Vec<f64>>,
     /// Metres per second along the path.
     pub speed: f64,
     #[serde(default = "default_mover_mode")]
@@ -254,6 +264,10 @@ pub struct MoverSpec {
     /// Render material by name; None: the kind's default.
     pub material: Option<String>,
 }
+
+/// A walking person's box when the world gives none: 0.4 m front to back, 0.5 m shoulder to
+/// shoulder, 1.75 m tall.
+pub const PERSON_SIZE: [f64; 3] = [0.4, 0.5, 1.75];
 
 fn default_mover_mode() -> MoverMode {
     MoverMode::PingPong
