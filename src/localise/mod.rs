@@ -23,6 +23,12 @@ const TURN_SHIFT: f64 = 0.05;
 /// Chi-square gate for one bearing (1 degree of freedom, 99.9 %).
 const GATE_CHI2: f64 = 10.83;
 
+/// The filter counts itself lost when at least `LOST_GATED` of the last `LOST_WINDOW` bearings
+/// of known targets were gated out (about five scanner revolutions): with the pose right, a
+/// gate at 99.9 % rejects one in a thousand; after a collision, a slip or a kidnap, nearly all.
+const LOST_WINDOW: usize = 40;
+const LOST_GATED: usize = 30;
+
 #[derive(Debug, Clone)]
 /// The localiser: an EKF over the robot's planar pose (x, y, yaw) in the world frame.
 pub struct Ekf {
@@ -48,6 +54,14 @@ pub struct Ekf {
     pub accepted: u64,
     /// Bearings gated out or naming no known target, so far.
     pub rejected: u64,
+    /// Whether each of the last bearings of known targets was used (true) or gated (false).
+    recent: std::collections::VecDeque<bool>,
+    /// Times the filter found itself lost and re-localised from a resection.
+    pub relocalisations: u32,
+    /// Where the estimate stood when it was found lost, until the resection re-fixes it.
+    lost_at: Option<Pose2>,
+    /// What happened that a log should say (lost, re-localised), since the last `take_events`.
+    events: Vec<String>,
 }
 
 impl Ekf {
@@ -78,6 +92,42 @@ impl Ekf {
             revolution_steps: (step_hz / robot.localiser.rotation_hz).ceil().max(1.0) as u64,
             accepted: 0,
             rejected: 0,
+            recent: Default::default(),
+            relocalisations: 0,
+            lost_at: None,
+            events: Vec::new(),
+        }
+    }
+
+    /// The log lines of what happened since the last call (lost, re-localised).
+    pub fn take_events(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Note whether a bearing of a known target was used; found lost, start again from a
+    /// resection on the bearings that come next (the robot is stopped while not localised).
+    fn note(&mut self, used: bool) {
+        self.recent.push_back(used);
+        if self.recent.len() > LOST_WINDOW {
+            self.recent.pop_front();
+        }
+        let gated = self.recent.iter().filter(|u| !**u).count();
+        if self.recent.len() == LOST_WINDOW && gated >= LOST_GATED {
+            self.events.push(format!(
+                "localiser lost: {gated} of the last {LOST_WINDOW} bar-code bearings failed the gate at ({:.2}, {:.2}, {:.1} deg); re-localising from the bar-code ids",
+                self.mean[0],
+                self.mean[1],
+                self.mean[2].to_degrees()
+            ));
+            self.lost_at = Some(self.pose());
+            self.relocalisations += 1;
+            self.initialised = false;
+            self.pending.clear();
+            self.recent.clear();
+            // The resection starts from the estimate; its spread is what a lost pose may be off.
+            let sp = 1.0f64;
+            let sy = 10f64.to_radians().powi(2);
+            self.cov = Matrix3::from_diagonal(&Vector3::new(sp, sp, sy));
         }
     }
 
@@ -154,6 +204,11 @@ impl Ekf {
     /// updated state), which matters while the start guess is still decimetres off. Returns
     /// false if the reading was gated out or names no target.
     pub fn update(&mut self, r: &BearingReading) -> bool {
+        if !self.initialised {
+            // Lost within this tick: the rest wait for the resection.
+            self.pending.push(*r);
+            return false;
+        }
         let Some(t) = self.targets.iter().find(|t| t.id == r.id).copied() else {
             self.rejected += 1;
             return false;
@@ -168,8 +223,10 @@ impl Ekf {
         let inn0 = wrap_angle(r.bearing - z0);
         if inn0 * inn0 / s0 > GATE_CHI2 {
             self.rejected += 1;
+            self.note(false);
             return false;
         }
+        self.note(true);
         let mut x = prior;
         let mut k = self.cov * h0.transpose() / s0;
         let mut h = h0;
@@ -209,6 +266,11 @@ impl Ekf {
         }
         let r_var = self.bearing_sigma.powi(2);
         let mut x = self.mean;
+        if self.lost_at.is_some() {
+            // Lost: the estimate may be metres off, too far for Gauss-Newton to find its way
+            // from. Start from the best place on a grid over the targets' surroundings.
+            x = self.global_start().unwrap_or(x);
+        }
         let mut info = Matrix3::zeros();
         for _ in 0..15 {
             let mut jtj = Matrix3::zeros();
@@ -261,9 +323,75 @@ impl Ekf {
         // independent of the small motion while the robot settles.
         self.cov = cov * 2.0;
         self.accepted += self.pending.len() as u64;
+        if let Some(was) = self.lost_at.take() {
+            let ids: std::collections::BTreeSet<u32> = self.pending.iter().map(|r| r.id).collect();
+            self.events.push(format!(
+                "re-localised from {} bearings of {} bar-code targets at ({:.3}, {:.3}, {:.2} deg): {:.3} m and {:.2} deg from the lost estimate",
+                self.pending.len(),
+                ids.len(),
+                x[0],
+                x[1],
+                x[2].to_degrees(),
+                (x[0] - was.x).hypot(x[1] - was.y),
+                wrap_angle(x[2] - was.yaw).to_degrees()
+            ));
+        }
         self.pending.clear();
         self.initialised = true;
         true
+    }
+
+    /// The best start for a resection found by search: every point of a 0.2 m grid over the
+    /// targets' bounding box (2 m beyond it), the heading that best fits the bearings there (the
+    /// circular mean of the differences), scored by the summed squared bearing residuals. The
+    /// ids make it unambiguous wherever three or more targets are seen at spread bearings.
+    fn global_start(&self) -> Option<Vector3<f64>> {
+        let seen: Vec<(&BearingReading, [f64; 2])> = self
+            .pending
+            .iter()
+            .filter_map(|r| {
+                let t = self.targets.iter().find(|t| t.id == r.id)?;
+                Some((r, t.position))
+            })
+            .collect();
+        if seen.is_empty() {
+            return None;
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for t in &self.targets {
+            for k in 0..2 {
+                lo[k] = lo[k].min(t.position[k] - 2.0);
+                hi[k] = hi[k].max(t.position[k] + 2.0);
+            }
+        }
+        const STEP: f64 = 0.2;
+        let nx = ((hi[0] - lo[0]) / STEP).ceil() as usize;
+        let ny = ((hi[1] - lo[1]) / STEP).ceil() as usize;
+        let mut best: Option<(f64, Vector3<f64>)> = None;
+        for j in 0..=ny {
+            for i in 0..=nx {
+                let p = [lo[0] + i as f64 * STEP, lo[1] + j as f64 * STEP];
+                let (mut sx, mut sy) = (0.0, 0.0);
+                for (r, t) in &seen {
+                    let d = (t[1] - p[1]).atan2(t[0] - p[0]) - r.bearing;
+                    sx += d.cos();
+                    sy += d.sin();
+                }
+                let yaw = sy.atan2(sx);
+                let x = Vector3::new(p[0], p[1], yaw);
+                let cost: f64 = seen
+                    .iter()
+                    .map(|(r, t)| {
+                        let z = (t[1] - p[1]).atan2(t[0] - p[0]) - yaw;
+                        wrap_angle(r.bearing - z).powi(2)
+                    })
+                    .sum();
+                if best.is_none_or(|b| cost < b.0) {
+                    best = Some((cost, x));
+                }
+            }
+        }
+        best.map(|b| b.1)
     }
 
     /// Fold in one tick of measurements in the order they were taken.
@@ -287,5 +415,89 @@ impl Ekf {
         for r in &bearings[b..] {
             self.update(r);
         }
+        if !self.initialised {
+            self.resect();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::Robot;
+
+    fn targets() -> Vec<Target> {
+        [[0.0, 0.0], [10.0, 0.0], [10.0, 8.0], [0.0, 8.0], [5.0, 8.0]]
+            .iter()
+            .enumerate()
+            .map(|(i, p)| Target {
+                id: i as u32 + 1,
+                position: *p,
+                height: 1.5,
+            })
+            .collect()
+    }
+
+    /// Every target's bearing from `truth` at step `step` (noise-free: the gate is what counts).
+    fn readings(ekf: &Ekf, truth: &Pose2, step: u64) -> Vec<BearingReading> {
+        let x = Vector3::new(truth.x, truth.y, truth.yaw);
+        ekf.targets
+            .iter()
+            .filter_map(|t| {
+                let (z, _) = ekf.observe(&x, t)?;
+                Some(BearingReading {
+                    step,
+                    id: t.id,
+                    bearing: z,
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_kidnapped_filter_finds_itself_lost_and_re_localises_from_the_ids() {
+        let robot = Robot::load(&crate::robot::Robot::default_path()).expect("robot");
+        let start = Pose2::new(3.0, 4.0, 0.3);
+        let mut ekf = Ekf::new(&robot, &targets(), start, [0.05, 0.02], 200.0);
+        // At rest: one reading of each target every 25 steps (8 revolutions per second).
+        let mut step = 0;
+        let mut feed = |ekf: &mut Ekf, truth: &Pose2, revs: u64| {
+            for _ in 0..revs {
+                step += 25;
+                let r = readings(ekf, truth, step);
+                ekf.process(&[], &r);
+            }
+        };
+        feed(&mut ekf, &start, 4);
+        assert!(ekf.initialised);
+        assert!(ekf.pose().distance_to([start.x, start.y]) < 1e-3);
+        // Carried 3.4 m off and turned 40 degrees with the wheels still (the encoders saw
+        // nothing): every bearing now fails the gate, and the old estimate is too far off for
+        // Gauss-Newton alone to find the way back.
+        let kidnapped = Pose2::new(6.0, 1.5, 0.3 + 40f64.to_radians());
+        feed(&mut ekf, &kidnapped, 7);
+        assert_eq!(ekf.relocalisations, 1, "never found itself lost");
+        let events = ekf.take_events();
+        assert!(
+            events.iter().any(|e| e.contains("localiser lost")),
+            "{events:?}"
+        );
+        // It fixes the new pose from the ids within a few more revolutions.
+        feed(&mut ekf, &kidnapped, 6);
+        assert!(ekf.initialised, "no resection");
+        let p = ekf.pose();
+        assert!(
+            p.distance_to([kidnapped.x, kidnapped.y]) < 0.01
+                && wrap_angle(p.yaw - kidnapped.yaw).abs() < 0.2f64.to_radians(),
+            "re-localised at {p:?}, truly at {kidnapped:?}"
+        );
+        let events = ekf.take_events();
+        assert!(
+            events.iter().any(|e| e.contains("re-localised")),
+            "{events:?}"
+        );
+        // And stays right: no second loss.
+        feed(&mut ekf, &kidnapped, 10);
+        assert_eq!(ekf.relocalisations, 1);
     }
 }
