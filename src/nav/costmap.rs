@@ -83,6 +83,10 @@ pub struct ObstacleParams {
     pub max_evidence: i16,
     /// Evidence at or above which a cell is occupied (at least 1).
     pub threshold: i16,
+    /// A cell whose last hit is older than this (seconds) loses `unseen` per frame whether the
+    /// camera has it in view or not: evidence decays by age, so a mover's trail or a cell
+    /// behind the robot does not stay for ever.
+    pub decay_s: f64,
 }
 
 impl Default for ObstacleParams {
@@ -97,6 +101,7 @@ impl Default for ObstacleParams {
             unseen: 1,
             max_evidence: 20,
             threshold: 8,
+            decay_s: 10.0,
         }
     }
 }
@@ -112,6 +117,8 @@ pub struct ObstacleLayer {
     touched: Vec<usize>,
     /// Cells with evidence above zero, in index order.
     active: Vec<usize>,
+    /// When each cell was last hit (seconds; -inf never).
+    last_hit: Vec<f64>,
 }
 
 impl ObstacleLayer {
@@ -122,6 +129,7 @@ impl ObstacleLayer {
             vote: vec![0; n],
             touched: Vec::new(),
             active: Vec::new(),
+            last_hit: vec![f64::NEG_INFINITY; n],
         }
     }
 
@@ -275,8 +283,12 @@ impl Costmap {
     /// obstacle gives points in most frames, a wrong stereo match or a mover that has left does
     /// not. Occlusion is not modelled: an obstacle hidden behind another fades, and comes back
     /// when it is seen again.
+    ///
+    /// A cell not hit for `decay_s` before `time` (the frame's capture, seconds) loses `unseen`
+    /// per frame, in view or not.
     pub fn integrate(
         &mut self,
+        time: f64,
         camera: [f64; 3],
         points: &[SeenPoint],
         in_view: &dyn Fn([f64; 3]) -> bool,
@@ -335,7 +347,8 @@ impl Costmap {
         for &k in &active {
             if self.obstacles.vote[k] == 0 {
                 let c = spec.center(k % spec.width, k / spec.width);
-                if in_view([c[0], c[1], p.min_height + 0.2]) {
+                let aged = time - self.obstacles.last_hit[k] > p.decay_s;
+                if aged || in_view([c[0], c[1], p.min_height + 0.2]) {
                     self.obstacles.vote[k] = -2;
                     self.obstacles.touched.push(k);
                 }
@@ -348,6 +361,9 @@ impl Costmap {
             let v = self.obstacles.vote[k];
             self.obstacles.vote[k] = 0;
             let e = &mut self.obstacles.evidence[k];
+            if v == 1 {
+                self.obstacles.last_hit[k] = time;
+            }
             *e = match v {
                 1 => *e + p.hit,
                 -2 => *e - p.unseen,
@@ -377,6 +393,60 @@ impl Costmap {
             self.rebuild();
         }
         out
+    }
+
+    /// Forget the evidence of every cell not hit within `stale_s` before `now` (the recovery's
+    /// "clear what has gone stale"); rebuilds the costs if a cell was occupied. Returns the
+    /// occupied cells cleared.
+    pub fn clear_stale(&mut self, now: f64, stale_s: f64) -> usize {
+        let mut cleared = 0;
+        let active = std::mem::take(&mut self.obstacles.active);
+        let mut keep = Vec::with_capacity(active.len());
+        for k in active {
+            if now - self.obstacles.last_hit[k] > stale_s {
+                if self.obstacles.occupied(k) {
+                    cleared += 1;
+                }
+                self.obstacles.evidence[k] = 0;
+            } else {
+                keep.push(k);
+            }
+        }
+        self.obstacles.active = keep;
+        if cleared > 0 {
+            self.rebuild();
+        }
+        cleared
+    }
+
+    /// The points of a frame (world metres, z up) that the obstacle layer would take as
+    /// obstacle points: at obstacle height, within range of `camera` and not explained by the
+    /// factory model. The collision monitor's evidence.
+    pub fn obstacle_points(&self, camera: [f64; 3], points: &[SeenPoint]) -> Vec<[f64; 2]> {
+        let p = self.obstacles.params;
+        points
+            .iter()
+            .filter(|sp| {
+                let q = sp.p;
+                let range = (q[0] - camera[0]).hypot(q[1] - camera[1]);
+                if range > p.max_range || q[2] > p.max_height || q[2] < p.min_height {
+                    return false;
+                }
+                self.spec.cell_of([q[0], q[1]]).is_some_and(|(i, j)| {
+                    self.static_distance[self.spec.index(i, j)] as f64
+                        > p.explained_within + 2.0 * sp.sigma
+                })
+            })
+            .map(|sp| [sp.p[0], sp.p[1]])
+            .collect()
+    }
+
+    /// Is `p` within the lethal radius of the factory model alone (not of perceived obstacles)?
+    /// Off the grid counts as lethal.
+    pub fn static_lethal(&self, p: [f64; 2]) -> bool {
+        self.spec.cell_of(p).is_none_or(|(i, j)| {
+            (self.static_distance[self.spec.index(i, j)] as f64) < self.inflation.lethal_radius
+        })
     }
 
     /// A hit outvotes misses within one frame: the point is there, whatever else was seen past it.
@@ -504,6 +574,56 @@ fn dt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 mod tests {
     use super::*;
 
+    #[test]
+    fn evidence_decays_by_age_out_of_view_and_clearing_forgets_stale_cells() {
+        let model = crate::world::FactoryModel {
+            floor: crate::world::Floor {
+                min: [0.0, 0.0],
+                max: [10.0, 10.0],
+                material: "floor_concrete".into(),
+            },
+            solids: vec![],
+            targets: vec![],
+        };
+        let inflation = Inflation {
+            lethal_radius: 0.3,
+            cost_radius: 1.0,
+            cost_scale: 30.0,
+        };
+        let mut map = Costmap::from_factory(&model, 0.05, inflation);
+        let cam = [1.0, 5.0, 1.0];
+        let pts: Vec<SeenPoint> = (0..5)
+            .map(|k| SeenPoint {
+                p: [5.0, 5.0 + 0.004 * k as f64, 0.5],
+                sigma: 0.01,
+            })
+            .collect();
+        // Five frames with hits: occupied and at full evidence.
+        for k in 0..5 {
+            map.integrate(0.1 * k as f64, cam, &pts, &|_| false);
+        }
+        assert_eq!(map.obstacles.count(), 1);
+        // Out of view and unseen for less than decay_s: it stays.
+        for k in 0..50 {
+            map.integrate(1.0 + 0.1 * k as f64, cam, &[], &|_| false);
+        }
+        assert_eq!(map.obstacles.count(), 1, "decayed before decay_s");
+        // Past decay_s it loses `unseen` a frame, out of view, and clears.
+        for k in 0..30 {
+            map.integrate(11.0 + 0.1 * k as f64, cam, &[], &|_| false);
+        }
+        assert_eq!(map.obstacles.count(), 0, "never decayed out of view");
+        // Clearing stale cells: a cell hit at t = 20 is forgotten at 23 with stale_s 2, and a
+        // fresh one is kept.
+        for k in 0..3 {
+            map.integrate(20.0 + 0.1 * k as f64, cam, &pts, &|_| false);
+        }
+        assert_eq!(map.obstacles.count(), 1);
+        assert_eq!(map.clear_stale(20.5, 2.0), 0);
+        assert_eq!(map.clear_stale(23.0, 2.0), 1);
+        assert_eq!(map.obstacles.count(), 0);
+    }
+
     fn empty_map() -> Costmap {
         let model = FactoryModel {
             floor: crate::world::Floor {
@@ -536,10 +656,10 @@ mod tests {
             })
             .collect();
         let r0 = map.revision();
-        let first = map.integrate(cam, &face, &|_| false);
+        let first = map.integrate(0.0, cam, &face, &|_| false);
         assert_eq!(first.obstacle_points, 45);
         assert_eq!(first.marked, 0, "one frame is not yet evidence enough");
-        let second = map.integrate(cam, &face, &|_| false);
+        let second = map.integrate(0.0, cam, &face, &|_| false);
         assert!(second.marked >= 9, "{second:?}");
         assert!(map.revision() > r0);
         assert_eq!(map.cost_at([5.0, 3.0]), LETHAL);
@@ -554,7 +674,7 @@ mod tests {
             .collect();
         let mut cleared = 0;
         for _ in 0..4 {
-            cleared += map.integrate(cam, &floor, &|_| false).cleared;
+            cleared += map.integrate(0.0, cam, &floor, &|_| false).cleared;
         }
         assert!(cleared >= 9);
         assert_eq!(map.obstacles.count(), 0);
@@ -570,17 +690,17 @@ mod tests {
             sigma: 0.02,
         }];
         for _ in 0..5 {
-            map.integrate(cam, &pts, &|_| true);
+            map.integrate(0.0, cam, &pts, &|_| true);
         }
         assert_eq!(map.obstacles.count(), 1);
         // Out of view, it stays; in view without points, it fades.
         for _ in 0..10 {
-            map.integrate(cam, &[], &|_| false);
+            map.integrate(0.0, cam, &[], &|_| false);
         }
         assert_eq!(map.obstacles.count(), 1);
         let mut frames = 0;
         while map.obstacles.count() > 0 {
-            map.integrate(cam, &[], &|_| true);
+            map.integrate(0.0, cam, &[], &|_| true);
             frames += 1;
             assert!(frames < 20);
         }
@@ -603,9 +723,9 @@ mod tests {
             sigma: 0.01,
         }];
         for _ in 0..5 {
-            let r = map.integrate(cam, &wall, &|_| false);
+            let r = map.integrate(0.0, cam, &wall, &|_| false);
             assert_eq!(r.explained_points, 5);
-            map.integrate(cam, &high, &|_| false);
+            map.integrate(0.0, cam, &high, &|_| false);
         }
         assert_eq!(map.obstacles.count(), 0);
     }

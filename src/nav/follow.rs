@@ -91,6 +91,11 @@ impl Follower {
         self.ramp(0.0, 0.0, dt)
     }
 
+    /// Move towards the body velocities (v, w) within the acceleration limits.
+    pub fn toward(&mut self, v: f64, w: f64, dt: f64) -> (f64, f64) {
+        self.ramp(v, w, dt)
+    }
+
     fn ramp(&mut self, v: f64, w: f64, dt: f64) -> (f64, f64) {
         let l = &self.params.limits;
         let dv = (v - self.v).clamp(-l.max_accel * dt, l.max_accel * dt);

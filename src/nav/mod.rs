@@ -4,11 +4,13 @@
 
 pub mod costmap;
 pub mod follow;
+pub mod monitor;
 pub mod planner;
 pub mod reflex;
 
 use costmap::{Costmap, Inflation};
 use follow::{Follower, FollowerParams};
+use monitor::Monitor;
 use planner::{PlanError, Planner};
 use reflex::{Reflex, Sighting};
 
@@ -23,9 +25,12 @@ pub enum NavStatus {
     Localising,
     /// Following a path towards the current waypoint.
     Driving,
-    /// Perceived obstacles cut every path: stopped, waiting for the view to change before giving
-    /// up (since the given time, seconds).
+    /// Perceived obstacles cut every path (or stand on the goal): stopped, waiting for the view
+    /// to change before recovering (since the given time, seconds).
     Blocked(f64),
+    /// Blocked or stuck for longer than the patience: the given round of recovery (clear what
+    /// has gone stale, back up over the ground just driven, turn to look, re-plan).
+    Recovering(u32),
     /// Within the goal tolerance, stopped.
     Reached,
     /// No path to the goal: stopped, with the reason.
@@ -44,6 +49,7 @@ impl NavStatus {
             NavStatus::Localising => "localising",
             NavStatus::Driving => "driving",
             NavStatus::Blocked(_) => "blocked",
+            NavStatus::Recovering(_) => "recovering",
             NavStatus::Reached => "reached",
             NavStatus::Unreachable(_) => "unreachable",
         }
@@ -53,9 +59,72 @@ impl NavStatus {
 /// An intermediate waypoint counts as passed within this distance, metres.
 pub const WAYPOINT_RADIUS: f64 = 0.5;
 
-/// How long the robot waits, stopped, when perceived obstacles block every path, before it reports
-/// the goal unreachable: long enough for a few more stereo frames to confirm or clear them.
-pub const BLOCKED_PATIENCE: f64 = 3.0;
+/// How the navigator waits and recovers: the robot file's `[recovery]` as written (every key
+/// optional, these defaults for the missing ones; `Robot::load` checks their ranges). As Nav2's
+/// default behaviour tree: wait, then rounds of clearing, backing up and turning, re-planning
+/// after each, before giving up.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecoveryParams {
+    /// How long a blocked path (or an occupied goal) is waited for before recovering, seconds:
+    /// long enough for a trolley that stops on the route, or a person, to move on.
+    pub patience_s: f64,
+    /// Recovery rounds before the goal is reported unreachable.
+    pub retries: u32,
+    /// Each round turns this far on the spot to look (the cameras look forward only), degrees.
+    pub spin_deg: f64,
+    /// ... after backing up this far, metres: at most the distance just driven straight, the
+    /// only ground behind the robot it may assume free (it has no rear camera; something that
+    /// came in behind since is not seen).
+    pub backup_m: f64,
+    /// Backing-up speed, m/s.
+    pub backup_speed: f64,
+    /// Clearing forgets the obstacle evidence of cells not hit for this long, seconds.
+    pub stale_s: f64,
+    /// Driving with a path but moving less than 0.1 m for this long (held by the collision
+    /// monitor, say) also starts a recovery round, seconds.
+    pub stuck_s: f64,
+}
+
+impl Default for RecoveryParams {
+    fn default() -> Self {
+        RecoveryParams {
+            patience_s: 10.0,
+            retries: 2,
+            spin_deg: 45.0,
+            backup_m: 0.3,
+            backup_speed: 0.1,
+            stale_s: 2.0,
+            stuck_s: 12.0,
+        }
+    }
+}
+
+/// One move of a recovery round.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Move {
+    /// Reverse this far (metres).
+    BackUp(f64),
+    /// Turn on the spot this far (radians, signed: left positive).
+    Spin(f64),
+}
+
+/// The recovery move under way: what is left of it and when it must be done by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Underway {
+    left: Move,
+    deadline: f64,
+}
+
+impl Underway {
+    /// +1 for a left turn, -1 for a right one (and for backing up, whose distance counts down).
+    fn left_sign(&self) -> f64 {
+        match self.left {
+            Move::Spin(a) if a < 0.0 => -1.0,
+            _ => 1.0,
+        }
+    }
+}
 
 /// Grid resolution of the costmap, metres.
 pub const RESOLUTION: f64 = 0.05;
@@ -92,6 +161,26 @@ pub struct Navigator {
     /// The footprint's front (metres ahead of the robot origin) and half width.
     front: f64,
     half_width: f64,
+    /// The collision monitor: the last gate before the wheels.
+    pub monitor: Monitor,
+    /// How it waits and recovers.
+    pub recovery: RecoveryParams,
+    /// Recovery rounds run since the last progress.
+    pub round: u32,
+    /// The recovery moves still to make, in order, and the one under way.
+    moves: std::collections::VecDeque<Move>,
+    underway: Option<Underway>,
+    /// The heading change over the last tick, radians.
+    yaw_step: f64,
+    /// Where and when the robot last made 0.1 m of progress while driving.
+    progress: Option<(f64, [f64; 2])>,
+    /// Forward distance driven since the heading last changed by more than 10 degrees, metres,
+    /// and that heading: the ground behind it may assume free.
+    straight: (f64, f64),
+    /// What happened that a log should say (recovery rounds, their moves), this tick.
+    pub events: Vec<String>,
+    /// Why the last wait began (for the message when it ends).
+    blocked_why: String,
 }
 
 /// How far along the path the reflex's corridor reaches, metres.
@@ -127,6 +216,16 @@ impl Navigator {
             last_pose: None,
             front: robot.footprint().1,
             half_width: robot.footprint().2,
+            monitor: Monitor::new(robot.safety.clone(), robot.footprint()),
+            recovery: robot.recovery.clone(),
+            round: 0,
+            moves: Default::default(),
+            underway: None,
+            yaw_step: 0.0,
+            progress: None,
+            straight: (0.0, 0.0),
+            events: Vec::new(),
+            blocked_why: String::new(),
         }
     }
 
@@ -224,18 +323,35 @@ impl Navigator {
             .any(|p| self.map.cost_at(*p) == costmap::LETHAL)
     }
 
+    /// The newest obstacle evidence for the collision monitor: a frame captured at `captured`
+    /// (seconds), its obstacle points (world x, y; see [`Costmap::obstacle_points`]).
+    pub fn observe_obstacles(&mut self, captured: f64, points: Vec<[f64; 2]>) {
+        self.monitor.observe(captured, points);
+    }
+
     /// One control tick: returns wheel speeds (left, right), rad/s.
     pub fn tick(&mut self, pose: &Pose2, localised: bool, time: f64, dt: f64) -> (f64, f64) {
         self.replanned = false;
+        self.events.clear();
         if let Some(last) = self.last_pose {
             let (c, s) = (last.yaw.cos(), last.yaw.sin());
             let ds = (pose.x - last.x) * c + (pose.y - last.y) * s;
             self.odometer += ds;
             self.speed = ds / dt.max(1e-6);
+            self.yaw_step = crate::math::wrap_angle(pose.yaw - last.yaw);
         }
         self.last_pose = Some(*pose);
+        if crate::math::wrap_angle(pose.yaw - self.straight.1).abs() > 10f64.to_radians() {
+            self.straight = (0.0, pose.yaw);
+        } else if self.speed > 0.0 {
+            self.straight.0 += self.speed * dt;
+        }
         self.follower.speed_cap = self.reflex.cap(time, (self.odometer, self.speed, pose.yaw));
         let (v, w) = self.body_command(pose, localised, time, dt);
+        // The collision monitor gates whatever the controller or a recovery move asks.
+        let (v, w) = self.monitor.gate(pose, time, (v, w), self.follower.v, dt);
+        self.follower.v = v;
+        self.follower.w = w;
         let half = 0.5 * self.track;
         let mut wl = (v - w * half) / self.wheel_radius;
         let mut wr = (v + w * half) / self.wheel_radius;
@@ -247,13 +363,121 @@ impl Navigator {
         (wl, wr)
     }
 
+    /// Start the next recovery round at `time`, or give up with `why` when the rounds are
+    /// spent. Returns the command of this tick.
+    fn recover(&mut self, time: f64, dt: f64, why: &str) -> (f64, f64) {
+        let r = self.recovery.clone();
+        self.moves.clear();
+        self.underway = None;
+        self.progress = None;
+        if self.round >= r.retries {
+            self.status = NavStatus::Unreachable(format!(
+                "{why} (waited {:.0} s, then {} recovery round{})",
+                r.patience_s,
+                self.round,
+                if self.round == 1 { "" } else { "s" }
+            ));
+            return self.follower.stop(dt);
+        }
+        self.round += 1;
+        let cleared = self.map.clear_stale(time, r.stale_s);
+        let back = r.backup_m.min(self.straight.0);
+        if back > 0.01 {
+            self.moves.push_back(Move::BackUp(back));
+        }
+        if r.spin_deg > 0.0 {
+            // Look to one side, then the other, then back to the heading it had.
+            let a = r.spin_deg.to_radians();
+            self.moves
+                .extend([Move::Spin(a), Move::Spin(-2.0 * a), Move::Spin(a)]);
+        }
+        self.events.push(format!(
+            "recovery round {} of {} ({why}): cleared {cleared} stale cell{}, backing up {back:.2} m, turning {:.0} deg either way to look",
+            self.round,
+            r.retries,
+            if cleared == 1 { "" } else { "s" },
+            r.spin_deg
+        ));
+        self.status = NavStatus::Recovering(self.round);
+        self.path.clear();
+        self.follower.stop(dt)
+    }
+
+    /// The current recovery move's command, or None when the moves are done. Each move has
+    /// three times its nominal duration, plus 2 s, before it is given up (the collision
+    /// monitor may hold it).
+    fn recovery_move(&mut self, time: f64, dt: f64) -> Option<(f64, f64)> {
+        let speed = self.recovery.backup_speed;
+        let yaw_rate = self.follower.params.limits.max_yaw_rate.min(0.6);
+        loop {
+            let u = match self.underway {
+                Some(u) => u,
+                None => {
+                    let m = self.moves.pop_front()?;
+                    let nominal = match m {
+                        Move::BackUp(d) => d / speed,
+                        Move::Spin(a) => a.abs() / yaw_rate,
+                    };
+                    Underway {
+                        left: m,
+                        deadline: time + 3.0 * nominal + 2.0,
+                    }
+                }
+            };
+            // What is left after the last tick's motion.
+            let left = match u.left {
+                Move::BackUp(d) => Move::BackUp(d + self.speed.min(0.0) * dt),
+                Move::Spin(a) => Move::Spin(a - self.yaw_step),
+            };
+            let done = match left {
+                Move::BackUp(d) => d <= 0.0,
+                Move::Spin(a) => a * u.left_sign() <= 0.02,
+            };
+            if done || time >= u.deadline {
+                self.underway = None;
+                continue;
+            }
+            self.underway = Some(Underway { left, ..u });
+            return Some(match left {
+                Move::BackUp(_) => self.follower.toward(-speed, 0.0, dt),
+                // Slow into the end of the turn.
+                Move::Spin(a) => {
+                    let w = a.signum() * yaw_rate.min(1.5 * a.abs()).max(0.1);
+                    self.follower.toward(0.0, w, dt)
+                }
+            });
+        }
+    }
+
     fn body_command(&mut self, pose: &Pose2, localised: bool, time: f64, dt: f64) -> (f64, f64) {
         if self.status.is_final() {
             return self.follower.stop(dt);
         }
         if !localised {
             self.status = NavStatus::Localising;
+            self.moves.clear();
+            self.progress = None;
             return self.follower.stop(dt);
+        }
+        let patience = self.recovery.patience_s;
+        if matches!(self.status, NavStatus::Recovering(_)) {
+            if let Some(cmd) = self.recovery_move(time, dt) {
+                return cmd;
+            }
+            // The round's moves are done: re-plan on what the robot now sees.
+            match self.plan(pose) {
+                Ok(()) => {
+                    self.events.push(format!(
+                        "recovery round {}: a path again, driving on",
+                        self.round
+                    ));
+                    self.status = NavStatus::Driving;
+                }
+                Err(e) => {
+                    let why = self.plan_failure(&e);
+                    return self.recover(time, dt, &why);
+                }
+            }
         }
         let blocked_since = match self.status {
             NavStatus::Blocked(t) => Some(t),
@@ -262,12 +486,11 @@ impl Navigator {
         if let Some(t) = blocked_since
             && self.map.revision() == self.planned_revision
         {
-            // Nothing changed in the map since the failed plan: keep waiting, or give up.
-            if time - t >= BLOCKED_PATIENCE {
-                self.status = NavStatus::Unreachable(format!(
-                    "perceived obstacles block every path to the goal (waited {BLOCKED_PATIENCE:.0} s)"
-                ));
+            // Nothing changed in the map since the failed plan: keep waiting, or recover.
+            if time - t >= patience {
+                return self.recover(time, dt, &self.blocked_why.clone());
             }
+            self.progress = None;
             return self.follower.stop(dt);
         }
         if let Some(since) = self.reflex.holding_since()
@@ -293,6 +516,26 @@ impl Navigator {
             self.status = NavStatus::Reached;
             return self.follower.stop(dt);
         }
+        // Progress: 0.1 m since the last mark; a robot held in place for stuck_s recovers.
+        match self.progress {
+            Some((_, at)) if pose.distance_to(at) < 0.1 => {}
+            _ => {
+                if self.progress.is_some() && self.round > 0 && self.straight.0 > 1.0 {
+                    // A metre driven after a recovery: the rounds start again from none.
+                    self.round = 0;
+                }
+                self.progress = Some((time, [pose.x, pose.y]));
+            }
+        }
+        if self.reflex.holding_since().is_some() {
+            // The reflex's hold has its own patience.
+            self.progress = None;
+        }
+        if let Some((since, _)) = self.progress
+            && time - since >= self.recovery.stuck_s
+        {
+            return self.recover(time, dt, "the robot made no progress");
+        }
         let need_plan = self.path.is_empty()
             || (self.map.revision() != self.planned_revision && self.path_blocked())
             || self.follower.path_deviation(pose, &self.path) > 1.0;
@@ -301,16 +544,22 @@ impl Navigator {
             self.path.clear();
             // Remember the map this plan failed on, so the wait above re-plans only on change.
             self.planned_revision = self.map.revision();
-            if e == PlanError::NoPath && self.map.obstacles.count() > 0 {
+            let perceived = self.map.obstacles.count() > 0;
+            let waitable = match e {
+                PlanError::NoPath => perceived,
+                // Something the map does not know stands on the goal: wait for it to leave.
+                PlanError::GoalBlocked => perceived && !self.map.static_lethal(self.mission.goal()),
+                PlanError::StartOutside => false,
+            };
+            if waitable {
                 let since = blocked_since.unwrap_or(time);
-                if time - since < BLOCKED_PATIENCE {
+                self.blocked_why = self.plan_failure(&e);
+                if time - since < patience {
                     self.status = NavStatus::Blocked(since);
+                    self.progress = None;
                     return self.follower.stop(dt);
                 }
-                self.status = NavStatus::Unreachable(format!(
-                    "perceived obstacles block every path to the goal (waited {BLOCKED_PATIENCE:.0} s)"
-                ));
-                return self.follower.stop(dt);
+                return self.recover(time, dt, &self.blocked_why.clone());
             }
             self.status = NavStatus::Unreachable(match e {
                 PlanError::StartOutside => "the robot is outside the map".into(),
@@ -320,5 +569,14 @@ impl Navigator {
             return self.follower.stop(dt);
         }
         self.follower.command(pose, &self.path, &self.map, dt)
+    }
+
+    /// Why a plan failed, for the messages.
+    fn plan_failure(&self, e: &PlanError) -> String {
+        match e {
+            PlanError::GoalBlocked => "something the map does not show stands on the goal".into(),
+            PlanError::NoPath => "perceived obstacles block every path to the goal".into(),
+            PlanError::StartOutside => "the robot is outside the map".into(),
+        }
     }
 }

@@ -173,6 +173,10 @@ pub struct RobotModel {
     pub perception: Perception,
     /// The time-to-contact reflex's thresholds.
     pub reflex: crate::nav::reflex::ReflexParams,
+    /// The collision monitor's zones (`[safety]`).
+    pub safety: crate::nav::monitor::MonitorParams,
+    /// How the navigator waits and recovers when blocked (`[recovery]`).
+    pub recovery: crate::nav::RecoveryParams,
 }
 
 /// The vision stack's choices from `[perception]`.
@@ -528,6 +532,8 @@ fn build(
     let camera_model = ctx.camera_model(f)?;
     let perception = ctx.perception(f, &cameras)?;
     let reflex = ctx.reflex(f)?;
+    let safety = ctx.safety(f)?;
+    let recovery = ctx.recovery(f)?;
     let truth = ctx.truth(
         f,
         &left_wheel,
@@ -551,6 +557,8 @@ fn build(
         cameras,
         perception,
         reflex,
+        safety,
+        recovery,
     };
     Ok(Robot { model, truth })
 }
@@ -968,6 +976,75 @@ impl Ctx<'_> {
             ("reflex.min_height", r.min_height, 0.0, 1.0),
             ("reflex.release_s", r.release_s, 0.0, 60.0),
             ("reflex.patience_s", r.patience_s, 0.5, 600.0),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(self.toml_err(
+                    span,
+                    field,
+                    format!("must be in [{lo}, {hi}], got {v}"),
+                ));
+            }
+        }
+        Ok(r.clone())
+    }
+
+    /// `[safety]` (optional): the collision monitor's zones, each in a range a robot could use.
+    fn safety(&self, f: &spec::RobotFile) -> Result<crate::nav::monitor::MonitorParams, FileError> {
+        let Some(span) = &f.safety else {
+            return Ok(crate::nav::monitor::MonitorParams::default());
+        };
+        let r = span.get_ref();
+        for (field, v, lo, hi) in [
+            ("safety.stop_ahead", r.stop_ahead, 0.0, 3.0),
+            ("safety.side_margin", r.side_margin, 0.0, 1.0),
+            ("safety.slowdown_ahead", r.slowdown_ahead, 0.0, 5.0),
+            ("safety.slowdown_side", r.slowdown_side, 0.0, 2.0),
+            ("safety.slowdown_ratio", r.slowdown_ratio, 0.0, 1.0),
+            (
+                "safety.time_before_collision",
+                r.time_before_collision,
+                0.1,
+                10.0,
+            ),
+            ("safety.min_points", r.min_points as f64, 1.0, 1000.0),
+            ("safety.max_age_s", r.max_age_s, 0.0, 5.0),
+            ("safety.stop_decel", r.stop_decel, 0.1, 20.0),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(self.toml_err(
+                    span,
+                    field,
+                    format!("must be in [{lo}, {hi}], got {v}"),
+                ));
+            }
+        }
+        if r.slowdown_ahead < r.stop_ahead {
+            return Err(self.toml_err(
+                span,
+                "safety.slowdown_ahead",
+                format!(
+                    "the slowdown zone must reach at least as far as the stop zone ({} m), got {} m",
+                    r.stop_ahead, r.slowdown_ahead
+                ),
+            ));
+        }
+        Ok(r.clone())
+    }
+
+    /// `[recovery]` (optional): patience, retries and the back-up move in range.
+    fn recovery(&self, f: &spec::RobotFile) -> Result<crate::nav::RecoveryParams, FileError> {
+        let Some(span) = &f.recovery else {
+            return Ok(crate::nav::RecoveryParams::default());
+        };
+        let r = span.get_ref();
+        for (field, v, lo, hi) in [
+            ("recovery.patience_s", r.patience_s, 0.5, 600.0),
+            ("recovery.retries", r.retries as f64, 0.0, 20.0),
+            ("recovery.spin_deg", r.spin_deg, 0.0, 360.0),
+            ("recovery.backup_m", r.backup_m, 0.0, 2.0),
+            ("recovery.backup_speed", r.backup_speed, 0.01, 1.0),
+            ("recovery.stale_s", r.stale_s, 0.0, 600.0),
+            ("recovery.stuck_s", r.stuck_s, 0.5, 600.0),
         ] {
             if !(v.is_finite() && (lo..=hi).contains(&v)) {
                 return Err(self.toml_err(

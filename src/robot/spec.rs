@@ -30,6 +30,11 @@ pub struct RobotFile {
     /// Optional: the time-to-contact reflex's thresholds (defaults in `ReflexParams::default`;
     /// every key optional).
     pub reflex: Option<Spanned<crate::nav::reflex::ReflexParams>>,
+    /// Optional: the collision monitor's zones (defaults in `MonitorParams::default`).
+    pub safety: Option<Spanned<crate::nav::monitor::MonitorParams>>,
+    /// Optional: how the navigator waits and recovers when blocked (defaults in
+    /// `RecoveryParams::default`).
+    pub recovery: Option<Spanned<crate::nav::RecoveryParams>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -75,6 +75,11 @@ pub struct TickReport {
     pub bearings_gated: u64,
     /// The time-to-contact reflex's state after this tick, and how often it has fired.
     pub reflex: (ReflexState, u32),
+    /// What the collision monitor did to this tick's command.
+    pub monitor: crate::nav::monitor::Action,
+    /// What the navigator and the localiser did this tick that a log should say (recovery
+    /// rounds, re-localisation).
+    pub events: Vec<String>,
 }
 
 /// The robot's navigation software: EKF localiser, vision, costmap, planner and path follower. It
@@ -133,8 +138,13 @@ impl Stack {
             .map_or(self.control_dt, |t| (obs.time - t).max(1e-6));
         self.last_time = Some(obs.time);
         self.ekf.process(&obs.odometry, &obs.bearings);
+        let mut events = self.ekf.take_events();
         let (sp, sy) = self.ekf.sigmas();
-        if self.localised {
+        if self.localised && !self.ekf.initialised {
+            // The localiser found itself lost: stop and let it re-fix the pose.
+            self.localised = false;
+            self.converged_since = None;
+        } else if self.localised {
             if sp > LOST_FACTOR * LOCALISED_POS_SIGMA || sy > LOST_FACTOR * LOCALISED_YAW_SIGMA {
                 self.localised = false;
                 self.converged_since = None;
@@ -199,6 +209,11 @@ impl Stack {
             bearings_used: self.ekf.accepted,
             bearings_gated: self.ekf.rejected,
             reflex: (self.nav.reflex.state, self.nav.reflex.fired),
+            monitor: self.nav.monitor.last,
+            events: {
+                events.extend(self.nav.events.iter().cloned());
+                events
+            },
         }
     }
 
@@ -227,7 +242,11 @@ impl Stack {
             };
             let t = e.world_from_left.translation.vector;
             let in_view = self.vision.in_view(&e, range);
-            let i = self.nav.map.integrate([t.x, t.y, t.z], &e.points, &in_view);
+            let captured = e.step as f64 / self.step_hz;
+            let cam = [t.x, t.y, t.z];
+            let seen = self.nav.map.obstacle_points(cam, &e.points);
+            self.nav.observe_obstacles(captured, seen);
+            let i = self.nav.map.integrate(captured, cam, &e.points, &in_view);
             done.push((e.step, i));
         }
         done
