@@ -69,6 +69,8 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
         "world/robot/truth/left/ttc/foe",
         "metrics/ttc_dominant_s",
         "metrics/reflex_state",
+        // The collision monitor's acting zone over time.
+        "metrics/monitor_zone",
     ] {
         assert!(listing.contains(e), "{e} is not in the recording");
     }

@@ -28,6 +28,53 @@ fn every_world_meets_its_expectations_on_three_seeds() {
     println!("{}", table.render());
     assert_eq!(table.results.len(), files.len() * 3);
     assert_eq!(table.failed(), 0, "{}", table.render());
+    // The collision monitor, scored on truth as Nav2 scores its own, on the same runs.
+    let mut entries = 0;
+    for r in &table.results {
+        let Some(m) = &r.monitor else {
+            continue;
+        };
+        println!(
+            "monitor {} seed {}: {} entries, worst time to stop {:?} s, held {:.0} % of {} ticks, false stops {:.2} % of {} ticks",
+            r.world,
+            r.seed,
+            m.times_to_stop.len(),
+            m.worst_time_to_stop(),
+            100.0 * m.held_share(),
+            m.in_zone_ticks,
+            100.0 * m.false_stop_share(),
+            m.localised_ticks
+        );
+        entries += m.times_to_stop.len();
+        assert!(
+            m.false_stop_share() <= 0.05,
+            "{} seed {}: the monitor stopped for nothing on {:.1} % of the run",
+            r.world,
+            r.seed,
+            100.0 * m.false_stop_share()
+        );
+        if let Some(t) = m.worst_time_to_stop() {
+            assert!(
+                t <= 0.6,
+                "{} seed {}: {t:.2} s to stop after something entered the stop zone",
+                r.world,
+                r.seed
+            );
+        } else {
+            panic!(
+                "{} seed {}: something entered the stop zone and the robot never stopped for it",
+                r.world, r.seed
+            );
+        }
+        assert!(
+            m.held_share() >= 0.9,
+            "{} seed {}: the stop held on only {:.0} % of the ticks something was in the zone",
+            r.world,
+            r.seed,
+            100.0 * m.held_share()
+        );
+    }
+    println!("{entries} entries of the stop zone while driving, over every world and seed");
 }
 
 /// A navigator that lies: the real stack underneath drives (or not), but the status it reports

@@ -188,6 +188,31 @@ fn print_report(r: &RunReport) {
         m.collisions.len(),
         m.min_clearance
     );
+    let ms = &r.monitor;
+    if ms.acted_ticks > 0 || ms.in_zone_ticks > 0 || !ms.times_to_stop.is_empty() {
+        let hz = r.vision.control_hz.max(1.0);
+        println!(
+            "monitor    acted {:.1} s (stop {:.1} s); truth: {} entr{} of the stop zone, stopped within {}, stop held {:.0} % of {:.1} s, false stops {:.1} % of the run",
+            ms.acted_ticks as f64 / hz,
+            ms.stop_ticks as f64 / hz,
+            ms.times_to_stop.len(),
+            if ms.times_to_stop.len() == 1 {
+                "y"
+            } else {
+                "ies"
+            },
+            match ms.worst_time_to_stop() {
+                Some(t) => format!("{t:.2} s"),
+                None => "never on one".into(),
+            },
+            100.0 * ms.held_share(),
+            ms.in_zone_ticks as f64 / hz,
+            100.0 * ms.false_stop_share()
+        );
+    }
+    for (t, e) in &r.nav.events {
+        println!("event      {t:.1} s: {e}");
+    }
     println!(
         "localiser  position RMS {:.1} mm (max {:.1} mm), heading RMS {:.3} deg (max {:.3} deg), {} bearings used, {} gated",
         m.position_rms * 1e3,

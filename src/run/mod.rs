@@ -4,6 +4,7 @@
 pub mod frames;
 pub mod metrics;
 pub mod reach;
+pub mod safety;
 pub mod scenarios;
 
 use std::io::Write;
@@ -120,6 +121,21 @@ pub struct RunReport {
     pub failure: Option<String>,
     /// What the vision stage did over the run.
     pub vision: VisionSummary,
+    /// The collision monitor scored on truth.
+    pub monitor: safety::MonitorScore,
+    /// What the navigator and the localiser did about trouble over the run (their own word).
+    pub nav: NavSummary,
+}
+
+/// What the navigator and the localiser did about trouble over a run (the stack's own counts).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NavSummary {
+    /// Recovery rounds started.
+    pub recovery_rounds: u32,
+    /// Times the localiser found itself lost and re-localised.
+    pub relocalisations: u32,
+    /// Every event the stack logged (recovery rounds, loss and re-localisation), with its time.
+    pub events: Vec<(f64, String)>,
 }
 
 /// What the vision stage did over a run (from the stack's own counts; no truth).
@@ -313,6 +329,8 @@ struct Loop<'a, 's> {
     traj_error: Option<FileError>,
     metrics: metrics::Tracker,
     tally: VisionTally,
+    safety: safety::MonitorTruth,
+    nav: NavSummary,
     trajectory: Vec<TrajectoryRow>,
     obs: Observation,
     /// A pair for the sink, with the true pose at its capture, handed on after the tick.
@@ -427,6 +445,8 @@ impl<'a, 's> Loop<'a, 's> {
             traj_error: None,
             metrics: metrics::Tracker::new(world),
             tally: VisionTally::new(&robot),
+            safety: safety::MonitorTruth::new(robot.safety.clone(), robot.footprint()),
+            nav: NavSummary::default(),
             trajectory: Vec::new(),
             obs: Observation::default(),
             pending: None,
@@ -536,6 +556,41 @@ impl<'a, 's> Loop<'a, 's> {
         let truth = self.sim.truth();
         let estimate = report.estimate;
         let (clearance, _) = self.sim.clearance();
+        let unknown: Vec<crate::world::Solid> = self
+            .world
+            .unexpected
+            .iter()
+            .cloned()
+            .chain(
+                self.sim
+                    .mover_poses()
+                    .into_iter()
+                    .map(|(i, p)| crate::world::Solid {
+                        center: [p.x, p.y, self.sim.things[i].solid.center[2]],
+                        yaw: p.yaw,
+                        ..self.sim.things[i].solid.clone()
+                    }),
+            )
+            .collect();
+        let forward = truth.linvel.x * truth.pose.yaw.cos() + truth.linvel.y * truth.pose.yaw.sin();
+        self.safety.tick(
+            self.obs.time,
+            &truth.pose,
+            forward,
+            &unknown,
+            report.monitor.zone,
+            report.localised,
+        );
+        for e in &report.events {
+            if e.starts_with("recovery round") && e.contains(" of ") {
+                self.nav.recovery_rounds += 1;
+            } else if e.starts_with("re-localised") {
+                self.nav.relocalisations += 1;
+            }
+        }
+        self.nav
+            .events
+            .extend(report.events.iter().map(|e| (self.obs.time, e.clone())));
         self.metrics.tick(
             &truth,
             &estimate,
@@ -594,6 +649,20 @@ impl<'a, 's> Loop<'a, 's> {
                 };
                 events.push((TextLogLevel::WARN.into(), text));
             }
+            let was = self.last.as_ref().map(|l| l.monitor.zone);
+            if was.is_some_and(|w| w != report.monitor.zone) {
+                events.push((
+                    TextLogLevel::DEBUG.into(),
+                    format!(
+                        "collision monitor: {} ({} points)",
+                        report.monitor.zone.name(),
+                        report.monitor.points
+                    ),
+                ));
+            }
+            for e in &report.events {
+                events.push((TextLogLevel::WARN.into(), e.clone()));
+            }
             if let Some(p) = &report.new_plan {
                 events.push((
                     TextLogLevel::DEBUG.into(),
@@ -633,6 +702,7 @@ impl<'a, 's> Loop<'a, 's> {
                 speed: truth.linvel.xy().norm(),
                 clearance,
                 reflex,
+                monitor: report.monitor.zone,
                 events,
             };
             r.tick(&tick, [l.x, l.y, l.z]);
@@ -737,6 +807,8 @@ impl<'a, 's> Loop<'a, 's> {
         }
         Ok(RunReport {
             vision: self.tally.finish(self.obstacle_cells),
+            monitor: self.safety.score,
+            nav: self.nav,
             world: self.world.name.clone(),
             seed: self.opts.seed,
             metrics: m,

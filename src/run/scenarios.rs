@@ -70,6 +70,10 @@ pub struct ScenarioResult {
     pub pass: bool,
     /// A line: the outcome and figures on a pass, the verdict's reasons on a failure.
     pub detail: String,
+    /// The collision monitor scored on truth, for a run that ran.
+    pub monitor: Option<super::safety::MonitorScore>,
+    /// When the goal was truly reached (sim seconds), on a run that reached it.
+    pub reached_at: Option<f64>,
 }
 
 /// Every world on every seed.
@@ -201,6 +205,8 @@ fn one(world: &Result<World, String>, name: &str, robot: &Robot, seed: u64) -> S
         seed,
         pass: false,
         detail,
+        monitor: None,
+        reached_at: None,
     };
     let world = match world {
         Ok(w) => w,
@@ -217,6 +223,11 @@ fn one(world: &Result<World, String>, name: &str, robot: &Robot, seed: u64) -> S
                 world: name.to_string(),
                 seed,
                 pass: true,
+                monitor: Some(r.monitor.clone()),
+                reached_at: match m.outcome {
+                    super::Outcome::Reached { at } => Some(at),
+                    _ => None,
+                },
                 detail: format!(
                     "{}, clearance {:.2} m, position max {:.1} mm, heading max {:.2} deg{}",
                     m.outcome,
@@ -228,7 +239,10 @@ fn one(world: &Result<World, String>, name: &str, robot: &Robot, seed: u64) -> S
                 ),
             }
         }
-        Ok(r) => fail(r.verdict.failures.join("; ")),
+        Ok(r) => ScenarioResult {
+            monitor: Some(r.monitor.clone()),
+            ..fail(r.verdict.failures.join("; "))
+        },
         Err(e) => fail(e.to_string()),
     }
 }
