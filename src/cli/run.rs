@@ -210,6 +210,19 @@ fn print_report(r: &RunReport) {
             100.0 * ms.false_stop_share()
         );
     }
+    let d = &r.detection;
+    if d.frames > 0 {
+        println!(
+            "movers     truth: on view {} mover-frames, an object on the mover in {:.0} %, {:.2} objects on nothing a frame (of {} frames), tracked velocity error {} over {} track-frames",
+            d.in_view,
+            100.0 * d.recall(),
+            d.false_per_frame(),
+            d.frames,
+            d.median_speed_error()
+                .map_or_else(|| "-".into(), |e| format!("{e:.2} m/s median")),
+            d.speed_errors.len()
+        );
+    }
     for (t, e) in &r.nav.events {
         println!("event      {t:.1} s: {e}");
     }

@@ -14,6 +14,7 @@ pub mod droid;
 pub mod edges;
 pub mod flow;
 pub mod image;
+pub mod motion;
 pub mod simd;
 pub mod stereo;
 pub mod ttc;

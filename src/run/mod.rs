@@ -3,6 +3,7 @@
 
 pub mod frames;
 pub mod metrics;
+pub mod movers;
 pub mod reach;
 pub mod safety;
 pub mod scenarios;
@@ -123,6 +124,8 @@ pub struct RunReport {
     pub vision: VisionSummary,
     /// The collision monitor scored on truth.
     pub monitor: safety::MonitorScore,
+    /// The stack's moving objects scored against the movers' truth.
+    pub detection: movers::DetectionScore,
     /// What the navigator and the localiser did about trouble over the run (their own word).
     pub nav: NavSummary,
 }
@@ -330,6 +333,7 @@ struct Loop<'a, 's> {
     metrics: metrics::Tracker,
     tally: VisionTally,
     safety: safety::MonitorTruth,
+    detection: movers::DetectionScore,
     nav: NavSummary,
     trajectory: Vec<TrajectoryRow>,
     obs: Observation,
@@ -447,6 +451,7 @@ impl<'a, 's> Loop<'a, 's> {
             tally: VisionTally::new(&robot),
             safety: safety::MonitorTruth::new(robot.safety.clone(), robot.footprint()),
             nav: NavSummary::default(),
+            detection: movers::DetectionScore::default(),
             trajectory: Vec::new(),
             obs: Observation::default(),
             pending: None,
@@ -591,6 +596,18 @@ impl<'a, 's> Loop<'a, 's> {
         self.nav
             .events
             .extend(report.events.iter().map(|e| (self.obs.time, e.clone())));
+        if let Some(v) = &report.vision
+            && let Some(seg) = &v.motion
+        {
+            self.detection.frame(
+                &truth.pose,
+                &self.world.movers,
+                self.obs.time,
+                v.frame_dt,
+                &seg.objects,
+                &v.objects,
+            );
+        }
         self.metrics.tick(
             &truth,
             &estimate,
@@ -808,6 +825,7 @@ impl<'a, 's> Loop<'a, 's> {
         Ok(RunReport {
             vision: self.tally.finish(self.obstacle_cells),
             monitor: self.safety.score,
+            detection: self.detection,
             nav: self.nav,
             world: self.world.name.clone(),
             seed: self.opts.seed,

@@ -14,7 +14,10 @@ use crate::perception::droid::{
     Droid, DroidParams, DroidStats, Pinhole, StereoSeed, Surface, SurfaceParams, Track,
 };
 use crate::perception::flow::{EdgeFlow, FlowField, FlowParams, FlowStepTimes};
-use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame};
+use crate::perception::motion::{
+    MotionParams, ObjectTrack, ObjectTracker, Segmentation, TrackerParams, segment,
+};
+use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame, StereoPoint};
 use crate::perception::ttc::{Focal, TimeToContact, TtcFrame, TtcParams};
 use crate::robot::RobotModel;
 
@@ -74,7 +77,21 @@ pub struct Vision {
     robot_from_left: Isometry3<f64>,
     /// Frames processed.
     pub frames: u64,
+    /// What moves: the segmentation's thresholds and the objects followed over frames.
+    pub motion: MotionParams,
+    /// The moving objects followed over frames.
+    pub objects: ObjectTracker,
+    /// The last localised frame's stereo points by their left corner, and the left camera's
+    /// pose then, for the next frame's motion segmentation.
+    earlier: Option<EarlierFrame>,
+    /// Seconds of frames processed (the sum of their spacing), the tracker's clock.
+    clock: f64,
+    /// The calibrated rectified left camera.
+    rect: Rectified,
 }
+
+/// A frame's stereo points by their left corner's position, and the left camera's pose then.
+type EarlierFrame = (Vec<([f32; 2], StereoPoint)>, Isometry3<f64>);
 
 /// One processed stereo frame, in the stack's own estimate of the world.
 #[derive(Debug, Clone)]
@@ -103,6 +120,12 @@ pub struct VisionFrame {
     pub sightings: Vec<Sighting>,
     /// Seconds between the flow's two frames (a time to contact in frames times this is seconds).
     pub frame_dt: f64,
+    /// What moves by itself between the previous frame and this one (None without flow, or
+    /// while the robot is not localised). Measured and recorded; not yet acted on (its false
+    /// objects are too many to drop their points from the map: see the README).
+    pub motion: Option<Segmentation>,
+    /// The moving objects followed over frames, after this one.
+    pub objects: Vec<ObjectTrack>,
     /// Wall time of each stage.
     pub times: StageTimes,
 }
@@ -170,6 +193,11 @@ impl Vision {
             stereo: SparseStereo::new(detector, p.stereo.clone(), rect),
             robot_from_left: robot.cameras.robot_from_left,
             frames: 0,
+            motion: MotionParams::default(),
+            objects: ObjectTracker::new(TrackerParams::default()),
+            earlier: None,
+            clock: 0.0,
+            rect,
         }
     }
 
@@ -228,6 +256,38 @@ impl Vision {
         });
         let t3 = std::time::Instant::now();
         let world_from_left = world_from_robot * self.robot_from_left;
+        self.clock += motion.frame_dt;
+        // What moves: the tracked corners against the static flow the localiser's motion and
+        // the last frame's stereo depths predict.
+        let segmentation = match (&flow, &self.earlier) {
+            (Some(f), Some((points, world_from_earlier))) if localised => Some(segment(
+                &f.corners,
+                points,
+                &(world_from_left.inverse() * world_from_earlier),
+                world_from_earlier,
+                &self.rect,
+                &self.motion,
+            )),
+            _ => None,
+        };
+        let objects = match &segmentation {
+            Some(s) => self.objects.update(self.clock, &s.objects),
+            None => {
+                self.objects.reset();
+                Vec::new()
+            }
+        };
+        self.earlier = localised.then(|| {
+            (
+                frame
+                    .matches
+                    .iter()
+                    .zip(&frame.points)
+                    .map(|(m, p)| (m.left, *p))
+                    .collect(),
+                world_from_left,
+            )
+        });
         let rot = world_from_left.rotation.to_rotation_matrix();
         let mut world_points = Vec::with_capacity(frame.points.len());
         let mut seen = Vec::with_capacity(frame.points.len());
@@ -326,6 +386,8 @@ impl Vision {
                 ttc,
                 sightings,
                 frame_dt: motion.frame_dt,
+                motion: segmentation,
+                objects,
                 times,
             },
             evidence,
