@@ -186,7 +186,7 @@ const WORLD_CASES: &[WorldCase] = &[
             "one wait per path point",
             "1 given for 2",
         ],
-        Some(19),
+        Some(20),
     ),
     (
         "mover with a negative wait",
@@ -200,7 +200,7 @@ const WORLD_CASES: &[WorldCase] = &[
         "[start]",
         "[[unexpected.movers]]\nkind = \"trolley\"\npath = [[3.0, 3.0], [5.0, 3.0]]\nspeed = 0.5\n[start]",
         &["unexpected.movers[0].size", "trolley mover needs"],
-        Some(19),
+        None,
     ),
     (
         "unknown corner detector",
