@@ -325,13 +325,8 @@ impl Navigator {
 
     /// The newest obstacle evidence for the collision monitor: a frame captured at `captured`
     /// (seconds), its obstacle points (world x, y; see [`Costmap::obstacle_points`]).
-    pub fn observe_obstacles(
-        &mut self,
-        captured: f64,
-        points: Vec<[f64; 2]>,
-        movers: Vec<monitor::Hazard>,
-    ) {
-        self.monitor.observe(captured, points, movers);
+    pub fn observe_obstacles(&mut self, captured: f64, points: Vec<[f64; 2]>) {
+        self.monitor.observe(captured, points);
     }
 
     /// One control tick: returns wheel speeds (left, right), rad/s.

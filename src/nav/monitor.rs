@@ -101,18 +101,6 @@ impl Zone {
     }
 }
 
-/// A moving object for the approach zone: where it was at the frame's capture, its velocity
-/// and its extent (world frame, metres, m/s).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Hazard {
-    /// Its centre at the capture, world x, y.
-    pub at: [f64; 2],
-    /// Its velocity, world frame, m/s.
-    pub velocity: [f64; 2],
-    /// Its radius, metres.
-    pub radius: f64,
-}
-
 /// What the monitor did to one command.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Action {
@@ -136,8 +124,6 @@ pub struct Monitor {
     /// The latest frame's obstacle points (world x, y) and the time it was captured.
     points: Vec<[f64; 2]>,
     captured: f64,
-    /// The latest frame's moving objects, as they were at its capture.
-    hazards: Vec<Hazard>,
     /// What it did on the last command.
     pub last: Action,
     /// Commands it stopped and scaled, so far.
@@ -156,7 +142,6 @@ impl Monitor {
             half_width: footprint.2,
             points: Vec::new(),
             captured: f64::NEG_INFINITY,
-            hazards: Vec::new(),
             last: Action {
                 scale: 1.0,
                 ..Action::default()
@@ -168,17 +153,11 @@ impl Monitor {
 
     /// The newest evidence: obstacle points (world x, y) of a frame captured at `captured`.
     /// It replaces what the monitor held.
-    pub fn observe(&mut self, captured: f64, points: Vec<[f64; 2]>, hazards: Vec<Hazard>) {
+    pub fn observe(&mut self, captured: f64, points: Vec<[f64; 2]>) {
         if captured >= self.captured {
             self.points = points;
-            self.hazards = hazards;
             self.captured = captured;
         }
-    }
-
-    /// Only points (no moving objects), as [`Monitor::observe`].
-    pub fn observe_points(&mut self, captured: f64, points: Vec<[f64; 2]>) {
-        self.observe(captured, points, Vec::new());
     }
 
     /// The evidence it holds, if still fresh at `now`.
@@ -206,13 +185,7 @@ impl Monitor {
 
     /// The first time (seconds) within the approach horizon at which the footprint, carried
     /// along (v, w) from the robot origin, holds `min_points` of the points; None if never.
-    fn time_to_collision(
-        &self,
-        local: &[[f64; 2]],
-        hazards: &[([f64; 2], [f64; 2], f64)],
-        v: f64,
-        w: f64,
-    ) -> Option<(f64, usize)> {
+    fn time_to_collision(&self, local: &[[f64; 2]], v: f64, w: f64) -> Option<(f64, usize)> {
         let p = &self.params;
         let horizon = p.time_before_collision;
         // Steps of at most 2 cm of travel at the footprint's far corner.
@@ -244,16 +217,6 @@ impl Monitor {
             if inside >= p.min_points {
                 return Some((t, inside));
             }
-            // A moving object where it will be then, against the rectangle where the robot will
-            // be: met when its disc touches the footprint.
-            for (c, vel, r) in hazards {
-                let q = at.inverse_transform_point([c[0] + vel[0] * t, c[1] + vel[1] * t]);
-                let dx = (self.rear - q[0]).max(q[0] - self.front).max(0.0);
-                let dy = (q[1].abs() - hw).max(0.0);
-                if dx.hypot(dy) <= *r {
-                    return Some((t, 1));
-                }
-            }
         }
         None
     }
@@ -282,26 +245,6 @@ impl Monitor {
             .fresh(now)
             .iter()
             .map(|q| pose.inverse_transform_point(*q))
-            .collect();
-        // The moving objects in the robot frame now: carried from the capture to now.
-        let fresh = now - self.captured <= p.max_age_s;
-        let (sn, cs) = pose.yaw.sin_cos();
-        let hazards: Vec<([f64; 2], [f64; 2], f64)> = self
-            .hazards
-            .iter()
-            .filter(|_| fresh)
-            .map(|h| {
-                let e = now - self.captured;
-                let at = pose.inverse_transform_point([
-                    h.at[0] + h.velocity[0] * e,
-                    h.at[1] + h.velocity[1] * e,
-                ]);
-                let vel = [
-                    cs * h.velocity[0] + sn * h.velocity[1],
-                    -sn * h.velocity[0] + cs * h.velocity[1],
-                ];
-                (at, vel, h.radius)
-            })
             .collect();
         let dir = if v > 1e-3 {
             1.0
@@ -337,7 +280,7 @@ impl Monitor {
                 v *= p.slowdown_ratio;
                 w *= p.slowdown_ratio;
             }
-            if let Some((t, n)) = self.time_to_collision(&local, &hazards, v, w) {
+            if let Some((t, n)) = self.time_to_collision(&local, v, w) {
                 let s = t / p.time_before_collision;
                 if act.zone == Zone::Clear || s * act.scale < act.scale {
                     act = Action {
@@ -348,17 +291,6 @@ impl Monitor {
                 }
                 v *= s;
                 w *= s;
-            }
-        }
-        // A slowdown or an approach brakes no harder than a stop may: an instant cut of the
-        // command would slip the wheels.
-        if act.zone != Zone::Stop && act.zone != Zone::Clear && current_v > 0.0 {
-            let floor = current_v - p.stop_decel * dt;
-            if v < floor && v.abs() > 1e-9 {
-                w *= floor / v;
-                v = floor;
-            } else if v < floor {
-                v = floor;
             }
         }
         match act.zone {
@@ -389,7 +321,7 @@ mod tests {
         let mut m = monitor();
         let pose = Pose2::new(2.0, 1.0, 0.0);
         // 0.2 m ahead of the front, on the centre line.
-        m.observe_points(0.0, cluster(2.0 + 0.8, 1.0));
+        m.observe(0.0, cluster(2.0 + 0.8, 1.0));
         let (v, w) = m.gate(&pose, 0.1, (1.0, 0.2), 1.0, 0.05);
         assert_eq!(m.last.zone, Zone::Stop);
         assert!((v - (1.0 - 1.2 * 0.05)).abs() < 1e-12 && w == 0.0);
@@ -405,64 +337,32 @@ mod tests {
     fn fewer_points_than_the_minimum_do_not_act() {
         let mut m = monitor();
         let pose = Pose2::default();
-        m.observe_points(0.0, vec![[0.7, 0.0], [0.71, 0.0]]);
+        m.observe(0.0, vec![[0.7, 0.0], [0.71, 0.0]]);
         m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 0.05);
         assert_eq!(m.last.zone, Zone::Clear);
     }
 
     #[test]
     fn the_approach_zone_scales_the_speed_to_the_time_before_collision() {
-        // A control period of 1 s, so that the braking ramp never binds but where it is tested.
         let mut m = monitor();
         let pose = Pose2::default();
         // 0.6 m beyond the front, straight ahead: met after 0.6 s at 1 m/s, so half speed.
-        m.observe_points(0.0, cluster(1.2, 0.0));
-        let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 1.0);
+        m.observe(0.0, cluster(1.2, 0.0));
+        let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 0.05);
         assert_eq!(m.last.zone, Zone::Slowdown);
         // In the slowdown zone (within 0.8 m) at half speed, met after 1.2 s: not scaled again.
         assert!((v - 0.5).abs() < 0.03, "{v}");
         // Far out of both zones, 1.5 m beyond the front at 1 m/s: approach only, 1.5/... not met
         // within 1.2 s.
-        m.observe_points(0.0, cluster(2.1, 0.0));
-        let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 1.0);
+        m.observe(0.0, cluster(2.1, 0.0));
+        let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 0.05);
         assert_eq!((m.last.zone, v), (Zone::Clear, 1.0));
         // 1.0 m beyond the front: met after 1.0 s at 1 m/s (the third point of the cluster,
         // 2 cm further, after 1.02 s), scaled to about 1/1.2.
-        m.observe_points(0.0, cluster(1.6, 0.0));
-        let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 1.0);
+        m.observe(0.0, cluster(1.6, 0.0));
+        let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 0.05);
         assert_eq!(m.last.zone, Zone::Approach);
         assert!((v - 1.02 / 1.2).abs() < 0.03, "{v}");
-        // Within one control tick (0.05 s) the cut is ramped at stop_decel: 1.2 m/s² from 1 m/s.
-        let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 0.05);
-        assert!((v - 0.94).abs() < 1e-9, "{v}");
-    }
-
-    #[test]
-    fn a_mover_predicted_to_cross_the_path_slows_the_robot_before_it_is_in_the_way() {
-        let mut m = monitor();
-        let pose = Pose2::default();
-        // A trolley 2 m ahead and 1.5 m to the left walks right at 1.2 m/s: no point is in any
-        // zone now, but it crosses the robot's path at 1 m/s within the horizon.
-        let h = Hazard {
-            at: [2.0, 1.5],
-            velocity: [0.0, -1.2],
-            radius: 0.4,
-        };
-        m.observe(0.0, vec![], vec![h]);
-        let (v, _) = m.gate(&pose, 0.05, (1.0, 0.0), 1.0, 0.05);
-        assert_eq!(m.last.zone, Zone::Approach);
-        assert!(v < 0.95, "{v}");
-        // The same trolley walking away to the left: clear.
-        m.observe(
-            0.0,
-            vec![],
-            vec![Hazard {
-                velocity: [0.0, 1.2],
-                ..h
-            }],
-        );
-        let (v, _) = m.gate(&pose, 0.05, (1.0, 0.0), 1.0, 0.05);
-        assert_eq!((m.last.zone, v), (Zone::Clear, 1.0));
     }
 
     #[test]
@@ -471,7 +371,7 @@ mod tests {
         let pose = Pose2::default();
         // A box 0.1 m out from the side, level with the front: turning left on the spot, the
         // front corner sweeps into it after about 0.1 rad, so the turn is slowed hard.
-        m.observe_points(0.0, cluster(0.45, 0.45));
+        m.observe(0.0, cluster(0.45, 0.45));
         let (_, w) = m.gate(&pose, 0.0, (0.0, 1.0), 0.0, 0.05);
         assert_eq!(m.last.zone, Zone::Approach);
         assert!(w < 0.2, "{w}");
@@ -480,7 +380,7 @@ mod tests {
         assert_eq!((m.last.zone, w), (Zone::Clear, -1.0));
         // Driving straight past a box 0.2 m beside the footprint: clear, though it lies within
         // the circumscribed circle (0.69 m) a circular robot model would stop for.
-        m.observe_points(0.0, cluster(0.2, 0.55));
+        m.observe(0.0, cluster(0.2, 0.55));
         m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 0.05);
         assert_eq!(m.last.zone, Zone::Clear);
     }

@@ -245,7 +245,7 @@ impl Stack {
             let captured = e.step as f64 / self.step_hz;
             let cam = [t.x, t.y, t.z];
             let seen = self.nav.map.obstacle_points(cam, &e.points);
-            self.nav.observe_obstacles(captured, seen, e.movers.clone());
+            self.nav.observe_obstacles(captured, seen);
             let i = self.nav.map.integrate(captured, cam, &e.points, &in_view);
             done.push((e.step, i));
         }

@@ -52,14 +52,7 @@ pub struct Evidence {
     pub width: u32,
     /// The image's height, pixels.
     pub height: u32,
-    /// The moving objects followed over frames that move (0.3 m/s or faster), at the capture,
-    /// for the collision monitor's approach zone.
-    pub movers: Vec<crate::nav::monitor::Hazard>,
 }
-
-/// Tracked objects slower than this (m/s) are not handed to the collision monitor as movers:
-/// what stands still is in its points already.
-const HAZARD_SPEED: f64 = 0.3;
 
 /// The vision stage of the stack: sparse stereo on each pair and DROID on the left camera
 /// (seed §4), each placed in the world with the localiser's pose and folded into the
@@ -374,29 +367,12 @@ impl Vision {
             flow_steps,
         };
         self.frames += 1;
-        // The tracks' centroids are of the earlier frame's corners: carried on by a frame.
-        let movers = objects
-            .iter()
-            .filter(|t| t.velocity()[0].hypot(t.velocity()[1]) >= HAZARD_SPEED)
-            .map(|t| {
-                let v = t.velocity();
-                crate::nav::monitor::Hazard {
-                    at: [
-                        t.x[0] + v[0] * motion.frame_dt,
-                        t.x[1] + v[1] * motion.frame_dt,
-                    ],
-                    velocity: v,
-                    radius: t.radius.max(0.2),
-                }
-            })
-            .collect();
         let evidence = localised.then_some(Evidence {
             step: img.step,
             world_from_left,
             points: seen,
             width: img.width,
             height: img.height,
-            movers,
         });
         Some((
             VisionFrame {
