@@ -251,15 +251,17 @@ fn droid_alone_finds_the_pallet_and_sources_are_chosen_by_run_then_world_then_ro
         let l = pose.inverse_transform_point(*c);
         (l[0].abs() - pallet.half[0]).max(l[1].abs() - pallet.half[1]) < 0.3
     };
-    let on = v.final_cells.iter().filter(|c| near(c)).count();
+    // The layer when it held the most (evidence decays by age, so the pallet, passed more than
+    // 10 s before the goal, has faded by the end of the run).
+    let on = v.peak_cells.iter().filter(|c| near(c)).count();
     println!(
-        "DROID alone: {} occupied cells at the end, {on} on the pallet; {:.0} points, {:.1} obstacle points a frame",
-        v.final_cells.len(),
+        "DROID alone: {} occupied cells at the most, {on} on the pallet; {:.0} points, {:.1} obstacle points a frame",
+        v.peak_cells.len(),
         v.droid_points,
         v.droid_obstacle_points
     );
     assert!(on >= 3, "the pallet is not in the obstacle layer");
-    assert!(on * 10 >= v.final_cells.len() * 7, "cells off the pallet");
+    assert!(on * 10 >= v.peak_cells.len() * 7, "cells off the pallet");
     let short = |s: &str| RunOptions {
         max_time: Some(0.6),
         obstacle_sources: Some(s.parse().expect("sources")),
