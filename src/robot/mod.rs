@@ -325,6 +325,25 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
+    /// Every `(field, value, lo, hi)` finite and within [lo, hi], else a located error for the
+    /// first that is not.
+    fn in_ranges<T>(
+        &self,
+        span: &Spanned<T>,
+        checks: &[(&str, f64, f64, f64)],
+    ) -> Result<(), FileError> {
+        for &(field, v, lo, hi) in checks {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(self.toml_err(
+                    span,
+                    field,
+                    format!("must be in [{lo}, {hi}], got {v}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn toml_err<T>(&self, s: &Spanned<T>, field: &str, msg: impl Into<String>) -> FileError {
         let key = field.rsplit('.').next().unwrap_or(field);
         FileError::new(self.toml_path, msg)
@@ -969,22 +988,17 @@ impl Ctx<'_> {
             return Ok(crate::nav::reflex::ReflexParams::default());
         };
         let r = span.get_ref();
-        for (field, v, lo, hi) in [
-            ("reflex.tau_s", r.tau_s, 0.1, 10.0),
-            ("reflex.clearance", r.clearance, 0.0, 3.0),
-            ("reflex.corridor_margin", r.corridor_margin, 0.0, 2.0),
-            ("reflex.min_height", r.min_height, 0.0, 1.0),
-            ("reflex.release_s", r.release_s, 0.0, 60.0),
-            ("reflex.patience_s", r.patience_s, 0.5, 600.0),
-        ] {
-            if !(v.is_finite() && (lo..=hi).contains(&v)) {
-                return Err(self.toml_err(
-                    span,
-                    field,
-                    format!("must be in [{lo}, {hi}], got {v}"),
-                ));
-            }
-        }
+        self.in_ranges(
+            span,
+            &[
+                ("reflex.tau_s", r.tau_s, 0.1, 10.0),
+                ("reflex.clearance", r.clearance, 0.0, 3.0),
+                ("reflex.corridor_margin", r.corridor_margin, 0.0, 2.0),
+                ("reflex.min_height", r.min_height, 0.0, 1.0),
+                ("reflex.release_s", r.release_s, 0.0, 60.0),
+                ("reflex.patience_s", r.patience_s, 0.5, 600.0),
+            ],
+        )?;
         Ok(r.clone())
     }
 
@@ -994,30 +1008,25 @@ impl Ctx<'_> {
             return Ok(crate::nav::monitor::MonitorParams::default());
         };
         let r = span.get_ref();
-        for (field, v, lo, hi) in [
-            ("safety.stop_ahead", r.stop_ahead, 0.0, 3.0),
-            ("safety.side_margin", r.side_margin, 0.0, 1.0),
-            ("safety.slowdown_ahead", r.slowdown_ahead, 0.0, 5.0),
-            ("safety.slowdown_side", r.slowdown_side, 0.0, 2.0),
-            ("safety.slowdown_ratio", r.slowdown_ratio, 0.0, 1.0),
-            (
-                "safety.time_before_collision",
-                r.time_before_collision,
-                0.1,
-                10.0,
-            ),
-            ("safety.min_points", r.min_points as f64, 1.0, 1000.0),
-            ("safety.max_age_s", r.max_age_s, 0.0, 5.0),
-            ("safety.stop_decel", r.stop_decel, 0.1, 20.0),
-        ] {
-            if !(v.is_finite() && (lo..=hi).contains(&v)) {
-                return Err(self.toml_err(
-                    span,
-                    field,
-                    format!("must be in [{lo}, {hi}], got {v}"),
-                ));
-            }
-        }
+        self.in_ranges(
+            span,
+            &[
+                ("safety.stop_ahead", r.stop_ahead, 0.0, 3.0),
+                ("safety.side_margin", r.side_margin, 0.0, 1.0),
+                ("safety.slowdown_ahead", r.slowdown_ahead, 0.0, 5.0),
+                ("safety.slowdown_side", r.slowdown_side, 0.0, 2.0),
+                ("safety.slowdown_ratio", r.slowdown_ratio, 0.0, 1.0),
+                (
+                    "safety.time_before_collision",
+                    r.time_before_collision,
+                    0.1,
+                    10.0,
+                ),
+                ("safety.min_points", r.min_points as f64, 1.0, 1000.0),
+                ("safety.max_age_s", r.max_age_s, 0.0, 5.0),
+                ("safety.stop_decel", r.stop_decel, 0.1, 20.0),
+            ],
+        )?;
         if r.slowdown_ahead < r.stop_ahead {
             return Err(self.toml_err(
                 span,
@@ -1037,23 +1046,18 @@ impl Ctx<'_> {
             return Ok(crate::nav::RecoveryParams::default());
         };
         let r = span.get_ref();
-        for (field, v, lo, hi) in [
-            ("recovery.patience_s", r.patience_s, 0.5, 600.0),
-            ("recovery.retries", r.retries as f64, 0.0, 20.0),
-            ("recovery.spin_deg", r.spin_deg, 0.0, 360.0),
-            ("recovery.backup_m", r.backup_m, 0.0, 2.0),
-            ("recovery.backup_speed", r.backup_speed, 0.01, 1.0),
-            ("recovery.stale_s", r.stale_s, 0.0, 600.0),
-            ("recovery.stuck_s", r.stuck_s, 0.5, 600.0),
-        ] {
-            if !(v.is_finite() && (lo..=hi).contains(&v)) {
-                return Err(self.toml_err(
-                    span,
-                    field,
-                    format!("must be in [{lo}, {hi}], got {v}"),
-                ));
-            }
-        }
+        self.in_ranges(
+            span,
+            &[
+                ("recovery.patience_s", r.patience_s, 0.5, 600.0),
+                ("recovery.retries", r.retries as f64, 0.0, 20.0),
+                ("recovery.spin_deg", r.spin_deg, 0.0, 360.0),
+                ("recovery.backup_m", r.backup_m, 0.0, 2.0),
+                ("recovery.backup_speed", r.backup_speed, 0.01, 1.0),
+                ("recovery.stale_s", r.stale_s, 0.0, 600.0),
+                ("recovery.stuck_s", r.stuck_s, 0.5, 600.0),
+            ],
+        )?;
         Ok(r.clone())
     }
 
