@@ -4,7 +4,8 @@
 #     where there is no GPU,
 #   - python3 with venv (for the rerun command-line tool),
 #   - rerun-sdk 0.36.3 from PyPI in a virtual environment, which ships the `rerun` CLI that the
-#     tests use to verify and compare every recording they write.
+#     tests use to verify and compare every recording they write,
+#   - ray from PyPI in the same environment: the engine the sweep test shards runs over.
 # Idempotent: a second run only checks. The venv lives in $AGV_VENV (default /var/tmp/agv-venv).
 set -euo pipefail
 
@@ -43,6 +44,14 @@ if ! "$VENV/bin/rerun" --version 2>/dev/null | grep "rerun-cli $RERUN_VERSION" >
     "$VENV/bin/pip" install -q --disable-pip-version-check "rerun-sdk==$RERUN_VERSION"
 fi
 "$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
+
+# Ray: the existing distributed engine that tests/sweep.rs runs a sweep's shards on, as a
+# local cluster (deploy/ray_sweep.py).
+RAY_VERSION=2.61.0
+if ! "$VENV/bin/python" -c "import sys, ray; sys.exit(ray.__version__ != '$RAY_VERSION')" 2>/dev/null; then
+    echo "setup: installing ray $RAY_VERSION into $VENV"
+    "$VENV/bin/pip" install -q --disable-pip-version-check "ray==$RAY_VERSION"
+fi
 echo "setup: $("$VENV/bin/rerun" --version | sed -n 1p | cut -d" " -f1-2) at $VENV/bin/rerun"
 
 # `scripts/setup.sh --bench`: OpenCV and matplotlib for the comparison scripts under benches/.

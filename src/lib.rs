@@ -20,6 +20,7 @@ pub mod run;
 pub mod sensors;
 pub mod sim;
 pub mod stack;
+pub mod sweep;
 pub mod world;
 
 pub use error::FileError;

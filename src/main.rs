@@ -53,6 +53,13 @@ enum Command {
     Check(cli::check::CheckArgs),
     /// Run every world in a folder and print a table of verdicts; fails if any fails.
     Scenarios(cli::scenarios::ScenariosArgs),
+    /// Run a sweep spec (worlds x seeds x a grid of overrides), or one shard of it, and write
+    /// one JSON line per run; started again, it skips the runs it finished.
+    Sweep(cli::sweep::SweepArgs),
+    /// Merge a sweep's shards and report: success rate with its interval, failures by reason,
+    /// figures per world and per override value, plots, and the command that repeats each
+    /// failing run.
+    SweepReport(cli::sweep::SweepReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -79,5 +86,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
         Command::Track(args) => args.run(),
         Command::Check(args) => args.run(),
         Command::Scenarios(args) => args.run(robot),
+        Command::Sweep(args) => args.run(robot),
+        Command::SweepReport(args) => args.run(),
     }
 }

@@ -14,6 +14,7 @@ pub mod render;
 pub mod run;
 pub mod scenarios;
 pub mod stereo;
+pub mod sweep;
 pub mod track;
 pub mod ttc;
 

@@ -9,10 +9,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use agv::perception::ObstacleSources;
 use agv::perception::corners::DetectorKind;
 use agv::perception::flow::FlowMethod;
+use agv::robot::Robot;
 use agv::run::{RunOptions, RunReport, run};
-use agv::world::World;
+use agv::sweep::Override;
+use agv::sweep::overrides::{load_robot, load_world};
 
-use super::{SeedArg, default_worlds_dir, load_robot};
+use super::{SeedArg, default_worlds_dir};
 
 /// The arguments of `agv run`.
 #[derive(clap::Args)]
@@ -53,6 +55,11 @@ pub struct RunArgs {
     /// both; over the world's and the robot file's `[perception] obstacle_sources`.
     #[arg(long, value_name = "SOURCES", value_parser = str::parse::<ObstacleSources>)]
     obstacle_sources: Option<ObstacleSources>,
+    /// Override a key of the world file or the robot file (repeatable), as a sweep's grid
+    /// does: `--set camera_model.focal_error=0.05 --set perception.detector=susan`. Keys of
+    /// a world's sections go to the world, the rest to the robot (`world.` or `robot.` to say).
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = Override::parse)]
+    set: Vec<Override>,
 }
 
 /// `--flow`: a propagation scheme, or `off`.
@@ -85,10 +92,12 @@ impl RunArgs {
             detector,
             flow,
             obstacle_sources,
+            set,
         } = self;
-        let robot = load_robot(robot)?;
+        let robot_path = robot.map_or_else(Robot::default_path, Path::to_path_buf);
+        let robot = load_robot(&robot_path, &set).map_err(|e| e.to_string())?;
         let path = world.unwrap_or_else(|| default_worlds_dir().join("aisle_loop.toml"));
-        let world = World::load(&path).map_err(|e| e.to_string())?;
+        let world = load_world(&path, &set).map_err(|e| e.to_string())?;
         let interrupt = Arc::new(AtomicBool::new(false));
         let flag = interrupt.clone();
         // A second Ctrl-C after the first is ignored here; the run ends at its next tick.

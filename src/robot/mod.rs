@@ -273,8 +273,14 @@ impl Robot {
                 format!("cannot read the robot file: {e} (check the path)"),
             )
         })?;
+        Robot::from_toml_text(toml_path, &text)
+    }
+
+    /// Parse robot-file text that stands for `toml_path` (for example the file with a sweep's
+    /// overrides applied) and load the URDF it names, relative to that file's folder.
+    pub fn from_toml_text(toml_path: &Path, text: &str) -> Result<Robot, FileError> {
         let file: spec::RobotFile =
-            toml::from_str(&text).map_err(|e| from_toml(toml_path, &text, &e))?;
+            toml::from_str(text).map_err(|e| from_toml(toml_path, text, &e))?;
         let urdf_path = toml_path
             .parent()
             .unwrap_or(Path::new("."))
@@ -284,10 +290,10 @@ impl Robot {
                 toml_path,
                 format!("cannot read the URDF {}: {e}", urdf_path.display()),
             )
-            .at(Some(line_col(&text, file.urdf.span().start)))
+            .at(Some(line_col(text, file.urdf.span().start)))
             .field("urdf")
         })?;
-        build(toml_path, &text, &file, &urdf_path, &urdf_text)
+        build(toml_path, text, &file, &urdf_path, &urdf_text)
     }
 
     /// Parse a robot file and its URDF from text (the paths are only used in messages).
