@@ -15,7 +15,11 @@
 //!   than that (a turn on the spot beside a box is checked the same way: the rectangle swept, not
 //!   a circle).
 //!
-//! A stop may brake harder than the controller's comfort limit: down to `stop_decel`.
+//! The monitor may brake harder than the controller's comfort limit, but never harder than
+//! `stop_decel` (3 m/s²), in any zone: a slowdown or approach cut applied at once from full speed
+//! braked at 4 m/s² and more while turning, which slipped the wheels and the odometry with them
+//! (heading errors of 1.2-1.8° on 7 of 20 seeds of `crossing_trolley`, found by a 20-seed sweep);
+//! a cut keeps the commanded arc while it ramps down.
 //! The monitor reports which zone acted; the recorder logs it.
 
 use crate::math::Pose2;
@@ -44,7 +48,8 @@ pub struct MonitorParams {
     pub min_points: usize,
     /// Evidence older than this since its capture no longer counts, seconds.
     pub max_age_s: f64,
-    /// The deceleration a stop may use, m/s² (above the controller's comfort limit).
+    /// The hardest any zone may brake, m/s² (above the controller's comfort limit, below what
+    /// slips the wheels).
     pub stop_decel: f64,
 }
 
@@ -60,7 +65,7 @@ impl Default for MonitorParams {
             time_before_collision: 1.2,
             min_points: 3,
             max_age_s: 0.35,
-            stop_decel: 1.2,
+            stop_decel: 3.0,
         }
     }
 }
@@ -253,6 +258,7 @@ impl Monitor {
         } else {
             0.0
         };
+        let command = (v, w);
         let (mut v, mut w) = (v, w);
         let stop = self.count_in(&local, dir, p.stop_ahead, p.side_margin);
         if dir != 0.0 && stop >= p.min_points {
@@ -292,6 +298,14 @@ impl Monitor {
                 v *= s;
                 w *= s;
             }
+            // No cut brakes harder than a stop may: a cut at once from full speed slips the
+            // wheels (and the odometry with them). The turn keeps the commanded arc.
+            let floor = current_v - p.stop_decel * dt;
+            if act.zone != Zone::Clear && dir > 0.0 && v < floor {
+                let (v0, w0) = command;
+                v = floor.min(v0);
+                w = if v0.abs() > 1e-3 { w0 * v / v0 } else { w };
+            }
         }
         match act.zone {
             Zone::Stop => self.stops += 1,
@@ -324,7 +338,8 @@ mod tests {
         m.observe(0.0, cluster(2.0 + 0.8, 1.0));
         let (v, w) = m.gate(&pose, 0.1, (1.0, 0.2), 1.0, 0.05);
         assert_eq!(m.last.zone, Zone::Stop);
-        assert!((v - (1.0 - 1.2 * 0.05)).abs() < 1e-12 && w == 0.0);
+        let decel = MonitorParams::default().stop_decel;
+        assert!((v - (1.0 - decel * 0.05)).abs() < 1e-12 && w == 0.0);
         // Backing away is let through.
         let (v, _) = m.gate(&pose, 0.1, (-0.1, 0.0), 0.0, 0.05);
         assert_eq!((m.last.zone, v), (Zone::Clear, -0.1));
@@ -348,10 +363,16 @@ mod tests {
         let pose = Pose2::default();
         // 0.6 m beyond the front, straight ahead: met after 0.6 s at 1 m/s, so half speed.
         m.observe(0.0, cluster(1.2, 0.0));
-        let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 0.05);
+        let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 0.5, 0.05);
         assert_eq!(m.last.zone, Zone::Slowdown);
         // In the slowdown zone (within 0.8 m) at half speed, met after 1.2 s: not scaled again.
         assert!((v - 0.5).abs() < 0.03, "{v}");
+        // From full speed the cut ramps down at stop_decel, on the commanded arc.
+        let decel = MonitorParams::default().stop_decel;
+        let (v, w) = m.gate(&pose, 0.0, (1.0, 0.4), 1.0, 0.05);
+        assert_eq!(m.last.zone, Zone::Slowdown);
+        assert!((v - (1.0 - decel * 0.05)).abs() < 1e-12, "{v}");
+        assert!((w / v - 0.4).abs() < 1e-12, "{w}");
         // Far out of both zones, 1.5 m beyond the front at 1 m/s: approach only, 1.5/... not met
         // within 1.2 s.
         m.observe(0.0, cluster(2.1, 0.0));

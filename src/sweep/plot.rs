@@ -74,6 +74,26 @@ impl XAxis {
     }
 }
 
+impl XAxis {
+    /// Many categories get a wider plot and labels turned upright: (size, x label area,
+    /// upright).
+    fn layout(&self) -> ((u32, u32), u32, bool) {
+        let n = self.labels.len() as u32;
+        let upright = self.numbers.is_none() && n > 4;
+        if !upright {
+            return ((460, 300), 40, false);
+        }
+        let longest = self
+            .labels
+            .iter()
+            .map(|l| l.chars().count())
+            .max()
+            .unwrap_or(4) as u32;
+        let area = 36 + 6 * longest;
+        (((36 * n + 120).max(460), 270 + area), area, true)
+    }
+}
+
 fn err<E: std::fmt::Display>(e: E) -> String {
     format!("cannot draw the plot: {e}")
 }
@@ -122,27 +142,36 @@ pub fn scatter(axis: &XAxis, figure: &str, points: &[(usize, f64)]) -> Result<St
         m.sort_by(|a, b| a.0.total_cmp(&b.0));
         m
     };
+    let (size, x_area, upright) = axis.layout();
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (460, 300)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(
-                format!("{figure} against {}", axis.name),
+                format!("{figure} against {} (red: median)", axis.name),
                 ("sans-serif", 15),
             )
             .margin(10)
-            .x_label_area_size(40)
+            .x_label_area_size(x_area)
             .y_label_area_size(56)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(err)?;
         let fmt = |x: &f64| axis.label_at(*x);
         let mut mesh = chart.configure_mesh();
-        mesh.x_desc(axis.name.as_str())
+        // Upright labels would turn the axis name upright too; the caption names it.
+        mesh.x_desc(if upright { "" } else { axis.name.as_str() })
             .y_desc(figure)
             .x_label_formatter(&fmt);
         if axis.numbers.is_none() {
             mesh.x_labels(axis.labels.len() + 1).disable_x_mesh();
+        }
+        if upright {
+            mesh.x_label_style(
+                ("sans-serif", 12)
+                    .into_font()
+                    .transform(FontTransform::Rotate270),
+            );
         }
         mesh.draw().map_err(err)?;
         chart
@@ -161,21 +190,11 @@ pub fn scatter(axis: &XAxis, figure: &str, points: &[(usize, f64)]) -> Result<St
                 .map(|&(x, y)| vec![(x - 0.25 * gap, y), (x + 0.25 * gap, y)])
                 .collect()
         };
-        for (k, b) in bars.into_iter().enumerate() {
-            let s = chart
+        for b in bars {
+            chart
                 .draw_series(LineSeries::new(b, RED.stroke_width(2)))
                 .map_err(err)?;
-            if k == 0 {
-                s.label("median")
-                    .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], RED.stroke_width(2)));
-            }
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK.mix(0.3))
-            .draw()
-            .map_err(err)?;
         root.present().map_err(err)?;
     }
     Ok(svg)
@@ -184,9 +203,10 @@ pub fn scatter(axis: &XAxis, figure: &str, points: &[(usize, f64)]) -> Result<St
 /// The success rate against the parameter: per value index (rate, low, high), all in 0..1.
 pub fn success(axis: &XAxis, rates: &[(usize, f64, f64, f64)]) -> Result<String, String> {
     let (x0, x1, _) = axis.range();
+    let (size, x_area, upright) = axis.layout();
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (460, 300)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(
@@ -194,17 +214,25 @@ pub fn success(axis: &XAxis, rates: &[(usize, f64, f64, f64)]) -> Result<String,
                 ("sans-serif", 15),
             )
             .margin(10)
-            .x_label_area_size(40)
+            .x_label_area_size(x_area)
             .y_label_area_size(56)
             .build_cartesian_2d(x0..x1, 0.0..1.05)
             .map_err(err)?;
         let fmt = |x: &f64| axis.label_at(*x);
         let mut mesh = chart.configure_mesh();
-        mesh.x_desc(axis.name.as_str())
+        // Upright labels would turn the axis name upright too; the caption names it.
+        mesh.x_desc(if upright { "" } else { axis.name.as_str() })
             .y_desc("passed (95 % interval)")
             .x_label_formatter(&fmt);
         if axis.numbers.is_none() {
             mesh.x_labels(axis.labels.len() + 1).disable_x_mesh();
+        }
+        if upright {
+            mesh.x_label_style(
+                ("sans-serif", 12)
+                    .into_font()
+                    .transform(FontTransform::Rotate270),
+            );
         }
         mesh.draw().map_err(err)?;
         let mut pts: Vec<(f64, f64)> = rates.iter().map(|r| (axis.x(r.0), r.1)).collect();

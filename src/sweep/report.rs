@@ -149,6 +149,7 @@ type Figure = (&'static str, fn(&RunResult) -> Option<f64>);
 /// Every summarised figure.
 pub const FIGURES: &[Figure] = &[
     ("time to goal (s)", |r| r.figures.as_ref()?.reached_at_s),
+    ("declared at (s)", |r| r.figures.as_ref()?.declared_at_s),
     ("path (m)", |r| r.figures.as_ref().map(|f| f.path_m)),
     ("path efficiency", |r| r.figures.as_ref()?.path_efficiency),
     ("min clearance (m)", |r| r.figures.as_ref()?.min_clearance_m),
@@ -252,7 +253,8 @@ fn group(label: &str, runs: &[&RunResult]) -> Value {
 /// The command that repeats one run alone, with a recording.
 pub fn reproduce(r: &RunResult, robot: Option<&str>) -> String {
     let mut cmd = String::from("agv");
-    if let Some(rb) = robot {
+    let default = crate::robot::Robot::default_path();
+    if let Some(rb) = robot.filter(|rb| Path::new(rb) != default) {
         let _ = write!(cmd, " --robot {}", shell(rb));
     }
     let _ = write!(cmd, " run {} --seed {}", shell(&r.world_file), r.seed);

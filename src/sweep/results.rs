@@ -49,6 +49,10 @@ pub struct Figures {
     pub sim_time_s: f64,
     /// When the robot truly reached the goal, sim seconds.
     pub reached_at_s: Option<f64>,
+    /// When the stack first declared a final status (reached, or the goal unreachable), sim
+    /// seconds: its word, timed.
+    #[serde(default)]
+    pub declared_at_s: Option<f64>,
     /// Distance truly travelled, metres.
     pub path_m: f64,
     /// The shortest collision-free path through the mission on the true map, metres.
@@ -170,6 +174,7 @@ impl RunResult {
                 Outcome::Reached { at } => Some(at),
                 _ => None,
             },
+            declared_at_s: m.declared_at,
             path_m: m.path_length,
             shortest_path_m: m.shortest_path,
             path_efficiency: m.path_efficiency(),
