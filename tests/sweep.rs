@@ -126,6 +126,9 @@ fn a_sweep_through_ray_in_four_shards_merges_to_the_unsharded_results() {
             "2",
             "--agv",
             env!("CARGO_BIN_EXE_agv"),
+            // The recordings of failed runs are tested above; here only the results count.
+            "--record",
+            "none",
         ]));
     assert_eq!(rc, 1, "every shard finished, some runs failed: {text}");
     let shards = text.lines().filter(|l| l.starts_with("shard ")).count();
