@@ -164,7 +164,7 @@ pub fn scatter(axis: &XAxis, figure: &str, points: &[(usize, f64)]) -> Result<St
             .y_desc(figure)
             .x_label_formatter(&fmt);
         if axis.numbers.is_none() {
-            mesh.x_labels(axis.labels.len() + 1).disable_x_mesh();
+            mesh.x_labels(2 * axis.labels.len() + 2).disable_x_mesh();
         }
         if upright {
             mesh.x_label_style(
@@ -225,7 +225,7 @@ pub fn success(axis: &XAxis, rates: &[(usize, f64, f64, f64)]) -> Result<String,
             .y_desc("passed (95 % interval)")
             .x_label_formatter(&fmt);
         if axis.numbers.is_none() {
-            mesh.x_labels(axis.labels.len() + 1).disable_x_mesh();
+            mesh.x_labels(2 * axis.labels.len() + 2).disable_x_mesh();
         }
         if upright {
             mesh.x_label_style(
