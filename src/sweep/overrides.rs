@@ -126,15 +126,7 @@ impl Override {
             }
             _ => self.value_text(),
         };
-        let arg = format!("{}={text}", self.key);
-        if arg
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "-_.=,:/+".contains(c))
-        {
-            arg
-        } else {
-            format!("'{}'", arg.replace('\'', r"'\''"))
-        }
+        shell_word(&format!("{}={text}", self.key))
     }
 
     fn set(&self, root: &mut toml::Value) -> Result<(), String> {
@@ -186,6 +178,19 @@ impl Override {
 impl fmt::Display for Override {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{} = {}", self.key, self.value_text())
+    }
+}
+
+/// `s` as one word for a POSIX shell: as it is when it holds only characters a shell leaves
+/// alone, else in single quotes.
+pub fn shell_word(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=,:+".contains(c))
+    {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
     }
 }
 

@@ -1,6 +1,7 @@
 //! Plots of a sweep's figures against a swept parameter (plotters, SVG): one point per run, a
 //! line through the medians; and the success rate with its 95 % interval.
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// The values a parameter took, as the x axis: numbers on a numeric axis, anything else as
@@ -100,7 +101,7 @@ fn err<E: std::fmt::Display>(e: E) -> String {
 
 /// A figure against the parameter: `points` are (value index, figure) pairs, one per run.
 pub fn scatter(axis: &XAxis, figure: &str, points: &[(usize, f64)]) -> Result<String, String> {
-    let (x0, x1, gap) = axis.range();
+    let (_, _, gap) = axis.range();
     let ys: Vec<f64> = points.iter().map(|p| p.1).collect();
     let (mut y0, mut y1) = ys
         .iter()
@@ -142,38 +143,8 @@ pub fn scatter(axis: &XAxis, figure: &str, points: &[(usize, f64)]) -> Result<St
         m.sort_by(|a, b| a.0.total_cmp(&b.0));
         m
     };
-    let (size, x_area, upright) = axis.layout();
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                format!("{figure} against {} (red: median)", axis.name),
-                ("sans-serif", 15),
-            )
-            .margin(10)
-            .x_label_area_size(x_area)
-            .y_label_area_size(56)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(err)?;
-        let fmt = |x: &f64| axis.label_at(*x);
-        let mut mesh = chart.configure_mesh();
-        // Upright labels would turn the axis name upright too; the caption names it.
-        mesh.x_desc(if upright { "" } else { axis.name.as_str() })
-            .y_desc(figure)
-            .x_label_formatter(&fmt);
-        if axis.numbers.is_none() {
-            mesh.x_labels(2 * axis.labels.len() + 2).disable_x_mesh();
-        }
-        if upright {
-            mesh.x_label_style(
-                ("sans-serif", 12)
-                    .into_font()
-                    .transform(FontTransform::Rotate270),
-            );
-        }
-        mesh.draw().map_err(err)?;
+    let caption = format!("{figure} against {} (red: median)", axis.name);
+    frame(axis, &caption, figure, y0..y1, |chart| {
         chart
             .draw_series(
                 spread
@@ -195,13 +166,47 @@ pub fn scatter(axis: &XAxis, figure: &str, points: &[(usize, f64)]) -> Result<St
                 .draw_series(LineSeries::new(b, RED.stroke_width(2)))
                 .map_err(err)?;
         }
-        root.present().map_err(err)?;
-    }
-    Ok(svg)
+        Ok(())
+    })
 }
 
 /// The success rate against the parameter: per value index (rate, low, high), all in 0..1.
 pub fn success(axis: &XAxis, rates: &[(usize, f64, f64, f64)]) -> Result<String, String> {
+    let caption = format!("success rate against {}", axis.name);
+    frame(
+        axis,
+        &caption,
+        "passed (95 % interval)",
+        0.0..1.05,
+        |chart| {
+            let mut pts: Vec<(f64, f64)> = rates.iter().map(|r| (axis.x(r.0), r.1)).collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            if axis.numbers.is_some() {
+                chart
+                    .draw_series(LineSeries::new(pts, BLUE.stroke_width(2)))
+                    .map_err(err)?;
+            }
+            chart
+                .draw_series(rates.iter().map(|&(i, p, lo, hi)| {
+                    ErrorBar::new_vertical(axis.x(i), lo, p, hi, BLUE.filled(), 8)
+                }))
+                .map_err(err)?;
+            Ok(())
+        },
+    )
+}
+
+/// The plot both kinds share: the white SVG page, the caption, the axes over the parameter's
+/// range and `y`, category labels at every value (upright when many); `draw` adds the series.
+fn frame(
+    axis: &XAxis,
+    caption: &str,
+    y_desc: &str,
+    y: std::ops::Range<f64>,
+    draw: impl FnOnce(
+        &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    ) -> Result<(), String>,
+) -> Result<String, String> {
     let (x0, x1, _) = axis.range();
     let (size, x_area, upright) = axis.layout();
     let mut svg = String::new();
@@ -209,20 +214,17 @@ pub fn success(axis: &XAxis, rates: &[(usize, f64, f64, f64)]) -> Result<String,
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let mut chart = ChartBuilder::on(&root)
-            .caption(
-                format!("success rate against {}", axis.name),
-                ("sans-serif", 15),
-            )
+            .caption(caption, ("sans-serif", 15))
             .margin(10)
             .x_label_area_size(x_area)
             .y_label_area_size(56)
-            .build_cartesian_2d(x0..x1, 0.0..1.05)
+            .build_cartesian_2d(x0..x1, y)
             .map_err(err)?;
         let fmt = |x: &f64| axis.label_at(*x);
         let mut mesh = chart.configure_mesh();
         // Upright labels would turn the axis name upright too; the caption names it.
         mesh.x_desc(if upright { "" } else { axis.name.as_str() })
-            .y_desc("passed (95 % interval)")
+            .y_desc(y_desc)
             .x_label_formatter(&fmt);
         if axis.numbers.is_none() {
             mesh.x_labels(2 * axis.labels.len() + 2).disable_x_mesh();
@@ -235,18 +237,7 @@ pub fn success(axis: &XAxis, rates: &[(usize, f64, f64, f64)]) -> Result<String,
             );
         }
         mesh.draw().map_err(err)?;
-        let mut pts: Vec<(f64, f64)> = rates.iter().map(|r| (axis.x(r.0), r.1)).collect();
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        if axis.numbers.is_some() {
-            chart
-                .draw_series(LineSeries::new(pts, BLUE.stroke_width(2)))
-                .map_err(err)?;
-        }
-        chart
-            .draw_series(rates.iter().map(|&(i, p, lo, hi)| {
-                ErrorBar::new_vertical(axis.x(i), lo, p, hi, BLUE.filled(), 8)
-            }))
-            .map_err(err)?;
+        draw(&mut chart)?;
         root.present().map_err(err)?;
     }
     Ok(svg)

@@ -9,6 +9,7 @@ use std::path::Path;
 
 use serde_json::{Value, json};
 
+use super::overrides::shell_word;
 use super::plot::{self, XAxis};
 use super::results::{RunResult, read_results};
 
@@ -255,9 +256,9 @@ pub fn reproduce(r: &RunResult, robot: Option<&str>) -> String {
     let mut cmd = String::from("agv");
     let default = crate::robot::Robot::default_path();
     if let Some(rb) = robot.filter(|rb| Path::new(rb) != default) {
-        let _ = write!(cmd, " --robot {}", shell(rb));
+        let _ = write!(cmd, " --robot {}", shell_word(rb));
     }
-    let _ = write!(cmd, " run {} --seed {}", shell(&r.world_file), r.seed);
+    let _ = write!(cmd, " run {} --seed {}", shell_word(&r.world_file), r.seed);
     for (k, v) in &r.overrides {
         let value = serde_json::from_value::<toml::Value>(v.clone()).ok();
         match value.and_then(|v| super::Override::new(k, v).ok()) {
@@ -265,23 +266,12 @@ pub fn reproduce(r: &RunResult, robot: Option<&str>) -> String {
                 let _ = write!(cmd, " --set {}", o.as_set_arg());
             }
             None => {
-                let _ = write!(cmd, " --set {}", shell(&format!("{k}={v}")));
+                let _ = write!(cmd, " --set {}", shell_word(&format!("{k}={v}")));
             }
         }
     }
     let _ = write!(cmd, " --record {}.rrd", r.id);
     cmd
-}
-
-fn shell(s: &str) -> String {
-    if !s.is_empty()
-        && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || "-_./=,:+".contains(c))
-    {
-        s.to_string()
-    } else {
-        format!("'{}'", s.replace('\'', r"'\''"))
-    }
 }
 
 /// The report as JSON: `runs`, `passed`, `failed`, the rate and its interval, collisions,
@@ -386,6 +376,15 @@ fn in_figure_order(doc: &Value) -> Vec<(&'static str, &Value)> {
     FIGURES
         .iter()
         .filter_map(|(name, _)| Some((*name, doc["percentiles"].get(*name)?)))
+        .collect()
+}
+
+/// The strings of a JSON array (none when it is not one).
+fn strs(v: &Value) -> Vec<&str> {
+    v.as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(Value::as_str)
         .collect()
 }
 
@@ -523,12 +522,7 @@ pub fn render_text(doc: &Value) -> String {
     if !reasons.is_empty() {
         let _ = writeln!(out, "\nfailures by reason");
         for g in &reasons {
-            let ids: Vec<&str> = g["ids"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .filter_map(Value::as_str)
-                .collect();
+            let ids: Vec<&str> = strs(&g["ids"]);
             let _ = writeln!(
                 out,
                 "  {:>4}  {}  (e.g. {})",
@@ -543,13 +537,7 @@ pub fn render_text(doc: &Value) -> String {
                 out,
                 "  {}: {}\n    {}",
                 f["id"].as_str().unwrap_or(""),
-                f["reasons"]
-                    .as_array()
-                    .into_iter()
-                    .flatten()
-                    .filter_map(Value::as_str)
-                    .collect::<Vec<_>>()
-                    .join("; "),
+                strs(&f["reasons"]).join("; "),
                 f["command"].as_str().unwrap_or("")
             );
         }
@@ -748,12 +736,7 @@ pub fn render_html(doc: &Value, plots: &[(String, String, String)], title: &str)
         }
         h.push_str("</table>\n<h2>Failing runs</h2>\n<ul>\n");
         for f in doc["failing"].as_array().into_iter().flatten() {
-            let reasons: Vec<&str> = f["reasons"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .filter_map(Value::as_str)
-                .collect();
+            let reasons: Vec<&str> = strs(&f["reasons"]);
             let _ = writeln!(
                 h,
                 "<li><b>{}</b>: {}<br><code>{}</code>{}</li>",

@@ -15,7 +15,7 @@ use std::path::{Component, Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::overrides::{Override, inline, load_robot, load_world};
+use super::overrides::{Override, Target, inline, load_robot, load_world};
 use crate::error::{FileError, from_toml, line_col};
 use crate::run::SeedRange;
 
@@ -266,10 +266,18 @@ pub fn plan(spec: SweepSpec, robot: PathBuf) -> Result<Plan, FileError> {
         }
         world_names.push(name);
     }
+    // Each world loaded alone above; the robot alone here; then each file again only under
+    // the combinations that override it.
+    load_robot(&robot, &[])?;
+    let touches = |c: &[Override], t: Target| c.iter().any(|o| o.target() == t);
     for c in &combos {
-        load_robot(&robot, c)?;
-        for w in &spec.worlds {
-            load_world(w, c)?;
+        if touches(c, Target::Robot) {
+            load_robot(&robot, c)?;
+        }
+        if touches(c, Target::World) {
+            for w in &spec.worlds {
+                load_world(w, c)?;
+            }
         }
     }
     let mut runs = Vec::new();
