@@ -46,6 +46,10 @@ enum Command {
     /// tracked by a Kalman filter per point; prints the points at the end and, where the folder
     /// holds the render's depth and true poses, their 3-D error.
     Droid(cli::droid::DroidArgs),
+    /// Obstacles from observables (seed §7) on a folder written by `agv render`: the floor in
+    /// disparity space, what stands above it, distances by τ · v from the disparity's rate of
+    /// change; scored against the render's ids and depth where the folder has them.
+    Observables(cli::observables::ObservablesArgs),
     /// Track points from one frame into the next by pyramidal Lucas–Kanade (the corner step of
     /// `agv flow`, alone): for comparing with other trackers on the same points.
     Track(cli::track::TrackArgs),
@@ -83,6 +87,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
         Command::Flow(args) => args.run(),
         Command::Ttc(args) => args.run(),
         Command::Droid(args) => args.run(),
+        Command::Observables(args) => args.run(),
         Command::Track(args) => args.run(),
         Command::Check(args) => args.run(),
         Command::Scenarios(args) => args.run(robot),

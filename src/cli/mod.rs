@@ -10,6 +10,7 @@ pub mod check;
 pub mod corners;
 pub mod droid;
 pub mod flow;
+pub mod observables;
 pub mod render;
 pub mod run;
 pub mod scenarios;

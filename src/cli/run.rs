@@ -197,6 +197,18 @@ fn print_report(r: &RunReport) {
         m.collisions.len(),
         m.min_clearance
     );
+    if let (Some(p50), Some(p90), Some(far)) =
+        (r.placement.p50, r.placement.p90, r.placement.far_share)
+    {
+        println!(
+            "placement  {} obstacle points sent to the map; truth: distance to the nearest true surface median {:.3} m, 90th percentile {:.3} m, {:.1} % farther than {} m",
+            r.placement.points,
+            p50,
+            p90,
+            100.0 * far,
+            agv::run::placement::FAR
+        );
+    }
     let ms = &r.monitor;
     if ms.acted_ticks > 0 || ms.in_zone_ticks > 0 || !ms.times_to_stop.is_empty() {
         let hz = r.vision.control_hz.max(1.0);
@@ -282,7 +294,7 @@ fn print_report(r: &RunReport) {
         }
         println!("obstacles  from {}", v.sources);
         let budget = 1e3 / v.camera_hz / 3.0;
-        let stereo = if v.sources == "droid" {
+        let stereo = if v.sources == "droid" || v.sources == "none" {
             "corners (stereo matching off)"
         } else {
             "stereo"
@@ -305,6 +317,25 @@ fn print_report(r: &RunReport) {
             println!(
                 "flow steps edges {:.1} ms, normal flow {:.1}, corners {:.1}, tracking {:.1}, propagation {:.1}",
                 s.edges_ms, s.normal_ms, s.corners_ms, s.tracking_ms, s.propagation_ms
+            );
+        }
+        if v.observables_frames > 0 {
+            println!(
+                "observables {} frames: a floor fitted on {} ({:.0} inliers), {:.1} obstacle and {:.1} floor points placed a frame, from the corners' tau * v the scale f B {} px m and the disparity at infinity {:.1} px, the floor at the end d = {}, {:.1} ms a frame (at most {:.1})",
+                v.observables_frames,
+                v.observables_floor_frames,
+                v.observables_floor_inliers,
+                v.observables_obstacle_points,
+                v.observables_floor_points,
+                v.observables_scale
+                    .map_or_else(|| "unknown".into(), |k| format!("{k:.1}")),
+                v.observables_infinity,
+                v.observables_floor.map_or_else(
+                    || "none".to_string(),
+                    |[a, b, c]| format!("{a:.4} u + {b:.4} v + {c:.2}")
+                ),
+                v.observables_ms.mean,
+                v.observables_ms.max
             );
         }
         if v.ttc_frames > 0 {

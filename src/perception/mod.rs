@@ -7,7 +7,8 @@
 //! Lucas–Kanade, normal flow along the contours, and its propagation by Hildreth's, Gong–Brady's
 //! or the wave–diffusion scheme; `agv flow`), and DROID (`droid`: a Kalman filter per tracked
 //! corner in anchored inverse depth, the Delaunay surface of the points and the drivable region;
-//! `agv droid`). Time to contact follows (see the open issues).
+//! `agv droid`), time to contact (`ttc`, seed §7), what moves (`motion`), and obstacles from
+//! observables without calibration in any depth (`observables`, seed §7).
 
 pub mod corners;
 pub mod droid;
@@ -15,6 +16,7 @@ pub mod edges;
 pub mod flow;
 pub mod image;
 pub mod motion;
+pub mod observables;
 pub mod simd;
 pub mod stereo;
 pub mod ttc;
@@ -74,14 +76,18 @@ impl From<PerceptionError> for String {
 /// Which perception feeds the navigator's obstacle layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ObstacleSources {
-    /// Sparse stereo's points (stereo matching runs only when this is on).
+    /// Sparse stereo's points (stereo matching runs only when this or `observables` is on).
     pub stereo: bool,
     /// DROID's points off the floor outside the drivable region, and its drivable floor.
     pub droid: bool,
+    /// The observables pipeline's points (`observables`): classified against the floor in
+    /// disparity space and placed by τ · v, no calibration in any depth.
+    pub observables: bool,
 }
 
-/// The names [`ObstacleSources::by_name`] takes.
-pub const OBSTACLE_SOURCES: [&str; 4] = ["stereo", "droid", "both", "none"];
+/// The names [`ObstacleSources::by_name`] takes; sources also join with `+`
+/// (`stereo+observables`).
+pub const OBSTACLE_SOURCES: [&str; 6] = ["stereo", "droid", "observables", "both", "all", "none"];
 
 impl std::str::FromStr for ObstacleSources {
     type Err = String;
@@ -98,46 +104,85 @@ impl std::fmt::Display for ObstacleSources {
 }
 
 impl ObstacleSources {
-    /// The sources for a name of [`OBSTACLE_SOURCES`]; None for any other.
+    /// The sources for a name of [`OBSTACLE_SOURCES`] or a `+`-joined list of `stereo`, `droid`
+    /// and `observables`; None for any other.
     pub fn by_name(name: &str) -> Option<ObstacleSources> {
+        let mut s = ObstacleSources {
+            stereo: false,
+            droid: false,
+            observables: false,
+        };
         match name {
-            "stereo" => Some(ObstacleSources {
-                stereo: true,
-                droid: false,
-            }),
-            "droid" => Some(ObstacleSources {
-                stereo: false,
-                droid: true,
-            }),
-            "both" => Some(ObstacleSources {
-                stereo: true,
-                droid: true,
-            }),
+            "both" => return ObstacleSources::by_name("stereo+droid"),
+            "all" => return ObstacleSources::by_name("stereo+droid+observables"),
             // No vision into the obstacle layer: the time-to-contact reflex alone keeps the
             // robot off what the map does not show.
-            "none" => Some(ObstacleSources {
-                stereo: false,
-                droid: false,
-            }),
-            _ => None,
+            "none" => return Some(s),
+            _ => {}
         }
+        for part in name.split('+') {
+            let flag = match part.trim() {
+                "stereo" => &mut s.stereo,
+                "droid" => &mut s.droid,
+                "observables" => &mut s.observables,
+                _ => return None,
+            };
+            if *flag {
+                return None;
+            }
+            *flag = true;
+        }
+        Some(s)
     }
 
-    /// The name of these sources, one of [`OBSTACLE_SOURCES`].
+    /// The name of these sources: one of [`OBSTACLE_SOURCES`], else the `+`-joined list.
     pub fn name(&self) -> &'static str {
-        match (self.stereo, self.droid) {
-            (true, false) => "stereo",
-            (false, true) => "droid",
-            (true, true) => "both",
-            (false, false) => "none",
+        match (self.stereo, self.droid, self.observables) {
+            (true, false, false) => "stereo",
+            (false, true, false) => "droid",
+            (false, false, true) => "observables",
+            (true, true, false) => "both",
+            (true, true, true) => "all",
+            (true, false, true) => "stereo+observables",
+            (false, true, true) => "droid+observables",
+            (false, false, false) => "none",
         }
     }
 
     /// The error for a name that is not one.
     pub fn unknown(name: &str) -> String {
         format!(
-            "unknown obstacle source `{name}`; use one of: {}",
+            "unknown obstacle source `{name}`; use one of: {}, or join stereo, droid and observables with +",
             OBSTACLE_SOURCES.join(", ")
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ObstacleSources;
+
+    #[test]
+    fn sources_parse_by_name_and_by_list_and_name_themselves_back() {
+        for n in [
+            "stereo",
+            "droid",
+            "observables",
+            "both",
+            "all",
+            "none",
+            "stereo+observables",
+            "droid+observables",
+        ] {
+            let s = ObstacleSources::by_name(n).expect(n);
+            assert_eq!(s.name(), n);
+        }
+        assert_eq!(
+            ObstacleSources::by_name("droid+stereo").map(|s| s.name()),
+            Some("both")
+        );
+        assert!(ObstacleSources::by_name("stereo+stereo").is_none());
+        assert!(ObstacleSources::by_name("lidar").is_none());
+        assert!(ObstacleSources::unknown("lidar").contains("observables"));
     }
 }

@@ -197,6 +197,9 @@ pub struct Perception {
     pub obstacles: crate::nav::costmap::ObstacleParams,
     /// Seconds from a stereo pair's capture until its evidence reaches the map.
     pub latency_s: f64,
+    /// The observables pipeline's settings (`[observables]`); its camera height and lowest
+    /// obstacle come from the mount and the obstacle layer.
+    pub observables: crate::perception::observables::ObservablesParams,
 }
 
 impl RobotModel {
@@ -557,6 +560,8 @@ fn build(
     let camera_model = ctx.camera_model(f)?;
     let perception = ctx.perception(f, &cameras)?;
     let reflex = ctx.reflex(f)?;
+    let mut perception = perception;
+    perception.observables = ctx.observables(f, &cameras, &perception)?;
     let safety = ctx.safety(f)?;
     let recovery = ctx.recovery(f)?;
     let truth = ctx.truth(
@@ -894,6 +899,10 @@ impl Ctx<'_> {
         for r in rot {
             bounded("camera_model.right_rotation_error_deg", r, 5.0)?;
         }
+        let pp = m.principal_point_error_px;
+        for c in pp {
+            bounded("camera_model.principal_point_error_px", c, 50.0)?;
+        }
         Ok(CameraModel {
             noise_sigma: nonneg("camera_model.noise_sigma", m.noise_sigma, 50.0)?,
             shot_noise: nonneg("camera_model.shot_noise", m.shot_noise, 5.0)?,
@@ -902,6 +911,7 @@ impl Ctx<'_> {
             right_rotation_error: rot.map(f64::to_radians),
             baseline_error: bounded("camera_model.baseline_error", m.baseline_error, 0.05)?,
             focal_error: bounded("camera_model.focal_error", m.focal_error, 0.2)?,
+            principal_point_error: pp,
         })
     }
 
@@ -984,6 +994,7 @@ impl Ctx<'_> {
                 max_range: ps.obstacle_range,
                 ..Default::default()
             },
+            observables: Default::default(),
         })
     }
 
@@ -1006,6 +1017,72 @@ impl Ctx<'_> {
             ],
         )?;
         Ok(r.clone())
+    }
+
+    /// `[observables]` (optional): the observables pipeline's settings in range; its camera
+    /// height is the left camera's above the floor, its lowest obstacle the obstacle layer's.
+    fn observables(
+        &self,
+        f: &spec::RobotFile,
+        cameras: &StereoRig,
+        perception: &Perception,
+    ) -> Result<crate::perception::observables::ObservablesParams, FileError> {
+        let default_spec;
+        let span = match &f.observables {
+            Some(s) => s,
+            None => {
+                default_spec = Spanned::new(0..0, spec::ObservablesSpec::default());
+                &default_spec
+            }
+        };
+        let o = span.get_ref();
+        self.in_ranges(
+            span,
+            &[
+                ("observables.window", o.window as f64, 2.0, 200.0),
+                ("observables.min_travel", o.min_travel, 0.01, 5.0),
+                ("observables.inlier_px", o.inlier_px, 0.05, 10.0),
+                ("observables.margin_px", o.margin_px, 0.05, 20.0),
+                ("observables.sigma_d", o.sigma_d, 0.01, 5.0),
+                ("observables.max_rel_sigma", o.max_rel_sigma, 0.01, 1.0),
+                (
+                    "observables.floor_frames",
+                    o.floor_frames as f64,
+                    1.0,
+                    1000.0,
+                ),
+                (
+                    "observables.floor_memory",
+                    o.floor_memory as f64,
+                    0.0,
+                    100000.0,
+                ),
+            ],
+        )?;
+        let mut p = crate::perception::observables::ObservablesParams {
+            camera_height: cameras.robot_from_left.translation.vector.z,
+            min_height: perception.obstacles.min_height,
+            window: o.window,
+            min_travel: o.min_travel,
+            inlier_px: o.inlier_px,
+            margin_px: o.margin_px,
+            sigma_d: o.sigma_d,
+            max_rel_sigma: o.max_rel_sigma,
+            floor_frames: o.floor_frames,
+            floor_memory: o.floor_memory,
+            ..Default::default()
+        };
+        if !o.estimate_infinity {
+            p.infinity.limit = 0.0;
+        }
+        p.validate().map_err(|e| {
+            self.toml_err(
+                span,
+                "observables",
+                format!("{e}: the left camera must be above the floor (its mount in the URDF)"),
+            )
+        })?;
+        Ok(p)
     }
 
     /// `[safety]` (optional): the collision monitor's zones, each in a range a robot could use.

@@ -30,6 +30,9 @@ pub struct RobotFile {
     /// Optional: the time-to-contact reflex's thresholds (defaults in `ReflexParams::default`;
     /// every key optional).
     pub reflex: Option<Spanned<crate::nav::reflex::ReflexParams>>,
+    /// Optional: the observables pipeline's settings (defaults in `ObservablesSpec::default`;
+    /// every key optional).
+    pub observables: Option<Spanned<ObservablesSpec>>,
     /// Optional: the collision monitor's zones (defaults in `MonitorParams::default`).
     pub safety: Option<Spanned<crate::nav::monitor::MonitorParams>>,
     /// Optional: how the navigator waits and recovers when blocked (defaults in
@@ -208,10 +211,57 @@ pub struct CameraModelSpec {
     pub blur_sigma: f64,
     /// Mast vibration per frame, 1 sigma per axis, degrees.
     pub vibration_deg: f64,
-    /// Rotation of the true right camera against its calibration (roll, pitch, yaw), degrees.
+    /// Rotation of the true right camera against its calibration: roll, pitch and yaw about
+    /// the camera's forward, left and up axes (the URDF's rpy), degrees. The yaw shifts every
+    /// disparity; the pitch and the roll give the pair vertical disparity.
     pub right_rotation_error_deg: [f64; 3],
     /// True minus calibrated baseline, metres.
     pub baseline_error: f64,
     /// True focal length = calibrated x (1 + focal_error).
     pub focal_error: f64,
+    /// True minus calibrated principal point of both cameras (x, y), pixels.
+    #[serde(default)]
+    pub principal_point_error_px: [f64; 2],
+}
+
+/// `[observables]`: the settings of the observables obstacle source
+/// (`crate::perception::observables`) a robot file may change; every key optional.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObservablesSpec {
+    /// Frames a corner's track holds at most.
+    pub window: usize,
+    /// The camera's advance a distance needs, metres.
+    pub min_travel: f64,
+    /// Floor inlier band, pixels of disparity.
+    pub inlier_px: f64,
+    /// An obstacle stands above the floor by at least this, pixels.
+    pub margin_px: f64,
+    /// 1-sigma disparity noise, pixels.
+    pub sigma_d: f64,
+    /// Largest relative 1-sigma error of a kept distance.
+    pub max_rel_sigma: f64,
+    /// Frames of corners the floor is fitted on (with the remembered inliers).
+    pub floor_frames: usize,
+    /// Floor inliers remembered.
+    pub floor_memory: usize,
+    /// Estimate the disparity at infinity on-line (else it is taken as 0).
+    pub estimate_infinity: bool,
+}
+
+impl Default for ObservablesSpec {
+    fn default() -> ObservablesSpec {
+        let p = crate::perception::observables::ObservablesParams::default();
+        ObservablesSpec {
+            window: p.window,
+            min_travel: p.min_travel,
+            inlier_px: p.inlier_px,
+            margin_px: p.margin_px,
+            sigma_d: p.sigma_d,
+            max_rel_sigma: p.max_rel_sigma,
+            floor_frames: p.floor_frames,
+            floor_memory: p.floor_memory,
+            estimate_infinity: p.infinity.limit > 0.0,
+        }
+    }
 }

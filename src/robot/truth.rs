@@ -15,12 +15,15 @@ pub struct CameraModel {
     pub blur_sigma: f64,
     /// Mast vibration: a random rotation per frame, radians (1 sigma per axis).
     pub vibration: f64,
-    /// Rotation of the true right camera against its calibration (roll, pitch, yaw), radians.
+    /// Rotation of the true right camera against its calibration: roll, pitch and yaw about
+    /// the camera's forward, left and up axes (the URDF's rpy), radians.
     pub right_rotation_error: [f64; 3],
     /// True baseline minus calibrated, metres.
     pub baseline_error: f64,
     /// True focal lengths = calibrated * (1 + focal_error).
     pub focal_error: f64,
+    /// True minus calibrated principal point of both cameras (x, y), pixels.
+    pub principal_point_error: [f64; 2],
 }
 
 /// The simulator's side of the robot file.

@@ -4,6 +4,7 @@
 pub mod frames;
 pub mod metrics;
 pub mod movers;
+pub mod placement;
 pub mod reach;
 pub mod safety;
 pub mod scenarios;
@@ -124,6 +125,8 @@ pub struct RunReport {
     pub vision: VisionSummary,
     /// The collision monitor scored on truth.
     pub monitor: safety::MonitorScore,
+    /// Where perception placed its obstacle points, against the true surfaces.
+    pub placement: placement::PlacementScore,
     /// The stack's moving objects scored against the movers' truth.
     pub detection: movers::DetectionScore,
     /// What the navigator and the localiser did about trouble over the run (their own word).
@@ -220,6 +223,26 @@ pub struct VisionSummary {
     pub ttc_ms: StageFigure,
     /// Frames with a surface approaching ahead (before the navigator's test against the path).
     pub sighting_frames: u64,
+    /// Frames the observables pipeline ran on.
+    pub observables_frames: u64,
+    /// Wall milliseconds per frame of the observables pipeline.
+    pub observables_ms: StageFigure,
+    /// Mean floor inliers a frame (of the frames with a floor fitted).
+    pub observables_floor_inliers: f64,
+    /// Frames the floor could be fitted on.
+    pub observables_floor_frames: u64,
+    /// Mean points a frame placed as obstacles, and as floor.
+    pub observables_obstacle_points: f64,
+    /// ...
+    pub observables_floor_points: f64,
+    /// The disparity at infinity at the end of the run, pixels.
+    pub observables_infinity: f64,
+    /// The scale f·B the corners' τ · v agreed on at the end of the run, pixel metres.
+    pub observables_scale: Option<f64>,
+    /// The floor in disparity space at the end of the run (d = a u + b v + c): a, b, c.
+    pub observables_floor: Option<[f64; 3]>,
+    /// A digest of every placed observables point over the run, for determinism.
+    pub observables_digest: u64,
     /// Times the time-to-contact reflex fired.
     pub reflex_fired: u32,
     /// Control ticks the reflex braked or held the robot.
@@ -333,6 +356,7 @@ struct Loop<'a, 's> {
     metrics: metrics::Tracker,
     tally: VisionTally,
     safety: safety::MonitorTruth,
+    placement: placement::PlacementScore,
     detection: movers::DetectionScore,
     nav: NavSummary,
     trajectory: Vec<TrajectoryRow>,
@@ -375,6 +399,12 @@ impl<'a, 's> Loop<'a, 's> {
                 world.path.display()
             ))
         })?;
+        if robot.perception.sources.observables && robot.perception.flow.is_none() {
+            return Err(RunError::Config(format!(
+                "the obstacle source `observables` follows corners with the optic flow, which is off (`[perception] flow = \"off\"` for {}, or --flow off): turn the flow on or choose other sources",
+                robot.urdf_path.display()
+            )));
+        }
         // Long enough past the deadline for the truth-judged holds to finish.
         let limit = opts
             .max_time
@@ -450,6 +480,7 @@ impl<'a, 's> Loop<'a, 's> {
             metrics: metrics::Tracker::new(world),
             tally: VisionTally::new(&robot),
             safety: safety::MonitorTruth::new(robot.safety.clone(), robot.footprint()),
+            placement: placement::PlacementScore::default(),
             nav: NavSummary::default(),
             detection: movers::DetectionScore::default(),
             trajectory: Vec::new(),
@@ -596,6 +627,16 @@ impl<'a, 's> Loop<'a, 's> {
         self.nav
             .events
             .extend(report.events.iter().map(|e| (self.obs.time, e.clone())));
+        if let Some(v) = &report.vision {
+            let o = &self.robot.perception.obstacles;
+            let cam = v.world_from_left.translation.vector;
+            for p in &v.placed {
+                let range = (p[0] - cam.x).hypot(p[1] - cam.y);
+                if p[2] >= o.min_height && p[2] <= o.max_height && range <= o.max_range {
+                    self.placement.add(self.sim.surface_distance(*p));
+                }
+            }
+        }
         if let Some(v) = &report.vision
             && let Some(seg) = &v.motion
         {
@@ -825,6 +866,7 @@ impl<'a, 's> Loop<'a, 's> {
         Ok(RunReport {
             vision: self.tally.finish(self.obstacle_cells),
             monitor: self.safety.score,
+            placement: self.placement.finish(),
             detection: self.detection,
             nav: self.nav,
             world: self.world.name.clone(),
@@ -865,6 +907,7 @@ impl VisionTally {
                     .map_or_else(|| "off".into(), |f| f.name().into()),
                 flow_digest: 0xcbf2_9ce4_8422_2325,
                 droid_digest: 0xcbf2_9ce4_8422_2325,
+                observables_digest: 0xcbf2_9ce4_8422_2325,
                 sources: robot.perception.sources.name().into(),
                 camera_hz: robot.cameras.rate_hz,
                 control_hz: robot.control.rate_hz,
@@ -915,6 +958,31 @@ impl VisionTally {
                 self.reached.1 += 1;
             }
         }
+        if let Some(o) = &v.observables {
+            use crate::perception::observables::PointClass;
+            vision.observables_frames += 1;
+            vision.observables_ms.add(ms.observables_ms);
+            if o.floor_fitted {
+                vision.observables_floor_frames += 1;
+                vision.observables_floor_inliers += o.floor.map_or(0, |f| f.inliers) as f64;
+            }
+            vision.observables_obstacle_points += o.placed(PointClass::Obstacle) as f64;
+            vision.observables_floor_points += o.placed(PointClass::Floor) as f64;
+            vision.observables_infinity = o.infinity;
+            vision.observables_scale = o.scale;
+            if let Some(f) = o.floor {
+                vision.observables_floor = Some([f.a, f.b, f.c]);
+            }
+            for p in &o.points {
+                if let Some((w, s)) = p.placed {
+                    digest(
+                        &mut vision.observables_digest,
+                        w.iter().chain([&s]).map(|x| x.to_bits()),
+                        8,
+                    );
+                }
+            }
+        }
         if let Some(d) = &v.droid {
             vision.droid_frames += 1;
             vision.droid_ms.add(ms.droid_ms);
@@ -959,6 +1027,13 @@ impl VisionTally {
             let n = vision.ttc_frames as f64;
             vision.mean_ttc_regions /= n;
             vision.ttc_ms.mean /= n;
+        }
+        if vision.observables_frames > 0 {
+            let n = vision.observables_frames as f64;
+            vision.observables_ms.mean /= n;
+            vision.observables_obstacle_points /= n;
+            vision.observables_floor_points /= n;
+            vision.observables_floor_inliers /= vision.observables_floor_frames.max(1) as f64;
         }
         if vision.droid_frames > 0 {
             let n = vision.droid_frames as f64;

@@ -22,6 +22,7 @@ impl CameraModel {
             right_rotation_error: [0.0; 3],
             baseline_error: 0.0,
             focal_error: 0.0,
+            principal_point_error: [0.0; 2],
         }
     }
 
@@ -30,10 +31,21 @@ impl CameraModel {
         let mut k = calib.intrinsics;
         k.fx *= 1.0 + self.focal_error;
         k.fy *= 1.0 + self.focal_error;
+        k.cx += self.principal_point_error[0];
+        k.cy += self.principal_point_error[1];
+        // Roll, pitch and yaw about the camera's forward, left and up axes (the URDF's rpy),
+        // turned into the optical frame (x right, y down, z forward).
         let [r, p, y] = self.right_rotation_error;
+        let body_to_optical =
+            UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+                nalgebra::Matrix3::new(0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0),
+            ));
+        let rotation = body_to_optical
+            * UnitQuaternion::from_euler_angles(r, p, y)
+            * body_to_optical.inverse();
         let left_from_right = Isometry3::from_parts(
             Translation3::new(calib.baseline + self.baseline_error, 0.0, 0.0),
-            UnitQuaternion::from_euler_angles(r, p, y),
+            rotation,
         );
         (
             k,
@@ -148,6 +160,10 @@ mod tests {
         let d = r0.inverse() * robot.cameras.robot_from_right;
         assert!(d.translation.vector.norm() < 1e-12 && d.rotation.angle() < 1e-12);
         m.right_rotation_error = [0.0, 0.0, 0.01];
+        // A yaw (about the camera's up axis) is a turn about the optical frame's y (down).
+        let (_, _, r_yaw) = m.true_rig(&robot.cameras);
+        let axis = (l0.inverse() * r_yaw).rotation.axis().expect("a rotation");
+        assert!((axis.y.abs() - 1.0).abs() < 1e-9, "{axis:?}");
         m.baseline_error = 0.002;
         m.focal_error = 0.01;
         let (k, l, r) = m.true_rig(&robot.cameras);

@@ -661,6 +661,29 @@ impl Sim {
         best
     }
 
+    /// Distance from a world point to the nearest true surface of any thing (the floor
+    /// excluded), metres; 0 inside one. Evaluation only: how far perception placed a point from
+    /// what is really there.
+    pub fn surface_distance(&self, p: [f64; 3]) -> f64 {
+        let pt = Vector::new(p[0] as f32, p[1] as f32, p[2] as f32);
+        let mut best = f64::INFINITY;
+        for t in &self.things {
+            let c = &self.colliders[t.collider];
+            let centre = vec_to_na(c.position().translation);
+            let r = c.shape().compute_local_bounding_sphere().radius as f64;
+            let far =
+                ((centre.x - p[0]).powi(2) + (centre.y - p[1]).powi(2) + (centre.z - p[2]).powi(2))
+                    .sqrt()
+                    - r;
+            if far > best {
+                continue;
+            }
+            let d = c.shape().distance_to_point(c.position(), pt, true) as f64;
+            best = best.min(d);
+        }
+        best
+    }
+
     /// Poses of the movers now, by thing index.
     pub fn mover_poses(&self) -> Vec<(usize, Pose2)> {
         self.movers

@@ -17,6 +17,7 @@ use crate::perception::flow::{EdgeFlow, FlowField, FlowParams, FlowStepTimes};
 use crate::perception::motion::{
     MotionParams, ObjectTrack, ObjectTracker, Segmentation, TrackerParams, segment,
 };
+use crate::perception::observables::{Observables, ObservablesFrame, Rays};
 use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame, StereoPoint};
 use crate::perception::ttc::{Focal, TimeToContact, TtcFrame, TtcParams};
 use crate::robot::RobotModel;
@@ -33,6 +34,8 @@ pub struct StageTimes {
     pub droid_ms: f64,
     /// Time to contact on the flow.
     pub ttc_ms: f64,
+    /// The observables pipeline (floor, classification, tracks, distances).
+    pub observables_ms: f64,
     /// The flow's own steps.
     pub flow_steps: FlowStepTimes,
 }
@@ -68,6 +71,8 @@ pub struct Vision {
     pub droid: Option<Droid>,
     /// Time to contact on the flow (with the flow).
     pub ttc: Option<TimeToContact>,
+    /// The observables pipeline, if it is an obstacle source.
+    pub observables: Option<Observables>,
     /// The reflex's corridor and the camera's nominal intrinsics, to place what approaches.
     corridor: Corridor,
     /// Parameters of DROID's drivable-surface estimate.
@@ -115,6 +120,9 @@ pub struct VisionFrame {
     pub droid: Option<DroidFrame>,
     /// Time to contact of the flow's regions (None without flow).
     pub ttc: Option<TtcFrame>,
+    /// The observables pipeline's frame (None when it is not a source, or while the robot is
+    /// not localised).
+    pub observables: Option<ObservablesFrame>,
     /// What approaches in the robot's corridor with its time to contact, for the reflex (after
     /// the frame's latency).
     pub sightings: Vec<Sighting>,
@@ -126,6 +134,9 @@ pub struct VisionFrame {
     pub motion: Option<Segmentation>,
     /// The moving objects followed over frames, after this one.
     pub objects: Vec<ObjectTrack>,
+    /// Every point this frame gives the map (world frame, metres), floor and obstacle, as in
+    /// its evidence; empty while the robot is not localised.
+    pub placed: Vec<[f64; 3]>,
     /// Wall time of each stage.
     pub times: StageTimes,
 }
@@ -168,6 +179,18 @@ impl Vision {
             Droid::new(DroidParams::default(), Pinhole::from(&rect))
                 .unwrap_or_else(|e| unreachable!("the default DROID parameters are valid: {e}"))
         });
+        let observables = p.sources.observables.then(|| {
+            let params = p.observables.clone();
+            let rays = Rays {
+                fx: k.fx,
+                fy: k.fy,
+                cx: k.cx,
+                cy: k.cy,
+            };
+            Observables::new(params, rays).unwrap_or_else(|e| {
+                unreachable!("the observables parameters from a validated robot are valid: {e}")
+            })
+        });
         let (xmin, xmax, _) = robot.footprint();
         let corridor = Corridor {
             focal: Focal {
@@ -188,6 +211,7 @@ impl Vision {
             corridor,
             flow,
             droid,
+            observables,
             surface_params: SurfaceParams::default(),
             sources: p.sources,
             stereo: SparseStereo::new(detector, p.stereo.clone(), rect),
@@ -213,7 +237,7 @@ impl Vision {
     ) -> Option<(VisionFrame, Option<Evidence>)> {
         let t0 = std::time::Instant::now();
         let (w, h) = (img.width as usize, img.height as usize);
-        let processed = if self.sources.stereo {
+        let processed = if self.sources.stereo || self.sources.observables {
             self.stereo.process_u8(w, h, &img.left, &img.right)
         } else {
             self.stereo.process_left_u8(w, h, &img.left)
@@ -225,6 +249,9 @@ impl Vision {
             }
             if let Some(d) = self.droid.as_mut() {
                 d.reset();
+            }
+            if let Some(o) = self.observables.as_mut() {
+                o.break_tracks();
             }
             return None;
         };
@@ -355,6 +382,32 @@ impl Vision {
             }
             None => None,
         };
+        let t4 = std::time::Instant::now();
+        // Obstacles from observables, only on a localised pose (the camera's advance between
+        // frames comes from it); a lost pose breaks the tracks.
+        let observables = match self.observables.as_mut() {
+            Some(o) if localised => {
+                let corners: Vec<[f32; 2]> =
+                    frame.left_corners.iter().map(|c| [c.x, c.y]).collect();
+                let f = o.step(
+                    &corners,
+                    &frame.matches,
+                    flow.as_ref().map(|f| f.corners.as_slice()),
+                    &world_from_left,
+                );
+                for pt in &f.points {
+                    if let Some((w, sigma)) = pt.placed {
+                        seen.push(SeenPoint { p: w, sigma });
+                    }
+                }
+                Some(f)
+            }
+            Some(o) => {
+                o.break_tracks();
+                None
+            }
+            None => None,
+        };
         let flow_steps = self
             .flow
             .as_ref()
@@ -363,10 +416,16 @@ impl Vision {
             stereo_ms: (t1 - t0).as_secs_f64() * 1e3,
             flow_ms: (t2 - t1).as_secs_f64() * 1e3,
             ttc_ms: (t3 - t2).as_secs_f64() * 1e3,
-            droid_ms: t3.elapsed().as_secs_f64() * 1e3,
+            droid_ms: (t4 - t3).as_secs_f64() * 1e3,
+            observables_ms: t4.elapsed().as_secs_f64() * 1e3,
             flow_steps,
         };
         self.frames += 1;
+        let placed = if localised {
+            seen.iter().map(|s| s.p).collect()
+        } else {
+            Vec::new()
+        };
         let evidence = localised.then_some(Evidence {
             step: img.step,
             world_from_left,
@@ -384,10 +443,12 @@ impl Vision {
                 flow,
                 droid,
                 ttc,
+                observables,
                 sightings,
                 frame_dt: motion.frame_dt,
                 motion: segmentation,
                 objects,
+                placed,
                 times,
             },
             evidence,

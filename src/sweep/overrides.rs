@@ -70,6 +70,7 @@ pub const ROBOT_SECTIONS: &[&str] = &[
     "truth",
     "perception",
     "reflex",
+    "observables",
     "safety",
     "recovery",
 ];

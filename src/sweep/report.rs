@@ -163,6 +163,17 @@ pub const FIGURES: &[Figure] = &[
     ("monitor stop (s)", |r| {
         r.figures.as_ref().map(|f| f.monitor_stop_s)
     }),
+    ("false stops (share)", |r| {
+        r.figures.as_ref().map(|f| f.monitor_false_stop_share)
+    }),
+    ("reflex fired", |r| {
+        r.figures.as_ref().map(|f| f.reflex_fired as f64)
+    }),
+    ("placement p50 (m)", |r| r.figures.as_ref()?.placement_p50_m),
+    ("placement p90 (m)", |r| r.figures.as_ref()?.placement_p90_m),
+    ("placed far (share)", |r| {
+        r.figures.as_ref()?.placement_far_share
+    }),
     ("wall time (s)", |r| Some(r.timing.wall_s)),
     ("real-time factor", |r| Some(r.timing.real_time_factor)),
     ("stereo (ms/frame)", |r| Some(r.timing.stereo_ms)),
@@ -178,6 +189,7 @@ const PLOTTED: &[&str] = &[
     "position rms (m)",
     "heading rms (deg)",
     "monitor stop (s)",
+    "placement p50 (m)",
     "wall time (s)",
 ];
 

@@ -87,6 +87,18 @@ pub struct Figures {
     pub monitor_worst_time_to_stop_s: Option<f64>,
     /// Times the time-to-contact reflex fired.
     pub reflex_fired: u32,
+    /// Points perception sent to the obstacle layer as obstacles (scored for placement).
+    #[serde(default)]
+    pub placed_points: u64,
+    /// Median distance of those points to the nearest true surface, metres.
+    #[serde(default)]
+    pub placement_p50_m: Option<f64>,
+    /// 90th percentile of it, metres.
+    #[serde(default)]
+    pub placement_p90_m: Option<f64>,
+    /// Share of them farther than 0.3 m from any true surface.
+    #[serde(default)]
+    pub placement_far_share: Option<f64>,
 }
 
 /// Wall-clock figures of a run.
@@ -192,6 +204,10 @@ impl RunResult {
             monitor_false_stop_share: rep.monitor.false_stop_share(),
             monitor_worst_time_to_stop_s: rep.monitor.worst_time_to_stop(),
             reflex_fired: rep.vision.reflex_fired,
+            placed_points: rep.placement.points,
+            placement_p50_m: rep.placement.p50,
+            placement_p90_m: rep.placement.p90,
+            placement_far_share: rep.placement.far_share,
         });
         r.timing = Timing {
             wall_s: m.wall_time,
