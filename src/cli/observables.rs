@@ -42,11 +42,15 @@ pub struct ObservablesArgs {
     true_poses: bool,
 }
 
-/// Counts of the classes against the render's instance ids.
+/// The frames' scores against the render's truth.
 #[derive(Default)]
-struct Confusion {
-    /// [truth floor, truth solid] x [floor, obstacle, unsure].
+struct Tally {
+    /// Classes against the render's instance ids: [truth floor, truth solid] x [floor,
+    /// obstacle, unsure].
     n: [[u64; 3]; 2],
+    /// Per obstacle point placed: its true depth, its placement error and the calibrated
+    /// stereo point's (metres).
+    errors: Vec<(f64, f64, f64)>,
 }
 
 impl ObservablesArgs {
@@ -103,8 +107,7 @@ impl ObservablesArgs {
             std::fs::create_dir_all(d)
                 .map_err(|e| format!("{}: cannot create the folder: {e}", d.display()))?;
         }
-        let mut confusion = Confusion::default();
-        let mut errors: Vec<(f64, f64, f64)> = Vec::new();
+        let mut tally = Tally::default();
         let mut last: Option<ObservablesFrame> = None;
         let mut ms = 0.0;
         for (i, f) in index.frames.iter().enumerate() {
@@ -158,7 +161,7 @@ impl ObservablesArgs {
                 &pose,
             );
             ms += t0.elapsed().as_secs_f64() * 1e3;
-            self.score(f, &index, &of, &mut confusion, &frame.points, &mut errors)?;
+            self.score(f, &index, &of, &frame.points, &pose, &mut tally)?;
             if let Some(d) = &self.draw {
                 draw(
                     stereo.left_image(),
@@ -191,7 +194,8 @@ impl ObservablesArgs {
             ),
             None => println!("floor      none fitted"),
         }
-        let c = &confusion.n;
+        let c = &tally.n;
+        let errors = &tally.errors;
         if c.iter().flatten().sum::<u64>() > 0 {
             println!(
                 "truth      floor corners: {} floor, {} obstacle, {} neither; corners on solids: {} floor, {} obstacle, {} neither (the render's ids under each corner)",
@@ -244,9 +248,9 @@ impl ObservablesArgs {
         f: &agv::run::frames::FrameRecord,
         index: &FramesIndex,
         of: &ObservablesFrame,
-        confusion: &mut Confusion,
         frame_points: &[agv::perception::stereo::StereoPoint],
-        errors: &mut Vec<(f64, f64, f64)>,
+        placed_with: &nalgebra::Isometry3<f64>,
+        tally: &mut Tally,
     ) -> Result<(), String> {
         let open16 =
             |name: &str| -> Result<image::ImageBuffer<image::Luma<u16>, Vec<u16>>, String> {
@@ -273,12 +277,11 @@ impl ObservablesArgs {
                     PointClass::Obstacle => 1,
                     PointClass::Unsure => 2,
                 };
-                confusion.n[truth][class] += 1;
+                tally.n[truth][class] += 1;
             }
         }
         if let (Some(depth), Some(tk), Some(pose)) = (&f.depth, &index.true_camera, f.true_pose()) {
             let depth = open16(depth)?;
-            let est = f.estimated_pose();
             for (j, p) in of.points.iter().enumerate() {
                 if p.class != PointClass::Obstacle {
                     continue;
@@ -314,10 +317,12 @@ impl ObservablesArgs {
                 };
                 // The calibrated stereo point of the same match, for comparison.
                 let stereo = frame_points.get(j).map(|sp| {
-                    let q = est * Point3::from(sp.p);
+                    let q = placed_with * Point3::from(sp.p);
                     near(q.x, q.y)
                 });
-                errors.push((z, near(w[0], w[1]), stereo.unwrap_or(f64::NAN)));
+                tally
+                    .errors
+                    .push((z, near(w[0], w[1]), stereo.unwrap_or(f64::NAN)));
             }
         }
         Ok(())

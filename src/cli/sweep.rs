@@ -133,6 +133,14 @@ pub struct SweepReportArgs {
     /// Write each plot as an SVG file into this folder (default: DIR/plots).
     #[arg(long, value_name = "DIR")]
     plots: Option<PathBuf>,
+    /// Also report every other swept key against this one, one line per value of it, on the
+    /// runs that vary that key alone (a study run one factor at a time): plots of the success
+    /// rate and the placement error (into the plot folder) and tables.
+    #[arg(long, value_name = "KEY")]
+    series: Option<String>,
+    /// Write the --series tables here as Markdown (default: print them).
+    #[arg(long, value_name = "FILE", requires = "series")]
+    markdown: Option<PathBuf>,
 }
 
 impl SweepReportArgs {
@@ -143,7 +151,19 @@ impl SweepReportArgs {
         let doc = report::summary(&merged);
         // Into a pipe that closes early (`| head`), the rest is dropped, not a panic.
         say(report::render_text(&doc).trim_end());
-        let plots = report::plots(&merged)?;
+        let mut plots = report::plots(&merged)?;
+        if let Some(key) = &self.series {
+            let s = agv::sweep::series::series(&merged, key)?;
+            plots.extend(s.plots);
+            match &self.markdown {
+                Some(p) => {
+                    std::fs::write(p, &s.markdown)
+                        .map_err(|e| format!("{}: cannot write: {e}", p.display()))?;
+                    say(&format!("markdown   {}", p.display()));
+                }
+                None => say(&format!("\n{}", s.markdown.trim_end())),
+            }
+        }
         let plot_dir = self.plots.clone().unwrap_or_else(|| self.dir.join("plots"));
         if !plots.is_empty() {
             std::fs::create_dir_all(&plot_dir)

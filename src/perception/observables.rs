@@ -336,6 +336,11 @@ pub struct InfinityParams {
     pub min_growth: f64,
     /// The offset in use is the median of this many recent searches.
     pub history: usize,
+    /// An offset other than 0 is taken only where it makes the scales agree better than at 0
+    /// by this share (the spread of log K, its median absolute deviation): K and the offset
+    /// trade off against each other over a pool of a narrow range of depths, and a rig without
+    /// a yaw error has 0.
+    pub min_gain: f64,
 }
 
 impl Default for InfinityParams {
@@ -347,6 +352,7 @@ impl Default for InfinityParams {
             min_samples: 80,
             min_growth: 2.0,
             history: 20,
+            min_gain: 0.1,
         }
     }
 }
@@ -475,9 +481,14 @@ impl ScaleEstimate {
             let c = (coarse / p.step).round() as i64;
             search(&mut ((c - 4).max(-steps)..=(c + 4).min(steps)), &mut best);
         }
-        let Some((found, _)) = best else {
+        let Some((mut found, mad)) = best else {
             return;
         };
+        if let Some((mad0, _)) = self.agreement(0.0)
+            && mad > (1.0 - p.min_gain) * mad0
+        {
+            found = 0.0;
+        }
         // The rig's offset does not change from one search to the next: the median of the
         // recent searches, whose noise (a pool of a few frames' samples) is a pixel or so.
         if self.found.len() == p.history {

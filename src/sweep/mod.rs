@@ -12,6 +12,7 @@ pub mod overrides;
 pub mod plot;
 pub mod report;
 pub mod results;
+pub mod series;
 pub mod spec;
 
 use std::collections::BTreeSet;
@@ -150,6 +151,7 @@ fn write_plan(plan: &Plan, out: &Path, shard: Shard) -> Result<(), String> {
                 "world": r.world,
                 "world_file": r.world_file.display().to_string(),
                 "seed": r.seed,
+                "varied": r.varied,
                 "overrides": r.overrides.iter().map(|o| (o.key.clone(), serde_json::to_value(&o.value).unwrap_or(serde_json::Value::Null))).collect::<serde_json::Map<_, _>>(),
             })
         })

@@ -196,6 +196,72 @@ pub fn success(axis: &XAxis, rates: &[(usize, f64, f64, f64)]) -> Result<String,
     )
 }
 
+/// Colours of the lines of [`lines`], in order (then again).
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+/// One line per series against the parameter: each series a name and its (value index, y)
+/// points. `y` is the axis range (None: from the points).
+pub fn lines(
+    axis: &XAxis,
+    caption: &str,
+    y_desc: &str,
+    y: Option<std::ops::Range<f64>>,
+    series: &[(String, Vec<(usize, f64)>)],
+) -> Result<String, String> {
+    let y = y.unwrap_or_else(|| {
+        let (lo, hi) = series
+            .iter()
+            .flat_map(|s| s.1.iter().map(|p| p.1))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+        if !lo.is_finite() {
+            return 0.0..1.0;
+        }
+        let lo = lo.min(0.0);
+        let pad = if hi > lo { 0.08 * (hi - lo) } else { 0.5 };
+        lo..hi + pad
+    });
+    frame(axis, caption, y_desc, y, |chart| {
+        // The legend in the top right corner, in data coordinates.
+        let (xr, yr) = (chart.x_range(), chart.y_range());
+        let (w, h) = (xr.end - xr.start, yr.end - yr.start);
+        for (k, (name, pts)) in series.iter().enumerate() {
+            let colour = PALETTE[k % PALETTE.len()];
+            let mut xy: Vec<(f64, f64)> = pts.iter().map(|&(i, v)| (axis.x(i), v)).collect();
+            xy.sort_by(|a, b| a.0.total_cmp(&b.0));
+            chart
+                .draw_series(LineSeries::new(xy.clone(), colour.stroke_width(2)))
+                .map_err(err)?;
+            chart
+                .draw_series(xy.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+                .map_err(err)?;
+            let (lx, ly) = (xr.start + 0.70 * w, yr.end - (0.06 + 0.065 * k as f64) * h);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(lx, ly), (lx + 0.06 * w, ly)],
+                    colour.stroke_width(2),
+                )))
+                .map_err(err)?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    name.clone(),
+                    (lx + 0.08 * w, ly + 0.02 * h),
+                    ("sans-serif", 12).into_font(),
+                )))
+                .map_err(err)?;
+        }
+        Ok(())
+    })
+}
+
 /// The plot both kinds share: the white SVG page, the caption, the axes over the parameter's
 /// range and `y`, category labels at every value (upright when many); `draw` adds the series.
 fn frame(

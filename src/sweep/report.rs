@@ -32,6 +32,9 @@ pub struct Merged {
     pub conflicts: Vec<String>,
     /// The results files read.
     pub files: Vec<String>,
+    /// Per run id, the keys of its overrides that change a file (from the plan; absent
+    /// without one, where every override counts).
+    pub varied: BTreeMap<String, Vec<String>>,
 }
 
 /// Read every `results-*.jsonl` of `dir` (and its `sweep.json`, when it is there).
@@ -85,6 +88,14 @@ pub fn merge(dir: &Path) -> Result<Merged, String> {
         for (i, r) in runs.iter().enumerate() {
             if let Some(id) = r["id"].as_str() {
                 order.insert(id.to_string(), i);
+                if let Some(v) = r["varied"].as_array() {
+                    m.varied.insert(
+                        id.to_string(),
+                        v.iter()
+                            .filter_map(|k| k.as_str().map(str::to_string))
+                            .collect(),
+                    );
+                }
                 if !by_id.contains_key(id) {
                     m.missing.push(id.to_string());
                 }

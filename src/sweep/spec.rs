@@ -9,6 +9,12 @@
 //! "camera_model.focal_error" = [0.0, 0.02, 0.05]
 //! "perception.detector" = ["harris", "susan"]
 //! ```
+//!
+//! `[[grid]]` (an array of grids) runs the union of their combinations: one error kind at a
+//! time, say, each crossed with the same pipelines. An override that writes the value a file
+//! already holds changes nothing: it is left out of the run's id, so the combinations that
+//! differ only by such overrides are one run (the baseline of every kind's zero level), which
+//! keeps them all for the report's groups.
 
 use std::collections::BTreeMap;
 use std::path::{Component, Path, PathBuf};
@@ -26,7 +32,7 @@ struct SpecFile {
     seeds: toml::Value,
     robot: Option<String>,
     #[serde(default)]
-    grid: toml::Table,
+    grid: Option<toml::Value>,
 }
 
 /// A sweep spec as loaded: paths resolved against the spec's folder, the grid checked.
@@ -40,8 +46,10 @@ pub struct SweepSpec {
     pub seeds: SeedRange,
     /// The robot file the spec names, if it names one.
     pub robot: Option<PathBuf>,
-    /// Each swept key with its values, keys in sorted order.
+    /// Each swept key with its values, keys in sorted order: the union over `grids`.
     pub grid: Vec<(String, Vec<toml::Value>)>,
+    /// The grids whose combinations are run (one for a `[grid]` table, one per `[[grid]]`).
+    pub grids: Vec<Vec<(String, Vec<toml::Value>)>>,
 }
 
 impl SweepSpec {
@@ -125,53 +133,96 @@ impl SweepSpec {
             )),
         }
         .map_err(|m| err("seeds", "seeds", m))?;
-        let mut grid = Vec::new();
-        for (k, v) in &f.grid {
-            let field = format!("grid.\"{k}\"");
-            let quoted = format!("\"{k}\"");
-            let values = match v {
-                toml::Value::Array(a) if !a.is_empty() => a.clone(),
-                _ => {
-                    return Err(err(
-                        &field,
-                        &quoted,
-                        format!(
-                            "must be a non-empty array of the values to sweep, got {}",
-                            inline(v)
-                        ),
-                    ));
+        let tables: Vec<(String, toml::Table)> = match f.grid {
+            None => vec![("grid".to_string(), toml::Table::new())],
+            Some(toml::Value::Table(t)) => vec![("grid".to_string(), t)],
+            Some(toml::Value::Array(a)) => a
+                .into_iter()
+                .enumerate()
+                .map(|(i, v)| match v {
+                    toml::Value::Table(t) => Ok((format!("grid[{i}]"), t)),
+                    v => Err(err(
+                        &format!("grid[{i}]"),
+                        "grid",
+                        format!("must be a table of keys and values, got {}", inline(&v)),
+                    )),
+                })
+                .collect::<Result<_, _>>()?,
+            Some(v) => {
+                return Err(err(
+                    "grid",
+                    "grid",
+                    format!(
+                        "must be a [grid] table or [[grid]] tables, got {}",
+                        inline(&v)
+                    ),
+                ));
+            }
+        };
+        let mut grids = Vec::new();
+        let mut union: BTreeMap<String, Vec<toml::Value>> = BTreeMap::new();
+        for (name, table) in &tables {
+            let mut grid = Vec::new();
+            for (k, v) in table {
+                let field = format!("{name}.\"{k}\"");
+                let quoted = format!("\"{k}\"");
+                let values = match v {
+                    toml::Value::Array(a) if !a.is_empty() => a.clone(),
+                    _ => {
+                        return Err(err(
+                            &field,
+                            &quoted,
+                            format!(
+                                "must be a non-empty array of the values to sweep, got {}",
+                                inline(v)
+                            ),
+                        ));
+                    }
+                };
+                Override::new(k, values[0].clone()).map_err(|m| err(&field, &quoted, m))?;
+                let all = union.entry(k.clone()).or_default();
+                for v in &values {
+                    if !all.contains(v) {
+                        all.push(v.clone());
+                    }
                 }
-            };
-            Override::new(k, values[0].clone()).map_err(|m| err(&field, &quoted, m))?;
-            grid.push((k.clone(), values));
+                grid.push((k.clone(), values));
+            }
+            grids.push(grid);
         }
+        let grid: Vec<(String, Vec<toml::Value>)> = union.into_iter().collect();
         Ok(SweepSpec {
             file: path.to_path_buf(),
             worlds,
             seeds,
             robot: f.robot.map(|r| normalise(&here.join(r))),
             grid,
+            grids,
         })
     }
 
-    /// Every combination of the grid's values, the first key varying slowest (one empty
-    /// combination when there is no grid).
+    /// Every combination of each grid's values, grid after grid, the first key varying
+    /// slowest (one empty combination when there is no grid).
     pub fn combinations(&self) -> Vec<Vec<Override>> {
-        let mut out: Vec<Vec<Override>> = vec![Vec::new()];
-        for (k, values) in &self.grid {
-            out = out
-                .into_iter()
-                .flat_map(|c| {
-                    values.iter().filter_map(move |v| {
-                        let o = Override::new(k, v.clone()).ok()?;
-                        let mut c = c.clone();
-                        c.push(o);
-                        Some(c)
+        let mut all = Vec::new();
+        for grid in &self.grids {
+            let mut out: Vec<Vec<Override>> = vec![Vec::new()];
+            for (k, values) in grid {
+                out = out
+                    .into_iter()
+                    .flat_map(|c| {
+                        values.iter().filter_map(move |v| {
+                            let o = Override::new(k, v.clone()).ok()?;
+                            let mut c = c.clone();
+                            c.push(o);
+                            Some(c)
+                        })
                     })
-                })
-                .collect();
+                    .collect();
+            }
+            all.extend(out);
         }
-        out
+        all
     }
 }
 
@@ -212,6 +263,8 @@ pub struct RunSpec {
     pub seed: u64,
     /// The overrides of its grid combination (none without a grid).
     pub overrides: Vec<Override>,
+    /// The keys of the overrides that change a file (the others write the value it holds).
+    pub varied: Vec<String>,
 }
 
 /// A spec expanded: every run, checked to load.
@@ -280,17 +333,55 @@ pub fn plan(spec: SweepSpec, robot: PathBuf) -> Result<Plan, FileError> {
             }
         }
     }
-    let mut runs = Vec::new();
+    // Which single overrides change nothing in the file they go to (the robot's, or this
+    // world's): those are left out of the ids, so combinations differing only by them are one
+    // run. The run keeps every such override for the report's groups (they change nothing).
+    let base_robot = load_robot(&robot, &[])?;
+    let mut robot_noop: BTreeMap<String, bool> = BTreeMap::new();
+    let mut runs: Vec<RunSpec> = Vec::new();
+    let mut at: BTreeMap<String, usize> = BTreeMap::new();
     for (w, name) in spec.worlds.iter().zip(&world_names) {
+        let base_world = load_world(w, &[])?;
+        let mut world_noop: BTreeMap<String, bool> = BTreeMap::new();
         for c in &combos {
+            let mut effective = Vec::new();
+            for o in c {
+                let key = format!("{}={}", o.key, o.value_text());
+                let noop = match o.target() {
+                    Target::Robot => *robot_noop.entry(key).or_insert_with(|| {
+                        load_robot(&robot, std::slice::from_ref(o)).is_ok_and(|r| r == base_robot)
+                    }),
+                    Target::World => *world_noop.entry(key).or_insert_with(|| {
+                        load_world(w, std::slice::from_ref(o)).is_ok_and(|x| x == base_world)
+                    }),
+                };
+                if !noop {
+                    effective.push(o.clone());
+                }
+            }
             for seed in spec.seeds.seeds() {
-                runs.push(RunSpec {
-                    id: run_id(name, seed, c),
-                    world: name.clone(),
-                    world_file: w.clone(),
-                    seed,
-                    overrides: c.clone(),
-                });
+                let id = run_id(name, seed, &effective);
+                match at.get(&id) {
+                    Some(&i) => {
+                        let r: &mut RunSpec = &mut runs[i];
+                        for o in c {
+                            if !r.overrides.iter().any(|x| x.key == o.key) {
+                                r.overrides.push(o.clone());
+                            }
+                        }
+                    }
+                    None => {
+                        at.insert(id.clone(), runs.len());
+                        runs.push(RunSpec {
+                            id,
+                            world: name.clone(),
+                            world_file: w.clone(),
+                            seed,
+                            overrides: c.clone(),
+                            varied: effective.iter().map(|o| o.key.clone()).collect(),
+                        });
+                    }
+                }
             }
         }
     }
@@ -418,6 +509,68 @@ seeds = "3..4"
         assert_eq!(run_id("w", 7, &[]), "w.s7");
         // FNV-1a's published test vector: the hash is the same on every machine.
         assert_eq!(fnv1a(b"a"), 0xaf63_dc4c_8601_ec8c);
+    }
+
+    #[test]
+    fn grids_run_their_union_and_overrides_that_change_nothing_are_one_run() {
+        let s = spec(
+            r#"worlds = ["worlds/pallet_in_aisle.toml"]
+seeds = 1
+[[grid]]
+"camera_model.focal_error" = [0.0, 0.05]
+"perception.obstacle_sources" = ["stereo", "observables"]
+[[grid]]
+"camera_model.baseline_error" = [0.0, 0.01]
+"perception.obstacle_sources" = ["stereo", "observables"]
+"#,
+        )
+        .unwrap();
+        assert_eq!(s.grids.len(), 2);
+        assert_eq!(s.combinations().len(), 8);
+        assert_eq!(
+            s.grid
+                .iter()
+                .map(|(k, v)| (k.as_str(), v.len()))
+                .collect::<Vec<_>>(),
+            vec![
+                ("camera_model.baseline_error", 2),
+                ("camera_model.focal_error", 2),
+                ("perception.obstacle_sources", 2)
+            ]
+        );
+        let p = plan(s, crate::robot::Robot::default_path()).unwrap();
+        // The zero errors are the robot file's own values: each pipeline's baseline is one run
+        // (2), with the focal error (2) and the baseline error (2).
+        assert_eq!(
+            p.runs.len(),
+            6,
+            "{:?}",
+            p.runs.iter().map(|r| &r.id).collect::<Vec<_>>()
+        );
+        let base = p
+            .runs
+            .iter()
+            .find(|r| {
+                r.overrides
+                    .iter()
+                    .any(|o| o.value_text() == "\"observables\"")
+                    && r.overrides
+                        .iter()
+                        .all(|o| o.key == "perception.obstacle_sources" || o.value_text() == "0.0")
+            })
+            .expect("the observables baseline");
+        // It carries both zero levels, for the groups of each kind.
+        assert_eq!(base.overrides.len(), 3, "{:?}", base.overrides);
+        assert_eq!(
+            base.id,
+            run_id(
+                "pallet_in_aisle",
+                1,
+                &[Override::parse("perception.obstacle_sources=observables").unwrap()]
+            )
+        );
+        let e = spec("worlds = [\"worlds/\"]\nseeds = 1\ngrid = 3\n").unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("grid"), "{e}");
     }
 
     #[test]

@@ -1,0 +1,81 @@
+//! The claim of the seed's §7, as a test: navigating from observables holds where the
+//! calibration is wrong. On the detour world, the observables pipeline (no calibrated focal
+//! length, principal point or baseline in any depth) keeps 0 collisions and its success rate
+//! with a 0.5° right-camera yaw and with a 5 % focal error, on the seeds below, and places what
+//! it sends to the map near something real. The depth pipelines' figures under the same errors
+//! are the study's, docs/CALIBRATION.md (`scripts/calibration-study.sh`), as they come out.
+
+mod common;
+
+use agv::perception::ObstacleSources;
+use agv::run::{RunOptions, run};
+
+const SEEDS: [u64; 3] = [0, 1, 2];
+
+/// A calibration error, by what it does to the robot as it truly is.
+type Condition = (&'static str, fn(&mut agv::robot::Robot));
+
+#[test]
+fn observables_hold_under_the_calibration_errors_they_are_claimed_robust_to() {
+    let world = common::world("pallet_in_aisle");
+    let base = common::robot();
+    let conditions: [Condition; 3] = [
+        ("none", |_| {}),
+        ("right-camera yaw 0.5 deg", |r| {
+            r.truth.camera_model.right_rotation_error[2] = 0.5f64.to_radians();
+        }),
+        ("focal error 5 %", |r| {
+            r.truth.camera_model.focal_error = 0.05
+        }),
+    ];
+    let mut passes = Vec::new();
+    for (what, apply) in conditions {
+        {
+            let sources = "observables";
+            let mut robot = base.clone();
+            apply(&mut robot);
+            let mut n = 0;
+            for seed in SEEDS {
+                let opts = RunOptions {
+                    seed,
+                    obstacle_sources: ObstacleSources::by_name(sources),
+                    ..Default::default()
+                };
+                let r = run(&world, &robot, &opts).expect("the run completes");
+                let p = &r.placement;
+                println!(
+                    "{what:<26} {sources:<12} seed {seed}: {} ({} collision(s), least clearance {:.3} m, placement p50 {:.3} m p90 {:.3} m of {} points)",
+                    if r.verdict.pass { "PASS" } else { "FAIL" },
+                    r.metrics.collisions.len(),
+                    r.metrics.min_clearance,
+                    p.p50.unwrap_or(f64::NAN),
+                    p.p90.unwrap_or(f64::NAN),
+                    p.points
+                );
+                {
+                    assert!(
+                        r.metrics.collisions.is_empty(),
+                        "{what}, seed {seed}: the observables pipeline collided: {:?}",
+                        r.verdict.failures
+                    );
+                    // It placed what it sent where something is.
+                    assert!(
+                        p.p50.is_some_and(|x| x < 0.1),
+                        "{what}, seed {seed}: median placement error {:?} m",
+                        p.p50
+                    );
+                    n += usize::from(r.verdict.pass);
+                }
+            }
+            passes.push((what, n));
+        }
+    }
+    let baseline = passes[0].1;
+    for (what, n) in &passes[1..] {
+        assert!(
+            *n >= baseline,
+            "{what}: the observables pipeline passed {n} of {} seeds, without the error {baseline}",
+            SEEDS.len()
+        );
+    }
+}
