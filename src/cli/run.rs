@@ -201,7 +201,7 @@ fn print_report(r: &RunReport) {
         (r.placement.p50, r.placement.p90, r.placement.far_share)
     {
         println!(
-            "placement  {} obstacle points sent to the map; truth: distance to the nearest true surface median {:.3} m, 90th percentile {:.3} m, {:.1} % farther than {} m",
+            "placement  {} obstacle points sent to the map; truth: from each along the ray from the true camera to the first true surface median {:.3} m, 90th percentile {:.3} m; {:.1} % farther than {} m from any surface",
             r.placement.points,
             p50,
             p90,

@@ -357,6 +357,8 @@ struct Loop<'a, 's> {
     tally: VisionTally,
     safety: safety::MonitorTruth,
     placement: placement::PlacementScore,
+    /// The true left-camera positions of the last captures, by physics step.
+    capture_cams: std::collections::VecDeque<(u64, nalgebra::Vector3<f64>)>,
     detection: movers::DetectionScore,
     nav: NavSummary,
     trajectory: Vec<TrajectoryRow>,
@@ -481,6 +483,7 @@ impl<'a, 's> Loop<'a, 's> {
             tally: VisionTally::new(&robot),
             safety: safety::MonitorTruth::new(robot.safety.clone(), robot.footprint()),
             placement: placement::PlacementScore::default(),
+            capture_cams: std::collections::VecDeque::new(),
             nav: NavSummary::default(),
             detection: movers::DetectionScore::default(),
             trajectory: Vec::new(),
@@ -570,6 +573,14 @@ impl<'a, 's> Loop<'a, 's> {
             return Ok(());
         };
         let capture = cam.capture(&self.sim, keep)?;
+        // Where the left camera truly was, for scoring where its frame's points were placed.
+        if self.capture_cams.len() == 8 {
+            self.capture_cams.pop_front();
+        }
+        self.capture_cams.push_back((
+            capture.images.step,
+            capture.left_from_world.inverse().translation.vector,
+        ));
         if let Some(r) = self.recorder.as_mut() {
             r.stereo(&capture);
         }
@@ -627,13 +638,24 @@ impl<'a, 's> Loop<'a, 's> {
         self.nav
             .events
             .extend(report.events.iter().map(|e| (self.obs.time, e.clone())));
-        if let Some(v) = &report.vision {
+        if let Some(v) = &report.vision
+            && let Some(&(_, eye)) = self.capture_cams.iter().find(|c| c.0 == v.step)
+        {
             let o = &self.robot.perception.obstacles;
             let cam = v.world_from_left.translation.vector;
             for p in &v.placed {
                 let range = (p[0] - cam.x).hypot(p[1] - cam.y);
                 if p[2] >= o.min_height && p[2] <= o.max_height && range <= o.max_range {
-                    self.placement.add(self.sim.surface_distance(*p));
+                    // Along the ray from where the camera truly was through the point: how far
+                    // the first true surface is from where the point was put.
+                    let q = nalgebra::Vector3::new(p[0], p[1], p[2]);
+                    let r = (q - eye).norm();
+                    let along = self
+                        .sim
+                        .ray_hit(eye, eye + (q - eye) * ((2.0 * r + 1.0) / r.max(1e-9)))
+                        .map(|hit| (hit - r).abs());
+                    let nearest = self.sim.surface_distance(*p);
+                    self.placement.add(along.unwrap_or(nearest), nearest);
                 }
             }
         }

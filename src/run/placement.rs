@@ -1,14 +1,19 @@
 //! Where perception placed what it took for obstacles, scored on truth: for every point a frame
-//! sent to the obstacle layer between the layer's heights and within its range, the distance
-//! to the nearest true surface of any thing in the world (the floor excluded). Evaluation only.
+//! sent to the obstacle layer between the layer's heights and within its range, how far the
+//! first true surface along the ray from where the camera truly was through the point lies from
+//! the point (a depth error; the nearest surface where the ray meets nothing), and the distance
+//! to the nearest true surface of any thing in the world (the floor excluded; an obstacle put
+//! where nothing is). Evaluation only.
 
 /// The placement errors of a run.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PlacementScore {
     errors: Vec<f32>,
+    far: u64,
     /// Points scored.
     pub points: u64,
-    /// Median distance to the nearest true surface, metres (None: no point).
+    /// Median distance along the ray from the point to the first true surface, metres (None:
+    /// no point).
     pub p50: Option<f64>,
     /// 90th percentile, metres.
     pub p90: Option<f64>,
@@ -21,9 +26,11 @@ pub struct PlacementScore {
 pub const FAR: f64 = 0.3;
 
 impl PlacementScore {
-    /// Add one point's distance to the nearest true surface.
-    pub(super) fn add(&mut self, distance: f64) {
-        self.errors.push(distance as f32);
+    /// Add one point: its distance along the ray to the first true surface, and to the nearest
+    /// one.
+    pub(super) fn add(&mut self, along: f64, nearest: f64) {
+        self.errors.push(along as f32);
+        self.far += u64::from(nearest > FAR);
         self.points += 1;
     }
 
@@ -37,8 +44,7 @@ impl PlacementScore {
         let at = |q: f64| self.errors[((q * (n - 1) as f64).round() as usize).min(n - 1)] as f64;
         self.p50 = Some(at(0.5));
         self.p90 = Some(at(0.9));
-        self.far_share =
-            Some(self.errors.iter().filter(|&&e| e as f64 > FAR).count() as f64 / n as f64);
+        self.far_share = Some(self.far as f64 / n as f64);
         self.errors = Vec::new();
         self
     }
@@ -52,7 +58,8 @@ mod tests {
     fn percentiles_and_far_share() {
         let mut s = PlacementScore::default();
         for i in 0..=100 {
-            s.add(i as f64 * 0.01 + 0.005);
+            let e = i as f64 * 0.01 + 0.005;
+            s.add(e, e);
         }
         let s = s.finish();
         assert_eq!(s.points, 101);
