@@ -216,7 +216,7 @@ const WORLD_CASES: &[WorldCase] = &[
         &[
             "perception.obstacle_sources",
             "lidar",
-            "stereo, droid, both",
+            "stereo, droid, observables, both",
         ],
         Some(24),
     ),
@@ -417,7 +417,7 @@ fn malformed_robots_give_located_errors() {
             &[
                 "perception.obstacle_sources",
                 "sonar",
-                "stereo, droid, both",
+                "stereo, droid, observables, both",
             ],
         ),
     ];
