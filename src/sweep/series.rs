@@ -106,7 +106,7 @@ pub fn series(m: &Merged, key: &str) -> Result<SeriesReport, String> {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "Runs by `{key}` ({} results). Each table holds the runs that vary its key alone (the other keys at the files' own values); passed with Wilson's 95 % interval; least clearance over the runs; placement: the median over the runs of each run's median and 90th percentile distance from an obstacle point sent to the map to the nearest true surface.\n",
+        "Runs by `{key}` ({} results). Each table holds the runs that vary its key alone (the other keys at the files' own values); passed with Wilson's 95 % interval; least clearance over the runs; placement: the median over the runs of each run's median and 90th percentile distance, along the ray from where the camera truly was, between each obstacle point sent to the map and the first true surface.\n",
         m.results.len()
     );
     for (k, values) in m.grid.iter().filter(|(k, _)| k != key) {

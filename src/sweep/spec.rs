@@ -645,6 +645,21 @@ seeds = 1
     }
 
     #[test]
+    fn the_calibration_study_plans_its_runs() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        // 6 kinds x 2 non-zero levels + all at once + the baseline = 14 conditions, x 4
+        // pipelines, x 2 reflex settings in the whole study, x 5 seeds, x its worlds.
+        for (file, runs) in [
+            ("calibration.toml", 14 * 4 * 2 * 5 * 3),
+            ("calibration_pilot.toml", 14 * 4 * 5),
+        ] {
+            let s = SweepSpec::load(&root.join("deploy/sweeps").join(file)).unwrap();
+            let p = plan(s, crate::robot::Robot::default_path()).unwrap();
+            assert_eq!(p.runs.len(), runs, "{file}");
+        }
+    }
+
+    #[test]
     fn the_shipped_cluster_spec_plans_every_world() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
         let s = SweepSpec::load(&root.join("deploy/sweeps/every_world.toml")).unwrap();
