@@ -98,20 +98,7 @@ impl DroidArgs {
         for (i, f) in index.frames.iter().enumerate() {
             let left_path = self.dir.join(&f.left);
             let cam = f.estimated_pose();
-            let left = image::open(&left_path)
-                .map_err(|e| format!("{}: cannot read the image: {e}", left_path.display()))?
-                .to_luma8();
-            if (left.width() as usize, left.height() as usize) != (width, height) {
-                return Err(format!(
-                    "{}: is {}x{}, but the camera in {} is {}x{}",
-                    left_path.display(),
-                    left.width(),
-                    left.height(),
-                    index_path.display(),
-                    k.width,
-                    k.height
-                ));
-            }
+            let left = super::read_frame_image(&self.dir, &f.left, (width, height), &index_path)?;
             let frame = if self.stereo {
                 let right_path = self.dir.join(f.right.as_deref().ok_or_else(|| {
                     format!("{}: frames[{i}]: `right` is missing", index_path.display())

@@ -107,6 +107,32 @@ fn load_pair(
     Ok([a, b])
 }
 
+/// A gray image of a frames folder (`name` inside `dir`), which must be the size of the camera in
+/// its `index` file.
+fn read_frame_image(
+    dir: &Path,
+    name: &str,
+    size: (usize, usize),
+    index: &Path,
+) -> Result<image::GrayImage, String> {
+    let p = dir.join(name);
+    let img = image::open(&p)
+        .map_err(|e| format!("{}: cannot read the image: {e}", p.display()))?
+        .to_luma8();
+    if (img.width() as usize, img.height() as usize) != size {
+        return Err(format!(
+            "{}: is {}x{}, but the camera in {} is {}x{}",
+            p.display(),
+            img.width(),
+            img.height(),
+            index.display(),
+            size.0,
+            size.1
+        ));
+    }
+    Ok(img)
+}
+
 /// A drawing over a gray image, for the `--draw` of `agv corners`, `agv flow` and `agv ttc`: the
 /// image in colour, dimmed by a factor, with pixels put at subpixel positions (rounded; those
 /// outside ignored).

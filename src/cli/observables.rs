@@ -111,24 +111,8 @@ impl ObservablesArgs {
         let mut last: Option<ObservablesFrame> = None;
         let mut ms = 0.0;
         for (i, f) in index.frames.iter().enumerate() {
-            let read = |name: &str| -> Result<image::GrayImage, String> {
-                let p = self.dir.join(name);
-                let img = image::open(&p)
-                    .map_err(|e| format!("{}: cannot read the image: {e}", p.display()))?
-                    .to_luma8();
-                if (img.width() as usize, img.height() as usize) != (width, height) {
-                    return Err(format!(
-                        "{}: is {}x{}, but the camera in {} is {}x{}",
-                        p.display(),
-                        img.width(),
-                        img.height(),
-                        index_path.display(),
-                        width,
-                        height
-                    ));
-                }
-                Ok(img)
-            };
+            let read =
+                |name: &str| super::read_frame_image(&self.dir, name, (width, height), &index_path);
             let left = read(&f.left)?;
             let right = read(f.right.as_deref().ok_or_else(|| {
                 format!(
