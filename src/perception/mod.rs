@@ -8,7 +8,8 @@
 //! or the wave–diffusion scheme; `agv flow`), and DROID (`droid`: a Kalman filter per tracked
 //! corner in anchored inverse depth, the Delaunay surface of the points and the drivable region;
 //! `agv droid`), time to contact (`ttc`, seed §7), what moves (`motion`), and obstacles from
-//! observables without calibration in any depth (`observables`, seed §7).
+//! observables without calibration in any depth (`observables`, seed §7), and the pair's
+//! rectification calibrated on-line from vertical disparity (`rectification`).
 
 pub mod corners;
 pub mod droid;
@@ -17,6 +18,7 @@ pub mod flow;
 pub mod image;
 pub mod motion;
 pub mod observables;
+pub mod rectification;
 pub mod simd;
 pub mod stereo;
 pub mod ttc;

@@ -222,11 +222,11 @@ impl FloorPlane {
 /// Inliers a point below a floor hypothesis costs it (see [`fit_floor`]).
 const BELOW_COST: i64 = 3;
 
-/// A small deterministic generator for the RANSAC samples (xorshift64*).
-struct Draw(u64);
+/// A small deterministic generator for the RANSAC samples (xorshift64*); the state must not be 0.
+pub(crate) struct Draw(pub(crate) u64);
 
 impl Draw {
-    fn below(&mut self, n: usize) -> usize {
+    pub(crate) fn below(&mut self, n: usize) -> usize {
         self.0 ^= self.0 >> 12;
         self.0 ^= self.0 << 25;
         self.0 ^= self.0 >> 27;

@@ -21,6 +21,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::corners::{Corner, CornerDetector};
 use super::image::{ImageError, ImageF32};
+use super::rectification::{RectificationEstimate, SelfCalibration};
 
 #[derive(Debug, Clone, PartialEq)]
 /// Parameters of the sparse stereo matcher: window, epipolar band, disparity range and the
@@ -260,7 +261,44 @@ impl StereoMatcher {
         left_corners: &[Corner],
         right_corners: &[Corner],
     ) -> Vec<StereoMatch> {
+        let band = self.params.epipolar_tolerance;
+        self.match_corners_warped(left, right, left_corners, right_corners, |p| p, band)
+    }
+
+    /// Both steps on a pair that `warp` rectifies: `warp` maps a point of the right image to
+    /// where it lies in the rectified right image (the self-calibration's correction,
+    /// `crate::perception::rectification`), and the band is `band` pixels either side of the left
+    /// corner's row there. The windows are correlated in the images as they are; the band, the
+    /// disparities and the matches' right positions are the rectified ones.
+    pub fn match_pair_warped(
+        &mut self,
+        left: &ImageF32,
+        right: &ImageF32,
+        left_corners: &[Corner],
+        right_corners: &[Corner],
+        warp: impl Fn([f32; 2]) -> [f32; 2],
+        band: f32,
+    ) -> Vec<StereoMatch> {
+        let mut m = self.match_corners_warped(left, right, left_corners, right_corners, warp, band);
+        if self.params.verify {
+            verify_dgl(&self.params, &mut m);
+        }
+        self.stats.accepted = m.len();
+        m
+    }
+
+    /// Step 1 through `warp` with a band of `band` pixels (see [`Self::match_pair_warped`]).
+    pub fn match_corners_warped(
+        &mut self,
+        left: &ImageF32,
+        right: &ImageF32,
+        left_corners: &[Corner],
+        right_corners: &[Corner],
+        warp: impl Fn([f32; 2]) -> [f32; 2],
+        band: f32,
+    ) -> Vec<StereoMatch> {
         let p = &self.params;
+        let right_at: Vec<[f32; 2]> = right_corners.iter().map(|c| warp([c.x, c.y])).collect();
         let h = p.half_window;
         let n = (2 * h + 1) * (2 * h + 1);
         self.stats = StereoStats {
@@ -291,17 +329,9 @@ impl StereoMatcher {
         // Right corners by row, so each left corner scans only its epipolar band.
         self.right_order.clear();
         self.right_order.extend(0..right_corners.len());
-        self.right_order.sort_by(|&a, &b| {
-            right_corners[a]
-                .y
-                .total_cmp(&right_corners[b].y)
-                .then(a.cmp(&b))
-        });
-        let ry: Vec<f32> = self
-            .right_order
-            .iter()
-            .map(|&j| right_corners[j].y)
-            .collect();
+        self.right_order
+            .sort_by(|&a, &b| right_at[a][1].total_cmp(&right_at[b][1]).then(a.cmp(&b)));
+        let ry: Vec<f32> = self.right_order.iter().map(|&j| right_at[j][1]).collect();
         let keep = p.candidates.max(1);
         let mut scored: Vec<Vec<(f32, usize)>> = vec![Vec::new(); left_corners.len()];
         let mut best_r = vec![(f32::NEG_INFINITY, usize::MAX); left_corners.len()];
@@ -312,13 +342,13 @@ impl StereoMatcher {
                 continue;
             }
             let lp = &self.left_patches[i * n..(i + 1) * n];
-            let lo = ry.partition_point(|&y| y < lc.y - p.epipolar_tolerance);
+            let lo = ry.partition_point(|&y| y < lc.y - band);
             for &j in &self.right_order[lo..] {
-                let rc = &right_corners[j];
-                if rc.y > lc.y + p.epipolar_tolerance {
+                let rc = right_at[j];
+                if rc[1] > lc.y + band {
                     break;
                 }
-                let d = lc.x - rc.x;
+                let d = lc.x - rc[0];
                 if !self.right_ok[j] || d < p.min_disparity || d > p.max_disparity {
                     continue;
                 }
@@ -342,7 +372,7 @@ impl StereoMatcher {
                 c.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
                 c.truncate(keep);
             }
-            choose_by_support(p, left_corners, right_corners, &scored)
+            choose_by_support(p, left_corners, &right_at, &scored)
         } else {
             best_r
                 .iter()
@@ -366,10 +396,12 @@ impl StereoMatcher {
                 (Some(a), Some(c)) => parabola_peak(a, s, c),
                 _ => 0.0,
             };
-            let x_right = xr + offset;
+            // The window's centre, moved by the subpixel offset, in the rectified image.
+            let at = warp([xr + offset, rc.y]);
+            let x_right = at[0];
             out.push(StereoMatch {
                 left: [lc.x, lc.y],
-                right: [x_right + (lc.x - xl), rc.y],
+                right: [x_right + (lc.x - xl), at[1]],
                 disparity: xl - x_right,
                 ncc: s,
                 support: 0,
@@ -390,7 +422,7 @@ impl StereoMatcher {
 fn choose_by_support(
     p: &StereoParams,
     left: &[Corner],
-    right: &[Corner],
+    right: &[[f32; 2]],
     scored: &[Vec<(f32, usize)>],
 ) -> Vec<(usize, usize, f32)> {
     let r2 = p.support_radius * p.support_radius;
@@ -409,14 +441,14 @@ fn choose_by_support(
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         near.truncate(p.max_neighbours);
         for &(s, j) in &scored[i] {
-            let d = left[i].x - right[j].x;
-            let c = [0.5 * (left[i].x + right[j].x), left[i].y];
+            let d = left[i].x - right[j][0];
+            let c = [0.5 * (left[i].x + right[j][0]), left[i].y];
             let support = near
                 .iter()
                 .filter(|&&(_, k)| {
                     scored[k].iter().any(|&(_, jk)| {
-                        let dk = left[k].x - right[jk].x;
-                        let ck = [0.5 * (left[k].x + right[jk].x), left[k].y];
+                        let dk = left[k].x - right[jk][0];
+                        let ck = [0.5 * (left[k].x + right[jk][0]), left[k].y];
                         let sep = (c[0] - ck[0]).hypot(c[1] - ck[1]).max(1e-3);
                         (d - dk).abs() / sep <= p.dgl_limit
                     })
@@ -579,6 +611,12 @@ pub struct StereoFrame {
     pub points: Vec<StereoPoint>,
     /// Counts of the matching run.
     pub stats: StereoStats,
+    /// The rectification's self-calibration after this frame (None when it is off).
+    pub rectification: Option<RectificationEstimate>,
+    /// This frame was matched through another correction than the last one: its disparities
+    /// and the last frame's are not comparable (whatever follows disparities over frames must
+    /// start again).
+    pub rectification_changed: bool,
 }
 
 /// Corners -> stereo matches -> 3-D points, for a rectified pair, with its buffers.
@@ -593,6 +631,11 @@ pub struct SparseStereo {
     pub sigma_px: f64,
     /// 1-sigma disparity uncertainty for the covariance, pixels.
     pub sigma_d: f64,
+    /// The rectification's on-line self-calibration, when on: the right corners go through its
+    /// correction before matching, and each frame's matches refine it.
+    pub self_calibration: Option<SelfCalibration>,
+    /// The correction the last frame was matched through.
+    last_applied: Option<[f64; 3]>,
     left: ImageF32,
     right: ImageF32,
 }
@@ -610,6 +653,8 @@ impl SparseStereo {
             geometry,
             sigma_px: 0.5,
             sigma_d: 0.3,
+            self_calibration: None,
+            last_applied: None,
             left: ImageF32::new(1, 1),
             right: ImageF32::new(1, 1),
         }
@@ -652,9 +697,30 @@ impl SparseStereo {
         self.right.fill_from_u8(width, height, right)?;
         let left_corners = self.detector.detect(&self.left);
         let right_corners = self.detector.detect(&self.right);
-        let found = self
-            .matcher
-            .match_pair(&self.left, &self.right, &left_corners, &right_corners);
+        let applied = self.self_calibration.as_ref().map(|c| c.applied());
+        let rectification_changed =
+            applied.is_some() && self.last_applied.is_some_and(|l| Some(l) != applied);
+        self.last_applied = applied;
+        let found = match &self.self_calibration {
+            None => self
+                .matcher
+                .match_pair(&self.left, &self.right, &left_corners, &right_corners),
+            Some(cal) => {
+                let band = self.matcher.params.epipolar_tolerance + cal.band_px();
+                self.matcher.match_pair_warped(
+                    &self.left,
+                    &self.right,
+                    &left_corners,
+                    &right_corners,
+                    |p| cal.correct(p),
+                    band,
+                )
+            }
+        };
+        let rectification = self.self_calibration.as_mut().map(|cal| {
+            cal.update(&found);
+            cal.estimate()
+        });
         let mut matches = Vec::with_capacity(found.len());
         let mut points = Vec::with_capacity(found.len());
         for m in found {
@@ -669,6 +735,8 @@ impl SparseStereo {
             matches,
             points,
             stats: self.matcher.stats,
+            rectification,
+            rectification_changed,
         })
     }
 }

@@ -200,6 +200,8 @@ pub struct Perception {
     /// The observables pipeline's settings (`[observables]`); its camera height and lowest
     /// obstacle come from the mount and the obstacle layer.
     pub observables: crate::perception::observables::ObservablesParams,
+    /// The rectification's on-line self-calibration (`[rectification]`); None when off.
+    pub self_calibration: Option<crate::perception::rectification::RectificationParams>,
 }
 
 impl RobotModel {
@@ -562,6 +564,7 @@ fn build(
     let reflex = ctx.reflex(f)?;
     let mut perception = perception;
     perception.observables = ctx.observables(f, &cameras, &perception)?;
+    perception.self_calibration = ctx.rectification(f)?;
     let safety = ctx.safety(f)?;
     let recovery = ctx.recovery(f)?;
     let truth = ctx.truth(
@@ -995,6 +998,7 @@ impl Ctx<'_> {
                 ..Default::default()
             },
             observables: Default::default(),
+            self_calibration: None,
         })
     }
 
@@ -1017,6 +1021,46 @@ impl Ctx<'_> {
             ],
         )?;
         Ok(r.clone())
+    }
+
+    /// `[rectification]` (optional): the self-calibration's settings in range; None when it is
+    /// off.
+    fn rectification(
+        &self,
+        f: &spec::RobotFile,
+    ) -> Result<Option<crate::perception::rectification::RectificationParams>, FileError> {
+        let Some(span) = &f.rectification else {
+            return Ok(None);
+        };
+        let r = span.get_ref();
+        self.in_ranges(
+            span,
+            &[
+                ("rectification.search_px", r.search_px, 0.0, 100.0),
+                ("rectification.inlier_px", r.inlier_px, 0.05, 20.0),
+                ("rectification.sigma_px", r.sigma_px, 0.01, 10.0),
+                (
+                    "rectification.memory_frames",
+                    r.memory_frames,
+                    1.0,
+                    100000.0,
+                ),
+                ("rectification.prior_deg", r.prior_deg, 0.01, 10.0),
+            ],
+        )?;
+        if !r.self_calibrate {
+            return Ok(None);
+        }
+        Ok(Some(
+            crate::perception::rectification::RectificationParams {
+                search_px: r.search_px as f32,
+                inlier_px: r.inlier_px,
+                sigma_px: r.sigma_px,
+                memory_frames: r.memory_frames,
+                prior_deg: r.prior_deg,
+                ..Default::default()
+            },
+        ))
     }
 
     /// `[observables]` (optional): the observables pipeline's settings in range; its camera

@@ -33,6 +33,9 @@ pub struct RobotFile {
     /// Optional: the observables pipeline's settings (defaults in `ObservablesSpec::default`;
     /// every key optional).
     pub observables: Option<Spanned<ObservablesSpec>>,
+    /// Optional: the on-line self-calibration of the stereo rectification (defaults in
+    /// `RectificationSpec::default`: off).
+    pub rectification: Option<Spanned<RectificationSpec>>,
     /// Optional: the collision monitor's zones (defaults in `MonitorParams::default`).
     pub safety: Option<Spanned<crate::nav::monitor::MonitorParams>>,
     /// Optional: how the navigator waits and recovers when blocked (defaults in
@@ -222,6 +225,39 @@ pub struct CameraModelSpec {
     /// True minus calibrated principal point of both cameras (x, y), pixels.
     #[serde(default)]
     pub principal_point_error_px: [f64; 2],
+}
+
+/// `[rectification]`: the on-line self-calibration of the stereo pair's rectification from the
+/// matches' vertical disparity (`crate::perception::rectification`); every key optional.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RectificationSpec {
+    /// Estimate the right camera's rotation and correct the rectification in the loop.
+    pub self_calibrate: bool,
+    /// Widest extra epipolar band searched while the estimate is young, pixels.
+    pub search_px: f64,
+    /// A match agrees with a rotation within this many pixels of vertical disparity.
+    pub inlier_px: f64,
+    /// 1-sigma noise of a match's vertical disparity, pixels.
+    pub sigma_px: f64,
+    /// Frames the estimate remembers.
+    pub memory_frames: f64,
+    /// 1-sigma prior of each angle about the calibration, degrees.
+    pub prior_deg: f64,
+}
+
+impl Default for RectificationSpec {
+    fn default() -> RectificationSpec {
+        let p = crate::perception::rectification::RectificationParams::default();
+        RectificationSpec {
+            self_calibrate: false,
+            search_px: p.search_px as f64,
+            inlier_px: p.inlier_px,
+            sigma_px: p.sigma_px,
+            memory_frames: p.memory_frames,
+            prior_deg: p.prior_deg,
+        }
+    }
 }
 
 /// `[observables]`: the settings of the observables obstacle source

@@ -18,6 +18,7 @@ use crate::perception::motion::{
     MotionParams, ObjectTrack, ObjectTracker, Segmentation, TrackerParams, segment,
 };
 use crate::perception::observables::{Observables, ObservablesFrame, Rays};
+use crate::perception::rectification::SelfCalibration;
 use crate::perception::stereo::{Rectified, SparseStereo, StereoFrame, StereoPoint};
 use crate::perception::ttc::{Focal, TimeToContact, TtcFrame, TtcParams};
 use crate::robot::RobotModel;
@@ -214,7 +215,26 @@ impl Vision {
             observables,
             surface_params: SurfaceParams::default(),
             sources: p.sources,
-            stereo: SparseStereo::new(detector, p.stereo.clone(), rect),
+            stereo: {
+                let mut s = SparseStereo::new(detector, p.stereo.clone(), rect);
+                s.self_calibration = p.self_calibration.clone().map(|params| {
+                    SelfCalibration::new(
+                        params,
+                        k.fx,
+                        k.fy,
+                        k.cx,
+                        k.cy,
+                        k.width as usize,
+                        k.height as usize,
+                    )
+                    .unwrap_or_else(|e| {
+                        unreachable!(
+                            "the rectification parameters from a validated robot are valid: {e}"
+                        )
+                    })
+                });
+                s
+            },
             robot_from_left: robot.cameras.robot_from_left,
             frames: 0,
             motion: MotionParams::default(),
@@ -387,6 +407,11 @@ impl Vision {
         // frames comes from it); a lost pose breaks the tracks.
         let observables = match self.observables.as_mut() {
             Some(o) if localised => {
+                // A new rectification moves every disparity: the tracks' earlier ones are of
+                // another pair.
+                if frame.rectification_changed {
+                    o.break_tracks();
+                }
                 let corners: Vec<[f32; 2]> =
                     frame.left_corners.iter().map(|c| [c.x, c.y]).collect();
                 let f = o.step(

@@ -71,6 +71,7 @@ pub const ROBOT_SECTIONS: &[&str] = &[
     "perception",
     "reflex",
     "observables",
+    "rectification",
     "safety",
     "recovery",
 ];
