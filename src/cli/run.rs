@@ -209,6 +209,28 @@ fn print_report(r: &RunReport) {
             agv::run::placement::FAR
         );
     }
+    let cal = &r.calibration;
+    if let Some(last) = &cal.last {
+        let show = |a: [f64; 3]| format!("{:+.3}/{:+.3}/{:+.3}", a[0], a[1], a[2]);
+        let settled = match &cal.settled {
+            Some(e) => format!(
+                "at {:.0} s {} deg (residual {}), ",
+                agv::run::selfcal::SETTLE_S,
+                show(e.roll_pitch_yaw_deg()),
+                show(cal.residual_deg(e))
+            ),
+            None => String::new(),
+        };
+        println!(
+            "selfcal    right camera roll/pitch/yaw, truth {} deg; estimate {}at the end {} deg (residual {}, 1 sigma {}) from {} frames",
+            show(cal.truth_deg),
+            settled,
+            show(last.roll_pitch_yaw_deg()),
+            show(cal.residual_deg(last)),
+            show(last.sigma_deg()),
+            last.frames
+        );
+    }
     let ms = &r.monitor;
     if ms.acted_ticks > 0 || ms.in_zone_ticks > 0 || !ms.times_to_stop.is_empty() {
         let hz = r.vision.control_hz.max(1.0);

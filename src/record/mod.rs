@@ -532,6 +532,20 @@ impl Recorder {
         for x in res {
             self.note(x);
         }
+        // The rectification's self-calibration: roll, pitch and yaw of the right camera as the
+        // stack estimates them, and the band it matches in.
+        if let Some(e) = &f.rectification {
+            let [r, p, y] = e.roll_pitch_yaw_deg();
+            for (name, v) in [
+                ("roll_deg", r),
+                ("pitch_deg", p),
+                ("yaw_deg", y),
+                ("band_px", e.band_px as f64),
+            ] {
+                let x = rec.log(format!("metrics/rectification/{name}"), &Scalars::single(v));
+                self.note(x);
+            }
+        }
         if let Some(fl) = &v.flow {
             self.flow(fl);
         }

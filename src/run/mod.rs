@@ -8,6 +8,7 @@ pub mod placement;
 pub mod reach;
 pub mod safety;
 pub mod scenarios;
+pub mod selfcal;
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -127,6 +128,8 @@ pub struct RunReport {
     pub monitor: safety::MonitorScore,
     /// Where perception placed its obstacle points, against the true surfaces.
     pub placement: placement::PlacementScore,
+    /// The rectification's self-calibration against the true rig.
+    pub calibration: selfcal::CalibrationScore,
     /// The stack's moving objects scored against the movers' truth.
     pub detection: movers::DetectionScore,
     /// What the navigator and the localiser did about trouble over the run (their own word).
@@ -357,6 +360,7 @@ struct Loop<'a, 's> {
     tally: VisionTally,
     safety: safety::MonitorTruth,
     placement: placement::PlacementScore,
+    calibration: selfcal::CalibrationScore,
     /// The true left-camera positions of the last captures, by physics step.
     capture_cams: std::collections::VecDeque<(u64, nalgebra::Vector3<f64>)>,
     detection: movers::DetectionScore,
@@ -483,6 +487,9 @@ impl<'a, 's> Loop<'a, 's> {
             tally: VisionTally::new(&robot),
             safety: safety::MonitorTruth::new(robot.safety.clone(), robot.footprint()),
             placement: placement::PlacementScore::default(),
+            calibration: selfcal::CalibrationScore::new(
+                robot.truth.camera_model.right_rotation_error,
+            ),
             capture_cams: std::collections::VecDeque::new(),
             nav: NavSummary::default(),
             detection: movers::DetectionScore::default(),
@@ -658,6 +665,13 @@ impl<'a, 's> Loop<'a, 's> {
                     self.placement.add(along.unwrap_or(nearest), nearest);
                 }
             }
+        }
+        if let Some(e) = report
+            .vision
+            .as_ref()
+            .and_then(|v| v.frame.rectification.as_ref())
+        {
+            self.calibration.frame(self.obs.time, e);
         }
         if let Some(v) = &report.vision
             && let Some(seg) = &v.motion
@@ -889,6 +903,7 @@ impl<'a, 's> Loop<'a, 's> {
             vision: self.tally.finish(self.obstacle_cells),
             monitor: self.safety.score,
             placement: self.placement.finish(),
+            calibration: self.calibration,
             detection: self.detection,
             nav: self.nav,
             world: self.world.name.clone(),

@@ -99,6 +99,14 @@ pub struct Figures {
     /// Share of them farther than 0.3 m from any true surface.
     #[serde(default)]
     pub placement_far_share: Option<f64>,
+    /// The rectification's self-calibration 20 s into the run (at its end if shorter): the
+    /// largest of its roll, pitch and yaw errors against the true rig, degrees (None: off).
+    #[serde(default)]
+    pub selfcal_residual_deg: Option<f64>,
+    /// Its yaw error alone then (estimate minus truth), degrees: the angle that moves every
+    /// disparity.
+    #[serde(default)]
+    pub selfcal_yaw_residual_deg: Option<f64>,
 }
 
 /// Wall-clock figures of a run.
@@ -208,6 +216,11 @@ impl RunResult {
             placement_p50_m: rep.placement.p50,
             placement_p90_m: rep.placement.p90,
             placement_far_share: rep.placement.far_share,
+            selfcal_residual_deg: rep.calibration.scored_residual_deg(),
+            selfcal_yaw_residual_deg: rep
+                .calibration
+                .scored()
+                .map(|e| rep.calibration.residual_deg(e)[2]),
         });
         r.timing = Timing {
             wall_s: m.wall_time,
