@@ -138,6 +138,47 @@ fn bench(c: &mut Criterion) {
     c.bench_function("stereo_match_500_corners", |b| {
         b.iter(|| matcher.match_pair(&left, &right, &lc, &rc))
     });
+    // The same through the self-calibration's correction as estimated from this pair, with its
+    // wider band after a frame, and the estimator's update on the accepted matches.
+    let (k, w, h) = (
+        (554.0, 554.0, 319.5, 239.5),
+        left.width as usize,
+        left.height as usize,
+    );
+    let mut cal = agv::perception::rectification::SelfCalibration::new(
+        Default::default(),
+        k.0,
+        k.1,
+        k.2,
+        k.3,
+        w,
+        h,
+    )
+    .expect("valid");
+    let found = matcher.match_pair(&left, &right, &lc, &rc);
+    cal.update(&found);
+    let band = matcher.params.epipolar_tolerance + cal.band_px();
+    c.bench_function("stereo_match_500_corners_self_calibrated", |b| {
+        b.iter(|| {
+            let m = matcher.match_pair_warped(&left, &right, &lc, &rc, |p| cal.correct(p), band);
+            m.len()
+        })
+    });
+    c.bench_function("self_calibration_update_500_corners", |b| {
+        b.iter(|| {
+            let mut c2 = agv::perception::rectification::SelfCalibration::new(
+                Default::default(),
+                k.0,
+                k.1,
+                k.2,
+                k.3,
+                w,
+                h,
+            )
+            .expect("valid");
+            c2.update(&found)
+        })
+    });
     droid(c, &left, &right);
     ttc(c, &left);
 }

@@ -341,6 +341,17 @@ fn malformed_robots_give_located_errors() {
             &["safety.slowdown_ahead", "at least as far as the stop zone"],
         ),
         (
+            "self-calibration that forgets at once",
+            ("memory_frames = 100.0", "memory_frames = 0.5"),
+            unone,
+            "agv.toml",
+            &[
+                "rectification.memory_frames",
+                "must be in [1, 100000]",
+                "0.5",
+            ],
+        ),
+        (
             "negative staleness",
             ("stale_s = 2.0", "stale_s = -1.0"),
             unone,

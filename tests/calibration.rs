@@ -82,3 +82,57 @@ fn observables_hold_under_the_calibration_errors_they_are_claimed_robust_to() {
         );
     }
 }
+
+/// The rectification's self-calibration in the loop (issue 18 part 3): with the right camera
+/// pitched and rolled enough that the calibrated epipolar band matches nothing true (1° of
+/// pitch is about 10 px of vertical disparity; 0.25° already blinds stereo, docs/CALIBRATION.md),
+/// or yawed by 1° (every disparity 10 px off), stereo alone drives the detour with 0 collisions
+/// once `[rectification] self_calibrate` is on, estimates each angle within 0.05° by the end of
+/// the drive, and places what it maps within 0.05 m of the true surface (the median). The same
+/// pitch without it collides: the test could not pass on a pipeline that ignores the estimate.
+#[test]
+fn self_calibration_restores_stereo_under_right_camera_rotation() {
+    let world = common::world("pallet_in_aisle");
+    let base = common::robot();
+    let cases: [(&str, [f64; 3], u64, bool); 3] = [
+        ("pitch 1 deg, roll 0.5 deg", [0.5, 1.0, 0.0], 3, true),
+        ("yaw 1 deg", [0.0, 0.0, 1.0], 4, true),
+        ("pitch 1 deg, roll 0.5 deg", [0.5, 1.0, 0.0], 3, false),
+    ];
+    for (what, rpy, seed, on) in cases {
+        let mut robot = base.clone();
+        robot.truth.camera_model.right_rotation_error = rpy.map(f64::to_radians);
+        robot.model.perception.self_calibration = on.then(Default::default);
+        let opts = RunOptions {
+            seed,
+            obstacle_sources: ObstacleSources::by_name("stereo"),
+            ..Default::default()
+        };
+        let r = run(&world, &robot, &opts).expect("the run completes");
+        let cal = &r.calibration;
+        let residual = cal.last.map(|e| cal.residual_deg(&e));
+        println!(
+            "{what:<26} self-calibration {on}, seed {seed}: {} ({} collision(s), least clearance {:.3} m, placement p50 {:?} m), residual roll/pitch/yaw {residual:?} deg",
+            if r.verdict.pass { "PASS" } else { "FAIL" },
+            r.metrics.collisions.len(),
+            r.metrics.min_clearance,
+            r.placement.p50,
+        );
+        if on {
+            assert!(
+                r.metrics.collisions.is_empty() && r.verdict.pass,
+                "{what}, seed {seed}: {:?}",
+                r.verdict.failures
+            );
+            let res = residual.expect("the self-calibration reports");
+            assert!(res.iter().all(|e| e.abs() < 0.05), "{what}: {res:?}");
+            assert!(r.placement.p50.is_some_and(|p| p < 0.05), "{what}");
+        } else {
+            assert!(residual.is_none());
+            assert!(
+                !r.metrics.collisions.is_empty(),
+                "{what} without the self-calibration did not collide: the test does not test it"
+            );
+        }
+    }
+}

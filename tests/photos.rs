@@ -8,7 +8,10 @@
 use agv::perception::corners;
 use agv::perception::flow::{EdgeFlow, FlowMethod, FlowParams, FlowSource};
 use agv::perception::image::ImageF32;
+use agv::perception::rectification::{RectificationParams, SelfCalibration};
+use agv::perception::stereo::{Rectified, SparseStereo, StereoParams};
 use agv::perception::ttc::{TimeToContact, TtcParams};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 
 const PHOTOS: [&str; 3] = ["camera", "brick", "coffee"];
 const MARGIN: usize = 40;
@@ -67,6 +70,20 @@ fn render(src: &ImageF32, m: &M2) -> ImageF32 {
     let (w, h) = (src.width, src.height);
     let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
     let mi = inv(m);
+    render_map(src, |px, py| {
+        (
+            mi[0][0] * px + mi[0][1] * py + cx,
+            mi[1][0] * px + mi[1][1] * py + cy,
+        )
+    })
+}
+
+/// The photo seen through any map: `at(px, py)` is the photo's point a frame sample shows, the
+/// sample given about the photo's centre c (frame pixels plus the margin, minus c). Cropped by
+/// the margin.
+fn render_map(src: &ImageF32, at_photo: impl Fn(f64, f64) -> (f64, f64)) -> ImageF32 {
+    let (w, h) = (src.width, src.height);
+    let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
     let mut out = ImageF32::new(w - 2 * MARGIN, h - 2 * MARGIN);
     let at = |x: isize, y: isize| {
         src.get(
@@ -81,10 +98,7 @@ fn render(src: &ImageF32, m: &M2) -> ImageF32 {
                 for sx in 0..4 {
                     let px = (ox + MARGIN) as f64 + (sx as f64 + 0.5) / 4.0 - 0.5 - cx;
                     let py = (oy + MARGIN) as f64 + (sy as f64 + 0.5) / 4.0 - 0.5 - cy;
-                    let (x, y) = (
-                        mi[0][0] * px + mi[0][1] * py + cx,
-                        mi[1][0] * px + mi[1][1] * py + cy,
-                    );
+                    let (x, y) = at_photo(px, py);
                     let (x0, y0) = (x.floor(), y.floor());
                     let mut v = 0.0;
                     for j in -1..=2 {
@@ -246,6 +260,125 @@ fn flow_and_time_to_contact_hold_on_warped_photographs() {
                 if !ok {
                     failures.push(format!("{name} {kind} {px} px"));
                 }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "out of bounds: {failures:?}");
+}
+
+/// The rectification's self-calibration on photographs: the left frame is the photograph, the
+/// right one the photograph as a right camera rotated by a known (roll, pitch, yaw) against its
+/// calibration sees a frontal plane 12 px of disparity away. A pure rotation of a camera maps its
+/// image by the homography K E⁻¹ K⁻¹ whatever the scene, so the truth is exact: a right-frame
+/// pixel q shows the left frame's point π(K E K⁻¹ q) + (12, 0). The estimate, from the
+/// matches' vertical disparity alone (one pair, so one frame's noise), must come within 0.03° of
+/// the roll and the pitch and within 0.1° of the yaw, the weak angle: its term x y is small on
+/// these 432-pixel crops, and an error of the rows that depends on the row (the first-order
+/// model leaves 0.08 px at 1° of pitch) leaks into it where the corners lie more on one side.
+/// The corrected matches must lie on their rows and, the yaw's share aside, at the plane's
+/// disparity.
+#[test]
+fn self_calibration_recovers_the_right_cameras_rotation_on_photographs() {
+    const DISPARITY: f64 = 12.0;
+    const F: f64 = 554.0;
+    // Roll, pitch, yaw about the camera's forward, left and up axes, degrees.
+    let rotations: [[f64; 3]; 3] = [[0.0, 1.0, 0.0], [0.5, -0.3, 0.0], [0.2, 0.4, 0.8]];
+    let mut failures = Vec::new();
+    for name in PHOTOS {
+        let src = photo(name);
+        let (w, h) = (src.width - 2 * MARGIN, src.height - 2 * MARGIN);
+        let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+        let left = render_map(&src, |px, py| {
+            (px + cx + MARGIN as f64, py + cy + MARGIN as f64)
+        });
+        for rpy in rotations {
+            // The optical frame's rotation vector (x right, y down, z forward).
+            let [r, p, y] = rpy.map(f64::to_radians);
+            let e = Rotation3::new(Vector3::new(-p, -y, r));
+            let k = Matrix3::new(F, 0.0, cx, 0.0, F, cy, 0.0, 0.0, 1.0);
+            let t = k * e.matrix() * k.try_inverse().expect("K");
+            let right = render_map(&src, |px, py| {
+                // The frame pixel of this sample, then the left-frame point it shows.
+                let q = t * Vector3::new(px + cx, py + cy, 1.0);
+                (
+                    q.x / q.z + DISPARITY + MARGIN as f64,
+                    q.y / q.z + MARGIN as f64,
+                )
+            });
+            let to_u8 = |im: &ImageF32| -> Vec<u8> {
+                (0..im.height)
+                    .flat_map(|yy| (0..im.width).map(move |xx| (yy, xx)))
+                    .map(|(yy, xx)| im.data[yy * im.stride + xx] as u8)
+                    .collect()
+            };
+            let (lb, rb) = (to_u8(&left), to_u8(&right));
+            let mut stereo = SparseStereo::new(
+                corners::by_name("harris", 500).expect("harris"),
+                StereoParams::default(),
+                Rectified {
+                    fx: F,
+                    fy: F,
+                    cx,
+                    cy,
+                    baseline: 0.3,
+                },
+            );
+            // Without the correction, the calibrated band finds (next to) nothing true.
+            let plain = stereo.process_u8(w, h, &lb, &rb).expect("a pair");
+            stereo.self_calibration = Some(
+                SelfCalibration::new(RectificationParams::default(), F, F, cx, cy, w, h)
+                    .expect("valid"),
+            );
+            let mut frame = plain.clone();
+            for _ in 0..12 {
+                frame = stereo.process_u8(w, h, &lb, &rb).expect("a pair");
+            }
+            let est = frame.rectification.expect("on");
+            let got = est.roll_pitch_yaw_deg();
+            let err: Vec<f64> = (0..3).map(|i| got[i] - rpy[i]).collect();
+            let rows = median(
+                frame
+                    .matches
+                    .iter()
+                    .map(|m| f64::from(m.right[1] - m.left[1]).abs())
+                    .collect(),
+            );
+            let disp = median(
+                frame
+                    .matches
+                    .iter()
+                    .map(|m| (f64::from(m.disparity) - DISPARITY).abs())
+                    .collect(),
+            );
+            let plain_ok = median(
+                plain
+                    .matches
+                    .iter()
+                    .map(|m| (f64::from(m.disparity) - DISPARITY).abs())
+                    .collect(),
+            );
+            println!(
+                "{name:7} roll/pitch/yaw {rpy:?} deg: estimate {:+.3}/{:+.3}/{:+.3} (error {:+.3}/{:+.3}/{:+.3}) from {} inliers; {} matches, |row| median {rows:.3} px, |disparity error| median {disp:.3} px; uncorrected {} matches (|disparity error| median {plain_ok:.3} px)",
+                got[0],
+                got[1],
+                got[2],
+                err[0],
+                err[1],
+                err[2],
+                est.inliers,
+                frame.matches.len(),
+                plain.matches.len()
+            );
+            // The disparity a yaw error leaves: about f ψ (1 + x²).
+            let yaw_px = err[2].to_radians().abs() * F * 1.1;
+            if err[0].abs() > 0.03
+                || err[1].abs() > 0.03
+                || err[2].abs() > 0.1
+                || rows > 0.3
+                || disp > 0.25 + yaw_px
+                || frame.matches.len() < 100
+            {
+                failures.push(format!("{name} {rpy:?}"));
             }
         }
     }
