@@ -13,6 +13,10 @@ pub(super) fn on_contours(
     corners: &[Corner],
     radius: f32,
 ) -> Vec<Vec<(usize, usize)>> {
+    // No corner lies on anything (and the grid below would have no extent).
+    if corners.is_empty() {
+        return vec![Vec::new(); contours.len()];
+    }
     let cell = radius.max(0.5);
     // Corners binned on a grid of cells (a flat table over the corners' bounding box).
     let (mut x0, mut y0, mut x1, mut y1) = (f32::INFINITY, f32::INFINITY, 0.0f32, 0.0f32);
@@ -66,7 +70,7 @@ pub(super) fn on_contours(
                 let (gx, gy) = cell_of(e.x, e.y);
                 for dy in -1..=1 {
                     for dx in -1..=1 {
-                        for &k in in_cell(gx + dx, gy + dy) {
+                        for &k in in_cell(gx.saturating_add(dx), gy.saturating_add(dy)) {
                             let k = k as usize;
                             let d2 = (corners[k].x - e.x).powi(2) + (corners[k].y - e.y).powi(2);
                             if d2 > r2 {
@@ -270,4 +274,43 @@ pub(super) fn stretches(
         i = j;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::edges::Edgel;
+
+    fn contour(pts: &[(f32, f32)]) -> Contour {
+        Contour {
+            edgels: pts
+                .iter()
+                .map(|&(x, y)| Edgel {
+                    x,
+                    y,
+                    nx: 1.0,
+                    ny: 0.0,
+                    strength: 10.0,
+                })
+                .collect(),
+            arclength: (0..pts.len()).map(|i| i as f32).collect(),
+            closed: false,
+            ends: [End::Free; 2],
+        }
+    }
+
+    #[test]
+    fn contours_without_corners_take_none_and_far_edgels_are_safe() {
+        let c = contour(&[(10.0, 10.0), (11.0, 10.0), (12.0, 10.0)]);
+        // A frame whose corners are all gone: once an overflow of the empty grid's cell index.
+        assert_eq!(on_contours(std::slice::from_ref(&c), &[], 2.0), vec![vec![]]);
+        let corner = Corner {
+            x: 11.2,
+            y: 10.5,
+            score: 1.0,
+        };
+        let far = contour(&[(1e30, -1e30), (f32::MAX, 5.0)]);
+        let on = on_contours(&[c, far], &[corner], 2.0);
+        assert_eq!(on, vec![vec![(0, 1)], vec![]]);
+    }
 }
