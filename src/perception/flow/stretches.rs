@@ -303,7 +303,10 @@ mod tests {
     fn contours_without_corners_take_none_and_far_edgels_are_safe() {
         let c = contour(&[(10.0, 10.0), (11.0, 10.0), (12.0, 10.0)]);
         // A frame whose corners are all gone: once an overflow of the empty grid's cell index.
-        assert_eq!(on_contours(std::slice::from_ref(&c), &[], 2.0), vec![vec![]]);
+        assert_eq!(
+            on_contours(std::slice::from_ref(&c), &[], 2.0),
+            vec![vec![]]
+        );
         let corner = Corner {
             x: 11.2,
             y: 10.5,
