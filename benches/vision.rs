@@ -140,11 +140,7 @@ fn bench(c: &mut Criterion) {
     });
     // The same through the self-calibration's correction as estimated from this pair, with its
     // wider band after a frame, and the estimator's update on the accepted matches.
-    let (k, w, h) = (
-        (554.0, 554.0, 319.5, 239.5),
-        left.width as usize,
-        left.height as usize,
-    );
+    let (k, w, h) = ((554.0, 554.0, 319.5, 239.5), left.width, left.height);
     let mut cal = agv::perception::rectification::SelfCalibration::new(
         Default::default(),
         k.0,
