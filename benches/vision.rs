@@ -141,16 +141,19 @@ fn bench(c: &mut Criterion) {
     // The same through the self-calibration's correction as estimated from this pair, with its
     // wider band after a frame, and the estimator's update on the accepted matches.
     let (k, w, h) = ((554.0, 554.0, 319.5, 239.5), left.width, left.height);
-    let mut cal = agv::perception::rectification::SelfCalibration::new(
-        Default::default(),
-        k.0,
-        k.1,
-        k.2,
-        k.3,
-        w,
-        h,
-    )
-    .expect("valid");
+    let new_cal = || {
+        agv::perception::rectification::SelfCalibration::new(
+            Default::default(),
+            k.0,
+            k.1,
+            k.2,
+            k.3,
+            w,
+            h,
+        )
+        .expect("valid")
+    };
+    let mut cal = new_cal();
     let found = matcher.match_pair(&left, &right, &lc, &rc);
     cal.update(&found);
     let band = matcher.params.epipolar_tolerance + cal.band_px();
@@ -162,16 +165,7 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("self_calibration_update_500_corners", |b| {
         b.iter(|| {
-            let mut c2 = agv::perception::rectification::SelfCalibration::new(
-                Default::default(),
-                k.0,
-                k.1,
-                k.2,
-                k.3,
-                w,
-                h,
-            )
-            .expect("valid");
+            let mut c2 = new_cal();
             c2.update(&found)
         })
     });

@@ -245,12 +245,8 @@ impl StereoMatcher {
         left_corners: &[Corner],
         right_corners: &[Corner],
     ) -> Vec<StereoMatch> {
-        let mut m = self.match_corners(left, right, left_corners, right_corners);
-        if self.params.verify {
-            verify_dgl(&self.params, &mut m);
-        }
-        self.stats.accepted = m.len();
-        m
+        let band = self.params.epipolar_tolerance;
+        self.match_pair_warped(left, right, left_corners, right_corners, |p| p, band)
     }
 
     /// Step 1: mutual-best NCC matches with subpixel disparity (unverified).
