@@ -652,6 +652,10 @@ seeds = 1
         for (file, runs) in [
             ("calibration.toml", 14 * 4 * 2 * 5 * 3),
             ("calibration_pilot.toml", 14 * 4 * 5),
+            // 5 rotations (none shared by the two grids) x 3 pipelines x off and on, x 5 seeds
+            // x 2 worlds; every shipped world on 3 seeds.
+            ("selfcal.toml", 5 * 3 * 2 * 5 * 2),
+            ("selfcal_scenarios.toml", 16 * 3),
         ] {
             let s = SweepSpec::load(&root.join("deploy/sweeps").join(file)).unwrap();
             let p = plan(s, crate::robot::Robot::default_path()).unwrap();
