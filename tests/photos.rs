@@ -305,13 +305,9 @@ fn self_calibration_recovers_the_right_cameras_rotation_on_photographs() {
                     q.y / q.z + MARGIN as f64,
                 )
             });
-            let to_u8 = |im: &ImageF32| -> Vec<u8> {
-                (0..im.height)
-                    .flat_map(|yy| (0..im.width).map(move |xx| (yy, xx)))
-                    .map(|(yy, xx)| im.data[yy * im.stride + xx] as u8)
-                    .collect()
-            };
-            let (lb, rb) = (to_u8(&left), to_u8(&right));
+            let (mut lb, mut rb) = (Vec::new(), Vec::new());
+            agv::perception::image::to_u8(&left, &mut lb);
+            agv::perception::image::to_u8(&right, &mut rb);
             let mut stereo = SparseStereo::new(
                 corners::by_name("harris", 500).expect("harris"),
                 StereoParams::default(),

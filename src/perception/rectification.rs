@@ -236,14 +236,18 @@ impl SelfCalibration {
     /// The extra band the next frame is matched with: 3 sigma of the estimate's vertical
     /// correction at the image's corners, at most `search_px`, pixels.
     pub fn band_px(&self) -> f32 {
-        let c = self.covariance();
+        self.band_for(&self.covariance())
+    }
+
+    /// [`Self::band_px`] for the covariance `c`.
+    fn band_for(&self, c: &Matrix3<f64>) -> f32 {
         let fy = self.k[(1, 1)];
         let worst = self
             .corners
             .iter()
             .map(|&[x, y]| {
                 let j = jacobian(x, y);
-                (j.transpose() * c * j)[0].max(0.0).sqrt()
+                (j.transpose() * *c * j)[0].max(0.0).sqrt()
             })
             .fold(0.0f64, f64::max);
         ((3.0 * worst * fy) as f32).min(self.params.search_px)
@@ -264,10 +268,10 @@ impl SelfCalibration {
                 c[(1, 1)].max(0.0).sqrt(),
                 c[(2, 2)].max(0.0).sqrt(),
             ],
-            applied: [self.applied.x, self.applied.y, self.applied.z],
+            applied: self.applied(),
             frames: self.frames,
             inliers: self.inliers,
-            band_px: self.band_px(),
+            band_px: self.band_for(&c),
         }
     }
 
@@ -352,7 +356,8 @@ impl SelfCalibration {
         let keep = 1.0 - 1.0 / p.memory_frames;
         self.info = self.info * keep + frame.0;
         self.eta = self.eta * keep + frame.1;
-        if let Some(inv) = self.posterior().try_inverse() {
+        let info = self.posterior();
+        if let Some(inv) = info.try_inverse() {
             self.omega = inv * self.eta;
         }
         // The correction follows the estimate only where they differ by more than the estimate's
@@ -361,9 +366,7 @@ impl SelfCalibration {
         // to frame, which whatever follows disparities over time (the observables' τ · v) reads
         // as motion.
         let gap = self.omega - self.applied;
-        if let Some(info) = self.covariance().try_inverse()
-            && (gap.transpose() * info * gap)[0] > MOVE_CHI2
-        {
+        if (gap.transpose() * info * gap)[0] > MOVE_CHI2 {
             self.applied = self.omega;
             self.h = self.k * Rotation3::new(self.applied).matrix() * self.k_inv;
         }
