@@ -1,5 +1,6 @@
 //! Scene-level benchmarks of the closed loop, as rapier publishes its own: sim seconds per wall
-//! second for each shipped world, and the cost of one planning call.
+//! second for each shipped world, and the cost of one planning call (the costmap's build, and
+//! one plan of the default world's mission for each footprint model).
 //!
 //!     cargo bench --bench closed_loop
 
@@ -12,6 +13,8 @@ use std::path::PathBuf;
 use criterion::{Criterion, criterion_group, criterion_main};
 
 use agv::nav::Navigator;
+use agv::nav::costmap::Costmap;
+use agv::nav::planner::{FootprintModel, Planner};
 use agv::robot::Robot;
 use agv::run::{RunOptions, run};
 use agv::world::World;
@@ -44,6 +47,32 @@ fn bench_plan(c: &mut Criterion) {
     c.bench_function("costmap_build_aisle_loop", |b| {
         b.iter(|| Navigator::new(&world.factory, &robot, &world.mission))
     });
+    // One plan from the start through every waypoint of the mission on the factory map alone
+    // (what the first plan of a run does), for each model of the robot.
+    let inflation = agv::nav::inflation(&robot);
+    let map = Costmap::from_factory(&world.factory, agv::nav::RESOLUTION, inflation);
+    for model in [FootprintModel::Circle, FootprintModel::Rectangle] {
+        let mut planner = Planner::new(&robot, &inflation, model);
+        let legs = |planner: &mut Planner| {
+            let mut from = world.start;
+            let mut expanded = 0;
+            for wp in &world.mission.waypoints {
+                let leg = planner.plan(&map, from, *wp, 0.3).expect("a path");
+                expanded += planner.expanded;
+                from = leg.end;
+            }
+            expanded
+        };
+        println!(
+            "plan_aisle_loop_{}: {} expanded over {} legs",
+            model.name(),
+            legs(&mut planner),
+            world.mission.waypoints.len()
+        );
+        c.bench_function(&format!("plan_aisle_loop_{}", model.name()), |b| {
+            b.iter(|| legs(&mut planner))
+        });
+    }
 }
 
 criterion_group!(benches, bench_worlds, bench_plan);

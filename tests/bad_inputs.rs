@@ -220,6 +220,13 @@ const WORLD_CASES: &[WorldCase] = &[
         ],
         Some(24),
     ),
+    (
+        "unknown footprint model",
+        "within_s = 30.0",
+        "within_s = 30.0\n[navigation]\nfootprint = \"square\"",
+        &["navigation.footprint", "square", "\"rectangle\""],
+        Some(24),
+    ),
 ];
 
 #[test]
@@ -350,6 +357,13 @@ fn malformed_robots_give_located_errors() {
                 "must be in [1, 100000]",
                 "0.5",
             ],
+        ),
+        (
+            "unknown footprint model",
+            ("footprint = \"circle\"", "footprint = \"oval\""),
+            unone,
+            "agv.toml",
+            &["planner.footprint", "oval", "\"circle\""],
         ),
         (
             "negative staleness",

@@ -4,6 +4,8 @@
 //! limits of the robot model.
 
 use super::costmap::Costmap;
+use super::lattice::Footprint;
+use super::planner::Spin;
 use crate::math::Pose2;
 use crate::robot::Control;
 
@@ -55,8 +57,21 @@ pub struct Follower {
     pub w: f64,
     /// The most forward speed allowed this tick (the time-to-contact reflex's), m/s.
     pub speed_cap: Option<f64>,
+    /// The chassis, and the margin (metres) a turn on the spot keeps it from the map's occupied
+    /// cells; None turns without looking.
+    pub footprint: Option<(Footprint, f64)>,
     closest: usize,
+    /// The path's planned turns on the spot, the next one still to make, and (while making
+    /// it) the turn left and the heading last seen.
+    spins: Vec<Spin>,
+    spin_next: usize,
+    spinning: Option<(f64, f64)>,
 }
+
+/// A planned turn is made once the robot is this near its point (metres) ...
+const SPIN_AT: f64 = 0.06;
+/// ... and is done when this little of it is left (radians).
+const SPIN_DONE: f64 = 0.03;
 
 impl Follower {
     /// A follower at rest, at the start of no path.
@@ -66,13 +81,26 @@ impl Follower {
             v: 0.0,
             w: 0.0,
             speed_cap: None,
+            footprint: None,
             closest: 0,
+            spins: Vec::new(),
+            spin_next: 0,
+            spinning: None,
         }
     }
 
-    /// A new path: restart the search for the closest point.
-    pub fn reset_path(&mut self) {
+    /// A new path, with the turns on the spot it plans: restart the search for the closest
+    /// point.
+    pub fn reset_path(&mut self, spins: Vec<Spin>) {
         self.closest = 0;
+        self.spins = spins;
+        self.spin_next = 0;
+        self.spinning = None;
+    }
+
+    /// The planned turn on the spot under way, or that the path is being followed to, if any.
+    pub fn next_spin(&self) -> Option<&Spin> {
+        self.spins.get(self.spin_next)
     }
 
     /// The index of the path point nearest the robot, where following has got to.
@@ -105,6 +133,22 @@ impl Follower {
         (self.v, self.w)
     }
 
+    /// May the robot turn on the spot through `angle` (radians, + counter-clockwise)? Every 5°
+    /// of the swept rectangle must keep the footprint's margin from the map's occupied cells, or,
+    /// where it is nearer already, come no nearer.
+    fn spin_clear(&self, pose: &Pose2, angle: f64, map: &Costmap) -> bool {
+        let Some((foot, margin)) = &self.footprint else {
+            return true;
+        };
+        let c = [pose.x, pose.y];
+        let now = foot.clearance(map, c, pose.yaw);
+        let n = (angle.abs() / 5f64.to_radians()).ceil().max(1.0) as usize;
+        (1..=n).all(|i| {
+            let d = foot.clearance(map, c, pose.yaw + angle * i as f64 / n as f64);
+            d > *margin || d >= now
+        })
+    }
+
     /// Body velocity command (m/s, rad/s) to follow `path` from `pose`.
     pub fn command(
         &mut self,
@@ -116,6 +160,41 @@ impl Follower {
         if path.len() < 2 {
             return self.stop(dt);
         }
+        // A planned turn on the spot ahead: follow the path only as far as its point, stop there
+        // and make the turn the way the planner found clear.
+        if let Some(sp) = self.spins.get(self.spin_next).copied() {
+            if let Some((left, last)) = self.spinning {
+                let left = left - crate::math::wrap_angle(pose.yaw - last);
+                if left.abs() > SPIN_DONE {
+                    self.spinning = Some((left, pose.yaw));
+                    let l = &self.params.limits;
+                    let w = left.signum() * (1.5 * left.abs()).clamp(0.1, l.max_yaw_rate);
+                    return self.ramp(0.0, w, dt);
+                }
+                self.spinning = None;
+                self.spin_next += 1;
+                self.closest = self.closest.max(sp.index);
+                return self.command(pose, path, map, dt);
+            }
+            let at = path[sp.index.min(path.len() - 1)];
+            let passed = self.closest >= sp.index && pose.inverse_transform_point(at)[0] < 0.0;
+            if pose.distance_to(at) < SPIN_AT || passed {
+                if self.v.abs() > 0.02 {
+                    return self.ramp(0.0, 0.0, dt);
+                }
+                let mut left = crate::math::wrap_angle(sp.yaw - pose.yaw);
+                if left * sp.turn < 0.0 && left.abs() > 0.3 {
+                    left -= left.signum() * std::f64::consts::TAU;
+                }
+                self.spinning = Some((left, pose.yaw));
+                return self.command(pose, path, map, dt);
+            }
+        }
+        let horizon = self
+            .spins
+            .get(self.spin_next)
+            .map_or(path.len(), |s| (s.index + 1).clamp(2, path.len()));
+        let path = &path[..horizon];
         let p = &self.params;
         // Closest point, searched forward from the last one over a window.
         let end = (self.closest + 40).min(path.len());
@@ -138,7 +217,19 @@ impl Follower {
         let remaining: f64 =
             pose.distance_to(path[self.closest]) + super::planner::length(&path[self.closest..]);
         let l = &p.limits;
-        if alpha.abs() > p.rotate_threshold {
+        // A large heading error is turned out on the spot: the short way round if the swept
+        // rectangle clears the map, else the long way, else not at all (the pure-pursuit arc
+        // instead). The planner's path turns on the spot only where one of the two fits.
+        // The turn goes on until the heading error is under the threshold: that much is swept.
+        let spin = if alpha.abs() <= p.rotate_threshold {
+            None
+        } else {
+            let long = alpha - alpha.signum() * std::f64::consts::TAU;
+            [alpha, long]
+                .into_iter()
+                .find(|a| self.spin_clear(pose, a - a.signum() * p.rotate_threshold, map))
+        };
+        if let Some(alpha) = spin {
             let w = alpha.signum() * (1.5 * alpha.abs()).min(l.max_yaw_rate);
             // Stop moving forward first, then turn.
             let w = if self.v.abs() > 0.05 { 0.0 } else { w };

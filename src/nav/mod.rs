@@ -4,6 +4,8 @@
 
 pub mod costmap;
 pub mod follow;
+pub mod grid;
+pub mod lattice;
 pub mod monitor;
 pub mod planner;
 pub mod reflex;
@@ -11,7 +13,7 @@ pub mod reflex;
 use costmap::{Costmap, Inflation};
 use follow::{Follower, FollowerParams};
 use monitor::Monitor;
-use planner::{PlanError, Planner};
+use planner::{FootprintModel, PlanError, Planner};
 use reflex::{Reflex, Sighting};
 
 use crate::math::Pose2;
@@ -141,6 +143,9 @@ pub struct Navigator {
     waypoint: usize,
     /// The current path, world metres (empty when none).
     pub path: Vec<[f64; 2]>,
+    /// Per path point: the footprint's clearance along the path when it was planned, capped at
+    /// `planner::COMFORT` (metres).
+    path_clearance: Vec<f64>,
     planned_revision: u64,
     /// Where the navigator stands.
     pub status: NavStatus,
@@ -183,26 +188,39 @@ pub struct Navigator {
     blocked_why: String,
 }
 
+/// The costmap's inflation for the robot: lethal within 0.1 m of the inscribed radius (the
+/// planner's footprint margin), costly out to the circumscribed radius plus 0.6 m.
+pub fn inflation(robot: &RobotModel) -> Inflation {
+    Inflation {
+        lethal_radius: robot.inscribed_radius() + 0.1,
+        cost_radius: robot.circumscribed_radius() + 0.6,
+        cost_scale: 30.0,
+    }
+}
+
 /// How far along the path the reflex's corridor reaches, metres.
 const REFLEX_REACH: f64 = 6.0;
 
 impl Navigator {
     /// A navigator for the factory map, the robot's footprint and limits, and the mission.
     pub fn new(model: &FactoryModel, robot: &RobotModel, mission: &Mission) -> Navigator {
-        let inflation = Inflation {
-            lethal_radius: robot.inscribed_radius() + 0.1,
-            cost_radius: robot.circumscribed_radius() + 0.6,
-            cost_scale: 30.0,
-        };
+        let inflation = inflation(robot);
         let mut map = Costmap::from_factory(model, RESOLUTION, inflation);
         map.obstacles.params = robot.perception.obstacles;
+        let planner = Planner::new(robot, &inflation, robot.planner);
+        let mut follower = Follower::new(FollowerParams::new(&robot.control));
+        if robot.planner == FootprintModel::Rectangle {
+            let (foot, margin) = planner.footprint();
+            follower.footprint = Some((foot.clone(), margin));
+        }
         Navigator {
             map,
-            planner: Planner::default(),
-            follower: Follower::new(FollowerParams::new(&robot.control)),
+            planner,
+            follower,
             mission: mission.clone(),
             waypoint: 0,
             path: Vec::new(),
+            path_clearance: Vec::new(),
             planned_revision: u64::MAX,
             status: NavStatus::Localising,
             plans: 0,
@@ -293,7 +311,9 @@ impl Navigator {
 
     fn plan(&mut self, pose: &Pose2) -> Result<(), PlanError> {
         let mut path = Vec::new();
-        let mut from = [pose.x, pose.y];
+        let mut clear = Vec::new();
+        let mut spins = Vec::new();
+        let mut from = *pose;
         for (k, wp) in self.mission.waypoints[self.waypoint..].iter().enumerate() {
             let last = self.waypoint + k + 1 == self.mission.waypoints.len();
             let tol = if last {
@@ -302,25 +322,53 @@ impl Navigator {
                 WAYPOINT_RADIUS
             };
             let seg = self.planner.plan(&self.map, from, *wp, tol)?;
-            from = *seg.last().unwrap_or(wp);
+            // The next leg starts where this one ends, facing the way it arrived.
+            from = seg.end;
+            if let Some(&[x, y]) = seg.points.last() {
+                from.x = x;
+                from.y = y;
+            }
             if !path.is_empty() {
                 path.pop();
+                clear.pop();
             }
-            path.extend(seg);
+            let offset = path.len();
+            spins.extend(seg.spins.iter().map(|s| planner::Spin {
+                index: s.index + offset,
+                ..*s
+            }));
+            path.extend(seg.points);
+            clear.extend(seg.clearance);
         }
         self.path = path;
+        self.path_clearance = clear;
         self.planned_revision = self.map.revision();
-        self.follower.reset_path();
+        self.follower.reset_path(spins);
         self.plans += 1;
         self.replanned = true;
         Ok(())
     }
 
+    /// Has the map changed so that the path should be planned again: a point inside the
+    /// inflation's lethal radius, or one where new evidence brings the footprint along the path
+    /// nearer an obstacle than when it was planned, and nearer than `planner::COMFORT`? (One more
+    /// cell of an obstacle seen beside the path re-plans it; the inflation cost then moves the
+    /// path off where there is room, and where there is none the new plan's clearance is the
+    /// mark.)
     fn path_blocked(&self) -> bool {
-        self.path
-            .iter()
-            .skip(1)
-            .any(|p| self.map.cost_at(*p) == costmap::LETHAL)
+        let rectangle = self.planner.model() == FootprintModel::Rectangle;
+        (1..self.path.len()).any(|k| {
+            let p = self.path[k];
+            if self.map.cost_at(p) == costmap::LETHAL {
+                return true;
+            }
+            if !rectangle {
+                return false;
+            }
+            let planned = self.path_clearance.get(k).copied().unwrap_or(0.0);
+            let now = self.planner.clearance_at(&self.map, &self.path, k);
+            now < planned - 0.5 * RESOLUTION
+        })
     }
 
     /// The newest obstacle evidence for the collision monitor: a frame captured at `captured`

@@ -1,10 +1,22 @@
-//! Global planning on the costmap: A* over the 8-connected grid with the inflated cost as a
-//! per-metre weight, then a smoothing pass that pulls the path straight where the cost allows.
+//! Global planning on the costmap, for one of two models of the robot ([`FootprintModel`], the
+//! robot file's `[planner] footprint`, a world's `[navigation] footprint` over it):
+//!
+//! - **circle** (the default): A* over the 8-connected grid (`nav::grid`), the robot a circle of
+//!   the inscribed radius plus the inflation's margin;
+//! - **rectangle**: A* on the pose lattice of `nav::lattice` (16 headings, forward steps and turns
+//!   on the spot, each pose's outline kept the inflation's margin from every occupied cell). A
+//!   turn on the spot beside a rack is planned only where the swept rectangle clears it, and kept
+//!   as a [`Spin`] that the follower makes as planned; new evidence that brings the footprint along
+//!   the path nearer than [`COMFORT`] re-plans.
+//!
+//! Either way the inflated cost is a per-metre weight, and a smoothing pass pulls the path
+//! straight where the cost (and, for the rectangle, the footprint) allows.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
-
-use super::costmap::{Costmap, LETHAL};
+use super::costmap::{Costmap, Inflation, LETHAL};
+use super::grid::GridSearch;
+use super::lattice::{self, Clearance, Footprint, Lattice, LatticeParams};
+use crate::math::Pose2;
+use crate::robot::RobotModel;
 
 #[derive(Debug, Clone, PartialEq)]
 /// Why the planner found no path.
@@ -17,38 +29,123 @@ pub enum PlanError {
     NoPath,
 }
 
-#[derive(Copy, Clone, PartialEq)]
-struct Node {
-    f: f64,
-    /// Insertion order breaks ties, so the search is deterministic.
-    order: u64,
-    idx: usize,
-}
+/// The costmap as the lattice search sees it: its cells, and the distance from each to the
+/// nearest occupied cell of either layer. The planner keeps every outline point farther than the
+/// inflation's lethal margin (`lethal_radius` less the inscribed radius) from them.
+impl Clearance for Costmap {
+    fn size(&self) -> (usize, usize) {
+        (self.spec.width, self.spec.height)
+    }
 
-impl Eq for Node {}
+    fn centre(&self, ix: usize, iy: usize) -> [f64; 2] {
+        self.spec.center(ix, iy)
+    }
 
-impl Ord for Node {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .f
-            .total_cmp(&self.f)
-            .then_with(|| other.order.cmp(&self.order))
+    fn cell_of(&self, p: [f64; 2]) -> Option<(usize, usize)> {
+        self.spec.cell_of(p)
+    }
+
+    fn clear_of(&self, p: [f64; 2], d: f64) -> bool {
+        self.distance_at(p) > d
+    }
+
+    fn distance(&self, p: [f64; 2]) -> f64 {
+        self.distance_at(p)
+    }
+
+    fn weight(&self, ix: usize, iy: usize) -> f64 {
+        match self.cost[self.spec.index(ix, iy)] {
+            // Only an escape from a start inside the inflation steps here (at its own weight).
+            LETHAL => 1.0,
+            c => weight(c),
+        }
     }
 }
 
-impl PartialOrd for Node {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
+/// The cost of a turn on the spot to the next lattice heading, in metres of driving: enough
+/// that the lattice's 16 directions do not zigzag where a straight line would do.
+const TURN_COST: f64 = 0.1;
+/// An escape from a start inside the inflation costs this many times the distance.
+const ESCAPE_WEIGHT: f64 = 50.0;
+/// New evidence that brings the footprint along the path nearer an obstacle than it was planned,
+/// and nearer than this (metres), makes the navigator plan again: the inflation cost then moves
+/// the path off it where there is room.
+pub const COMFORT: f64 = 0.3;
+/// A turn on the spot of at least this much (radians) in a tight place becomes a [`Spin`].
+const SPIN_MIN: f64 = 0.6;
+/// Outline sample spacing, metres (half a costmap cell).
+const SAMPLE: f64 = 0.025;
+
+/// A planned path: the points to follow and, for each, the footprint's clearance there (along
+/// the path's direction) when it was planned.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Plan {
+    /// The path, metres, from the start to the goal.
+    pub points: Vec<[f64; 2]>,
+    /// Per point: the least distance from the footprint along the path to an occupied cell at
+    /// planning time, metres, capped at [`COMFORT`].
+    pub clearance: Vec<f64>,
+    /// The turns on the spot the path makes in tight places (where the footprint cannot swing
+    /// round freely), in order along it: the follower stops there and turns as planned.
+    pub spins: Vec<Spin>,
+    /// The pose the path ends in (the heading of its last lattice step).
+    pub end: Pose2,
+}
+
+/// A turn on the spot that the planned path makes at one of its points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spin {
+    /// The path point it is made at.
+    pub index: usize,
+    /// The heading it ends in, radians.
+    pub yaw: f64,
+    /// The turn, signed (counter-clockwise positive), radians: the way round the planner
+    /// found clear, which may be the long way.
+    pub turn: f64,
+}
+
+/// What the planner takes the robot to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FootprintModel {
+    /// A circle of the inscribed radius: grid A*; the follower turns on the spot without looking.
+    #[default]
+    Circle,
+    /// The real rectangle: lattice A* with turns on the spot swept; the follower makes the planned
+    /// turns and turns elsewhere only where the swept rectangle clears the map.
+    Rectangle,
+}
+
+impl FootprintModel {
+    /// The name used in files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            FootprintModel::Circle => "circle",
+            FootprintModel::Rectangle => "rectangle",
+        }
     }
 }
 
-/// Reusable A* buffers.
-#[derive(Default)]
+impl std::str::FromStr for FootprintModel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "circle" => Ok(FootprintModel::Circle),
+            "rectangle" => Ok(FootprintModel::Rectangle),
+            _ => Err(format!(
+                "unknown footprint model {s:?}: use \"circle\" or \"rectangle\""
+            )),
+        }
+    }
+}
+
+/// The global planner (see the module's docs).
 pub struct Planner {
-    g: Vec<f64>,
-    parent: Vec<u32>,
-    closed: Vec<bool>,
-    /// Cells expanded by the last search (for the benchmarks and the record).
+    model: FootprintModel,
+    grid: GridSearch,
+    lattice: Lattice,
+    foot: Footprint,
+    margin: f64,
+    /// Cells (circle) or lattice states (rectangle) expanded by the last search.
     pub expanded: usize,
 }
 
@@ -58,158 +155,230 @@ fn weight(c: u16) -> f64 {
 }
 
 impl Planner {
-    /// Plan from `start` to `goal` (world metres). `goal_tolerance` lets a goal inside an inflated
-    /// cell be replaced by the nearest free cell within that distance.
+    /// A planner for the robot's chassis, as `model` takes it, on a costmap inflated with
+    /// `inflation`.
+    pub fn new(robot: &RobotModel, inflation: &Inflation, model: FootprintModel) -> Planner {
+        let foot = Footprint::of(robot, SAMPLE);
+        let margin = (inflation.lethal_radius - foot.inscribed).max(0.0);
+        Planner {
+            model,
+            grid: GridSearch::default(),
+            lattice: Lattice::default(),
+            foot,
+            margin,
+            expanded: 0,
+        }
+    }
+
+    /// How the planner takes the robot.
+    pub fn model(&self) -> FootprintModel {
+        self.model
+    }
+
+    /// The footprint the planner keeps clear, and the margin it keeps it by, metres.
+    pub fn footprint(&self) -> (&Footprint, f64) {
+        (&self.foot, self.margin)
+    }
+
+    /// Is the footprint at `p` facing `yaw` clear of the map by the planner's margin?
+    pub fn pose_clear(&self, map: &Costmap, p: [f64; 2], yaw: f64) -> bool {
+        self.foot.clear(map, p, yaw, self.margin)
+    }
+
+    /// Plan from `start` to `goal` (world metres). When the footprint fits at the goal in no
+    /// heading, `goal_tolerance` lets the path end at the nearest cell within that distance where
+    /// it does.
     pub fn plan(
         &mut self,
         map: &Costmap,
-        start: [f64; 2],
+        start: Pose2,
         goal: [f64; 2],
         goal_tolerance: f64,
-    ) -> Result<Vec<[f64; 2]>, PlanError> {
-        let spec = &map.spec;
-        let (si, sj) = spec.cell_of(start).ok_or(PlanError::StartOutside)?;
-        let goal_cell = spec.cell_of(goal).ok_or(PlanError::GoalBlocked)?;
-        let goal_exact = map.cost[spec.index(goal_cell.0, goal_cell.1)] != LETHAL;
-        let goal_cell = if goal_exact {
-            goal_cell
-        } else {
-            nearest_free(map, goal, goal_tolerance).ok_or(PlanError::GoalBlocked)?
-        };
-        let n = spec.width * spec.height;
-        self.g.clear();
-        self.g.resize(n, f64::INFINITY);
-        self.parent.clear();
-        self.parent.resize(n, u32::MAX);
-        self.closed.clear();
-        self.closed.resize(n, false);
-        self.expanded = 0;
-        let start_idx = spec.index(si, sj);
-        let goal_idx = spec.index(goal_cell.0, goal_cell.1);
-        // A start inside the inflation (after a bump, or parked close to a rack) may move through
-        // lethal cells only while they get farther from obstacles: escape, never approach.
-        let start_lethal = map.cost[start_idx] == LETHAL;
-        let h = |i: usize, j: usize| {
-            let dx = i as f64 - goal_cell.0 as f64;
-            let dy = j as f64 - goal_cell.1 as f64;
-            (dx * dx + dy * dy).sqrt() * spec.resolution
-        };
-        let mut heap = BinaryHeap::new();
-        let mut order = 0u64;
-        self.g[start_idx] = 0.0;
-        heap.push(Node {
-            f: h(si, sj),
-            order,
-            idx: start_idx,
-        });
-        const NB: [(i64, i64, f64); 8] = [
-            (1, 0, 1.0),
-            (-1, 0, 1.0),
-            (0, 1, 1.0),
-            (0, -1, 1.0),
-            (1, 1, std::f64::consts::SQRT_2),
-            (1, -1, std::f64::consts::SQRT_2),
-            (-1, 1, std::f64::consts::SQRT_2),
-            (-1, -1, std::f64::consts::SQRT_2),
-        ];
-        let mut found = false;
-        while let Some(Node { idx, .. }) = heap.pop() {
-            if self.closed[idx] {
-                continue;
-            }
-            self.closed[idx] = true;
-            self.expanded += 1;
-            if idx == goal_idx {
-                found = true;
-                break;
-            }
-            let (i, j) = ((idx % spec.width) as i64, (idx / spec.width) as i64);
-            let here_lethal = map.cost[idx] == LETHAL;
-            for (di, dj, len) in NB {
-                let (ni, nj) = (i + di, j + dj);
-                if ni < 0 || nj < 0 || ni >= spec.width as i64 || nj >= spec.height as i64 {
-                    continue;
-                }
-                let nidx = spec.index(ni as usize, nj as usize);
-                if self.closed[nidx] {
-                    continue;
-                }
-                let c = map.cost[nidx];
-                let cost = if c == LETHAL {
-                    let escaping = start_lethal
-                        && here_lethal
-                        && map.distance_at(spec.center(ni as usize, nj as usize))
-                            > map.distance_at(spec.center(i as usize, j as usize))
-                        && !map.occupied(nidx);
-                    if !escaping {
-                        continue;
-                    }
-                    50.0
-                } else {
-                    weight(c)
-                };
-                let g = self.g[idx] + len * spec.resolution * cost;
-                if g < self.g[nidx] {
-                    self.g[nidx] = g;
-                    self.parent[nidx] = idx as u32;
-                    order += 1;
-                    heap.push(Node {
-                        f: g + h(ni as usize, nj as usize),
-                        order,
-                        idx: nidx,
-                    });
-                }
-            }
+    ) -> Result<Plan, PlanError> {
+        match self.model {
+            FootprintModel::Circle => self.plan_circle(map, start, goal, goal_tolerance),
+            FootprintModel::Rectangle => self.plan_rectangle(map, start, goal, goal_tolerance),
         }
-        if !found {
-            return Err(PlanError::NoPath);
-        }
-        let mut cells = vec![goal_idx];
-        let mut cur = goal_idx;
-        while cur != start_idx {
-            cur = self.parent[cur] as usize;
-            cells.push(cur);
-        }
-        cells.reverse();
-        let mut path: Vec<[f64; 2]> = cells
-            .iter()
-            .map(|&c| spec.center(c % spec.width, c / spec.width))
-            .collect();
-        path[0] = start;
-        if goal_exact && let Some(last) = path.last_mut() {
-            *last = goal;
-        }
-        Ok(smooth(map, &path))
     }
-}
 
-fn nearest_free(map: &Costmap, goal: [f64; 2], tol: f64) -> Option<(usize, usize)> {
-    let spec = &map.spec;
-    let r = (tol / spec.resolution).ceil() as i64;
-    let (gi, gj) = spec.cell_of(goal)?;
-    let mut best: Option<((usize, usize), f64)> = None;
-    for dj in -r..=r {
-        for di in -r..=r {
-            let (i, j) = (gi as i64 + di, gj as i64 + dj);
-            if i < 0 || j < 0 || i >= spec.width as i64 || j >= spec.height as i64 {
-                continue;
+    fn plan_circle(
+        &mut self,
+        map: &Costmap,
+        start: Pose2,
+        goal: [f64; 2],
+        goal_tolerance: f64,
+    ) -> Result<Plan, PlanError> {
+        let found = self
+            .grid
+            .plan(map, [start.x, start.y], goal, goal_tolerance);
+        self.expanded = self.grid.expanded;
+        let points = smooth(map, &found?, |_, _| true);
+        let n = points.len();
+        let end = match n {
+            0 | 1 => start,
+            _ => {
+                let (a, b) = (points[n - 2], points[n - 1]);
+                Pose2::new(b[0], b[1], (b[1] - a[1]).atan2(b[0] - a[0]))
             }
-            let d = ((di * di + dj * dj) as f64).sqrt() * spec.resolution;
-            if d > tol || map.cost[spec.index(i as usize, j as usize)] == LETHAL {
-                continue;
-            }
-            if best.is_none_or(|(_, bd)| d < bd) {
-                best = Some(((i as usize, j as usize), d));
-            }
-        }
+        };
+        Ok(Plan {
+            // Not used: the circle's path is planned again only when it is blocked.
+            clearance: vec![0.0; n],
+            points,
+            spins: Vec::new(),
+            end,
+        })
     }
-    best.map(|b| b.0)
+
+    fn plan_rectangle(
+        &mut self,
+        map: &Costmap,
+        start: Pose2,
+        goal: [f64; 2],
+        goal_tolerance: f64,
+    ) -> Result<Plan, PlanError> {
+        let spec = &map.spec;
+        spec.cell_of([start.x, start.y])
+            .ok_or(PlanError::StartOutside)?;
+        let fits = |c: (usize, usize)| {
+            let p = spec.center(c.0, c.1);
+            (0..16).any(|k| self.pose_clear(map, p, lattice::heading(k)))
+        };
+        let goal_cell = spec.cell_of(goal).ok_or(PlanError::GoalBlocked)?;
+        let goal_exact = fits(goal_cell);
+        let tolerance = if goal_exact {
+            // The goal's own cell (or a neighbour as near).
+            spec.resolution * std::f64::consts::FRAC_1_SQRT_2 + 1e-9
+        } else {
+            let r = (goal_tolerance / spec.resolution).ceil() as i64;
+            let near = (-r..=r)
+                .flat_map(|dj| (-r..=r).map(move |di| (di, dj)))
+                .any(|(di, dj)| {
+                    let (i, j) = (goal_cell.0 as i64 + di, goal_cell.1 as i64 + dj);
+                    i >= 0
+                        && j >= 0
+                        && (i as usize) < spec.width
+                        && (j as usize) < spec.height
+                        && ((di * di + dj * dj) as f64).sqrt() * spec.resolution <= goal_tolerance
+                        && fits((i as usize, j as usize))
+                });
+            if !near {
+                return Err(PlanError::GoalBlocked);
+            }
+            goal_tolerance
+        };
+        let params = LatticeParams {
+            margin: self.margin,
+            reverse: false,
+            turn_cost: TURN_COST,
+            escape_weight: Some(ESCAPE_WEIGHT),
+        };
+        // The map may have changed since the last plan.
+        self.lattice.forget();
+        let found = self
+            .lattice
+            .search(map, &self.foot, params, start, goal, tolerance);
+        self.expanded = self.lattice.expanded;
+        let found = found.ok_or(PlanError::NoPath)?;
+        let end = found.end();
+        // The lattice's poses as positions, each turn on the spot kept where it is tight.
+        let mut path: Vec<[f64; 2]> = Vec::with_capacity(found.poses.len() + 1);
+        let mut turns: Vec<(usize, f64, f64)> = Vec::new();
+        let mut k = 0;
+        while k < found.poses.len() {
+            let p = found.poses[k];
+            let mut turn = 0.0;
+            let mut last = k;
+            while last + 1 < found.poses.len()
+                && found.poses[last + 1].x == p.x
+                && found.poses[last + 1].y == p.y
+            {
+                turn += crate::math::wrap_angle(found.poses[last + 1].yaw - found.poses[last].yaw);
+                last += 1;
+            }
+            if turn.abs() >= SPIN_MIN
+                && map.distance_at([p.x, p.y])
+                    <= self.foot.circumscribed + self.margin + spec.resolution
+            {
+                turns.push((path.len(), found.poses[last].yaw, turn));
+            }
+            path.push([p.x, p.y]);
+            k = last + 1;
+        }
+        path[0] = [start.x, start.y];
+        if goal_exact {
+            if path.len() > 1 && turns.last().is_none_or(|t| t.0 + 1 < path.len()) {
+                path.pop();
+            }
+            path.push(goal);
+        }
+        // Each stretch between tight turns is smoothed on its own, its ends held.
+        let mut points: Vec<[f64; 2]> = Vec::new();
+        let mut spins = Vec::new();
+        let mut from = 0;
+        for (at, yaw, turn) in
+            turns
+                .iter()
+                .copied()
+                .chain(std::iter::once((path.len() - 1, 0.0, 0.0)))
+        {
+            let piece = smooth(map, &path[from..=at], |p, yaw| self.pose_clear(map, p, yaw));
+            if !points.is_empty() {
+                points.pop();
+            }
+            points.extend(piece);
+            if turn != 0.0 {
+                spins.push(Spin {
+                    index: points.len() - 1,
+                    yaw,
+                    turn,
+                });
+            }
+            from = at;
+        }
+        let clearance = self.path_clearance(map, &points);
+        Ok(Plan {
+            points,
+            clearance,
+            spins,
+            end,
+        })
+    }
+
+    /// The direction of the path at point k (from its neighbours).
+    fn tangent(pts: &[[f64; 2]], k: usize) -> f64 {
+        let a = pts[k.saturating_sub(1)];
+        let b = pts[(k + 1).min(pts.len() - 1)];
+        (b[1] - a[1]).atan2(b[0] - a[0])
+    }
+
+    /// Per point: the least distance from the footprint along the path to an occupied cell,
+    /// capped at [`COMFORT`].
+    pub fn path_clearance(&self, map: &Costmap, pts: &[[f64; 2]]) -> Vec<f64> {
+        (0..pts.len())
+            .map(|k| self.clearance_at(map, pts, k))
+            .collect()
+    }
+
+    /// The footprint's clearance at path point k along the path, capped at [`COMFORT`].
+    pub fn clearance_at(&self, map: &Costmap, pts: &[[f64; 2]], k: usize) -> f64 {
+        if pts.len() < 2 {
+            return 0.0;
+        }
+        self.foot
+            .clearance_capped(map, pts[k], Self::tangent(pts, k), COMFORT)
+    }
 }
 
 /// Resample to a fixed spacing, then relax: each interior point moves toward the mean of its
-/// neighbours, but never into a cell that costs more than the one it leaves, so the path keeps
-/// its distance from obstacles while its grid corners are rounded off.
-pub fn smooth(map: &Costmap, path: &[[f64; 2]]) -> Vec<[f64; 2]> {
+/// neighbours, but never into a cell that costs more than the one it leaves, nor to where `keep`
+/// (the point and the path's direction there) says no, so the path keeps its distance from
+/// obstacles while its grid or lattice corners are rounded off.
+pub fn smooth(
+    map: &Costmap,
+    path: &[[f64; 2]],
+    keep: impl Fn([f64; 2], f64) -> bool,
+) -> Vec<[f64; 2]> {
     let mut pts = resample(path, 0.1);
     if pts.len() < 3 {
         return pts;
@@ -225,7 +394,11 @@ pub fn smooth(map: &Costmap, path: &[[f64; 2]]) -> Vec<[f64; 2]> {
                     + 0.4 * (pts[k - 1][1] + pts[k + 1][1] - 2.0 * p[1]),
             ];
             let c_new = map.cost_at(target);
-            if c_new != LETHAL && c_new <= map.cost_at(p).max(1) {
+            if c_new == LETHAL || c_new > map.cost_at(p).max(1) {
+                continue;
+            }
+            let yaw = (pts[k + 1][1] - pts[k - 1][1]).atan2(pts[k + 1][0] - pts[k - 1][0]);
+            if keep(target, yaw) {
                 pts[k] = target;
             }
         }
@@ -265,4 +438,143 @@ pub fn resample(path: &[[f64; 2]], spacing: f64) -> Vec<[f64; 2]> {
 /// Length of a polyline, metres.
 pub fn length(path: &[[f64; 2]]) -> f64 {
     crate::math::polyline_length(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nav::follow::{Follower, FollowerParams};
+    use crate::robot::{Robot, RobotModel};
+    use crate::world::{FactoryModel, Floor, Solid, SolidKind};
+
+    fn robot() -> Robot {
+        Robot::load(&RobotModel::default_path()).expect("the shipped robot")
+    }
+
+    fn solid(center: [f64; 2], half: [f64; 2]) -> Solid {
+        Solid {
+            kind: SolidKind::Wall,
+            center: [center[0], center[1], 1.0],
+            half: [half[0], half[1], 1.0],
+            yaw: 0.0,
+            material: "rack_steel".into(),
+        }
+    }
+
+    /// The navigator's costmap and planner on a 10 x 6 m floor holding these boxes.
+    fn setup(solids: Vec<Solid>) -> (Costmap, Planner, Robot) {
+        let r = robot();
+        let model = FactoryModel {
+            floor: Floor {
+                min: [0.0, 0.0],
+                max: [10.0, 6.0],
+                material: "floor_concrete".into(),
+            },
+            solids,
+            targets: Vec::new(),
+        };
+        let inflation = crate::nav::inflation(&r);
+        let map = Costmap::from_factory(&model, 0.05, inflation);
+        let planner = Planner::new(&r, &inflation, FootprintModel::Rectangle);
+        (map, planner, r)
+    }
+
+    /// The least distance from the chassis at `pose` to the box (exact, outline every 1 cm).
+    fn exact_clearance(r: &RobotModel, pose: Pose2, b: &Solid) -> f64 {
+        let (xmin, xmax, hy) = r.footprint();
+        let corners = [[xmin, -hy], [xmax, -hy], [xmax, hy], [xmin, hy]];
+        let mut least = f64::INFINITY;
+        for k in 0..4 {
+            let (a, c) = (corners[k], corners[(k + 1) % 4]);
+            for i in 0..100 {
+                let f = i as f64 / 100.0;
+                let q = pose.transform_point([a[0] + f * (c[0] - a[0]), a[1] + f * (c[1] - a[1])]);
+                let dx = ((q[0] - b.center[0]).abs() - b.half[0]).max(0.0);
+                let dy = ((q[1] - b.center[1]).abs() - b.half[1]).max(0.0);
+                least = least.min(dx.hypot(dy));
+            }
+        }
+        least
+    }
+
+    #[test]
+    fn a_turn_on_the_spot_beside_a_box_is_made_only_where_the_rectangle_clears_it() {
+        // The robot (1.0 x 0.7 m about its axle's midpoint) faces +x with a box ahead and to
+        // its left, 0.15 m beside its left side; the goal is 2 m to its left. Turning left on
+        // the spot would swing the front-right corner into the box.
+        let b = solid([3.55, 3.75], [0.25, 0.25]);
+        let (map, mut planner, r) = setup(vec![b.clone()]);
+        let start = Pose2::new(3.0, 3.0, 0.0);
+        assert!(exact_clearance(&r, start, &b) > 0.14);
+        let left = (1..=18)
+            .map(|i| {
+                let yaw = (5.0 * i as f64).to_radians();
+                exact_clearance(&r, Pose2::new(3.0, 3.0, yaw), &b)
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!(left < 0.02, "the naive left turn clears the box by {left}");
+        let plan = planner.plan(&map, start, [3.0, 5.0], 0.1).expect("a path");
+        // Drive it with the follower (with its footprint check) on a unicycle, and hold the
+        // chassis off the box all the way.
+        let mut f = Follower::new(FollowerParams::new(&r.control));
+        f.footprint = Some((planner.foot.clone(), planner.margin));
+        f.reset_path(plan.spins.clone());
+        let mut pose = start;
+        let dt = 0.05;
+        let mut least = f64::INFINITY;
+        let mut reached = false;
+        for _ in 0..1200 {
+            let (v, w) = f.command(&pose, &plan.points, &map, dt);
+            pose = Pose2::new(
+                pose.x + v * dt * pose.yaw.cos(),
+                pose.y + v * dt * pose.yaw.sin(),
+                pose.yaw + w * dt,
+            );
+            least = least.min(exact_clearance(&r, pose, &b));
+            if pose.distance_to([3.0, 5.0]) < 0.1 {
+                reached = true;
+                break;
+            }
+        }
+        assert!(reached, "never reached the goal: ended at {pose:?}");
+        assert!(least > 0.08, "the chassis came {least:.3} m from the box");
+    }
+
+    #[test]
+    fn a_corner_too_tight_for_the_rectangle_to_turn_in_has_no_path() {
+        // An L-shaped corridor: along +x at y in [2, 2 + w], then up +y at x in [7, 7 + w]. The
+        // inflated circle passes both widths; the rectangle, 1 m long, can turn only where a
+        // circle of its circumscribed radius plus the margin is clear.
+        let corridor = |w: f64| {
+            vec![
+                // Below the horizontal leg, and right of the vertical one.
+                solid([4.0, 1.0], [4.0, 1.0]),
+                solid([7.0 + w + 1.0, 3.0], [1.0, 3.0]),
+                // Above the horizontal leg, left of the vertical one.
+                solid([3.5, 2.0 + w + 1.5], [3.5, 1.5]),
+            ]
+        };
+        let (map, mut planner, r) = setup(corridor(1.0));
+        let start = Pose2::new(1.0, 2.5, 0.0);
+        let goal = [7.5, 4.5];
+        // The circle of the old planner fits everywhere along the lane's centre.
+        assert!(r.inscribed_radius() + 0.1 < 0.5);
+        assert_eq!(
+            planner.plan(&map, start, goal, 0.1),
+            Err(PlanError::NoPath),
+            "a 1.0 m corner"
+        );
+        let (map, mut planner, _) = setup(corridor(1.8));
+        let start = Pose2::new(1.0, 2.9, 0.0);
+        let plan = planner
+            .plan(&map, start, [7.9, 4.8], 0.1)
+            .expect("a 1.8 m corner");
+        let margin = planner.margin;
+        assert!(
+            plan.clearance.iter().skip(1).all(|&c| c > margin),
+            "{:?}",
+            plan.clearance
+        );
+        assert!(length(&plan.points) < 12.0);
+    }
 }

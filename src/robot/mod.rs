@@ -177,6 +177,8 @@ pub struct RobotModel {
     pub safety: crate::nav::monitor::MonitorParams,
     /// How the navigator waits and recovers when blocked (`[recovery]`).
     pub recovery: crate::nav::RecoveryParams,
+    /// What the global planner takes the robot to be (`[planner] footprint`).
+    pub planner: crate::nav::planner::FootprintModel,
 }
 
 /// The vision stack's choices from `[perception]`.
@@ -567,6 +569,7 @@ fn build(
     perception.self_calibration = ctx.rectification(f)?;
     let safety = ctx.safety(f)?;
     let recovery = ctx.recovery(f)?;
+    let planner = ctx.planner(f)?;
     let truth = ctx.truth(
         f,
         &left_wheel,
@@ -592,6 +595,7 @@ fn build(
         reflex,
         safety,
         recovery,
+        planner,
     };
     Ok(Robot { model, truth })
 }
@@ -1061,6 +1065,20 @@ impl Ctx<'_> {
                 ..Default::default()
             },
         ))
+    }
+
+    /// `[planner]` (optional): a known footprint model (default: circle).
+    fn planner(
+        &self,
+        f: &spec::RobotFile,
+    ) -> Result<crate::nav::planner::FootprintModel, FileError> {
+        let Some(span) = &f.planner else {
+            return Ok(Default::default());
+        };
+        span.get_ref()
+            .footprint
+            .parse()
+            .map_err(|e: String| self.toml_err(span, "planner.footprint", e))
     }
 
     /// `[observables]` (optional): the observables pipeline's settings in range; its camera

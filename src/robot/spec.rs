@@ -41,6 +41,16 @@ pub struct RobotFile {
     /// Optional: how the navigator waits and recovers when blocked (defaults in
     /// `RecoveryParams::default`).
     pub recovery: Option<Spanned<crate::nav::RecoveryParams>>,
+    /// Optional: what the global planner takes the robot to be (default: a circle).
+    pub planner: Option<Spanned<PlannerSpec>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+/// `[planner]`: the global planner's model of the robot.
+pub struct PlannerSpec {
+    /// "circle" (grid A*, the default) or "rectangle" (the footprint lattice).
+    pub footprint: String,
 }
 
 #[derive(Debug, Deserialize)]

@@ -335,6 +335,9 @@ fn resolve_perception(world: &World, robot: &Robot, opts: &RunOptions) -> Robot 
     if let Some(on) = world.reflex {
         robot.model.reflex.enabled = on;
     }
+    if let Some(m) = world.footprint {
+        robot.model.planner = m;
+    }
     robot
 }
 
@@ -837,7 +840,7 @@ impl<'a, 's> Loop<'a, 's> {
         }
         let wall_s = self.wall.elapsed().as_secs_f64();
         let truth = self.sim.truth();
-        let foot = reach::Footprint::of(&self.robot);
+        let foot = reach::footprint(&self.robot);
         let clearance = self.world.expect.min_clearance;
         let fixed = reach::TrueOccupancy::new(self.world, &self.robot, &[]);
         let shortest = reach::mission_path(

@@ -4,10 +4,10 @@
 //! confirm that a goal the stack gave up on really is unreachable, and the summary to measure
 //! the path's efficiency against the shortest collision-free path.
 //!
-//! The search runs on a lattice of 5 cm cells and 16 headings (the directions of the 16-connected
-//! grid neighbours: 0°, 26.6°, 45°, ...). A differential-drive robot moves along its heading
-//! (forward or back, one lattice step) or turns on the spot to the next heading; each pose
-//! and each turn is checked against the truth. Lengths are over-estimated by at most 2.7 %
+//! The search is the navigator's own lattice A* (`nav::lattice`: 16 headings, one lattice step
+//! along the heading or a turn on the spot to the next one), here on 5 cm cells of the truth,
+//! forward and back, with the path's length as its cost; each pose and each turn is checked
+//! against the truth. Lengths are over-estimated by at most 2.7 %
 //! (the 16-direction lattice against a straight line) and by the 2.5 cm snap of the start.
 //!
 //! A pose is free when every point of the footprint's outline, sampled every 2 cm, is more than
@@ -18,10 +18,8 @@
 //! step or turn moves the outline by more than 11 cm and every world's clearance is at least
 //! 0.1 m (and the solids are at least 5 cm thick).
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
-
 use crate::math::Pose2;
+use crate::nav::lattice::{Clearance, Footprint, Lattice, LatticeParams};
 use crate::robot::RobotModel;
 use crate::world::{Solid, World};
 
@@ -33,25 +31,6 @@ const NODE: f64 = 0.025;
 const SAMPLE: f64 = 0.02;
 /// The distance field is exact up to this (metres); farther is "far".
 const FIELD_CAP: f64 = 2.0;
-/// Lattice step directions (dx, dy) in cells, counter-clockwise from +x.
-const DIRS: [(i32, i32); 16] = [
-    (1, 0),
-    (2, 1),
-    (1, 1),
-    (1, 2),
-    (0, 1),
-    (-1, 2),
-    (-1, 1),
-    (-2, 1),
-    (-1, 0),
-    (-2, -1),
-    (-1, -1),
-    (-1, -2),
-    (0, -1),
-    (1, -2),
-    (1, -1),
-    (2, -1),
-];
 /// A tiny cost per turn, so among equally long paths the one with fewer turns wins.
 const TURN_COST: f64 = 1e-4;
 
@@ -193,37 +172,9 @@ impl TrueOccupancy {
     }
 }
 
-/// The robot's chassis outline, as points in the robot frame.
-#[derive(Debug, Clone)]
-pub struct Footprint {
-    outline: Vec<[f64; 2]>,
-    /// Radius of the largest circle about the robot origin inside the footprint, and of the
-    /// smallest containing it.
-    inscribed: f64,
-    circumscribed: f64,
-}
-
-impl Footprint {
-    /// The footprint of the robot's chassis.
-    pub fn of(robot: &RobotModel) -> Footprint {
-        let (xmin, xmax, hy) = robot.footprint();
-        let mut outline = Vec::new();
-        let corners = [[xmin, -hy], [xmax, -hy], [xmax, hy], [xmin, hy]];
-        for k in 0..4 {
-            let (a, b) = (corners[k], corners[(k + 1) % 4]);
-            let len = (b[0] - a[0]).hypot(b[1] - a[1]);
-            let n = (len / SAMPLE).ceil().max(1.0) as usize;
-            for i in 0..n {
-                let f = i as f64 / n as f64;
-                outline.push([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]);
-            }
-        }
-        Footprint {
-            outline,
-            inscribed: robot.inscribed_radius(),
-            circumscribed: robot.circumscribed_radius(),
-        }
-    }
+/// The robot's chassis outline, sampled every 2 cm.
+pub fn footprint(robot: &RobotModel) -> Footprint {
+    Footprint::of(robot, SAMPLE)
 }
 
 /// The shortest collision-free path the search found, or why none.
@@ -235,230 +186,73 @@ pub struct TruePath {
     pub end: Pose2,
 }
 
-/// The lattice search on one occupancy for one footprint and clearance.
+/// The lattice search (`nav::lattice`) on one occupancy for one footprint and clearance,
+/// forward and back.
 pub struct Search<'a> {
     occ: &'a TrueOccupancy,
     foot: &'a Footprint,
-    clearance: f64,
-    nx: usize,
-    ny: usize,
-    /// Per state (cell, heading): 0 unknown, 1 free, 2 blocked.
-    pose_free: Vec<u8>,
-    /// Per state: the turn from this heading to the next (counter-clockwise), same coding.
-    turn_free: Vec<u8>,
-    /// The distance at which, from a cell centre, every heading is free / none is.
-    all_free: f64,
-    none_free: f64,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Node {
-    f: f64,
-    g: f64,
-    state: usize,
-}
-
-impl Eq for Node {}
-
-impl Ord for Node {
-    fn cmp(&self, other: &Self) -> Ordering {
-        // A min-heap on f, ties broken on the state index for determinism.
-        other
-            .f
-            .total_cmp(&self.f)
-            .then_with(|| other.state.cmp(&self.state))
-    }
-}
-
-impl PartialOrd for Node {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-fn heading(k: usize) -> f64 {
-    let (dx, dy) = DIRS[k];
-    (dy as f64).atan2(dx as f64)
+    params: LatticeParams,
+    lattice: Lattice,
 }
 
 impl<'a> Search<'a> {
     /// A search on `occ` for `foot`, keeping `clearance` metres from every obstacle.
     pub fn new(occ: &'a TrueOccupancy, foot: &'a Footprint, clearance: f64) -> Search<'a> {
-        let nx = ((occ.floor_max[0] - occ.floor_min[0]) / CELL).floor() as usize;
-        let ny = ((occ.floor_max[1] - occ.floor_min[1]) / CELL).floor() as usize;
-        let margin = clearance + 0.5 * SAMPLE;
         Search {
             occ,
             foot,
-            clearance,
-            nx,
-            ny,
-            pose_free: vec![0; nx * ny * 16],
-            turn_free: vec![0; nx * ny * 16],
-            all_free: foot.circumscribed + margin,
-            none_free: foot.inscribed + clearance,
+            params: LatticeParams {
+                margin: clearance + 0.5 * SAMPLE,
+                reverse: true,
+                turn_cost: TURN_COST,
+                escape_weight: None,
+            },
+            lattice: Lattice::default(),
         }
-    }
-
-    fn centre(&self, cell: usize) -> [f64; 2] {
-        let (ix, iy) = (cell % self.nx, cell / self.nx);
-        [
-            self.occ.floor_min[0] + (ix as f64 + 0.5) * CELL,
-            self.occ.floor_min[1] + (iy as f64 + 0.5) * CELL,
-        ]
-    }
-
-    fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
-        let fx = ((p[0] - self.occ.floor_min[0]) / CELL).floor();
-        let fy = ((p[1] - self.occ.floor_min[1]) / CELL).floor();
-        (fx >= 0.0 && fy >= 0.0 && (fx as usize) < self.nx && (fy as usize) < self.ny)
-            .then(|| fy as usize * self.nx + fx as usize)
-    }
-
-    /// Is the footprint at this centre and yaw at least `clearance` from everything?
-    fn pose_ok(&self, c: [f64; 2], yaw: f64) -> bool {
-        let pose = Pose2::new(c[0], c[1], yaw);
-        let margin = self.clearance + 0.5 * SAMPLE;
-        self.foot
-            .outline
-            .iter()
-            .all(|q| self.occ.clear_of(pose.transform_point(*q), margin))
-    }
-
-    /// Free at a cell for every heading, for none, or it depends (None).
-    fn cell_class(&self, c: [f64; 2]) -> Option<bool> {
-        let d = self.occ.distance_capped(c);
-        if d > self.all_free {
-            Some(true)
-        } else if d < self.none_free {
-            Some(false)
-        } else {
-            None
-        }
-    }
-
-    fn state_free(&mut self, s: usize) -> bool {
-        match self.pose_free[s] {
-            1 => return true,
-            2 => return false,
-            _ => {}
-        }
-        let c = self.centre(s / 16);
-        let ok = match self.cell_class(c) {
-            Some(v) => v,
-            None => self.pose_ok(c, heading(s % 16)),
-        };
-        self.pose_free[s] = if ok { 1 } else { 2 };
-        ok
-    }
-
-    /// The turn on the spot from heading k to k + 1 at this cell, swept in steps of at most 5°.
-    fn turn_ok(&mut self, s: usize) -> bool {
-        match self.turn_free[s] {
-            1 => return true,
-            2 => return false,
-            _ => {}
-        }
-        let c = self.centre(s / 16);
-        let k = s % 16;
-        let a0 = heading(k);
-        let mut a1 = heading((k + 1) % 16);
-        if a1 < a0 {
-            a1 += std::f64::consts::TAU;
-        }
-        let ok = match self.cell_class(c) {
-            Some(v) => v,
-            None => {
-                let n = ((a1 - a0) / 5f64.to_radians()).ceil() as usize;
-                (1..n).all(|i| self.pose_ok(c, a0 + (a1 - a0) * i as f64 / n as f64))
-            }
-        };
-        self.turn_free[s] = if ok { 1 } else { 2 };
-        ok
     }
 
     /// The shortest path from `start` to within `tolerance` of `goal` (A* on the lattice). The
     /// start pose itself is taken as given (the robot is there); every other pose is checked.
     pub fn shortest(&mut self, start: Pose2, goal: [f64; 2], tolerance: f64) -> Option<TruePath> {
-        let cell = self.cell_of([start.x, start.y])?;
-        let k0 = (0..16)
-            .min_by(|&a, &b| {
-                let da = crate::math::wrap_angle(heading(a) - start.yaw).abs();
-                let db = crate::math::wrap_angle(heading(b) - start.yaw).abs();
-                da.total_cmp(&db)
-            })
-            .unwrap_or(0);
-        let s0 = cell * 16 + k0;
-        let n = self.nx * self.ny * 16;
-        let mut g = vec![f64::INFINITY; n];
-        let mut heap = BinaryHeap::new();
-        let h = |p: [f64; 2]| ((p[0] - goal[0]).hypot(p[1] - goal[1]) - tolerance).max(0.0);
-        g[s0] = 0.0;
-        heap.push(Node {
-            f: h(self.centre(cell)),
-            g: 0.0,
-            state: s0,
-        });
-        while let Some(Node { g: gs, state, .. }) = heap.pop() {
-            if gs > g[state] {
-                continue;
-            }
-            let c = self.centre(state / 16);
-            if (c[0] - goal[0]).hypot(c[1] - goal[1]) <= tolerance {
-                return Some(TruePath {
-                    length: gs,
-                    end: Pose2::new(c[0], c[1], heading(state % 16)),
-                });
-            }
-            let (ix, iy) = ((state / 16) % self.nx, (state / 16) / self.nx);
-            let k = state % 16;
-            let mut next: [(usize, f64, bool); 4] = [(0, 0.0, false); 4];
-            // Turns: to k + 1 (this state's sweep) and to k - 1 (that state's sweep).
-            let (kp, km) = ((k + 1) % 16, (k + 15) % 16);
-            let base = state - k;
-            next[0] = (base + kp, TURN_COST, self.turn_ok(state));
-            next[1] = (base + km, TURN_COST, self.turn_ok(base + km));
-            // Forward and back one lattice step; a two-cell step also checks its midpoint.
-            let (dx, dy) = DIRS[k];
-            for (slot, sign) in [(2usize, 1i32), (3, -1)] {
-                let (tx, ty) = (
-                    ix as i64 + (sign * dx) as i64,
-                    iy as i64 + (sign * dy) as i64,
-                );
-                if tx < 0 || ty < 0 || tx as usize >= self.nx || ty as usize >= self.ny {
-                    continue;
-                }
-                let t = (ty as usize * self.nx + tx as usize) * 16 + k;
-                let len = CELL * ((dx * dx + dy * dy) as f64).sqrt();
-                let mut ok = true;
-                if dx.abs() + dy.abs() == 3 {
-                    let m = [
-                        c[0] + 0.5 * (sign * dx) as f64 * CELL,
-                        c[1] + 0.5 * (sign * dy) as f64 * CELL,
-                    ];
-                    ok = match self.cell_class(m) {
-                        Some(v) => v,
-                        None => self.pose_ok(m, heading(k)),
-                    };
-                }
-                next[slot] = (t, len, ok);
-            }
-            for (t, cost, ok) in next {
-                if !ok || cost == 0.0 {
-                    continue;
-                }
-                let gt = gs + cost;
-                if gt < g[t] && self.state_free(t) {
-                    g[t] = gt;
-                    heap.push(Node {
-                        f: gt + h(self.centre(t / 16)),
-                        g: gt,
-                        state: t,
-                    });
-                }
-            }
-        }
-        None
+        let p = self
+            .lattice
+            .search(self.occ, self.foot, self.params, start, goal, tolerance)?;
+        Some(TruePath {
+            length: p.cost,
+            end: p.end(),
+        })
+    }
+}
+
+impl Clearance for TrueOccupancy {
+    fn size(&self) -> (usize, usize) {
+        (
+            ((self.floor_max[0] - self.floor_min[0]) / CELL).floor() as usize,
+            ((self.floor_max[1] - self.floor_min[1]) / CELL).floor() as usize,
+        )
+    }
+
+    fn centre(&self, ix: usize, iy: usize) -> [f64; 2] {
+        [
+            self.floor_min[0] + (ix as f64 + 0.5) * CELL,
+            self.floor_min[1] + (iy as f64 + 0.5) * CELL,
+        ]
+    }
+
+    fn cell_of(&self, p: [f64; 2]) -> Option<(usize, usize)> {
+        let (nx, ny) = self.size();
+        let fx = ((p[0] - self.floor_min[0]) / CELL).floor();
+        let fy = ((p[1] - self.floor_min[1]) / CELL).floor();
+        (fx >= 0.0 && fy >= 0.0 && (fx as usize) < nx && (fy as usize) < ny)
+            .then_some((fx as usize, fy as usize))
+    }
+
+    fn clear_of(&self, p: [f64; 2], d: f64) -> bool {
+        TrueOccupancy::clear_of(self, p, d)
+    }
+
+    fn distance(&self, p: [f64; 2]) -> f64 {
+        self.distance_capped(p)
     }
 }
 
@@ -571,7 +365,7 @@ max_heading_error_deg = 1.0
         let w = world(extra);
         let r = robot();
         let occ = TrueOccupancy::new(&w, &r, &[]);
-        let foot = Footprint::of(&r);
+        let foot = footprint(&r);
         let mut s = Search::new(&occ, &foot, clearance);
         s.shortest(w.start, [10.0, 3.0], 0.25)
     }
@@ -636,7 +430,7 @@ size = [0.1, 1.4, 1.0]
         let w = world(extra);
         let r = robot();
         let occ = TrueOccupancy::new(&w, &r, &[]);
-        let foot = Footprint::of(&r);
+        let foot = footprint(&r);
         let mut s = Search::new(&occ, &foot, 0.05);
         // From inside the corridor facing +x: out backwards, round the outside.
         let p = s

@@ -54,6 +54,7 @@ pub const WORLD_SECTIONS: &[&str] = &[
     "mission",
     "expect",
     "perception",
+    "navigation",
 ];
 /// The keys of a world file's `[perception]`; the robot file's other `[perception]` keys go to
 /// the robot.
@@ -74,6 +75,7 @@ pub const ROBOT_SECTIONS: &[&str] = &[
     "rectification",
     "safety",
     "recovery",
+    "planner",
 ];
 
 impl Override {

@@ -313,6 +313,9 @@ pub struct World {
     /// Whether this world asks for the time-to-contact reflex (`[perception] reflex`), over
     /// the robot file's `[reflex] enabled`.
     pub reflex: Option<bool>,
+    /// The planner's model of the robot this world asks for (`[navigation] footprint`), over
+    /// the robot file's `[planner] footprint`.
+    pub footprint: Option<crate::nav::planner::FootprintModel>,
 }
 
 impl World {
@@ -437,10 +440,21 @@ impl Builder<'_> {
         let expect = self.expect(&f)?;
         let (detector, obstacle_sources) = self.perception(&f)?;
         let reflex = f.perception.as_ref().and_then(|p| p.get_ref().reflex);
+        let footprint = match &f.navigation {
+            Some(n) => match &n.get_ref().footprint {
+                Some(m) => Some(
+                    m.parse()
+                        .map_err(|e: String| self.err(n, "navigation.footprint".into(), e))?,
+                ),
+                None => None,
+            },
+            None => None,
+        };
         Ok(World {
             detector,
             obstacle_sources,
             reflex,
+            footprint,
             name: f.name,
             description: f.description,
             path: self.path.to_path_buf(),

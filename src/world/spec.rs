@@ -33,6 +33,18 @@ pub struct WorldFile {
     /// Choices of the vision stack that this world makes over the robot file's.
     #[serde(default)]
     pub perception: Option<Spanned<WorldPerceptionSpec>>,
+    /// Choices of the navigator that this world makes over the robot file's.
+    #[serde(default)]
+    pub navigation: Option<Spanned<WorldNavigationSpec>>,
+}
+
+/// `[navigation]` in a world file: what a scenario needs of the navigator, over the robot's.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldNavigationSpec {
+    /// The global planner's model of the robot: "circle" or "rectangle" (over the robot file's
+    /// `[planner] footprint`).
+    pub footprint: Option<String>,
 }
 
 /// `[perception]` in a world file: what a scenario needs of the vision stack, over the robot's.
