@@ -54,6 +54,10 @@ const EXTREMES: &[&str] = &[
 /// One mutation of `text`, by kind.
 fn mutate(text: &str, rng: &mut Rng) -> String {
     let mut b = text.as_bytes().to_vec();
+    if b.is_empty() {
+        // A stacked mutation that truncated the file to nothing: nothing left to mutate.
+        return String::new();
+    }
     match rng.below(8) {
         0 => {
             // Flip a few bytes.
