@@ -17,12 +17,26 @@ source scripts/env.sh
 SPEC=${1:-deploy/sweeps/calibration.toml}
 OUT=${2:-/var/tmp/agv-calibration/$(basename "$SPEC" .toml)}
 JOBS=${JOBS:-$(nproc)}
+# The whole study's runs are kept with the project (docs/calibration/runs/, one JSON line a run):
+# a fresh machine starts from them, and the sweep skips every id already there. They are valid
+# only for a build whose default behaviour is the one they were run with (docs/CALIBRATION.md
+# says which).
+RUNS=docs/calibration/runs
+if [ "$SPEC" = deploy/sweeps/calibration.toml ] && [ ! -s "$OUT/results-0.jsonl" ] \
+  && [ -s "$RUNS/results-0.jsonl" ]; then
+  mkdir -p "$OUT"
+  cp "$RUNS/results-0.jsonl" "$OUT/results-0.jsonl"
+fi
 cargo build --quiet
 AGV="$CARGO_TARGET_DIR/debug/agv"
 # Exit 1 is "some runs failed", which a study of errors expects; 2 and more are errors.
 status=0
 "$AGV" sweep "$SPEC" --out "$OUT" --jobs "$JOBS" --record none || status=$?
 if [ "$status" -gt 1 ]; then exit "$status"; fi
+if [ "$SPEC" = deploy/sweeps/calibration.toml ]; then
+  mkdir -p "$RUNS"
+  cat "$OUT"/results-*.jsonl > "$RUNS/results-0.jsonl"
+fi
 mkdir -p docs/calibration
 tables=$(mktemp)
 status=0
