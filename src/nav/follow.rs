@@ -98,11 +98,6 @@ impl Follower {
         self.spinning = None;
     }
 
-    /// The planned turn on the spot under way, or that the path is being followed to, if any.
-    pub fn next_spin(&self) -> Option<&Spin> {
-        self.spins.get(self.spin_next)
-    }
-
     /// The index of the path point nearest the robot, where following has got to.
     pub fn closest(&self) -> usize {
         self.closest

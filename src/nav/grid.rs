@@ -45,7 +45,7 @@ pub struct GridSearch {
 }
 
 /// Weight per metre of a cell's cost: a cell at the lethal boundary costs `1 + scale` per metre.
-fn weight(c: u16) -> f64 {
+pub(super) fn weight(c: u16) -> f64 {
     c as f64
 }
 
@@ -66,7 +66,10 @@ impl GridSearch {
         let goal_cell = if goal_exact {
             goal_cell
         } else {
-            nearest_free(map, goal, goal_tolerance).ok_or(PlanError::GoalBlocked)?
+            nearest_cell(map, goal, goal_tolerance, |i, j| {
+                map.cost[spec.index(i, j)] != LETHAL
+            })
+            .ok_or(PlanError::GoalBlocked)?
         };
         let n = spec.width * spec.height;
         self.g.clear();
@@ -175,7 +178,13 @@ impl GridSearch {
     }
 }
 
-fn nearest_free(map: &Costmap, goal: [f64; 2], tol: f64) -> Option<(usize, usize)> {
+/// The cell nearest the goal within `tol` of it (by cell centres) that `ok` accepts, if any.
+pub(super) fn nearest_cell(
+    map: &Costmap,
+    goal: [f64; 2],
+    tol: f64,
+    ok: impl Fn(usize, usize) -> bool,
+) -> Option<(usize, usize)> {
     let spec = &map.spec;
     let r = (tol / spec.resolution).ceil() as i64;
     let (gi, gj) = spec.cell_of(goal)?;
@@ -187,7 +196,7 @@ fn nearest_free(map: &Costmap, goal: [f64; 2], tol: f64) -> Option<(usize, usize
                 continue;
             }
             let d = ((di * di + dj * dj) as f64).sqrt() * spec.resolution;
-            if d > tol || map.cost[spec.index(i as usize, j as usize)] == LETHAL {
+            if d > tol || !ok(i as usize, j as usize) {
                 continue;
             }
             if best.is_none_or(|(_, bd)| d < bd) {

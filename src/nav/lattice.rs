@@ -87,8 +87,6 @@ pub struct Footprint {
     pub inscribed: f64,
     /// Radius of the smallest circle about the robot origin containing the footprint.
     pub circumscribed: f64,
-    /// The outline's sample spacing, metres.
-    pub sample: f64,
 }
 
 impl Footprint {
@@ -110,7 +108,6 @@ impl Footprint {
             outline,
             inscribed: robot.inscribed_radius(),
             circumscribed: robot.circumscribed_radius(),
-            sample,
         }
     }
 

@@ -322,12 +322,7 @@ impl Navigator {
                 WAYPOINT_RADIUS
             };
             let seg = self.planner.plan(&self.map, from, *wp, tol)?;
-            // The next leg starts where this one ends, facing the way it arrived.
             from = seg.end;
-            if let Some(&[x, y]) = seg.points.last() {
-                from.x = x;
-                from.y = y;
-            }
             if !path.is_empty() {
                 path.pop();
                 clear.pop();

@@ -13,7 +13,7 @@
 //! straight where the cost (and, for the rectangle, the footprint) allows.
 
 use super::costmap::{Costmap, Inflation, LETHAL};
-use super::grid::GridSearch;
+use super::grid::{GridSearch, nearest_cell, weight};
 use super::lattice::{self, Clearance, Footprint, Lattice, LatticeParams};
 use crate::math::Pose2;
 use crate::robot::RobotModel;
@@ -88,7 +88,8 @@ pub struct Plan {
     /// The turns on the spot the path makes in tight places (where the footprint cannot swing
     /// round freely), in order along it: the follower stops there and turns as planned.
     pub spins: Vec<Spin>,
-    /// The pose the path ends in (the heading of its last lattice step).
+    /// The pose the path ends in: its last point, facing the way it arrived (the next leg starts
+    /// here).
     pub end: Pose2,
 }
 
@@ -147,11 +148,6 @@ pub struct Planner {
     margin: f64,
     /// Cells (circle) or lattice states (rectangle) expanded by the last search.
     pub expanded: usize,
-}
-
-/// Weight per metre of a cell's cost: a cell at the lethal boundary costs `1 + scale` per metre.
-fn weight(c: u16) -> f64 {
-    c as f64
 }
 
 impl Planner {
@@ -240,31 +236,17 @@ impl Planner {
         let spec = &map.spec;
         spec.cell_of([start.x, start.y])
             .ok_or(PlanError::StartOutside)?;
-        let fits = |c: (usize, usize)| {
-            let p = spec.center(c.0, c.1);
+        let fits = |i: usize, j: usize| {
+            let p = spec.center(i, j);
             (0..16).any(|k| self.pose_clear(map, p, lattice::heading(k)))
         };
         let goal_cell = spec.cell_of(goal).ok_or(PlanError::GoalBlocked)?;
-        let goal_exact = fits(goal_cell);
+        let goal_exact = fits(goal_cell.0, goal_cell.1);
         let tolerance = if goal_exact {
             // The goal's own cell (or a neighbour as near).
             spec.resolution * std::f64::consts::FRAC_1_SQRT_2 + 1e-9
         } else {
-            let r = (goal_tolerance / spec.resolution).ceil() as i64;
-            let near = (-r..=r)
-                .flat_map(|dj| (-r..=r).map(move |di| (di, dj)))
-                .any(|(di, dj)| {
-                    let (i, j) = (goal_cell.0 as i64 + di, goal_cell.1 as i64 + dj);
-                    i >= 0
-                        && j >= 0
-                        && (i as usize) < spec.width
-                        && (j as usize) < spec.height
-                        && ((di * di + dj * dj) as f64).sqrt() * spec.resolution <= goal_tolerance
-                        && fits((i as usize, j as usize))
-                });
-            if !near {
-                return Err(PlanError::GoalBlocked);
-            }
+            nearest_cell(map, goal, goal_tolerance, fits).ok_or(PlanError::GoalBlocked)?;
             goal_tolerance
         };
         let params = LatticeParams {
@@ -280,7 +262,7 @@ impl Planner {
             .search(map, &self.foot, params, start, goal, tolerance);
         self.expanded = self.lattice.expanded;
         let found = found.ok_or(PlanError::NoPath)?;
-        let end = found.end();
+        let mut end = found.end();
         // The lattice's poses as positions, each turn on the spot kept where it is tight.
         let mut path: Vec<[f64; 2]> = Vec::with_capacity(found.poses.len() + 1);
         let mut turns: Vec<(usize, f64, f64)> = Vec::new();
@@ -337,6 +319,10 @@ impl Planner {
             from = at;
         }
         let clearance = self.path_clearance(map, &points);
+        if let Some(&[x, y]) = points.last() {
+            end.x = x;
+            end.y = y;
+        }
         Ok(Plan {
             points,
             clearance,
@@ -354,7 +340,7 @@ impl Planner {
 
     /// Per point: the least distance from the footprint along the path to an occupied cell,
     /// capped at [`COMFORT`].
-    pub fn path_clearance(&self, map: &Costmap, pts: &[[f64; 2]]) -> Vec<f64> {
+    fn path_clearance(&self, map: &Costmap, pts: &[[f64; 2]]) -> Vec<f64> {
         (0..pts.len())
             .map(|k| self.clearance_at(map, pts, k))
             .collect()
