@@ -450,12 +450,7 @@ impl Recorder {
     /// What the vision stage made of one stereo frame: the corners on both images, the verified
     /// matches as disparity vectors on the left image (the seed's fig. 6), the triangulated points
     /// in the world (placed with the estimated pose) coloured by depth, and the obstacle layer.
-    pub fn vision(
-        &mut self,
-        time: f64,
-        v: &crate::stack::VisionFrame,
-        obstacle_cells: &[[f64; 2]],
-    ) {
+    pub fn vision(&mut self, time: f64, v: &crate::stack::VisionFrame) {
         let rec = self.rec.clone();
         rec.set_duration_secs("sim_time", time);
         let f = &v.frame;
@@ -485,10 +480,6 @@ impl Recorder {
             .iter()
             .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
             .collect();
-        let cells: Vec<[f32; 3]> = obstacle_cells
-            .iter()
-            .map(|c| [c[0] as f32, c[1] as f32, 0.02])
-            .collect();
         let res = vec![
             rec.log(
                 "world/robot/truth/left/corners",
@@ -515,18 +506,8 @@ impl Recorder {
                     .with_radii([0.03_f32]),
             ),
             rec.log(
-                "world/plan/obstacles",
-                &Points3D::new(cells)
-                    .with_colors([[230u8, 30, 30, 255]])
-                    .with_radii([0.03_f32]),
-            ),
-            rec.log(
                 "metrics/stereo_matches",
                 &Scalars::single(f.matches.len() as f64),
-            ),
-            rec.log(
-                "metrics/obstacle_cells",
-                &Scalars::single(obstacle_cells.len() as f64),
             ),
         ];
         for x in res {
@@ -554,6 +535,31 @@ impl Recorder {
         }
         if let Some(t) = &v.ttc {
             self.ttc(t, v);
+        }
+    }
+
+    /// The obstacle layer's occupied cells at `time`, once a frame's evidence has reached it.
+    pub fn obstacles(&mut self, time: f64, obstacle_cells: &[[f64; 2]]) {
+        let rec = self.rec.clone();
+        rec.set_duration_secs("sim_time", time);
+        let cells: Vec<[f32; 3]> = obstacle_cells
+            .iter()
+            .map(|c| [c[0] as f32, c[1] as f32, 0.02])
+            .collect();
+        let res = [
+            rec.log(
+                "world/plan/obstacles",
+                &Points3D::new(cells)
+                    .with_colors([[230u8, 30, 30, 255]])
+                    .with_radii([0.03_f32]),
+            ),
+            rec.log(
+                "metrics/obstacle_cells",
+                &Scalars::single(obstacle_cells.len() as f64),
+            ),
+        ];
+        for x in res {
+            self.note(x);
         }
     }
 

@@ -273,11 +273,19 @@ impl StageFigure {
 pub trait Autonomy {
     /// Run one control tick on the observation and say what was commanded and why.
     fn tick(&mut self, obs: &Observation) -> TickReport;
+    /// At the end of the run: the pairs still being processed, finished (their evidence never
+    /// reached the map), so that every pair taken is counted and judged.
+    fn drain(&mut self) -> Vec<crate::stack::VisionFrame> {
+        Vec::new()
+    }
 }
 
 impl Autonomy for Stack {
     fn tick(&mut self, obs: &Observation) -> TickReport {
         Stack::tick(self, obs)
+    }
+    fn drain(&mut self) -> Vec<crate::stack::VisionFrame> {
+        Stack::drain(self)
     }
 }
 
@@ -364,8 +372,10 @@ struct Loop<'a, 's> {
     safety: safety::MonitorTruth,
     placement: placement::PlacementScore,
     calibration: selfcal::CalibrationScore,
-    /// The true left-camera positions of the last captures, by physics step.
-    capture_cams: std::collections::VecDeque<(u64, nalgebra::Vector3<f64>)>,
+    /// The true left-camera positions, robot poses and movers of the last captures, by physics
+    /// step.
+    capture_cams:
+        std::collections::VecDeque<(u64, nalgebra::Vector3<f64>, Pose2, crate::sim::Scene)>,
     detection: movers::DetectionScore,
     nav: NavSummary,
     trajectory: Vec<TrajectoryRow>,
@@ -549,8 +559,14 @@ impl<'a, 's> Loop<'a, 's> {
         if let Some(c) = &report.obstacle_cells {
             self.obstacle_cells.clone_from(c);
         }
-        if let (Some(r), Some(v)) = (self.recorder.as_mut(), report.vision.as_ref()) {
-            r.vision(self.obs.time, v, &self.obstacle_cells);
+        if let Some(r) = self.recorder.as_mut() {
+            for v in &report.vision {
+                // Logged at the pair's capture time, over its images; the map as it is now.
+                r.vision(v.step as f64 / self.world.step_hz, v);
+            }
+            if report.obstacle_cells.is_some() || !report.vision.is_empty() {
+                r.obstacles(self.obs.time, &self.obstacle_cells);
+            }
         }
         self.score(&report);
         self.last_status = report.status.clone();
@@ -590,6 +606,8 @@ impl<'a, 's> Loop<'a, 's> {
         self.capture_cams.push_back((
             capture.images.step,
             capture.left_from_world.inverse().translation.vector,
+            self.sim.truth().pose,
+            self.sim.scene(),
         ));
         if let Some(r) = self.recorder.as_mut() {
             r.stereo(&capture);
@@ -606,6 +624,56 @@ impl<'a, 's> Loop<'a, 's> {
             self.obs.stereo = Some(capture.images);
         }
         Ok(())
+    }
+
+    /// Judge processed frames against the truth at their capture: where each placed point is
+    /// from the true surfaces, the self-calibration, what moves.
+    fn judge_vision(&mut self, frames: &[crate::stack::VisionFrame]) {
+        for v in frames {
+            let Some((_, eye, _, scene)) = self.capture_cams.iter().find(|c| c.0 == v.step) else {
+                continue;
+            };
+            let o = &self.robot.perception.obstacles;
+            let cam = v.world_from_left.translation.vector;
+            for p in &v.placed {
+                let range = (p[0] - cam.x).hypot(p[1] - cam.y);
+                if p[2] >= o.min_height && p[2] <= o.max_height && range <= o.max_range {
+                    // Along the ray from where the camera truly was through the point: how far
+                    // the first true surface is from where the point was put.
+                    let q = nalgebra::Vector3::new(p[0], p[1], p[2]);
+                    let r = (q - eye).norm();
+                    let along = self
+                        .sim
+                        .ray_hit_in(
+                            scene,
+                            *eye,
+                            eye + (q - *eye) * ((2.0 * r + 1.0) / r.max(1e-9)),
+                        )
+                        .map(|hit| (hit - r).abs());
+                    let nearest = self.sim.surface_distance_in(scene, *p);
+                    self.placement.add(along.unwrap_or(nearest), nearest);
+                }
+            }
+        }
+        for v in frames {
+            // Judged at the pair's capture: where the robot and the movers truly were then.
+            let captured = v.step as f64 / self.world.step_hz;
+            if let Some(e) = v.frame.rectification.as_ref() {
+                self.calibration.frame(captured, e);
+            }
+            if let Some(seg) = &v.motion
+                && let Some(&(_, _, pose, _)) = self.capture_cams.iter().find(|c| c.0 == v.step)
+            {
+                self.detection.frame(
+                    &pose,
+                    &self.world.movers,
+                    captured,
+                    v.frame_dt,
+                    &seg.objects,
+                    &v.objects,
+                );
+            }
+        }
     }
 
     /// Evaluation and recording only: truth is read here and nowhere upstream.
@@ -648,46 +716,7 @@ impl<'a, 's> Loop<'a, 's> {
         self.nav
             .events
             .extend(report.events.iter().map(|e| (self.obs.time, e.clone())));
-        if let Some(v) = &report.vision
-            && let Some(&(_, eye)) = self.capture_cams.iter().find(|c| c.0 == v.step)
-        {
-            let o = &self.robot.perception.obstacles;
-            let cam = v.world_from_left.translation.vector;
-            for p in &v.placed {
-                let range = (p[0] - cam.x).hypot(p[1] - cam.y);
-                if p[2] >= o.min_height && p[2] <= o.max_height && range <= o.max_range {
-                    // Along the ray from where the camera truly was through the point: how far
-                    // the first true surface is from where the point was put.
-                    let q = nalgebra::Vector3::new(p[0], p[1], p[2]);
-                    let r = (q - eye).norm();
-                    let along = self
-                        .sim
-                        .ray_hit(eye, eye + (q - eye) * ((2.0 * r + 1.0) / r.max(1e-9)))
-                        .map(|hit| (hit - r).abs());
-                    let nearest = self.sim.surface_distance(*p);
-                    self.placement.add(along.unwrap_or(nearest), nearest);
-                }
-            }
-        }
-        if let Some(e) = report
-            .vision
-            .as_ref()
-            .and_then(|v| v.frame.rectification.as_ref())
-        {
-            self.calibration.frame(self.obs.time, e);
-        }
-        if let Some(v) = &report.vision
-            && let Some(seg) = &v.motion
-        {
-            self.detection.frame(
-                &truth.pose,
-                &self.world.movers,
-                self.obs.time,
-                v.frame_dt,
-                &seg.objects,
-                &v.objects,
-            );
-        }
+        self.judge_vision(&report.vision);
         self.metrics.tick(
             &truth,
             &estimate,
@@ -835,6 +864,14 @@ impl<'a, 's> Loop<'a, 's> {
     /// if the stack gave up), the metrics and the verdict; the recording and the trajectory
     /// finished.
     fn finish(mut self, failure: Option<RunError>) -> Result<RunReport, RunError> {
+        let rest = self.stack.drain();
+        for v in &rest {
+            self.tally.frame(v);
+            if let Some(r) = self.recorder.as_mut() {
+                r.vision(v.step as f64 / self.world.step_hz, v);
+            }
+        }
+        self.judge_vision(&rest);
         if let Some(b) = self.bar.take() {
             b.finish_and_clear();
         }
@@ -969,9 +1006,14 @@ impl VisionTally {
         }
         vision.reflex_fired = r.reflex.1;
         vision.reflex_ticks += u64::from(r.reflex.0 != ReflexState::Idle);
-        let Some(v) = &r.vision else {
-            return;
-        };
+        for v in &r.vision {
+            self.frame(v);
+        }
+    }
+
+    /// One processed frame's figures.
+    fn frame(&mut self, v: &crate::stack::VisionFrame) {
+        let vision = &mut self.v;
         vision.frames += 1;
         if let Some(t) = &v.ttc {
             vision.ttc_frames += 1;

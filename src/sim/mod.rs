@@ -67,6 +67,13 @@ pub enum Origin {
     Mover,
 }
 
+/// Where the movers were at one moment (their colliders' poses, by thing index): truth for
+/// judging a capture after the stack has processed it.
+#[derive(Debug, Clone, Default)]
+pub struct Scene {
+    movers: Vec<(usize, Pose)>,
+}
+
 /// One solid of the world as the simulator holds it.
 #[derive(Debug, Clone)]
 pub struct Thing {
@@ -612,14 +619,33 @@ impl Sim {
     /// Cast a ray (queries see the world as of the last step) from `from` to `to` (world, metres) and return the distance to the first hit on
     /// anything but the robot and the floor, if closer than the end point.
     pub fn ray_hit(&self, from: Vector3<f64>, to: Vector3<f64>) -> Option<f64> {
+        self.ray_hit_in(&self.scene(), from, to)
+    }
+
+    /// Where the movers' colliders are now: the scene as a capture saw it, for judging later
+    /// what the stack made of that capture ([`Sim::ray_hit_in`], [`Sim::surface_distance_in`]).
+    pub fn scene(&self) -> Scene {
+        Scene {
+            movers: self
+                .movers
+                .iter()
+                .map(|(idx, _)| (*idx, *self.colliders[self.things[*idx].collider].position()))
+                .collect(),
+        }
+    }
+
+    /// [`Sim::ray_hit`] in the world as it was at `scene`: fixed things as they stand, movers
+    /// where they were then.
+    pub fn ray_hit_in(&self, scene: &Scene, from: Vector3<f64>, to: Vector3<f64>) -> Option<f64> {
         let d = to - from;
         let len = d.norm();
         if len < 1e-9 {
             return None;
         }
         let dir = d / len;
-        let pred = |_h: ColliderHandle, c: &Collider| {
-            !matches!(Tag::decode(c.user_data), Tag::Robot | Tag::Floor)
+        let pred = |_h: ColliderHandle, c: &Collider| match Tag::decode(c.user_data) {
+            Tag::Robot | Tag::Floor => false,
+            Tag::Thing(i) => !scene.movers.iter().any(|m| m.0 == i),
         };
         let filter = QueryFilter::default().predicate(&pred);
         let qp = self.broad_phase.as_query_pipeline(
@@ -632,8 +658,18 @@ impl Sim {
             Vector::new(from.x as f32, from.y as f32, from.z as f32),
             Vector::new(dir.x as f32, dir.y as f32, dir.z as f32),
         );
-        qp.cast_ray(&ray, len as f32, true)
-            .map(|(_, toi)| toi as f64)
+        let fixed = qp.cast_ray(&ray, len as f32, true).map(|(_, toi)| toi);
+        scene
+            .movers
+            .iter()
+            .filter_map(|(i, pose)| {
+                self.colliders[self.things[*i].collider]
+                    .shape()
+                    .cast_ray(pose, &ray, len as f32, true)
+            })
+            .chain(fixed)
+            .min_by(f32::total_cmp)
+            .map(|toi| toi as f64)
     }
 
     /// Smallest distance between the chassis box and any thing in the world (the floor excluded).
@@ -665,11 +701,21 @@ impl Sim {
     /// excluded), metres; 0 inside one. Evaluation only: how far perception placed a point from
     /// what is really there.
     pub fn surface_distance(&self, p: [f64; 3]) -> f64 {
+        self.surface_distance_in(&self.scene(), p)
+    }
+
+    /// [`Sim::surface_distance`] in the world as it was at `scene`.
+    pub fn surface_distance_in(&self, scene: &Scene, p: [f64; 3]) -> f64 {
         let pt = Vector::new(p[0] as f32, p[1] as f32, p[2] as f32);
         let mut best = f64::INFINITY;
-        for t in &self.things {
+        for (i, t) in self.things.iter().enumerate() {
             let c = &self.colliders[t.collider];
-            let centre = vec_to_na(c.position().translation);
+            let at = scene
+                .movers
+                .iter()
+                .find(|m| m.0 == i)
+                .map_or(c.position(), |m| &m.1);
+            let centre = vec_to_na(at.translation);
             let r = c.shape().compute_local_bounding_sphere().radius as f64;
             let far =
                 ((centre.x - p[0]).powi(2) + (centre.y - p[1]).powi(2) + (centre.z - p[2]).powi(2))
@@ -678,7 +724,7 @@ impl Sim {
             if far > best {
                 continue;
             }
-            let d = c.shape().distance_to_point(c.position(), pt, true) as f64;
+            let d = c.shape().distance_to_point(at, pt, true) as f64;
             best = best.min(d);
         }
         best

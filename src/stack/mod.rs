@@ -10,18 +10,20 @@
 //! the scoring may want to know of the stack's state: nothing reads the stack's fields.
 
 pub mod vision;
+mod worker;
 
 use std::collections::VecDeque;
 
 use crate::localise::Ekf;
 use crate::math::Pose2;
 use crate::nav::costmap::Integration;
-use crate::nav::reflex::{ReflexState, Sighting};
+use crate::nav::reflex::ReflexState;
 use crate::nav::{NavStatus, Navigator};
 use crate::observation::Observation;
 use crate::robot::RobotModel;
 use crate::world::{FactoryModel, Mission};
 pub use vision::{DroidFrame, Evidence, FrameMotion, StageTimes, Vision, VisionFrame};
+use worker::VisionWorker;
 
 /// Localised once the 1-sigma position uncertainty is below this (metres)...
 const LOCALISED_POS_SIGMA: f64 = 0.01;
@@ -62,8 +64,10 @@ pub struct TickReport {
     pub new_plan: Option<Vec<[f64; 2]>>,
     /// Plans made so far (the first included).
     pub plans: u32,
-    /// The stereo pair processed this tick, if one arrived.
-    pub vision: Option<VisionFrame>,
+    /// The stereo pairs whose processing the stack took back this tick, once their latency had
+    /// passed (at most one a tick unless the camera runs as fast as the control), with what
+    /// their evidence did to the map.
+    pub vision: Vec<VisionFrame>,
     /// Frames whose evidence reached the map this tick (after their latency): the step each
     /// was taken at and what it did to the obstacle layer.
     pub integrated: Vec<(u64, Integration)>,
@@ -87,7 +91,10 @@ pub struct TickReport {
 pub struct Stack {
     ekf: Ekf,
     nav: Navigator,
-    vision: Vision,
+    /// The vision, on its own thread (see [`worker`]).
+    vision: VisionWorker,
+    /// The rectified geometry the vision works in, for what a frame would have seen.
+    geometry: crate::perception::stereo::Rectified,
     localised: bool,
     /// Since when the uncertainty has been below the thresholds while not yet localised.
     converged_since: Option<f64>,
@@ -96,10 +103,9 @@ pub struct Stack {
     step_hz: f64,
     /// Seconds from a pair's capture until its evidence may reach the map.
     latency: f64,
-    pending: VecDeque<Evidence>,
-    /// Each frame's sightings for the reflex, with the step it was taken at, until its latency
-    /// has passed.
-    pending_contact: VecDeque<(u64, Vec<Sighting>)>,
+    /// The pairs handed to the vision and not yet taken back: the step each was taken at, and
+    /// whether its evidence is to be dropped (the robot was not localised at a tick since).
+    in_flight: VecDeque<(u64, bool)>,
     /// The step of the last pair taken.
     last_pair: Option<u64>,
 }
@@ -114,18 +120,19 @@ impl Stack {
         guess_sigma: [f64; 2],
         step_hz: f64,
     ) -> Stack {
+        let vision = Vision::new(robot);
         Stack {
             ekf: Ekf::new(robot, &factory.targets, start_guess, guess_sigma, step_hz),
             nav: Navigator::new(factory, robot, mission),
-            vision: Vision::new(robot),
+            geometry: vision.stereo.geometry,
+            vision: VisionWorker::start(vision),
             localised: false,
             converged_since: None,
             last_time: None,
             control_dt: 1.0 / robot.control.rate_hz,
             step_hz,
             latency: robot.perception.latency_s,
-            pending: VecDeque::new(),
-            pending_contact: VecDeque::new(),
+            in_flight: VecDeque::new(),
             last_pair: None,
         }
     }
@@ -155,7 +162,6 @@ impl Stack {
         } else {
             self.converged_since = None;
         }
-        let mut vision = None;
         if let Some(img) = &obs.stereo {
             let pose = self.ekf.pose();
             let motion = FrameMotion {
@@ -166,29 +172,37 @@ impl Stack {
                     .map_or(0.0, |s| img.step.saturating_sub(s) as f64 / self.step_hz),
             };
             self.last_pair = Some(img.step);
-            if let Some((frame, evidence)) = self.vision.process(img, &pose, self.localised, motion)
-            {
-                self.pending.extend(evidence);
-                self.pending_contact
-                    .push_back((frame.step, frame.sightings.clone()));
-                vision = Some(frame);
+            self.vision
+                .submit(img.clone(), pose, self.localised, motion);
+            self.in_flight.push_back((img.step, false));
+        }
+        // Evidence waits while the robot is not localised; a lost robot forgets what it had
+        // not yet placed.
+        if !self.localised {
+            for f in &mut self.in_flight {
+                f.1 = true;
+            }
+        }
+        // The frames whose latency has passed, in the order they were taken.
+        let mut vision = Vec::new();
+        let mut evidence = Vec::new();
+        while let Some(&(step, drop)) = self.in_flight.front() {
+            if !self.due(step, obs.time) {
+                break;
+            }
+            self.in_flight.pop_front();
+            if let Some((frame, e)) = self.vision.take() {
+                evidence.extend(e.filter(|_| !drop));
+                vision.push(frame);
             }
         }
         // The reflex acts on a frame once its latency has passed, as the map does.
-        while let Some((step, _)) = self.pending_contact.front() {
-            if !self.due(*step, obs.time) {
-                break;
-            }
-            if let Some((_, s)) = self.pending_contact.pop_front() {
-                self.nav.observe_contact(obs.time, &s);
-            }
+        for v in &vision {
+            self.nav.observe_contact(obs.time, &v.sightings);
         }
-        let integrated = self.integrate_due(obs.time);
-        // With no latency, this frame's own evidence reached the map this tick.
-        if let (Some(v), Some((step, i))) = (vision.as_mut(), integrated.last())
-            && *step == v.step
-        {
-            v.integration = Some(*i);
+        let integrated = self.integrate(evidence);
+        for v in &mut vision {
+            v.integration = integrated.iter().find(|i| i.0 == v.step).map(|i| i.1);
         }
         let (left, right) = self
             .nav
@@ -224,24 +238,13 @@ impl Stack {
         step as f64 / self.step_hz + self.latency <= now + 1e-6
     }
 
-    /// Fold into the map every frame's evidence whose latency has passed by `now`, oldest
-    /// first. Evidence waits while the robot is not localised; a lost robot forgets it.
-    fn integrate_due(&mut self, now: f64) -> Vec<(u64, Integration)> {
-        let mut done = Vec::new();
-        if !self.localised {
-            self.pending.clear();
-            return done;
-        }
+    /// Fold frames' evidence into the map, oldest first.
+    fn integrate(&mut self, evidence: Vec<Evidence>) -> Vec<(u64, Integration)> {
         let range = self.nav.map.obstacles.params.max_range;
-        while let Some(e) = self.pending.front() {
-            if !self.due(e.step, now) {
-                break;
-            }
-            let Some(e) = self.pending.pop_front() else {
-                break;
-            };
+        let mut done = Vec::new();
+        for e in evidence {
             let t = e.world_from_left.translation.vector;
-            let in_view = self.vision.in_view(&e, range);
+            let in_view = vision::in_view(&self.geometry, &e, range);
             let captured = e.step as f64 / self.step_hz;
             let cam = [t.x, t.y, t.z];
             let seen = self.nav.map.obstacle_points(cam, &e.points);
@@ -250,6 +253,16 @@ impl Stack {
             done.push((e.step, i));
         }
         done
+    }
+
+    /// The pairs handed to the vision and not yet taken back, finished, oldest first: for the
+    /// end of a run. Their evidence does not reach the map.
+    pub fn drain(&mut self) -> Vec<VisionFrame> {
+        let mut frames = Vec::new();
+        while self.in_flight.pop_front().is_some() {
+            frames.extend(self.vision.take().map(|(f, _)| f));
+        }
+        frames
     }
 
     /// The localiser's current pose estimate, world frame.

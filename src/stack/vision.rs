@@ -479,22 +479,26 @@ impl Vision {
             evidence,
         ))
     }
+}
 
-    /// Would the calibrated left camera at `world_from_left` have seen a world point: in front
-    /// of it between the nearest depth it can match (1 m) and `range`, and inside the image by
-    /// a margin of the correlation window. Cells seen empty lose evidence.
-    pub(super) fn in_view(&self, e: &Evidence, range: f64) -> impl Fn([f64; 3]) -> bool + use<> {
-        let left_from_world = e.world_from_left.inverse();
-        let g = self.stereo.geometry;
-        let (w, h) = (e.width as f64, e.height as f64);
-        move |p: [f64; 3]| {
-            let c = left_from_world * Point3::new(p[0], p[1], p[2]);
-            if c.z < 1.0 || c.z > range {
-                return false;
-            }
-            let (u, v) = (g.fx * c.x / c.z + g.cx, g.fy * c.y / c.z + g.cy);
-            u > 10.0 && v > 10.0 && u < w - 10.0 && v < h - 10.0
+/// Would the calibrated left camera of rectified geometry `g` at `e`'s pose have seen a world
+/// point: in front of it between the nearest depth it can match (1 m) and `range`, and inside
+/// the image by a margin of the correlation window. Cells seen empty lose evidence.
+pub(super) fn in_view(
+    g: &Rectified,
+    e: &Evidence,
+    range: f64,
+) -> impl Fn([f64; 3]) -> bool + use<> {
+    let left_from_world = e.world_from_left.inverse();
+    let g = *g;
+    let (w, h) = (e.width as f64, e.height as f64);
+    move |p: [f64; 3]| {
+        let c = left_from_world * Point3::new(p[0], p[1], p[2]);
+        if c.z < 1.0 || c.z > range {
+            return false;
         }
+        let (u, v) = (g.fx * c.x / c.z + g.cx, g.fy * c.y / c.z + g.cy);
+        u > 10.0 && v > 10.0 && u < w - 10.0 && v < h - 10.0
     }
 }
 

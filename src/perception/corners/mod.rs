@@ -22,7 +22,7 @@ pub struct Corner {
 }
 
 /// A corner detector that keeps its buffers between frames.
-pub trait CornerDetector {
+pub trait CornerDetector: Send {
     /// The detector's name as used on the command line and in files ("harris", ...).
     fn name(&self) -> &'static str;
     /// Corners of `img`, best score first.

@@ -42,7 +42,7 @@ pub struct Tangential {
 /// Full flow along a contour from what the frames measured there and the full flow known at
 /// some of its points (the corners on it): the second step of the seed's edge-based flow. One
 /// interface for the three schemes.
-pub trait Propagation {
+pub trait Propagation: Send {
     /// The scheme's name, as `agv flow --method` spells it.
     fn name(&self) -> &'static str;
 
