@@ -79,7 +79,10 @@ struct Targets {
 pub struct Gpu {
     device: wgpu::Device,
     queue: wgpu::Queue,
+    /// Gray, depth and id targets.
     pipeline: wgpu::RenderPipeline,
+    /// The gray target alone.
+    gray_pipeline: wgpu::RenderPipeline,
     static_vertices: wgpu::Buffer,
     static_indices: wgpu::Buffer,
     static_count: u32,
@@ -111,7 +114,8 @@ impl Gpu {
         let (device, queue, adapter_name) = open_device(intrinsics)?;
         let (albedo_view, sampler) = material_textures(&device, &queue)?;
         let bgl = scene_bind_group_layout(&device);
-        let pipeline = scene_pipeline(&device, &bgl);
+        let pipeline = scene_pipeline(&device, &bgl, true);
+        let gray_pipeline = scene_pipeline(&device, &bgl, false);
         let (static_vertices, static_indices) = static_buffers(&device, scene);
         let dynamic_capacity = dynamic_capacity.max(1);
         let (dynamic_vertices, dynamic_indices) = dynamic_buffers(&device, dynamic_capacity);
@@ -123,6 +127,7 @@ impl Gpu {
             device,
             queue,
             pipeline,
+            gray_pipeline,
             static_vertices,
             static_indices,
             static_count: scene.indices.len() as u32,
@@ -156,8 +161,8 @@ impl Gpu {
             });
         for (view, pose) in self.views.iter().zip(poses) {
             self.write_uniforms(view, &proj, pose);
-            self.encode_pass(&mut encoder, view, dynamic);
-            self.encode_copies(&mut encoder, view);
+            self.encode_pass(&mut encoder, view, dynamic, truth);
+            self.encode_copies(&mut encoder, view, truth);
         }
         let idx = self.queue.submit([encoder.finish()]);
         let n = poses.len();
@@ -221,8 +226,15 @@ impl Gpu {
             .write_buffer(&view.uniforms, 0, bytemuck::bytes_of(&u));
     }
 
-    /// Encode one view's render pass: clear the targets, draw the static scene and the movers.
-    fn encode_pass(&self, encoder: &mut wgpu::CommandEncoder, view: &Targets, dynamic: &Mesh) {
+    /// Encode one view's render pass: clear the targets, draw the static scene and the movers;
+    /// into the gray target alone without `truth`.
+    fn encode_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        view: &Targets,
+        dynamic: &Mesh,
+        truth: bool,
+    ) {
         let tv = |t: &wgpu::Texture| t.create_view(&wgpu::TextureViewDescriptor::default());
         let (gv, dv, iv, zv) = (
             tv(&view.gray),
@@ -234,33 +246,34 @@ impl Gpu {
             load: wgpu::LoadOp::Clear(c),
             store: wgpu::StoreOp::Store,
         };
+        let colour = [
+            Some(wgpu::RenderPassColorAttachment {
+                view: &gv,
+                depth_slice: None,
+                resolve_target: None,
+                ops: clear(wgpu::Color {
+                    r: 0.0,
+                    g: 0.0,
+                    b: 0.0,
+                    a: 1.0,
+                }),
+            }),
+            Some(wgpu::RenderPassColorAttachment {
+                view: &dv,
+                depth_slice: None,
+                resolve_target: None,
+                ops: clear(wgpu::Color::TRANSPARENT),
+            }),
+            Some(wgpu::RenderPassColorAttachment {
+                view: &iv,
+                depth_slice: None,
+                resolve_target: None,
+                ops: clear(wgpu::Color::TRANSPARENT),
+            }),
+        ];
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("scene"),
-            color_attachments: &[
-                Some(wgpu::RenderPassColorAttachment {
-                    view: &gv,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: clear(wgpu::Color {
-                        r: 0.0,
-                        g: 0.0,
-                        b: 0.0,
-                        a: 1.0,
-                    }),
-                }),
-                Some(wgpu::RenderPassColorAttachment {
-                    view: &dv,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: clear(wgpu::Color::TRANSPARENT),
-                }),
-                Some(wgpu::RenderPassColorAttachment {
-                    view: &iv,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: clear(wgpu::Color::TRANSPARENT),
-                }),
-            ],
+            color_attachments: if truth { &colour } else { &colour[..1] },
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &zv,
                 depth_ops: Some(wgpu::Operations {
@@ -273,7 +286,11 @@ impl Gpu {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(&self.pipeline);
+        pass.set_pipeline(if truth {
+            &self.pipeline
+        } else {
+            &self.gray_pipeline
+        });
         pass.set_bind_group(0, &view.bind_group, &[]);
         pass.set_vertex_buffer(0, self.static_vertices.slice(..));
         pass.set_index_buffer(self.static_indices.slice(..), wgpu::IndexFormat::Uint32);
@@ -287,19 +304,21 @@ impl Gpu {
         }
     }
 
-    /// Encode the copies of one view's gray, depth and id targets into its readback buffers.
-    fn encode_copies(&self, encoder: &mut wgpu::CommandEncoder, view: &Targets) {
+    /// Encode the copies of one view's gray target, and with `truth` its depth and id targets,
+    /// into its readback buffers.
+    fn encode_copies(&self, encoder: &mut wgpu::CommandEncoder, view: &Targets, truth: bool) {
         let (w, h) = (self.intrinsics.width, self.intrinsics.height);
         let extent = wgpu::Extent3d {
             width: w,
             height: h,
             depth_or_array_layers: 1,
         };
-        for (tex, buf, bpp) in [
+        let copies = [
             (&view.gray, &view.readback[0], 1),
             (&view.depth, &view.readback[1], 4),
             (&view.ids, &view.readback[2], 4),
-        ] {
+        ];
+        for &(tex, buf, bpp) in &copies[..if truth { 3 } else { 1 }] {
             encoder.copy_texture_to_buffer(
                 tex.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
@@ -526,8 +545,13 @@ fn scene_bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
     })
 }
 
-/// The scene pipeline: its layout, the shader, and gray, depth and id targets with a z-buffer.
-fn scene_pipeline(device: &wgpu::Device, bgl: &wgpu::BindGroupLayout) -> wgpu::RenderPipeline {
+/// The scene pipeline: its layout, the shader, and gray, depth and id targets with a z-buffer
+/// (with `truth`), or the gray target alone.
+fn scene_pipeline(
+    device: &wgpu::Device,
+    bgl: &wgpu::BindGroupLayout,
+    truth: bool,
+) -> wgpu::RenderPipeline {
     let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some("scene"),
         bind_group_layouts: &[Some(bgl)],
@@ -565,13 +589,13 @@ fn scene_pipeline(device: &wgpu::Device, bgl: &wgpu::BindGroupLayout) -> wgpu::R
         multisample: wgpu::MultisampleState::default(),
         fragment: Some(wgpu::FragmentState {
             module: &module,
-            entry_point: Some("fs_main"),
+            entry_point: Some(if truth { "fs_main" } else { "fs_gray" }),
             compilation_options: Default::default(),
             targets: &[
                 Some(wgpu::TextureFormat::R8Unorm.into()),
                 Some(wgpu::TextureFormat::R32Float.into()),
                 Some(wgpu::TextureFormat::R32Uint.into()),
-            ],
+            ][..if truth { 3 } else { 1 }],
         }),
         multiview_mask: None,
         cache: None,

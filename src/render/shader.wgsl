@@ -66,14 +66,32 @@ struct FragmentOut {
     @location(2) id: u32,
 };
 
-@fragment
-fn fs_main(i: VertexOut) -> FragmentOut {
+// What the camera sees: the material's albedo under the ambient, key and lamp light.
+fn shade(i: VertexOut) -> vec4<f32> {
     let n = normalize(i.normal);
     let light = u.ambient.x + u.key.w * max(dot(n, normalize(u.key.xyz)), 0.0) + i.lamp_light;
     let albedo = textureSample(albedo_tex, albedo_sampler, i.uv, i.layer).r;
+    return vec4<f32>(clamp(albedo * light, 0.0, 1.0), 0.0, 0.0, 1.0);
+}
+
+// The image with its truth: depth along the optical axis and the instance id.
+@fragment
+fn fs_main(i: VertexOut) -> FragmentOut {
     var o: FragmentOut;
-    o.gray = vec4<f32>(clamp(albedo * light, 0.0, 1.0), 0.0, 0.0, 1.0);
+    o.gray = shade(i);
     o.depth = i.view_z;
     o.id = i.id;
+    return o;
+}
+
+struct GrayOut {
+    @location(0) gray: vec4<f32>,
+};
+
+// The image alone, for the frames nobody records or judges.
+@fragment
+fn fs_gray(i: VertexOut) -> GrayOut {
+    var o: GrayOut;
+    o.gray = shade(i);
     return o;
 }
