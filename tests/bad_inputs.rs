@@ -221,6 +221,24 @@ const WORLD_CASES: &[WorldCase] = &[
         Some(24),
     ),
     (
+        "a layout that does not fit",
+        "[start]",
+        "[factory.layout]\nseed = 1\ncount = 500\nsize = [0.5, 1.0]\n[start]",
+        &[
+            "factory.layout.count",
+            "of 500 boxes fit",
+            "fewer or smaller",
+        ],
+        None,
+    ),
+    (
+        "a layout's sizes the wrong way round",
+        "[start]",
+        "[factory.layout]\nseed = 1\ncount = 5\nsize = [3.0, 1.0]\n[start]",
+        &["factory.layout.size", "smallest <= largest"],
+        None,
+    ),
+    (
         "unknown footprint model",
         "within_s = 30.0",
         "within_s = 30.0\n[navigation]\nfootprint = \"square\"",
@@ -503,6 +521,16 @@ fn cli_reports_bad_files_and_exits_non_zero() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
         err.contains("--obstacle-sources") && err.contains("lidar") && err.contains("both"),
+        "{err}"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["run", "--perception", "maybe"])
+        .output()
+        .expect("agv runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--perception") && err.contains("on or off"),
         "{err}"
     );
     let out = Command::new(env!("CARGO_BIN_EXE_agv"))

@@ -197,6 +197,27 @@ fn the_truth_judged_verdict_passes_an_honest_blind_run() {
     assert!((1.0..1.3).contains(&e), "efficiency {e}");
 }
 
+/// `--perception off`, the simulator's benchmark: every pair is rendered and degraded but none
+/// reaches the stack, which drives the benchmark hall on the factory map alone (its 60 seeded
+/// crates are in the map) and reaches the goal with no vision frame.
+#[test]
+fn perception_off_renders_every_pair_and_hands_none_to_the_stack() {
+    let opts = RunOptions {
+        perception_off: true,
+        ..RunOptions::default()
+    };
+    let r = run(&common::world("bench_hall"), &common::robot(), &opts).expect("run");
+    assert!(r.verdict.pass, "{}", r.verdict);
+    assert_eq!(r.vision.frames, 0);
+    let expected = (r.metrics.sim_time * 10.0) as u64;
+    assert!(
+        r.captures + 1 >= expected && r.captures <= expected + 1,
+        "{} pairs rendered in {:.1} s at 10 Hz",
+        r.captures,
+        r.metrics.sim_time
+    );
+}
+
 /// The corner detector comes from the run's options, else the world's `[perception]`, else the
 /// robot file; the closed loop runs each (the worlds hold boxes_in_aisle to SUSAN and
 /// parked_trolley to Wang–Brady, the rest use the robot's Harris).

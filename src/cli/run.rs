@@ -26,6 +26,10 @@ pub struct RunArgs {
     /// Write a rerun recording here.
     #[arg(long, value_name = "FILE.rrd")]
     record: Option<PathBuf>,
+    /// What the recording keeps of each frame: compact (the default: JPEG camera images, the
+    /// flow's contours and arrows thinned) or full (lossless images, every edgel).
+    #[arg(long, value_name = "compact|full", default_value = "compact")]
+    record_detail: agv::record::Detail,
     /// Write one CSV row per control tick: t,x_true,y_true,yaw_true,x_est,y_est,yaw_est.
     #[arg(long, value_name = "FILE.csv")]
     trajectory: Option<PathBuf>,
@@ -40,6 +44,11 @@ pub struct RunArgs {
     /// (the cameras still render into a recording). Much faster.
     #[arg(long)]
     blind: bool,
+    /// `off`: the cameras render and the camera model degrades every pair, but no vision runs
+    /// and the stack drives on the factory map: the simulator and its sensors alone, to time
+    /// against other simulators (`worlds/bench_hall.toml`). `on` is the default.
+    #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
+    perception: Option<bool>,
     /// Cameras without noise, blur, vibration or calibration error.
     #[arg(long)]
     ideal_cameras: bool,
@@ -51,8 +60,10 @@ pub struct RunArgs {
     /// robot file's `[perception] flow`.
     #[arg(long, value_name = "METHOD", value_parser = parse_flow)]
     flow: Option<FlowChoice>,
-    /// What feeds the obstacle layer: stereo, droid (DROID alone, stereo matching off) or
-    /// both; over the world's and the robot file's `[perception] obstacle_sources`.
+    /// What feeds the obstacle layer: stereo, droid (DROID alone, stereo matching off),
+    /// observables (no calibration in any depth), both (stereo and DROID), all, none, or a
+    /// `+`-joined list (stereo+observables); over the world's and the robot file's
+    /// `[perception] obstacle_sources`.
     #[arg(long, value_name = "SOURCES", value_parser = str::parse::<ObstacleSources>)]
     obstacle_sources: Option<ObstacleSources>,
     /// Override a key of the world file or the robot file (repeatable), as a sweep's grid
@@ -84,10 +95,12 @@ impl RunArgs {
             world,
             seed: SeedArg { seed },
             record,
+            record_detail,
             trajectory,
             obstacles,
             max_time,
             blind,
+            perception,
             ideal_cameras,
             detector,
             flow,
@@ -106,17 +119,27 @@ impl RunArgs {
             seed,
             max_time,
             record: record.clone(),
+            record_detail,
             trajectory,
             progress: true,
             interrupt: Some(interrupt),
             blind,
+            perception_off: perception == Some(false),
             ideal_cameras,
             detector,
             flow: flow.map(|f| f.0),
             obstacle_sources,
         };
         let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
-        print_report(&report);
+        let off = if opts.perception_off {
+            format!(
+                "off (--perception off): {} stereo pairs rendered and degraded, none handed to the stack, which drives on the factory map only",
+                report.captures
+            )
+        } else {
+            "off (--blind): the factory map only".to_string()
+        };
+        print_report(&report, &off);
         if let Some(p) = &obstacles {
             let mut text = String::from("x,y\n");
             for c in &report.vision.final_cells {
@@ -169,7 +192,8 @@ fn said(m: &agv::run::Metrics) -> String {
 
 /// The summary of a finished run on stdout, one line per aspect (a recording that could not be
 /// written as a warning on stderr).
-fn print_report(r: &RunReport) {
+/// The run's summary; `vision_off` says why there was no vision, if there was none.
+fn print_report(r: &RunReport, vision_off: &str) {
     let m = &r.metrics;
     println!("world      {} (seed {})", r.world, r.seed);
     println!("outcome    {} (truth); {}", m.outcome, said(m));
@@ -373,14 +397,44 @@ fn print_report(r: &RunReport) {
             );
         }
     } else {
-        println!("vision     off (--blind): the factory map only");
+        println!("vision     {vision_off}");
     }
     println!(
         "speed      {:.1} s simulated in {:.2} s wall: real-time factor {:.1}",
         m.sim_time, m.wall_time, m.real_time_factor
     );
+    match peak_resident_bytes() {
+        Some(b) => println!(
+            "memory     peak resident {:.0} MiB (the whole process, VmHWM)",
+            b as f64 / (1024.0 * 1024.0)
+        ),
+        None => println!("memory     peak resident unknown (no /proc/self/status)"),
+    }
     println!("verdict    {}", r.verdict);
     if let Some(e) = &r.recording_error {
         eprintln!("warning: {e}");
     }
+}
+
+/// `on` or `off`.
+fn parse_on_off(s: &str) -> Result<bool, String> {
+    match s {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        _ => Err(format!("`{s}`: say on or off")),
+    }
+}
+
+/// The process's peak resident memory so far (Linux's `VmHWM`), bytes.
+pub fn peak_resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line
+        .trim_start_matches("VmHWM:")
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kib * 1024)
 }

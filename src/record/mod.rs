@@ -35,7 +35,38 @@ pub struct Recorder {
     rec: RecordingStream,
     path: PathBuf,
     failed: Option<String>,
+    detail: Detail,
+    /// Stereo frames logged.
+    frames: u64,
 }
+
+/// How much of each frame a recording keeps.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Detail {
+    /// The default, about a fifth of `Full`'s size: the camera images as JPEG (quality 60,
+    /// the sensor noise is most of what it drops), depth in centimetres, each flow contour
+    /// simplified (Douglas–Peucker, within half a pixel) and the flow arrows at every 20th
+    /// edgel.
+    #[default]
+    Compact,
+    /// Lossless images (PNG), every edgel of the contours, the flow arrows at every fourth.
+    Full,
+}
+
+impl std::str::FromStr for Detail {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Detail, String> {
+        match s {
+            "compact" => Ok(Detail::Compact),
+            "full" => Ok(Detail::Full),
+            _ => Err(format!("`{s}`: say compact or full")),
+        }
+    }
+}
+
+/// JPEG quality of the camera images in a compact recording.
+const JPEG_QUALITY: u8 = 60;
 
 fn color_of(kind: SolidKind) -> [u8; 4] {
     match kind {
@@ -110,7 +141,12 @@ pub struct TickRecord<'a> {
 
 impl Recorder {
     /// Start a recording at `path` (its folder is created) and log the world's static layout.
-    pub fn create(path: &Path, world: &World, seed: u64) -> Result<Recorder, FileError> {
+    pub fn create(
+        path: &Path,
+        world: &World,
+        seed: u64,
+        detail: Detail,
+    ) -> Result<Recorder, FileError> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| {
                 FileError::new(
@@ -134,6 +170,8 @@ impl Recorder {
             rec,
             path: path.to_path_buf(),
             failed: None,
+            detail,
+            frames: 0,
         })
     }
 
@@ -384,36 +422,61 @@ impl Recorder {
         let rec = self.rec.clone();
         rec.set_duration_secs("sim_time", c.time);
         let (w, h) = (c.images.width, c.images.height);
-        let png8 = |px: &[u8]| -> Result<Vec<u8>, String> {
+        let detail = self.detail;
+        let gray8 = |px: &[u8]| -> Result<Vec<u8>, String> {
             let mut out = Vec::new();
-            image::codecs::png::PngEncoder::new_with_quality(
-                &mut out,
-                image::codecs::png::CompressionType::Fast,
-                image::codecs::png::FilterType::Sub,
-            )
-            .write_image(px, w, h, image::ExtendedColorType::L8)
+            match detail {
+                Detail::Compact => {
+                    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY)
+                        .write_image(px, w, h, image::ExtendedColorType::L8)
+                }
+                Detail::Full => image::codecs::png::PngEncoder::new_with_quality(
+                    &mut out,
+                    image::codecs::png::CompressionType::Fast,
+                    image::codecs::png::FilterType::Sub,
+                )
+                .write_image(px, w, h, image::ExtendedColorType::L8),
+            }
             .map_err(|e| e.to_string())?;
             Ok(out)
+        };
+        let media = match detail {
+            Detail::Compact => MediaType::jpeg(),
+            Detail::Full => MediaType::png(),
+        };
+        // Depth in millimetres, or in a compact recording centimetres (a third smaller, and
+        // finer than the viewer shows).
+        let per_metre = match detail {
+            Detail::Compact => 100.0,
+            Detail::Full => 1000.0,
         };
         let depth_mm: Vec<u8> = c
             .left
-            .depth_mm()
+            .depth
             .iter()
+            .map(|d| (d * per_metre).round().clamp(0.0, 65535.0) as u16)
             .flat_map(|d| d.to_be_bytes())
             .collect();
-        let png16 = || -> Result<Vec<u8>, String> {
-            let mut out = Vec::new();
-            image::codecs::png::PngEncoder::new_with_quality(
-                &mut out,
+        // Depth is smooth: deflate's default level halves what its fast one leaves.
+        let (level, filter) = match detail {
+            Detail::Compact => (
+                image::codecs::png::CompressionType::Default,
+                image::codecs::png::FilterType::Adaptive,
+            ),
+            Detail::Full => (
                 image::codecs::png::CompressionType::Fast,
                 image::codecs::png::FilterType::Sub,
-            )
-            .write_image(&depth_mm, w, h, image::ExtendedColorType::L16)
-            .map_err(|e| e.to_string())?;
+            ),
+        };
+        let png16 = || -> Result<Vec<u8>, String> {
+            let mut out = Vec::new();
+            image::codecs::png::PngEncoder::new_with_quality(&mut out, level, filter)
+                .write_image(&depth_mm, w, h, image::ExtendedColorType::L16)
+                .map_err(|e| e.to_string())?;
             Ok(out)
         };
         let encoded =
-            (|| Ok::<_, String>((png8(&c.images.left)?, png8(&c.images.right)?, png16()?)))();
+            (|| Ok::<_, String>((gray8(&c.images.left)?, gray8(&c.images.right)?, png16()?)))();
         let (l, r, d) = match encoded {
             Ok(x) => x,
             Err(e) => {
@@ -425,24 +488,29 @@ impl Recorder {
         let res = vec![
             rec.log(
                 "world/robot/truth/left/image",
-                &EncodedImage::new(l).with_media_type(MediaType::png()),
+                &EncodedImage::new(l).with_media_type(media.clone()),
             ),
             rec.log(
                 "world/robot/truth/right/image",
-                &EncodedImage::new(r).with_media_type(MediaType::png()),
+                &EncodedImage::new(r).with_media_type(media),
             ),
             rec.log(
                 "world/robot/truth/left/depth",
                 &EncodedDepthImage::new(d)
                     .with_media_type(MediaType::png())
-                    .with_meter(1000.0_f32),
+                    .with_meter(per_metre),
             ),
         ];
         for x in res {
             self.note(x);
         }
-        // Images are large: cut the chunks here so memory stays bounded.
-        if let Err(e) = rec.flush_async() {
+        // Images are large: cut the chunks every second of frames so memory stays bounded (and
+        // no more often: every chunk carries its schema, which cutting at every frame made a
+        // fifth of the file).
+        self.frames += 1;
+        if self.frames.is_multiple_of(10)
+            && let Err(e) = rec.flush_async()
+        {
             self.failed.get_or_insert_with(|| e.to_string());
         }
     }
@@ -778,24 +846,30 @@ impl Recorder {
         let mut strips: Vec<Vec<[f32; 2]>> = Vec::with_capacity(fl.contours.len());
         let mut strip_colours = Vec::with_capacity(fl.contours.len());
         let (mut o, mut d, mut no, mut nd) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (simplify, arrows) = match self.detail {
+            Detail::Compact => (Some(0.5), 20),
+            Detail::Full => (None, 4),
+        };
         for (c, f) in fl.contours.iter().zip(&fl.edgels) {
-            strips.push(
-                c.edgels
-                    .iter()
-                    .zip(f)
-                    .map(|(e, m)| {
-                        let (u, v) = m.flow().unwrap_or((0.0, 0.0));
-                        [e.x + u + 0.5, e.y + v + 0.5]
-                    })
-                    .collect(),
-            );
+            let at = |(e, m): (
+                &crate::perception::edges::Edgel,
+                &crate::perception::flow::EdgelFlow,
+            )| {
+                let (u, v) = m.flow().unwrap_or((0.0, 0.0));
+                [e.x + u + 0.5, e.y + v + 0.5]
+            };
+            let strip: Vec<[f32; 2]> = c.edgels.iter().zip(f).map(at).collect();
+            strips.push(match simplify {
+                Some(tol) => douglas_peucker(&strip, tol),
+                None => strip,
+            });
             let reached = f.iter().any(|m| m.anchored());
             strip_colours.push(if reached {
                 [80u8, 150, 255, 255]
             } else {
                 [150, 150, 150, 255]
             });
-            for (e, m) in c.edgels.iter().zip(f).step_by(4) {
+            for (e, m) in c.edgels.iter().zip(f).step_by(arrows) {
                 if let Some((u, v)) = m.flow() {
                     o.push([e.x + 0.5, e.y + 0.5]);
                     d.push([u, v]);
@@ -873,5 +947,86 @@ impl Recorder {
             FileError::new(&self.path, format!("could not finish the recording: {e}"))
         })?;
         Ok(self.path.clone())
+    }
+}
+
+/// The polyline through the fewest of `points` that stays within `tol` of every one of them
+/// (Douglas–Peucker), its ends kept.
+fn douglas_peucker(points: &[[f32; 2]], tol: f32) -> Vec<[f32; 2]> {
+    let n = points.len();
+    if n < 3 {
+        return points.to_vec();
+    }
+    let mut keep = vec![false; n];
+    keep[0] = true;
+    keep[n - 1] = true;
+    let mut spans = vec![(0usize, n - 1)];
+    while let Some((a, b)) = spans.pop() {
+        let (p, q) = (points[a], points[b]);
+        let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+        let len = dx.hypot(dy);
+        let mut worst = (0.0f32, a);
+        for (i, r) in points.iter().enumerate().take(b).skip(a + 1) {
+            let d = if len > 1e-6 {
+                ((r[0] - p[0]) * dy - (r[1] - p[1]) * dx).abs() / len
+            } else {
+                (r[0] - p[0]).hypot(r[1] - p[1])
+            };
+            if d > worst.0 {
+                worst = (d, i);
+            }
+        }
+        if worst.0 > tol {
+            keep[worst.1] = true;
+            spans.push((a, worst.1));
+            spans.push((worst.1, b));
+        }
+    }
+    points
+        .iter()
+        .zip(&keep)
+        .filter(|(_, k)| **k)
+        .map(|(p, _)| *p)
+        .collect()
+}
+
+#[cfg(test)]
+mod simplify_tests {
+    use super::douglas_peucker;
+
+    #[test]
+    fn douglas_peucker_keeps_corners_and_drops_points_on_straight_runs() {
+        // An L of 21 points: the corner stays, the runs go.
+        let mut l: Vec<[f32; 2]> = (0..=10).map(|i| [i as f32, 0.0]).collect();
+        l.extend((1..=10).map(|i| [10.0, i as f32]));
+        assert_eq!(
+            douglas_peucker(&l, 0.5),
+            vec![[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]
+        );
+        // A circle of radius 20 px: every point of the original stays within tolerance of the
+        // simplified polyline, with far fewer points.
+        let c: Vec<[f32; 2]> = (0..=126)
+            .map(|i| {
+                let a = i as f32 / 20.0;
+                [20.0 * a.cos(), 20.0 * a.sin()]
+            })
+            .collect();
+        let s = douglas_peucker(&c, 0.5);
+        assert!(
+            s.len() < c.len() / 3 && s.len() > 8,
+            "{} of {}",
+            s.len(),
+            c.len()
+        );
+        for p in &c {
+            let near = s.windows(2).any(|w| {
+                let (a, b) = (w[0], w[1]);
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let t = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / (dx * dx + dy * dy))
+                    .clamp(0.0, 1.0);
+                (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy) <= 0.5 + 1e-4
+            });
+            assert!(near, "{p:?} is off the simplified circle");
+        }
     }
 }

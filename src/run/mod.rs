@@ -42,6 +42,8 @@ pub struct RunOptions {
     pub max_time: Option<f64>,
     /// Write a rerun recording (`.rrd`) of the run to this path.
     pub record: Option<PathBuf>,
+    /// How much of each frame the recording keeps.
+    pub record_detail: crate::record::Detail,
     /// Write the trajectory (one [`TrajectoryRow`] per control tick) as CSV to this path.
     pub trajectory: Option<PathBuf>,
     /// Show a progress bar on stderr (for runs longer than a second).
@@ -51,6 +53,10 @@ pub struct RunOptions {
     /// Run without vision: the cameras are not rendered (unless recording) and the stack sees
     /// only the factory map, so it cannot detect unexpected obstacles. Much faster.
     pub blind: bool,
+    /// Render and degrade every pair as with vision on, but hand none to the stack, which drives
+    /// on the factory map (`agv run --perception off`): the simulator and the cameras alone,
+    /// to time against other simulators.
+    pub perception_off: bool,
     /// Switch the camera model off: no noise, blur, vibration or calibration error.
     pub ideal_cameras: bool,
     /// The corner detector, over the world's `[perception] detector` and the robot file's.
@@ -134,6 +140,9 @@ pub struct RunReport {
     pub detection: movers::DetectionScore,
     /// What the navigator and the localiser did about trouble over the run (their own word).
     pub nav: NavSummary,
+    /// Stereo pairs the cameras rendered and degraded (whether or not the stack was handed
+    /// them).
+    pub captures: u64,
 }
 
 /// What the navigator and the localiser did about trouble over a run (the stack's own counts).
@@ -372,6 +381,8 @@ struct Loop<'a, 's> {
     safety: safety::MonitorTruth,
     placement: placement::PlacementScore,
     calibration: selfcal::CalibrationScore,
+    /// Stereo pairs rendered.
+    captures: u64,
     /// The true left-camera positions, robot poses and movers of the last captures, by physics
     /// step.
     capture_cams:
@@ -445,7 +456,7 @@ impl<'a, 's> Loop<'a, 's> {
             None => None,
         };
         let mut recorder = match &opts.record {
-            Some(p) => Some(Recorder::create(p, world, opts.seed)?),
+            Some(p) => Some(Recorder::create(p, world, opts.seed, opts.record_detail)?),
             None => None,
         };
         let sim = Sim::new(world, &robot);
@@ -504,6 +515,7 @@ impl<'a, 's> Loop<'a, 's> {
                 robot.truth.camera_model.right_rotation_error,
             ),
             capture_cams: std::collections::VecDeque::new(),
+            captures: 0,
             nav: NavSummary::default(),
             detection: movers::DetectionScore::default(),
             trajectory: Vec::new(),
@@ -599,6 +611,7 @@ impl<'a, 's> Loop<'a, 's> {
             return Ok(());
         };
         let capture = cam.capture(&self.sim, keep)?;
+        self.captures += 1;
         // Where the left camera truly was, for scoring where its frame's points were placed.
         if self.capture_cams.len() == 8 {
             self.capture_cams.pop_front();
@@ -616,11 +629,11 @@ impl<'a, 's> Loop<'a, 's> {
             // Handed on after the tick that takes this pair, with the estimate that tick
             // places it with (before it, the estimate lags by a control period: 5 cm at
             // 1 m/s); the stack then gets a copy of the images.
-            if !self.opts.blind {
+            if !self.opts.blind && !self.opts.perception_off {
                 self.obs.stereo = Some(capture.images.clone());
             }
             self.pending = Some((capture, self.sim.truth().pose));
-        } else if !self.opts.blind {
+        } else if !self.opts.blind && !self.opts.perception_off {
             self.obs.stereo = Some(capture.images);
         }
         Ok(())
@@ -946,6 +959,7 @@ impl<'a, 's> Loop<'a, 's> {
             calibration: self.calibration,
             detection: self.detection,
             nav: self.nav,
+            captures: self.captures,
             world: self.world.name.clone(),
             seed: self.opts.seed,
             metrics: m,

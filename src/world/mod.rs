@@ -437,6 +437,14 @@ impl Builder<'_> {
         let movers = self.movers(&f, &floor)?;
         let (start, guess_sigma) = self.start(&f, &floor, &solids, &unexpected)?;
         let mission = self.mission(&f, &floor)?;
+        let mut solids = solids;
+        if let Some(l) = &f.factory.layout {
+            let route: Vec<[f64; 2]> = std::iter::once([start.x, start.y])
+                .chain(mission.waypoints.iter().copied())
+                .collect();
+            let placed = self.layout(l, &floor, &route, &solids, &unexpected)?;
+            solids.extend(placed);
+        }
         let expect = self.expect(&f)?;
         let (detector, obstacle_sources) = self.perception(&f)?;
         let reflex = f.perception.as_ref().and_then(|p| p.get_ref().reflex);
@@ -529,6 +537,106 @@ impl Builder<'_> {
             solids.push(self.solid_from_box(b, &format!("factory.boxes[{i}]"), floor)?);
         }
         Ok(solids)
+    }
+
+    /// `[factory.layout]`: the seeded boxes, drawn one by one (centre, sides, height, yaw) and
+    /// kept where they stand `clear` of the route and `margin` of the floor's edge and of every
+    /// solid; an error if `count` of them do not fit in a thousand draws each.
+    fn layout(
+        &self,
+        l: &Spanned<spec::LayoutSpec>,
+        floor: &Floor,
+        route: &[[f64; 2]],
+        solids: &[Solid],
+        unexpected: &[Solid],
+    ) -> Result<Vec<Solid>, FileError> {
+        use rand::{Rng, SeedableRng};
+        let v = l.get_ref();
+        self.finite(
+            l,
+            "factory.layout",
+            &[v.size[0], v.size[1], v.clear, v.margin],
+        )?;
+        if !(v.size[0] > 0.0 && v.size[1] >= v.size[0]) {
+            return Err(self.err(
+                l,
+                "factory.layout.size".into(),
+                format!(
+                    "{:?}: give [smallest, largest] with 0 < smallest <= largest (metres)",
+                    v.size
+                ),
+            ));
+        }
+        if v.clear < 0.0 || v.margin < 0.0 {
+            return Err(self.err(
+                l,
+                "factory.layout".into(),
+                "`clear` and `margin` must be >= 0 (metres)",
+            ));
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(v.seed);
+        let (lo, hi) = (v.size[0], v.size[1]);
+        // A solid as a circle round its footprint.
+        let disc = |s: &Solid| ([s.center[0], s.center[1]], s.half[0].hypot(s.half[1]));
+        let mut discs: Vec<([f64; 2], f64)> = solids
+            .iter()
+            .chain(unexpected)
+            .filter(|s| !matches!(s.kind, SolidKind::Wall))
+            .map(disc)
+            .collect();
+        let mut placed = Vec::with_capacity(v.count);
+        let mut draws = 0;
+        while placed.len() < v.count {
+            if draws >= 1000 * v.count.max(1) {
+                return Err(self.err(
+                    l,
+                    "factory.layout.count".into(),
+                    format!(
+                        "only {} of {} boxes fit clear of the route ({} m), of each other and of the floor's edge ({} m); ask for fewer or smaller ones",
+                        placed.len(),
+                        v.count,
+                        v.clear,
+                        v.margin
+                    ),
+                ));
+            }
+            draws += 1;
+            let size = [
+                rng.random_range(lo..=hi),
+                rng.random_range(lo..=hi),
+                rng.random_range(lo..=hi),
+            ];
+            let r = size[0].hypot(size[1]) / 2.0;
+            let centre = [
+                rng.random_range(floor.min[0]..=floor.max[0]),
+                rng.random_range(floor.min[1]..=floor.max[1]),
+            ];
+            let yaw = rng.random_range(0.0..std::f64::consts::PI);
+            let inside = (0..2).all(|k| {
+                centre[k] - r - v.margin >= floor.min[k] && centre[k] + r + v.margin <= floor.max[k]
+            });
+            let off_route = route
+                .windows(2)
+                .all(|w| segment_distance(centre, w[0], w[1]) > r + v.clear)
+                && route
+                    .iter()
+                    .all(|p| (p[0] - centre[0]).hypot(p[1] - centre[1]) > r + v.clear);
+            let apart = discs
+                .iter()
+                .all(|(c, rc)| (c[0] - centre[0]).hypot(c[1] - centre[1]) > r + rc + v.margin);
+            if !(inside && off_route && apart) {
+                continue;
+            }
+            discs.push((centre, r));
+            placed.push(Solid {
+                kind: SolidKind::Box(v.kind),
+                center: [centre[0], centre[1], size[2] / 2.0],
+                half: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
+                yaw,
+                material: v.kind.default_material().to_string(),
+            });
+        }
+        Ok(placed)
     }
 
     /// One wall: finite, `from` and `to` apart, positive thickness and height, known material.
@@ -900,6 +1008,18 @@ impl Builder<'_> {
     }
 }
 
+/// Distance from `p` to the segment `a`..`b` (metres).
+fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -925,6 +1045,55 @@ mod tests {
     fn at(m: &Mover, t: f64) -> [f64; 3] {
         let p = m.pose_at(t);
         [p.x, p.y, p.yaw]
+    }
+
+    #[test]
+    fn a_seeded_layout_is_the_same_every_time_and_keeps_clear_of_the_route() {
+        let text = |seed: u64| {
+            format!(
+                "name = \"t\"\n[floor]\nmin = [0.0, 0.0]\nmax = [30.0, 20.0]\n\
+                 [factory.layout]\nseed = {seed}\ncount = 40\nsize = [0.5, 2.0]\nclear = 1.2\n\
+                 [[factory.targets]]\nid = 1\nposition = [0.1, 4.0]\nheight = 1.5\n\
+                 [start]\npose = [2.0, 2.0, 0.0]\n[mission]\nwaypoints = [[28.0, 2.0], [28.0, 18.0]]\n\
+                 [expect]\noutcome = \"reached\"\nwithin_s = 30.0\n"
+            )
+        };
+        let load = |seed| World::from_str(&text(seed), Path::new("t.toml")).unwrap();
+        let (a, b, c) = (load(7), load(7), load(8));
+        assert_eq!(a.factory.solids.len(), 40);
+        assert_eq!(a.factory.solids, b.factory.solids, "same seed, same hall");
+        assert_ne!(
+            a.factory.solids, c.factory.solids,
+            "another seed, another hall"
+        );
+        let route = [[2.0, 2.0], [28.0, 2.0], [28.0, 18.0]];
+        for s in &a.factory.solids {
+            let r = s.half[0].hypot(s.half[1]);
+            let d = route
+                .windows(2)
+                .map(|w| segment_distance([s.center[0], s.center[1]], w[0], w[1]))
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                d > r + 1.2,
+                "a box at {:?} is {d:.2} m from the route",
+                s.center
+            );
+            for k in 0..3 {
+                assert!((0.25..=1.0).contains(&s.half[k]), "size {:?}", s.half);
+            }
+            assert!(
+                s.center[0] - r >= 1.0 && s.center[0] + r <= 29.0,
+                "{:?}",
+                s.center
+            );
+        }
+        // Boxes do not overlap: their footprint circles are a margin apart.
+        for (i, s) in a.factory.solids.iter().enumerate() {
+            for t in &a.factory.solids[i + 1..] {
+                let d = (s.center[0] - t.center[0]).hypot(s.center[1] - t.center[1]);
+                assert!(d > s.half[0].hypot(s.half[1]) + t.half[0].hypot(t.half[1]) + 1.0);
+            }
+        }
     }
 
     #[test]

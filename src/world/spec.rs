@@ -114,6 +114,44 @@ pub struct FactorySpec {
     #[serde(default)]
     /// `[[factory.targets]]`: bar-coded retroreflectors for the IR localiser.
     pub targets: Vec<Spanned<TargetSpec>>,
+    /// `[factory.layout]`: more fixed boxes, drawn from a seeded layout.
+    pub layout: Option<Spanned<LayoutSpec>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+/// `[factory.layout]`: `count` boxes the map knows, placed by a seeded generator (ChaCha8 of
+/// `seed`, so the same file gives the same hall whatever the run's seed), each kept `clear` of
+/// the route (the start and the mission's waypoints, joined) and of every other solid, and
+/// `margin` inside the floor's edge.
+pub struct LayoutSpec {
+    /// The layout's own seed.
+    pub seed: u64,
+    /// How many boxes.
+    pub count: usize,
+    /// The range each side and the height are drawn from, metres.
+    pub size: [f64; 2],
+    /// Free distance between each box and the route, metres.
+    #[serde(default = "default_layout_clear")]
+    pub clear: f64,
+    /// Free distance between each box and the floor's edge, and between boxes, metres.
+    #[serde(default = "default_layout_margin")]
+    pub margin: f64,
+    /// What the boxes are (their render material follows).
+    #[serde(default = "default_layout_kind")]
+    pub kind: BoxKind,
+}
+
+fn default_layout_clear() -> f64 {
+    1.5
+}
+
+fn default_layout_margin() -> f64 {
+    1.0
+}
+
+fn default_layout_kind() -> BoxKind {
+    BoxKind::Crate
 }
 
 #[derive(Debug, Deserialize)]
