@@ -38,8 +38,14 @@ pub struct DetectorArg {
     detector: agv::perception::corners::DetectorKind,
 }
 
-/// The `worlds/` folder of this checkout: where `agv run` and `agv scenarios` look by default.
+/// The `worlds/` folder: where `agv run` and `agv scenarios` look by default; the current
+/// folder's if it has one (a checkout's root), else that of the checkout this binary was built
+/// from (see [`agv::robot::Robot::default_path`]).
 fn default_worlds_dir() -> PathBuf {
+    let here = PathBuf::from("worlds");
+    if here.is_dir() {
+        return here;
+    }
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("worlds")
 }
 

@@ -130,6 +130,7 @@ impl RunArgs {
             flow: flow.map(|f| f.0),
             obstacle_sources,
         };
+        println!("robot      {}", robot_path.display());
         let report = run(&world, &robot, &opts).map_err(|e| e.to_string())?;
         let off = if opts.perception_off {
             format!(
@@ -151,8 +152,11 @@ impl RunArgs {
         if let Some(r) = &record
             && report.recording_error.is_none()
         {
+            let size = std::fs::metadata(r).map_or(String::new(), |m| {
+                format!(", {:.1} MB", m.len() as f64 / 1e6)
+            });
             println!(
-                "recording  {} (open with: rerun {})",
+                "recording  {}{size} (open with: rerun {})",
                 r.display(),
                 r.display()
             );

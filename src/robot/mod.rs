@@ -235,8 +235,15 @@ impl RobotModel {
         xmax.abs().max(xmin.abs()).hypot(hy)
     }
 
-    /// The default robot shipped in `robot/`.
+    /// The default robot: `robot/agv.toml` under the current folder if there is one (a
+    /// checkout's root), else the one of the checkout this binary was built from. The current
+    /// folder comes first because checkouts that share a cargo target folder share binaries,
+    /// and cargo does not rebuild one for another checkout's path.
     pub fn default_path() -> PathBuf {
+        let here = PathBuf::from("robot/agv.toml");
+        if here.is_file() {
+            return here;
+        }
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("robot/agv.toml")
     }
 }
