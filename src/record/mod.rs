@@ -450,11 +450,10 @@ impl Recorder {
             Detail::Compact => 100.0,
             Detail::Full => 1000.0,
         };
-        let depth_mm: Vec<u8> = c
+        let depth_be: Vec<u8> = c
             .left
-            .depth
+            .depth_units(per_metre)
             .iter()
-            .map(|d| (d * per_metre).round().clamp(0.0, 65535.0) as u16)
             .flat_map(|d| d.to_be_bytes())
             .collect();
         // Depth is smooth: deflate's default level halves what its fast one leaves.
@@ -471,7 +470,7 @@ impl Recorder {
         let png16 = || -> Result<Vec<u8>, String> {
             let mut out = Vec::new();
             image::codecs::png::PngEncoder::new_with_quality(&mut out, level, filter)
-                .write_image(&depth_mm, w, h, image::ExtendedColorType::L16)
+                .write_image(&depth_be, w, h, image::ExtendedColorType::L16)
                 .map_err(|e| e.to_string())?;
             Ok(out)
         };

@@ -166,7 +166,7 @@ impl Gpu {
         }
         let idx = self.queue.submit([encoder.finish()]);
         let n = poses.len();
-        let per_view = if truth { 3 } else { 1 };
+        let per_view = targets(truth);
         self.map_readbacks(n, per_view, idx)?;
         let (w, h) = (self.intrinsics.width, self.intrinsics.height);
         self.views[..n]
@@ -273,7 +273,7 @@ impl Gpu {
         ];
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("scene"),
-            color_attachments: if truth { &colour } else { &colour[..1] },
+            color_attachments: &colour[..targets(truth)],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &zv,
                 depth_ops: Some(wgpu::Operations {
@@ -318,7 +318,7 @@ impl Gpu {
             (&view.depth, &view.readback[1], 4),
             (&view.ids, &view.readback[2], 4),
         ];
-        for &(tex, buf, bpp) in &copies[..if truth { 3 } else { 1 }] {
+        for &(tex, buf, bpp) in &copies[..targets(truth)] {
             encoder.copy_texture_to_buffer(
                 tex.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
@@ -545,6 +545,11 @@ fn scene_bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
     })
 }
 
+/// Colour targets drawn and read back: gray, depth and ids with `truth`, gray alone without.
+fn targets(truth: bool) -> usize {
+    if truth { 3 } else { 1 }
+}
+
 /// The scene pipeline: its layout, the shader, and gray, depth and id targets with a z-buffer
 /// (with `truth`), or the gray target alone.
 fn scene_pipeline(
@@ -595,7 +600,7 @@ fn scene_pipeline(
                 Some(wgpu::TextureFormat::R8Unorm.into()),
                 Some(wgpu::TextureFormat::R32Float.into()),
                 Some(wgpu::TextureFormat::R32Uint.into()),
-            ][..if truth { 3 } else { 1 }],
+            ][..targets(truth)],
         }),
         multiview_mask: None,
         cache: None,

@@ -51,9 +51,14 @@ pub struct View {
 impl View {
     /// Depth in whole millimetres, saturating at 65.535 m (0 = nothing): for 16-bit files.
     pub fn depth_mm(&self) -> Vec<u16> {
+        self.depth_units(1000.0)
+    }
+
+    /// Depth in whole `1 / per_metre` m units, saturating at 65535 of them (0 = nothing).
+    pub fn depth_units(&self, per_metre: f32) -> Vec<u16> {
         self.depth
             .iter()
-            .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16)
+            .map(|d| (d * per_metre).round().clamp(0.0, 65535.0) as u16)
             .collect()
     }
 

@@ -69,6 +69,18 @@ pub struct RunOptions {
     pub obstacle_sources: Option<crate::perception::ObstacleSources>,
 }
 
+/// The truth at one capture, kept until its frame comes back from the vision to be judged.
+struct Capture {
+    /// The physics step it was taken at.
+    step: u64,
+    /// Where the left camera truly was (world, metres).
+    eye: nalgebra::Vector3<f64>,
+    /// The robot's true pose.
+    pose: Pose2,
+    /// Where the movers were.
+    scene: crate::sim::Scene,
+}
+
 /// Receives every stereo frame of a run with its truth and the stack's estimate of the robot
 /// pose at that moment (`agv render` writes them to disk). Returning false ends the run.
 pub trait FrameSink {
@@ -383,10 +395,8 @@ struct Loop<'a, 's> {
     calibration: selfcal::CalibrationScore,
     /// Stereo pairs rendered.
     captures: u64,
-    /// The true left-camera positions, robot poses and movers of the last captures, by physics
-    /// step.
-    capture_cams:
-        std::collections::VecDeque<(u64, nalgebra::Vector3<f64>, Pose2, crate::sim::Scene)>,
+    /// The truth at the last captures, to judge their frames by when they come back.
+    capture_cams: std::collections::VecDeque<Capture>,
     detection: movers::DetectionScore,
     nav: NavSummary,
     trajectory: Vec<TrajectoryRow>,
@@ -612,16 +622,17 @@ impl<'a, 's> Loop<'a, 's> {
         };
         let capture = cam.capture(&self.sim, keep)?;
         self.captures += 1;
-        // Where the left camera truly was, for scoring where its frame's points were placed.
-        if self.capture_cams.len() == 8 {
-            self.capture_cams.pop_front();
+        let handed = !self.opts.blind && !self.opts.perception_off;
+        // The truth at the capture of a pair the stack is handed, to judge its frame by when it
+        // comes back (after the latency, in order; taken off then).
+        if handed {
+            self.capture_cams.push_back(Capture {
+                step: capture.images.step,
+                eye: capture.left_from_world.inverse().translation.vector,
+                pose: self.sim.truth().pose,
+                scene: self.sim.scene(),
+            });
         }
-        self.capture_cams.push_back((
-            capture.images.step,
-            capture.left_from_world.inverse().translation.vector,
-            self.sim.truth().pose,
-            self.sim.scene(),
-        ));
         if let Some(r) = self.recorder.as_mut() {
             r.stereo(&capture);
         }
@@ -629,11 +640,11 @@ impl<'a, 's> Loop<'a, 's> {
             // Handed on after the tick that takes this pair, with the estimate that tick
             // places it with (before it, the estimate lags by a control period: 5 cm at
             // 1 m/s); the stack then gets a copy of the images.
-            if !self.opts.blind && !self.opts.perception_off {
+            if handed {
                 self.obs.stereo = Some(capture.images.clone());
             }
             self.pending = Some((capture, self.sim.truth().pose));
-        } else if !self.opts.blind && !self.opts.perception_off {
+        } else if handed {
             self.obs.stereo = Some(capture.images);
         }
         Ok(())
@@ -643,10 +654,20 @@ impl<'a, 's> Loop<'a, 's> {
     /// from the true surfaces, the self-calibration, what moves.
     fn judge_vision(&mut self, frames: &[crate::stack::VisionFrame]) {
         for v in frames {
-            let Some((_, eye, _, scene)) = self.capture_cams.iter().find(|c| c.0 == v.step) else {
+            // Judged at the pair's capture: where the robot and the movers truly were then.
+            let captured = v.step as f64 / self.world.step_hz;
+            if let Some(e) = v.frame.rectification.as_ref() {
+                self.calibration.frame(captured, e);
+            }
+            // Frames come back in the order they were taken; a pair that gave none (a malformed
+            // one, or one the next overwrote before a tick) leaves its capture behind.
+            while self.capture_cams.front().is_some_and(|c| c.step < v.step) {
+                self.capture_cams.pop_front();
+            }
+            let Some(c) = self.capture_cams.pop_front_if(|c| c.step == v.step) else {
                 continue;
             };
-            let o = &self.robot.perception.obstacles;
+            let (eye, o) = (c.eye, &self.robot.perception.obstacles);
             let cam = v.world_from_left.translation.vector;
             for p in &v.placed {
                 let range = (p[0] - cam.x).hypot(p[1] - cam.y);
@@ -658,27 +679,18 @@ impl<'a, 's> Loop<'a, 's> {
                     let along = self
                         .sim
                         .ray_hit_in(
-                            scene,
-                            *eye,
-                            eye + (q - *eye) * ((2.0 * r + 1.0) / r.max(1e-9)),
+                            &c.scene,
+                            eye,
+                            eye + (q - eye) * ((2.0 * r + 1.0) / r.max(1e-9)),
                         )
                         .map(|hit| (hit - r).abs());
-                    let nearest = self.sim.surface_distance_in(scene, *p);
+                    let nearest = self.sim.surface_distance_in(&c.scene, *p);
                     self.placement.add(along.unwrap_or(nearest), nearest);
                 }
             }
-        }
-        for v in frames {
-            // Judged at the pair's capture: where the robot and the movers truly were then.
-            let captured = v.step as f64 / self.world.step_hz;
-            if let Some(e) = v.frame.rectification.as_ref() {
-                self.calibration.frame(captured, e);
-            }
-            if let Some(seg) = &v.motion
-                && let Some(&(_, _, pose, _)) = self.capture_cams.iter().find(|c| c.0 == v.step)
-            {
+            if let Some(seg) = &v.motion {
                 self.detection.frame(
-                    &pose,
+                    &c.pose,
                     &self.world.movers,
                     captured,
                     v.frame_dt,

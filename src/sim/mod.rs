@@ -619,7 +619,7 @@ impl Sim {
     /// Cast a ray (queries see the world as of the last step) from `from` to `to` (world, metres) and return the distance to the first hit on
     /// anything but the robot and the floor, if closer than the end point.
     pub fn ray_hit(&self, from: Vector3<f64>, to: Vector3<f64>) -> Option<f64> {
-        self.ray_hit_in(&self.scene(), from, to)
+        self.cast(None, from, to)
     }
 
     /// Where the movers' colliders are now: the scene as a capture saw it, for judging later
@@ -637,6 +637,12 @@ impl Sim {
     /// [`Sim::ray_hit`] in the world as it was at `scene`: fixed things as they stand, movers
     /// where they were then.
     pub fn ray_hit_in(&self, scene: &Scene, from: Vector3<f64>, to: Vector3<f64>) -> Option<f64> {
+        self.cast(Some(scene), from, to)
+    }
+
+    /// The ray cast of [`Sim::ray_hit`], with the movers where `scene` has them (each cast on
+    /// its own) or, without one, where they are (in the query pipeline with the rest).
+    fn cast(&self, scene: Option<&Scene>, from: Vector3<f64>, to: Vector3<f64>) -> Option<f64> {
         let d = to - from;
         let len = d.norm();
         if len < 1e-9 {
@@ -645,7 +651,7 @@ impl Sim {
         let dir = d / len;
         let pred = |_h: ColliderHandle, c: &Collider| match Tag::decode(c.user_data) {
             Tag::Robot | Tag::Floor => false,
-            Tag::Thing(i) => !scene.movers.iter().any(|m| m.0 == i),
+            Tag::Thing(i) => scene.is_none_or(|s| !s.movers.iter().any(|m| m.0 == i)),
         };
         let filter = QueryFilter::default().predicate(&pred);
         let qp = self.broad_phase.as_query_pipeline(
@@ -660,8 +666,8 @@ impl Sim {
         );
         let fixed = qp.cast_ray(&ray, len as f32, true).map(|(_, toi)| toi);
         scene
-            .movers
-            .iter()
+            .into_iter()
+            .flat_map(|s| &s.movers)
             .filter_map(|(i, pose)| {
                 self.colliders[self.things[*i].collider]
                     .shape()
@@ -698,13 +704,8 @@ impl Sim {
     }
 
     /// Distance from a world point to the nearest true surface of any thing (the floor
-    /// excluded), metres; 0 inside one. Evaluation only: how far perception placed a point from
-    /// what is really there.
-    pub fn surface_distance(&self, p: [f64; 3]) -> f64 {
-        self.surface_distance_in(&self.scene(), p)
-    }
-
-    /// [`Sim::surface_distance`] in the world as it was at `scene`.
+    /// excluded), metres, with the movers where `scene` has them; 0 inside one. Evaluation
+    /// only: how far perception placed a point from what was really there.
     pub fn surface_distance_in(&self, scene: &Scene, p: [f64; 3]) -> f64 {
         let pt = Vector::new(p[0] as f32, p[1] as f32, p[2] as f32);
         let mut best = f64::INFINITY;

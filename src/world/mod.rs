@@ -615,12 +615,10 @@ impl Builder<'_> {
             let inside = (0..2).all(|k| {
                 centre[k] - r - v.margin >= floor.min[k] && centre[k] + r + v.margin <= floor.max[k]
             });
+            // The route has the start and at least one waypoint: its legs cover its points.
             let off_route = route
                 .windows(2)
-                .all(|w| segment_distance(centre, w[0], w[1]) > r + v.clear)
-                && route
-                    .iter()
-                    .all(|p| (p[0] - centre[0]).hypot(p[1] - centre[1]) > r + v.clear);
+                .all(|w| segment_distance(centre, w[0], w[1]) > r + v.clear);
             let apart = discs
                 .iter()
                 .all(|(c, rc)| (c[0] - centre[0]).hypot(c[1] - centre[1]) > r + rc + v.margin);
