@@ -2,6 +2,9 @@
 # Installs what agv's tests need beyond the Rust toolchain, on Debian (as root, or with sudo):
 #   - Mesa's lavapipe Vulkan driver (mesa-vulkan-drivers, libvulkan1): the renderer runs on the CPU
 #     where there is no GPU,
+#   - Xvfb and the X11 client libraries winit opens at run time (xvfb, libx11-xcb1,
+#     libxkbcommon-x11-0, libxcursor1, libxrandr2, libxi6): `agv view`'s window is tested on a real
+#     X display without a screen,
 #   - python3 with venv (for the rerun command-line tool),
 #   - rerun-sdk 0.36.3 from PyPI in a virtual environment, which ships the `rerun` CLI that the
 #     tests use to verify and compare every recording they write,
@@ -31,6 +34,7 @@ apt_install() {
 }
 
 apt_install mesa-vulkan-drivers libvulkan1
+apt_install xvfb libx11-xcb1 libxkbcommon-x11-0 libxcursor1 libxrandr2 libxi6
 
 if ! command -v python3 >/dev/null || ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
     apt_install python3 python3-venv python3-pip

@@ -21,6 +21,7 @@ pub mod sensors;
 pub mod sim;
 pub mod stack;
 pub mod sweep;
+pub mod viewer;
 pub mod world;
 
 pub use error::FileError;

@@ -64,6 +64,10 @@ enum Command {
     /// figures per world and per override value, plots, and the command that repeats each
     /// failing run.
     SweepReport(cli::sweep::SweepReportArgs),
+    /// Watch a run live in a window: a 3-D view, the map with the costmap and the plan, the
+    /// cameras with each stage's marks, plots; play, pause, step, change the speed, restart
+    /// with another seed, world, detector or sources, drop a box or set a goal with a click.
+    View(cli::view::ViewArgs),
 }
 
 fn main() -> ExitCode {
@@ -93,5 +97,6 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
         Command::Scenarios(args) => args.run(robot),
         Command::Sweep(args) => args.run(robot),
         Command::SweepReport(args) => args.run(),
+        Command::View(args) => args.run(robot),
     }
 }

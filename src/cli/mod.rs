@@ -18,6 +18,7 @@ pub mod stereo;
 pub mod sweep;
 pub mod track;
 pub mod ttc;
+pub mod view;
 
 /// `--seed`: the seed of a simulated run (`agv run`, `agv render`).
 #[derive(clap::Args)]

@@ -136,6 +136,14 @@ impl Ekf {
         Pose2::new(self.mean[0], self.mean[1], self.mean[2])
     }
 
+    /// The covariance of the position (x, y), square metres.
+    pub fn position_covariance(&self) -> [[f64; 2]; 2] {
+        [
+            [self.cov[(0, 0)], self.cov[(0, 1)]],
+            [self.cov[(1, 0)], self.cov[(1, 1)]],
+        ]
+    }
+
     /// 1-sigma position (metres, the larger principal axis) and heading (radians) uncertainty.
     pub fn sigmas(&self) -> (f64, f64) {
         let sub = self.cov.fixed_view::<2, 2>(0, 0).into_owned();

@@ -247,6 +247,24 @@ impl Navigator {
         }
     }
 
+    /// Replace the mission by one goal, from where the robot is: the waypoints and the path
+    /// are dropped, a final status (reached, unreachable) and any recovery under way end, and
+    /// the next tick plans to the new goal.
+    pub fn set_goal(&mut self, goal: [f64; 2]) {
+        self.mission.waypoints = vec![goal];
+        self.waypoint = 0;
+        self.path.clear();
+        self.path_clearance.clear();
+        self.planned_revision = u64::MAX;
+        self.round = 0;
+        self.moves.clear();
+        self.underway = None;
+        self.progress = None;
+        if self.status != NavStatus::Localising {
+            self.status = NavStatus::Driving;
+        }
+    }
+
     /// Take sightings of the time-to-contact reflex (a frame's, once its latency has passed):
     /// those in the swept corridor of the path ahead (the footprint's half width plus the
     /// reflex's margin either side of it, up to the path's end), each placed at its distance

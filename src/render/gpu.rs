@@ -176,7 +176,7 @@ impl Gpu {
     }
 
     /// Refuse more poses than views made, or moving boxes beyond the dynamic buffers' room.
-    fn check_room(&self, poses: usize, dynamic: &Mesh) -> Result<(), RenderError> {
+    fn check_room(&mut self, poses: usize, dynamic: &Mesh) -> Result<(), RenderError> {
         if poses > self.views.len() {
             return Err(RenderError::Device(format!(
                 "{} views asked, {} made",
@@ -184,14 +184,17 @@ impl Gpu {
                 self.views.len()
             )));
         }
-        if dynamic.vertices.len() > self.dynamic_capacity * MOVER_VERTICES
-            || dynamic.indices.len() > self.dynamic_capacity * MOVER_INDICES
-        {
-            return Err(RenderError::Device(format!(
-                "moving boxes need {} vertices, room for {} (movers larger than 4 m are not supported)",
-                dynamic.vertices.len(),
-                self.dynamic_capacity * MOVER_VERTICES
-            )));
+        // More moving boxes than made room for (large ones, or boxes dropped into a running
+        // world): grow the dynamic buffers to fit them.
+        let need = dynamic
+            .vertices
+            .len()
+            .div_ceil(MOVER_VERTICES)
+            .max(dynamic.indices.len().div_ceil(MOVER_INDICES));
+        if need > self.dynamic_capacity {
+            let cap = need.max(2 * self.dynamic_capacity);
+            (self.dynamic_vertices, self.dynamic_indices) = dynamic_buffers(&self.device, cap);
+            self.dynamic_capacity = cap;
         }
         Ok(())
     }

@@ -220,6 +220,15 @@ impl Tracker {
         }
     }
 
+    /// A new goal while running: the holds at the goal start again.
+    pub(super) fn set_goal(&mut self, goal: [f64; 2]) {
+        self.goal = goal;
+        self.arrived_at = None;
+        self.reached_at = None;
+        self.declared_at = None;
+        self.stopped_since = None;
+    }
+
     /// One control tick: the truth, and the stack's word (its estimate, whether it thinks it is
     /// localised, its status).
     pub(super) fn tick(

@@ -2,6 +2,7 @@
 //! sim -> sensors -> stack -> command -> sim. Truth flows only into [`metrics`] and the recorder.
 
 pub mod frames;
+pub mod live;
 pub mod metrics;
 pub mod movers;
 pub mod placement;
@@ -299,6 +300,11 @@ pub trait Autonomy {
     fn drain(&mut self) -> Vec<crate::stack::VisionFrame> {
         Vec::new()
     }
+    /// The real stack inside, for what only a live view asks of it (its costmap, its
+    /// covariance, a new goal); None for a double that has none.
+    fn stack(&mut self) -> Option<&mut Stack> {
+        None
+    }
 }
 
 impl Autonomy for Stack {
@@ -307,6 +313,9 @@ impl Autonomy for Stack {
     }
     fn drain(&mut self) -> Vec<crate::stack::VisionFrame> {
         Stack::drain(self)
+    }
+    fn stack(&mut self) -> Option<&mut Stack> {
+        Some(self)
     }
 }
 
@@ -372,10 +381,10 @@ fn resolve_perception(world: &World, robot: &Robot, opts: &RunOptions) -> Robot 
 
 /// One closed-loop run in progress: the simulation and its sensors, the stack, and everything
 /// that scores and records it.
-struct Loop<'a, 's> {
-    world: &'a World,
+struct Loop<'s> {
+    world: World,
     robot: Robot,
-    opts: &'a RunOptions,
+    opts: RunOptions,
     sink: Option<&'s mut dyn FrameSink>,
     sim: Sim,
     camera: Option<StereoCamera>,
@@ -403,6 +412,9 @@ struct Loop<'a, 's> {
     obs: Observation,
     /// A pair for the sink, with the true pose at its capture, handed on after the tick.
     pending: Option<(StereoCapture, Pose2)>,
+    /// Keep a copy of the last pair's degraded images (a live view shows them).
+    keep_pair: bool,
+    last_pair: Option<crate::observation::StereoImages>,
     last_status: NavStatus,
     collisions_seen: usize,
     obstacle_cells: Vec<[f64; 2]>,
@@ -412,16 +424,16 @@ struct Loop<'a, 's> {
     bar: Option<indicatif::ProgressBar>,
 }
 
-impl<'a, 's> Loop<'a, 's> {
+impl<'s> Loop<'s> {
     /// Check the rates, open the outputs (so a bad path fails before any work is done), build
     /// the simulation, the sensors and the stack.
     fn new(
-        world: &'a World,
+        world: &World,
         robot: Robot,
-        opts: &'a RunOptions,
+        opts: &RunOptions,
         sink: Option<&'s mut dyn FrameSink>,
         wrap: &dyn Fn(Stack) -> Box<dyn Autonomy>,
-    ) -> Result<Loop<'a, 's>, RunError> {
+    ) -> Result<Loop<'s>, RunError> {
         let control_every = steps_per(world.step_hz, robot.control.rate_hz).ok_or_else(|| {
             RunError::Config(format!(
                 "the control rate {} Hz of {} does not divide the physics rate {} Hz of {}: choose rates whose ratio is a whole number",
@@ -503,8 +515,8 @@ impl<'a, 's> Loop<'a, 's> {
             }
         }
         Ok(Loop {
-            world,
-            opts,
+            world: world.clone(),
+            opts: opts.clone(),
             sink,
             total_steps: (limit / sim.dt).ceil() as u64,
             sim,
@@ -531,6 +543,8 @@ impl<'a, 's> Loop<'a, 's> {
             trajectory: Vec::new(),
             obs: Observation::default(),
             pending: None,
+            keep_pair: false,
+            last_pair: None,
             last_status: NavStatus::Localising,
             collisions_seen: 0,
             obstacle_cells: Vec::new(),
@@ -635,6 +649,9 @@ impl<'a, 's> Loop<'a, 's> {
         }
         if let Some(r) = self.recorder.as_mut() {
             r.stereo(&capture);
+        }
+        if self.keep_pair {
+            self.last_pair = Some(capture.images.clone());
         }
         if self.sink.is_some() {
             // Handed on after the tick that takes this pair, with the estimate that tick
@@ -904,7 +921,7 @@ impl<'a, 's> Loop<'a, 's> {
         let truth = self.sim.truth();
         let foot = reach::footprint(&self.robot);
         let clearance = self.world.expect.min_clearance;
-        let fixed = reach::TrueOccupancy::new(self.world, &self.robot, &[]);
+        let fixed = reach::TrueOccupancy::new(&self.world, &self.robot, &[]);
         let shortest = reach::mission_path(
             &mut reach::Search::new(&fixed, &foot, clearance),
             self.world.start,
@@ -914,7 +931,7 @@ impl<'a, 's> Loop<'a, 's> {
         );
         let true_reach = if self.metrics.gave_up() && self.metrics.at_rest() {
             let movers: Vec<Pose2> = self.sim.mover_poses().into_iter().map(|(_, p)| p).collect();
-            let now = reach::TrueOccupancy::new(self.world, &self.robot, &movers);
+            let now = reach::TrueOccupancy::new(&self.world, &self.robot, &movers);
             match reach::Search::new(&now, &foot, clearance).shortest(
                 truth.pose,
                 self.world.mission.goal(),
@@ -941,7 +958,7 @@ impl<'a, 's> Loop<'a, 's> {
             shortest,
             true_reach,
         );
-        let mut verdict = metrics::verdict(self.world, &m, self.interrupted);
+        let mut verdict = metrics::verdict(&self.world, &m, self.interrupted);
         if let Some(f) = &failure {
             verdict.pass = false;
             verdict

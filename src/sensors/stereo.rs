@@ -29,7 +29,8 @@ pub struct StereoCapture {
     pub left_from_world: Isometry3<f64>,
     /// The true pose of the world in the right optical frame at capture time.
     pub right_from_world: Isometry3<f64>,
-    /// Movers at capture time: (instance id, solid, pose).
+    /// Movers at capture time, then the boxes put into the running world: (instance id, solid,
+    /// pose).
     pub movers: Vec<(u32, Solid, Pose2)>,
 }
 
@@ -93,9 +94,16 @@ impl StereoCamera {
             world_from_left * (self.robot_from_left.inverse() * self.robot_from_right);
         let left_from_world = world_from_left.inverse();
         let right_from_world = world_from_right.inverse();
+        // The movers where they are now, then the boxes put in while running (drawn with the
+        // movers, after them in thing order, so the renderer gives each its thing's id).
+        let added = sim.added().iter().map(|&i| {
+            let s = &sim.things[i].solid;
+            (i, Pose2::new(s.center[0], s.center[1], s.yaw))
+        });
         let movers: Vec<(u32, Solid, Pose2)> = sim
             .mover_poses()
             .into_iter()
+            .chain(added)
             .map(|(i, p)| {
                 (
                     crate::render::mesh::thing_id(i),

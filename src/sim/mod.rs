@@ -127,6 +127,8 @@ pub struct Sim {
     collisions: Vec<Collision>,
     /// Robot collider and thing currently in contact, to count each contact episode once.
     touching: Vec<(ColliderHandle, usize)>,
+    /// Things put into the running world ([`Sim::add_box`]), by thing index, after the movers.
+    added: Vec<usize>,
 }
 
 fn cuboid_of(s: &Solid) -> ColliderBuilder {
@@ -510,7 +512,29 @@ impl Sim {
             things,
             collisions: Vec::new(),
             touching: Vec::new(),
+            added: Vec::new(),
         }
+    }
+
+    /// Put a fixed box into the running world (the viewer's "drop a box"), unknown to the
+    /// robot's map: from the next step it collides and blocks the scanner's rays, and the
+    /// cameras render it from their next frame. Returns its thing index.
+    pub fn add_box(&mut self, s: &Solid) -> usize {
+        let idx = self.things.len();
+        add_fixed(
+            &mut self.things,
+            &mut self.colliders,
+            s,
+            Origin::Unexpected,
+            format!("dropped {}#{}", s.kind.name(), self.added.len()),
+        );
+        self.added.push(idx);
+        idx
+    }
+
+    /// The things put into the running world, by thing index, in the order they came.
+    pub fn added(&self) -> &[usize] {
+        &self.added
     }
 
     /// Sim time in seconds.

@@ -265,6 +265,22 @@ impl Stack {
         frames
     }
 
+    /// A new goal while running (an operator's order, the viewer's click): the mission becomes
+    /// that one point, and the navigator plans to it from where it is.
+    pub fn set_goal(&mut self, goal: [f64; 2]) {
+        self.nav.set_goal(goal);
+    }
+
+    /// The navigator's costmap: the factory's static layer, the perceived obstacles, the cost.
+    pub fn costmap(&self) -> &crate::nav::costmap::Costmap {
+        &self.nav.map
+    }
+
+    /// The localiser's covariance of the position (x, y), square metres.
+    pub fn position_covariance(&self) -> [[f64; 2]; 2] {
+        self.ekf.position_covariance()
+    }
+
     /// The localiser's current pose estimate, world frame.
     pub fn estimate(&self) -> Pose2 {
         self.ekf.pose()
