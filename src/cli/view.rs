@@ -23,6 +23,9 @@ pub struct ViewArgs {
     /// Sim seconds per wall second to start with (0 or less: as fast as it goes).
     #[arg(long, value_name = "X", default_value_t = 1.0)]
     speed: f64,
+    /// Start with the 3-D view off (on a machine without a GPU it is a render a frame).
+    #[arg(long)]
+    no_3d: bool,
     /// Close the window after this many wall seconds (unattended runs, scripts) and print the
     /// window's frame rate.
     #[arg(long, value_name = "S")]
@@ -67,7 +70,7 @@ impl ViewArgs {
                 "--quit-after must be a positive number of seconds, got {q}"
             ));
         }
-        let (seed, play, speed) = (self.seed.seed, self.play, self.speed);
+        let (seed, play, speed, no_3d) = (self.seed.seed, self.play, self.speed, self.no_3d);
         let script = self
             .quit_after
             .map(|q| agv::viewer::Script::new(q, self.screenshot.clone()));
@@ -99,6 +102,7 @@ impl ViewArgs {
                             v.play();
                         }
                         v.script = script;
+                        v.show_scene = !no_3d;
                         Ok(Box::new(Watched(v, keep)))
                     }
                     Err(e) => {

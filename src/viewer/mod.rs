@@ -124,6 +124,8 @@ pub struct Viewer {
     pub overlays: Overlays,
     /// The 3-D view's camera.
     pub orbit: Orbit,
+    /// Draw the 3-D view (off, it costs nothing: on a CPU renderer a frame of it is a render).
+    pub show_scene: bool,
     /// Sim seconds per wall second.
     pub speed: f64,
     /// Print the stages' wall times over the cameras (off for snapshot tests: they vary).
@@ -242,6 +244,7 @@ impl Viewer {
             box_size: [0.6, 0.6, 0.8],
             overlays: Overlays::default(),
             orbit: Orbit::default(),
+            show_scene: true,
             speed: 1.0,
             show_times: true,
             flat_out: false,
@@ -760,9 +763,12 @@ impl Viewer {
     /// The 3-D view from the orbit camera: drag to orbit, scroll to move in and out.
     pub fn world_view(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
-            ui.label("3-D view");
+            ui.checkbox(&mut self.show_scene, "3-D view");
             ui.checkbox(&mut self.orbit.follow, "follow the robot");
         });
+        if !self.show_scene {
+            return;
+        }
         let avail = ui.available_size();
         let scene = self.scene.get_or_insert_with(|| {
             Scene::new(&self.world, &self.robot, 480, 300).map_err(|e| e.to_string())
@@ -919,7 +925,15 @@ impl Viewer {
                 });
             cols[3].label("real-time factor");
             Plot::new("rtf").height(h).show(&mut cols[3], |p| {
-                p.line(Line::new("× real time", series(&|r| r.real_time_factor)));
+                // From 1 s of sim time on: before, the ratio of two small times says little.
+                let rtf = |r: &PlotRow| {
+                    if r.time >= 1.0 {
+                        r.real_time_factor
+                    } else {
+                        f64::NAN
+                    }
+                };
+                p.line(Line::new("× real time", series(&rtf)));
             });
         });
     }

@@ -28,7 +28,7 @@ pub struct Orbit {
 impl Default for Orbit {
     fn default() -> Self {
         Orbit {
-            yaw: std::f64::consts::PI - 0.5,
+            yaw: std::f64::consts::PI,
             pitch: 0.5,
             distance: 6.0,
             follow: true,
