@@ -148,25 +148,7 @@ fn a_box_dropped_on_the_map_enters_the_world_and_the_stack_sees_it() {
     let before = s.unexpected.len();
     h.state_mut().tool = agv::viewer::Tool::DropBox;
     h.run_steps(2);
-    let p = h.state().map_to_screen(at).expect("the map was drawn");
-    h.hover_at(p);
-    h.run_steps(1);
-    h.event(eframe::egui::Event::PointerButton {
-        pos: p,
-        button: eframe::egui::PointerButton::Primary,
-        pressed: true,
-        modifiers: Default::default(),
-    });
-    h.run_steps(1);
-    h.event(eframe::egui::Event::PointerButton {
-        pos: p,
-        button: eframe::egui::PointerButton::Primary,
-        pressed: false,
-        modifiers: Default::default(),
-    });
-    h.run_steps(3);
-    std::thread::sleep(Duration::from_millis(200));
-    h.run_steps(2);
+    click_map(&mut h, at);
     let s = snap(&h);
     assert_eq!(s.unexpected.len(), before + 1, "no box was dropped");
     let b = s.unexpected.last().expect("the box");
@@ -360,4 +342,75 @@ fn a_real_window_under_xvfb_runs_the_loop_and_draws_it() {
     let m = cam.iter().sum::<f64>() / cam.len() as f64;
     let sd_cam = (cam.iter().map(|v| (v - m).powi(2)).sum::<f64>() / cam.len() as f64).sqrt();
     assert!(sd_cam > 15.0, "the cameras' panel is flat ({sd_cam:.1})");
+}
+
+/// Click the map at a world point with the current tool.
+fn click_map(h: &mut Harness<'_, Viewer>, at: [f64; 2]) {
+    let p = h.state().map_to_screen(at).expect("the map was drawn");
+    h.hover_at(p);
+    h.run_steps(1);
+    for pressed in [true, false] {
+        h.event(eframe::egui::Event::PointerButton {
+            pos: p,
+            button: eframe::egui::PointerButton::Primary,
+            pressed,
+            modifiers: Default::default(),
+        });
+        h.run_steps(1);
+    }
+    h.run_steps(2);
+    std::thread::sleep(Duration::from_millis(200));
+    h.run_steps(2);
+}
+
+#[test]
+fn a_goal_set_on_the_map_is_driven_to_and_one_inside_a_rack_is_refused() {
+    let mut v = viewer("aisle_loop", 2);
+    v.flat_out = true;
+    v.tool = agv::viewer::Tool::SetGoal;
+    let mut h = whole(v);
+    h.run_steps(2);
+    // Inside the central racks (x 6..16, y 6..8): refused, with the reason in the panel.
+    click_map(&mut h, [11.0, 7.0]);
+    let s = snap(&h);
+    assert_eq!(
+        s.waypoints.len(),
+        4,
+        "the mission changed: {:?}",
+        s.waypoints
+    );
+    assert!(
+        h.query_by_label_contains("inside or against something on the factory map")
+            .is_some(),
+        "no refusal shown"
+    );
+    // Back along the start aisle, 3 m short of the first waypoint: the robot goes there.
+    let goal = [15.0, 3.75];
+    click_map(&mut h, goal);
+    let wp = snap(&h).waypoints;
+    assert_eq!(wp.len(), 1);
+    // The click's screen point, back to metres: within a hundredth of a pixel's worth.
+    assert!(
+        wp[0][0].hypot(wp[0][1]) > 0.0 && (wp[0][0] - goal[0]).hypot(wp[0][1] - goal[1]) < 1e-3
+    );
+    h.get_by_label("Play").click();
+    let t0 = std::time::Instant::now();
+    loop {
+        h.run_steps(1);
+        let s = snap(&h);
+        if s.settled {
+            assert_eq!(s.status, "reached");
+            assert!(s.truth.distance_to(goal) <= 0.25, "{:?}", s.truth);
+            assert_eq!(s.collisions, 0);
+            break;
+        }
+        assert!(
+            t0.elapsed() < WAIT && s.time < 40.0,
+            "not at the new goal by {:.1} s: {} at {:?}",
+            s.time,
+            s.status,
+            s.truth
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }

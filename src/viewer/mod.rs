@@ -540,7 +540,7 @@ impl Viewer {
         ui.checkbox(&mut o.corners, "corners");
         ui.checkbox(&mut o.matches, "stereo matches");
         ui.checkbox(&mut o.flow, "optic flow");
-        ui.checkbox(&mut o.droid, "DROID points");
+        ui.checkbox(&mut o.droid, "DROID points and surface");
         ui.checkbox(&mut o.ttc, "time to contact");
         ui.separator();
         if let Some(m) = &self.message {
@@ -1051,6 +1051,16 @@ fn draw_marks(
         }
     }
     if o.droid {
+        // The surface's edges: green drivable, amber near the floor, red off it (as recorded).
+        for (q, class) in &fv.droid_facets {
+            let c = match class {
+                2 => Color32::from_rgba_unmultiplied(60, 200, 80, 160),
+                1 => Color32::from_rgba_unmultiplied(230, 170, 40, 160),
+                _ => Color32::from_rgba_unmultiplied(220, 60, 50, 160),
+            };
+            let pts = q.iter().map(|p| at(*p)).collect();
+            painter.add(Shape::closed_line(pts, Stroke::new(1.0, c)));
+        }
         for (p, stereo) in &fv.droid {
             let c = if *stereo {
                 Color32::from_rgb(60, 220, 90)

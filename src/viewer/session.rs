@@ -100,6 +100,9 @@ pub struct FrameView {
     pub flow: Vec<([f32; 2], [f32; 2])>,
     /// DROID's visible points on the left image, and whether each came from stereo.
     pub droid: Vec<([f64; 2], bool)>,
+    /// DROID's surface on the left image: each facet's corners, and whether it is drivable
+    /// (else floor-like but not reached, else off the floor: 2, 1, 0).
+    pub droid_facets: Vec<([[f32; 2]; 3], u8)>,
     /// Time-to-contact groups: box (x0, y0, x1, y1) and τ in seconds (None: receding).
     pub ttc: Vec<([f32; 4], Option<f64>)>,
     /// Wall time of each stage on this frame.
@@ -135,6 +138,19 @@ impl FrameView {
                 .map(|t| (t.px, t.from_stereo))
                 .collect()
         });
+        let droid_facets = v.droid.as_ref().map_or_else(Vec::new, |d| {
+            let s = &d.surface;
+            s.facets
+                .iter()
+                .map(|f| {
+                    let q = f.v.map(|i| {
+                        let px = s.vertices[i].px;
+                        [px[0] as f32, px[1] as f32]
+                    });
+                    (q, if f.drivable { 2 } else { u8::from(f.floor) })
+                })
+                .collect()
+        });
         let ttc = v.ttc.as_ref().map_or_else(Vec::new, |t| {
             t.groups
                 .iter()
@@ -154,6 +170,7 @@ impl FrameView {
                 .collect(),
             flow,
             droid,
+            droid_facets,
             ttc,
             times: v.times,
         }
