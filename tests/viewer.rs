@@ -389,9 +389,10 @@ fn a_goal_set_on_the_map_is_driven_to_and_one_inside_a_rack_is_refused() {
     click_map(&mut h, goal);
     let wp = snap(&h).waypoints;
     assert_eq!(wp.len(), 1);
-    // The click's screen point, back to metres: within a hundredth of a pixel's worth.
+    // The click's screen point (f32 pixels), back to metres.
     assert!(
-        wp[0][0].hypot(wp[0][1]) > 0.0 && (wp[0][0] - goal[0]).hypot(wp[0][1] - goal[1]) < 1e-3
+        (wp[0][0] - goal[0]).hypot(wp[0][1] - goal[1]) < 1e-3,
+        "{wp:?}"
     );
     h.get_by_label("Play").click();
     let t0 = std::time::Instant::now();
