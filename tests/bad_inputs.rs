@@ -489,7 +489,7 @@ fn cli_reports_bad_files_and_exits_non_zero() {
         GOOD_WORLD.replacen("size = [2.0, 1.0, 2.0]", "size = [2.0, 0.0, 2.0]", 1),
     )
     .expect("write");
-    for args in [vec!["check"], vec!["run"]] {
+    for args in [vec!["check"], vec!["run"], vec!["view"]] {
         let out = Command::new(env!("CARGO_BIN_EXE_agv"))
             .args(&args)
             .arg(&bad)
@@ -533,6 +533,16 @@ fn cli_reports_bad_files_and_exits_non_zero() {
         err.contains("--perception") && err.contains("on or off"),
         "{err}"
     );
+    for (flag, value) in [("--quit-after", "0"), ("--speed", "NaN")] {
+        let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+            .args(["view", "--play", flag, value])
+            .env_remove("DISPLAY")
+            .output()
+            .expect("agv runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: {err}");
+        assert!(err.contains(flag), "{flag} {value}: {err}");
+    }
     let out = Command::new(env!("CARGO_BIN_EXE_agv"))
         .args(["run", "/nonexistent/w.toml"])
         .output()

@@ -18,14 +18,17 @@ const WAIT: Duration = Duration::from_secs(240);
 
 fn viewer(world: &str, seed: u64) -> Viewer {
     let root = common::root();
-    Viewer::new(
+    let v = Viewer::new(
         &eframe::egui::Context::default(),
         &root.join("worlds").join(format!("{world}.toml")),
         &root.join("robot/agv.toml"),
         seed,
         &root.join("worlds"),
     )
-    .expect("the viewer starts")
+    .expect("the viewer starts");
+    // The loop thread sets its run up (renderer, stack) before its first snapshot.
+    assert!(v.session().wait_for_tick(0, WAIT), "the loop never started");
+    v
 }
 
 fn whole(v: Viewer) -> Harness<'static, Viewer> {
@@ -42,6 +45,21 @@ fn snap(h: &Harness<'_, Viewer>) -> Snapshot {
         .expect("a snapshot")
         .as_ref()
         .clone()
+}
+
+/// Step the harness until the snapshot satisfies `ok` (the loop thread acts on a command in its
+/// own time); the last snapshot.
+fn until(h: &mut Harness<'_, Viewer>, what: &str, ok: impl Fn(&Snapshot) -> bool) -> Snapshot {
+    let t0 = std::time::Instant::now();
+    loop {
+        h.run_steps(1);
+        let s = snap(h);
+        if ok(&s) {
+            return s;
+        }
+        assert!(t0.elapsed() < WAIT, "never: {what}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 /// Step the harness until the loop has run `tick` ticks and the window has drawn them.
@@ -74,6 +92,43 @@ fn a_run_in_the_viewer_is_the_run_agv_run_makes() {
     assert!(report.trajectory.len() > 100);
     for (a, b) in report.trajectory.iter().zip(live.trajectory()) {
         assert_eq!(a, b, "the live run left agv run's trajectory");
+    }
+}
+
+#[test]
+fn the_viewers_loop_thread_with_its_settings_drives_agv_runs_run() {
+    // What the window starts: its settings' options, the loop thread, played flat out.
+    let root = common::root();
+    let (world, robot) = (common::world("pallet_in_aisle"), common::robot());
+    let settings = agv::viewer::Settings {
+        world: root.join("worlds/pallet_in_aisle.toml"),
+        seed: 2,
+        detector: None,
+        sources: None,
+        flow: robot.perception.flow,
+        perception: true,
+    };
+    let session = agv::viewer::session::Session::start(
+        world.clone(),
+        robot.clone(),
+        settings.options(&robot),
+        Box::new(|| {}),
+    );
+    session.send(agv::viewer::session::Command::Speed(None));
+    session.send(agv::viewer::session::Command::Play);
+    let opts = RunOptions {
+        seed: 2,
+        max_time: Some(6.0),
+        ..RunOptions::default()
+    };
+    let report = agv::run::run(&world, &robot, &opts).expect("run");
+    let n = report.trajectory.len();
+    assert!(session.wait_for_tick(n as u64, WAIT));
+    session.send(agv::viewer::session::Command::Pause);
+    let rows = session.take_rows();
+    assert!(rows.len() >= n, "{} rows for {n} ticks", rows.len());
+    for (a, b) in report.trajectory.iter().zip(&rows) {
+        assert_eq!((a.t, a.truth, a.estimate), (b.time, b.truth, b.estimate));
     }
 }
 
@@ -149,8 +204,10 @@ fn a_box_dropped_on_the_map_enters_the_world_and_the_stack_sees_it() {
     h.state_mut().tool = agv::viewer::Tool::DropBox;
     h.run_steps(2);
     click_map(&mut h, at);
-    let s = snap(&h);
-    assert_eq!(s.unexpected.len(), before + 1, "no box was dropped");
+    let s = until(&mut h, "the box is dropped", |s| {
+        s.unexpected.len() > before
+    });
+    assert_eq!(s.unexpected.len(), before + 1, "one box");
     let b = s.unexpected.last().expect("the box");
     assert!(
         (b.center[0] - at[0]).hypot(b.center[1] - at[1]) < 0.1,
@@ -379,15 +436,19 @@ fn a_goal_set_on_the_map_is_driven_to_and_one_inside_a_rack_is_refused() {
         "the mission changed: {:?}",
         s.waypoints
     );
-    assert!(
-        h.query_by_label_contains("inside or against something on the factory map")
-            .is_some(),
-        "no refusal shown"
-    );
+    let t0 = std::time::Instant::now();
+    while h
+        .query_by_label_contains("inside or against something on the factory map")
+        .is_none()
+    {
+        assert!(t0.elapsed() < WAIT, "no refusal shown");
+        std::thread::sleep(Duration::from_millis(10));
+        h.run_steps(1);
+    }
     // Back along the start aisle, 3 m short of the first waypoint: the robot goes there.
     let goal = [15.0, 3.75];
     click_map(&mut h, goal);
-    let wp = snap(&h).waypoints;
+    let wp = until(&mut h, "the goal is set", |s| s.waypoints.len() == 1).waypoints;
     assert_eq!(wp.len(), 1);
     // The click's screen point (f32 pixels), back to metres.
     assert!(

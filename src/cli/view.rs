@@ -49,6 +49,16 @@ impl ViewArgs {
             .world
             .unwrap_or_else(|| default_worlds_dir().join("aisle_loop.toml"));
         let robot_path = robot.map_or_else(Robot::default_path, |p| p.to_path_buf());
+        if !self.speed.is_finite() {
+            return Err(format!("--speed must be a number, got {}", self.speed));
+        }
+        if let Some(q) = self.quit_after
+            && !(q.is_finite() && q > 0.0)
+        {
+            return Err(format!(
+                "--quit-after must be a positive number of seconds, got {q}"
+            ));
+        }
         // Load both before anything opens: a bad file is an error on the terminal.
         agv::world::World::load(&world).map_err(|e| e.to_string())?;
         Robot::load(&robot_path).map_err(|e| e.to_string())?;
@@ -59,16 +69,6 @@ impl ViewArgs {
                 self.seed.seed
             );
             return Ok(ExitCode::from(2));
-        }
-        if !self.speed.is_finite() {
-            return Err(format!("--speed must be a number, got {}", self.speed));
-        }
-        if let Some(q) = self.quit_after
-            && !(q.is_finite() && q > 0.0)
-        {
-            return Err(format!(
-                "--quit-after must be a positive number of seconds, got {q}"
-            ));
         }
         let (seed, play, speed, no_3d) = (self.seed.seed, self.play, self.speed, self.no_3d);
         let script = self

@@ -439,7 +439,7 @@ impl Viewer {
             ui.separator();
             match (self.session.setup_error(), self.shown.as_deref()) {
                 (Some(e), _) => {
-                    ui.colored_label(Color32::LIGHT_RED, format!("could not start: {e}"));
+                    ui.colored_label(Color32::LIGHT_RED, e);
                 }
                 (None, Some(s)) => {
                     ui.monospace(format!(

@@ -240,6 +240,10 @@ pub struct Snapshot {
 pub struct PlotRow {
     /// Sim time, seconds.
     pub time: f64,
+    /// The robot's true pose.
+    pub truth: Pose2,
+    /// The stack's estimate.
+    pub estimate: Pose2,
     /// Distance from the estimate to the truth, metres.
     pub localisation_error: f64,
     /// True clearance, metres.
@@ -257,7 +261,7 @@ struct Shared {
     rows: Vec<PlotRow>,
     playing: bool,
     refusal: Option<String>,
-    /// Set up failed: the run never started.
+    /// The loop could not start, or stopped on a bug.
     setup_error: Option<String>,
 }
 
@@ -287,11 +291,28 @@ impl Session {
         let s = shared.clone();
         let thread = std::thread::Builder::new()
             .name("agv-view-loop".into())
-            .spawn(move || match Live::new(&world, &robot, &opts) {
-                Ok(live) => Driver::new(live, s, wake).run(rx),
-                Err(e) => {
-                    lock(&s).setup_error = Some(e.to_string());
-                    wake();
+            .spawn(move || {
+                let shared = s.clone();
+                let run =
+                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(
+                        move || match Live::new(&world, &robot, &opts) {
+                            Ok(live) => Driver::new(live, s, wake).run(rx),
+                            Err(e) => {
+                                lock(&s).setup_error = Some(format!("could not start: {e}"));
+                                wake();
+                            }
+                        },
+                    ));
+                // A panic in the loop (a bug) is said in the window, not lost with the thread.
+                if let Err(p) = run {
+                    let why = p
+                        .downcast_ref::<String>()
+                        .cloned()
+                        .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                        .unwrap_or_else(|| "no message".into());
+                    let mut sh = lock(&shared);
+                    sh.setup_error = Some(format!("the loop stopped on a bug: {why}"));
+                    sh.playing = false;
                 }
             })
             .ok();
@@ -326,7 +347,7 @@ impl Session {
         lock(&self.shared).refusal.take()
     }
 
-    /// Why the run could not be set up, if it could not.
+    /// Why the loop could not start, or stopped on a bug.
     pub fn setup_error(&self) -> Option<String> {
         lock(&self.shared).setup_error.clone()
     }
@@ -576,6 +597,8 @@ impl Driver {
         let wall = self.live.wall_s();
         let row = PlotRow {
             time,
+            truth,
+            estimate,
             localisation_error: truth.distance_to([estimate.x, estimate.y]),
             clearance: self.live.clearance(),
             real_time_factor: if wall > 0.0 { time / wall } else { 0.0 },
