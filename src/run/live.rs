@@ -106,9 +106,9 @@ impl Live {
         self.run.last.as_ref()
     }
 
-    /// The last stereo pair's images, as the stack got them.
-    pub fn last_pair(&self) -> Option<&StereoImages> {
-        self.run.last_pair.as_ref()
+    /// The stereo pair taken since the last call, as the stack got it (None if none was).
+    pub fn take_pair(&mut self) -> Option<StereoImages> {
+        self.run.last_pair.take()
     }
 
     /// The obstacle layer's occupied cells, as last reported (world x, y).

@@ -489,7 +489,7 @@ impl Viewer {
             )
             .show_ui(ui, |ui| {
                 ui.selectable_value(&mut self.settings.sources, None, "(world's)");
-                for n in ["stereo", "droid", "observables", "both", "all", "none"] {
+                for n in crate::perception::OBSTACLE_SOURCES {
                     if let Ok(s) = n.parse::<ObstacleSources>() {
                         ui.selectable_value(&mut self.settings.sources, Some(s), n);
                     }

@@ -532,10 +532,8 @@ impl Driver {
             self.set_playing(false);
             return;
         }
-        if let Some(p) = self.live.last_pair()
-            && self.pairs.back().is_none_or(|(s, _)| *s != p.step)
-        {
-            self.pairs.push_back((p.step, Arc::new(p.clone())));
+        if let Some(p) = self.live.take_pair() {
+            self.pairs.push_back((p.step, Arc::new(p)));
             while self.pairs.len() > PAIRS_KEPT {
                 self.pairs.pop_front();
             }
