@@ -391,6 +391,13 @@ fn malformed_robots_give_located_errors() {
             &["recovery.stale_s", "must be in [0, 600]"],
         ),
         (
+            "a yield that looks no time ahead",
+            ("horizon_s = 3.0              # how far", "horizon_s = 0.0              # how far"),
+            unone,
+            "agv.toml",
+            &["movers.horizon_s", "must be in [0.1, 30]"],
+        ),
+        (
             "impossible disparity range",
             ("max_disparity = 160.0", "max_disparity = -3.0"),
             unone,

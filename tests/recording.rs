@@ -71,6 +71,10 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
         "metrics/reflex_state",
         // The collision monitor's acting zone over time.
         "metrics/monitor_zone",
+        // What moves: the moving corners, the objects followed, and the yielding.
+        "world/robot/truth/left/moving",
+        "world/perception/movers",
+        "metrics/yielding",
     ] {
         assert!(listing.contains(e), "{e} is not in the recording");
     }

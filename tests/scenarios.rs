@@ -75,6 +75,32 @@ fn every_world_meets_its_expectations_on_three_seeds() {
         );
     }
     println!("{entries} entries of the stop zone while driving, over every world and seed");
+    // What moves, scored on the movers' truth on the same runs: the motion segmentation may
+    // see a moving object where nothing moves on at most 0.08 frames in one (it saw 0.2-0.5 a
+    // frame before its corners were tracked again from their predicted places; now at most
+    // 0.05, at a person's outline against the racking behind it).
+    for r in &table.results {
+        let Some(d) = &r.detection else {
+            continue;
+        };
+        println!(
+            "movers {} seed {}: {} in-view mover-frames, {:.0} % with an object on the mover, {:.3} objects on nothing a frame over {} frames, velocity error median {:?} m/s",
+            r.world,
+            r.seed,
+            d.in_view,
+            100.0 * d.recall(),
+            d.false_per_frame(),
+            d.frames,
+            d.median_speed_error()
+        );
+        assert!(
+            d.false_per_frame() <= 0.08,
+            "{} seed {}: {:.3} moving objects on nothing a frame",
+            r.world,
+            r.seed,
+            d.false_per_frame()
+        );
+    }
 }
 
 /// A navigator that lies: the real stack underneath drives (or not), but the status it reports
@@ -301,4 +327,39 @@ fn droid_alone_finds_the_pallet_and_sources_are_chosen_by_run_then_world_then_ro
     .expect("run");
     assert_eq!(r.vision.sources, "both");
     assert!("sonar".parse::<agv::perception::ObstacleSources>().is_err());
+}
+
+#[test]
+fn yielding_lets_the_crossing_trolley_by_and_loses_less_time_than_reacting_to_it() {
+    // crossing_trolley: the trolley crosses the route just as the robot arrives. Reacting to it
+    // only where it is seen, the robot meets it, brakes and waits; yielding to where it will
+    // be, the robot slows early and passes behind it.
+    let world = common::world("crossing_trolley");
+    let mut robot = common::robot();
+    let opts = RunOptions {
+        seed: 0,
+        ..RunOptions::default()
+    };
+    let arrival = |r: &agv::run::RunReport| {
+        assert!(r.verdict.pass, "{}: {:?}", r.world, r.verdict.failures);
+        let Outcome::Reached { at } = r.metrics.outcome else {
+            panic!("not reached: {:?}", r.metrics.outcome);
+        };
+        (at, r.metrics.min_clearance)
+    };
+    assert!(!robot.model.movers.enabled, "yielding is off by default");
+    let (react_at, react_clear) = arrival(&run(&world, &robot, &opts).expect("run"));
+    robot.model.movers.enabled = true;
+    let (yield_at, yield_clear) = arrival(&run(&world, &robot, &opts).expect("run"));
+    println!(
+        "crossing_trolley seed 0: reacting reached at {react_at:.1} s (clearance {react_clear:.2} m), yielding at {yield_at:.1} s ({yield_clear:.2} m)"
+    );
+    assert!(
+        yield_at + 3.0 <= react_at,
+        "yielding reached at {yield_at:.1} s, reacting at {react_at:.1} s"
+    );
+    assert!(
+        yield_clear >= 0.5,
+        "yielding came within {yield_clear:.2} m"
+    );
 }

@@ -294,6 +294,12 @@ fn print_report(r: &RunReport, vision_off: &str) {
             d.speed_errors.len()
         );
     }
+    if r.nav.yield_ticks > 0 {
+        println!(
+            "yielding   to moving objects for {:.1} s",
+            r.nav.yield_ticks as f64 / r.vision.control_hz.max(1.0)
+        );
+    }
     for (t, e) in &r.nav.events {
         println!("event      {t:.1} s: {e}");
     }

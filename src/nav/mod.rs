@@ -7,6 +7,7 @@ pub mod follow;
 pub mod grid;
 pub mod lattice;
 pub mod monitor;
+pub mod movers;
 pub mod planner;
 pub mod reflex;
 
@@ -186,6 +187,10 @@ pub struct Navigator {
     pub events: Vec<String>,
     /// Why the last wait began (for the message when it ends).
     blocked_why: String,
+    /// Yielding to the moving objects perception follows.
+    pub movers: movers::Yielding,
+    /// The robot's circumscribed radius, metres.
+    reach: f64,
 }
 
 /// The costmap's inflation for the robot: lethal within 0.1 m of the inscribed radius (the
@@ -244,6 +249,8 @@ impl Navigator {
             straight: (0.0, 0.0),
             events: Vec::new(),
             blocked_why: String::new(),
+            movers: movers::Yielding::new(robot.movers.clone()),
+            reach: robot.circumscribed_radius(),
         }
     }
 
@@ -390,6 +397,11 @@ impl Navigator {
         self.monitor.observe(captured, points);
     }
 
+    /// The moving objects of the newest frame (after its latency), for yielding.
+    pub fn observe_movers(&mut self, objects: Vec<movers::MovingObstacle>) {
+        self.movers.observe(objects);
+    }
+
     /// One control tick: returns wheel speeds (left, right), rad/s.
     pub fn tick(&mut self, pose: &Pose2, localised: bool, time: f64, dt: f64) -> (f64, f64) {
         self.replanned = false;
@@ -407,7 +419,36 @@ impl Navigator {
         } else if self.speed > 0.0 {
             self.straight.0 += self.speed * dt;
         }
-        self.follower.speed_cap = self.reflex.cap(time, (self.odometer, self.speed, pose.yaw));
+        let reflex = self.reflex.cap(time, (self.odometer, self.speed, pose.yaw));
+        // Yield to a moving object whose way crosses the path ahead.
+        let was_yielding = self.movers.yielding;
+        let yielding = if matches!(self.status, NavStatus::Driving) && !self.path.is_empty() {
+            let limits = &self.follower.params.limits;
+            let (cruise, accel) = (limits.max_speed, limits.max_accel);
+            let from = self.follower.closest();
+            let cap = self
+                .movers
+                .cap(pose, &self.path, from, cruise, self.reach, accel, time);
+            match (was_yielding, self.movers.conflict) {
+                (false, Some(c)) => self.events.push(format!(
+                    "yielding to moving object #{}: its way meets the path {:.1} m ahead in {:.1} s",
+                    c.id, c.along, c.in_s
+                )),
+                (true, None) if cap.is_none() => {
+                    self.events.push("the way is clear: driving on".into())
+                }
+                _ => {}
+            }
+            cap
+        } else {
+            self.movers.conflict = None;
+            self.movers.yielding = false;
+            None
+        };
+        self.follower.speed_cap = match (reflex, yielding) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
         let (v, w) = self.body_command(pose, localised, time, dt);
         // The collision monitor gates whatever the controller or a recovery move asks.
         let (v, w) = self.monitor.gate(pose, time, (v, w), self.follower.v, dt);
@@ -588,8 +629,9 @@ impl Navigator {
                 self.progress = Some((time, [pose.x, pose.y]));
             }
         }
-        if self.reflex.holding_since().is_some() {
-            // The reflex's hold has its own patience.
+        if self.reflex.holding_since().is_some() || self.movers.yielding {
+            // The reflex's hold has its own patience, and a robot waiting for a moving object
+            // to pass is not stuck.
             self.progress = None;
         }
         if let Some((since, _)) = self.progress

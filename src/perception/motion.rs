@@ -10,7 +10,7 @@
 //! corners (the optic flow's), the 3-D points of the earlier frame's corners (stereo's, in the
 //! left optical frame) and the camera's motion between the frames (the localiser's).
 
-use nalgebra::{Isometry3, Matrix2, Matrix4, Point3, Vector2, Vector4};
+use nalgebra::{Isometry3, Matrix2, Matrix4, Point3, Vector2, Vector3, Vector4};
 
 use super::flow::CornerFlow;
 use super::stereo::{Rectified, StereoPoint};
@@ -30,6 +30,32 @@ pub struct MotionParams {
     /// Points farther than this from the camera (metres) are not segmented: their depth is too
     /// uncertain for their parallax to tell.
     pub max_range: f64,
+    /// Corners lower than this above the floor (metres, world z) are not segmented: where a
+    /// box meets the floor its outline slides along the floor's texture as the camera moves
+    /// (a T-junction, no fixed point), and nothing that moves in a factory is that low.
+    pub min_height: f64,
+    /// A corner that misses its prediction is tracked again from the predicted place; it is
+    /// moving only where that track ends within this of the first (pixels). On repetitive
+    /// structure a track from zero can settle a period off; started at the right place, a
+    /// static corner stays there.
+    pub agree_px: f64,
+    /// Reweighted least-squares rounds that refine the localiser's camera motion between the
+    /// frames on the corners (0: take the localiser's as it is).
+    pub refine_iterations: usize,
+    /// The Cauchy scale of that refinement's weights, pixels.
+    pub robust_scale_px: f64,
+    /// The spread of the localiser's motion between two frames, as the refinement's prior:
+    /// translation (metres, 1 sigma per axis) ...
+    pub prior_m: f64,
+    /// ... and rotation (degrees, 1 sigma per axis).
+    pub prior_deg: f64,
+    /// The most the refinement may turn the localiser's motion (degrees) ... A larger
+    /// correction is taken for a mover that fills the view, not for the localiser's error: at
+    /// 1 degree and 5 cm, the trolley of `aisle_loop` was absorbed into the camera's motion on
+    /// four frames in five it was in view.
+    pub max_correction_deg: f64,
+    /// ... and shift it (metres); beyond, the localiser's is kept.
+    pub max_correction_m: f64,
 }
 
 impl Default for MotionParams {
@@ -40,9 +66,21 @@ impl Default for MotionParams {
             cluster_radius: 0.6,
             min_points: 6,
             max_range: 8.0,
+            min_height: 0.08,
+            agree_px: 1.0,
+            refine_iterations: 5,
+            robust_scale_px: 2.0,
+            prior_m: 0.01,
+            prior_deg: 0.2,
+            max_correction_deg: 0.3,
+            max_correction_m: 0.01,
         }
     }
 }
+
+/// Tracks corners of the earlier frame again, each from a guess of where it went (pixels in,
+/// the tracked places out, None where lost): see [`segment`].
+pub type Retrack<'a> = dyn FnMut(&[(f32, f32)], &[(f32, f32)]) -> Vec<Option<(f32, f32)>> + 'a;
 
 /// A corner found moving.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,6 +111,10 @@ pub struct MovingObject {
 pub struct Segmentation {
     /// Tracked corners with a depth, tested against their static prediction.
     pub tested: usize,
+    /// Those that missed it, and were tracked again from the predicted place.
+    pub retracked: usize,
+    /// How far the refinement moved the localiser's camera motion: degrees, metres.
+    pub correction: [f64; 2],
     /// Those found moving.
     pub moving: Vec<MovingCorner>,
     /// The moving corners gathered into objects (corners in no object are left out).
@@ -83,6 +125,12 @@ pub struct Segmentation {
 /// matches: left-image position and point, left optical frame) against the flow a static point
 /// would have under the camera motion `later_from_earlier`; cluster the moving ones in the world
 /// (placed with `world_from_earlier`).
+///
+/// `retrack(from, guesses)` tracks corners of the earlier frame again, each from a guess of
+/// where it went in the later one (the flow's tracker with an initial flow,
+/// [`super::flow::EdgeFlow::track_from`]); it is asked only for the corners that missed their
+/// prediction, from the predicted place, and a corner stays moving only where both tracks end
+/// within `agree_px` of each other.
 pub fn segment(
     flow: &[CornerFlow],
     earlier: &[([f32; 2], StereoPoint)],
@@ -90,6 +138,7 @@ pub fn segment(
     world_from_earlier: &Isometry3<f64>,
     cam: &Rectified,
     params: &MotionParams,
+    retrack: &mut Retrack<'_>,
 ) -> Segmentation {
     // The stereo points by their corner's position (the flow tracks the same corners).
     let mut by_pos: std::collections::HashMap<(u32, u32), &StereoPoint> =
@@ -101,6 +150,8 @@ pub fn segment(
         (q.z > 0.05).then(|| [cam.fx * q.x / q.z + cam.cx, cam.fy * q.y / q.z + cam.cy])
     };
     let mut out = Segmentation::default();
+    // The corners with a depth in range.
+    let mut with_depth: Vec<(&CornerFlow, Point3<f64>, &StereoPoint)> = Vec::new();
     for c in flow {
         let Some(sp) = by_pos.get(&(c.x.to_bits(), c.y.to_bits())) else {
             continue;
@@ -109,6 +160,20 @@ pub fn segment(
         if x0.z <= 0.0 || x0.coords.norm() > params.max_range {
             continue;
         }
+        with_depth.push((c, x0, sp));
+    }
+    // The camera's motion as the static majority of the corners says it was, started from the
+    // localiser's (Torr's robust motion estimation, in its simplest form).
+    let observed: Vec<([f64; 2], Point3<f64>)> = with_depth
+        .iter()
+        .map(|(c, x0, _)| ([(c.x + c.u) as f64, (c.y + c.v) as f64], *x0))
+        .collect();
+    let motion = refine_motion(&observed, later_from_earlier, &project, params);
+    out.correction = motion.correction;
+    let later_from_earlier = &motion.later_from_earlier;
+    let mut candidates = Vec::new();
+    let mut guesses = Vec::new();
+    for (c, x0, sp) in with_depth {
         let Some(pred) = project(&(later_from_earlier * x0)) else {
             continue;
         };
@@ -123,18 +188,131 @@ pub fn segment(
         out.tested += 1;
         let to = [c.x + c.u, c.y + c.v];
         let r = [to[0] as f64 - pred[0], to[1] as f64 - pred[1]];
-        if r[0].hypot(r[1]) > params.min_residual_px + spread {
-            let w = world_from_earlier * x0;
-            out.moving.push(MovingCorner {
+        let w = world_from_earlier * x0;
+        if w.z >= params.min_height && r[0].hypot(r[1]) > params.min_residual_px + spread {
+            candidates.push(MovingCorner {
                 from: [c.x, c.y],
                 to,
                 residual: r,
                 world: [w.x, w.y, w.z],
             });
+            guesses.push((pred[0] as f32, pred[1] as f32));
         }
+    }
+    // Tracked again from where a static point would be: a corner the first track took a
+    // period off on repetitive structure now ends at its prediction, and drops out.
+    out.retracked = candidates.len();
+    if !candidates.is_empty() {
+        let from: Vec<(f32, f32)> = candidates.iter().map(|c| (c.from[0], c.from[1])).collect();
+        let again = retrack(&from, &guesses);
+        out.moving = candidates
+            .into_iter()
+            .zip(again)
+            .filter(|(c, a)| {
+                a.is_some_and(|a| {
+                    ((a.0 - c.to[0]) as f64).hypot((a.1 - c.to[1]) as f64) <= params.agree_px
+                })
+            })
+            .map(|(c, _)| c)
+            .collect();
     }
     out.objects = cluster(&out.moving, params);
     out
+}
+
+/// The camera motion refined on the corners, and how far it moved from the localiser's.
+struct Refined {
+    later_from_earlier: Isometry3<f64>,
+    correction: [f64; 2],
+}
+
+/// Refine the camera's motion between the frames on corners `(where it was tracked to, its
+/// point at the earlier frame)`: iteratively reweighted least squares on the reprojection
+/// residuals with Cauchy weights of scale `robust_scale_px`, started from the localiser's
+/// motion. Started there, the static scene's corners have the small residuals and the weight,
+/// and a mover's (tens of pixels) count for little. The localiser's motion is kept where
+/// there are too few corners, or where the refinement would move it by more than its error
+/// can be (`max_correction_deg`, `max_correction_m`).
+fn refine_motion(
+    observed: &[([f64; 2], Point3<f64>)],
+    m0: &Isometry3<f64>,
+    project: &dyn Fn(&Point3<f64>) -> Option<[f64; 2]>,
+    params: &MotionParams,
+) -> Refined {
+    let keep = Refined {
+        later_from_earlier: *m0,
+        correction: [0.0, 0.0],
+    };
+    if params.refine_iterations == 0 || observed.len() < 12 {
+        return keep;
+    }
+    let delta = |d: &nalgebra::Vector6<f64>| {
+        Isometry3::new(
+            Vector3::new(d[0], d[1], d[2]),
+            Vector3::new(d[3], d[4], d[5]),
+        )
+    };
+    let mut d = nalgebra::Vector6::zeros();
+    let s2 = params.robust_scale_px * params.robust_scale_px;
+    let h = 1e-6;
+    for _ in 0..params.refine_iterations {
+        let m = delta(&d) * m0;
+        let mut a = nalgebra::Matrix6::<f64>::zeros();
+        let mut b = nalgebra::Vector6::<f64>::zeros();
+        for (to, x0) in observed {
+            let q = m * x0;
+            let Some(p) = project(&q) else { continue };
+            let r = Vector2::new(to[0] - p[0], to[1] - p[1]);
+            let w = 1.0 / (1.0 + r.norm_squared() / s2);
+            // d p / d delta, numerically: delta applied on the later camera's side.
+            let mut j = nalgebra::Matrix2x6::<f64>::zeros();
+            let mut ok = true;
+            for k in 0..6 {
+                let mut e = nalgebra::Vector6::zeros();
+                e[k] = h;
+                match project(&(delta(&e) * q)) {
+                    Some(pk) => {
+                        j[(0, k)] = (pk[0] - p[0]) / h;
+                        j[(1, k)] = (pk[1] - p[1]) / h;
+                    }
+                    None => ok = false,
+                }
+            }
+            if !ok {
+                continue;
+            }
+            a += j.transpose() * j * w;
+            b += j.transpose() * r * w;
+        }
+        // The localiser's motion as a prior (residuals in pixels of 1 px noise): what the
+        // corners do not pin down (the translation along a distant scene's axis) stays near it.
+        for k in 0..3 {
+            let (pt, pr) = (
+                params.prior_m.powi(-2),
+                params.prior_deg.to_radians().powi(-2),
+            );
+            a[(k, k)] += pt;
+            a[(k + 3, k + 3)] += pr;
+            b[k] -= pt * d[k];
+            b[k + 3] -= pr * d[k + 3];
+        }
+        let Some(step) = a.try_inverse().map(|ai| ai * b) else {
+            return keep;
+        };
+        d += step;
+        if step.norm() < 1e-9 {
+            break;
+        }
+    }
+    let rot_deg = Vector3::new(d[3], d[4], d[5]).norm().to_degrees();
+    let trans_m = Vector3::new(d[0], d[1], d[2]).norm();
+    if rot_deg > params.max_correction_deg || trans_m > params.max_correction_m {
+        return keep;
+    }
+    Refined {
+        later_from_earlier: delta(&d) * m0,
+        correction: [rot_deg, trans_m],
+    }
 }
 
 /// Single-linkage clusters of the moving corners in the floor plane.
@@ -386,15 +564,19 @@ mod tests {
         let later_from_earlier = motion;
         let mut earlier = Vec::new();
         let mut flow = Vec::new();
+        // Where each corner truly went (what a tracker started at the right place finds).
+        let mut truth: Vec<([f32; 2], [f32; 2])> = Vec::new();
         let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 4e-3));
-        let mut add = |p: Point3<f64>, shift: Vector3<f64>| {
+        // `alias`: the first track's error, pixels (a period off on a grating).
+        let mut add = |p: Point3<f64>, shift: Vector3<f64>, alias: f32| {
             let a = project(&c, &p);
             let b = project(&c, &(later_from_earlier * (p + shift)));
             earlier.push((a, StereoPoint { p: p.coords, cov }));
+            truth.push((a, b));
             flow.push(CornerFlow {
                 x: a[0],
                 y: a[1],
-                u: b[0] - a[0],
+                u: b[0] - a[0] + alias,
                 v: b[1] - a[1],
             });
         };
@@ -407,6 +589,7 @@ mod tests {
                         4.0 + 0.2 * i as f64,
                     ),
                     Vector3::zeros(),
+                    0.0,
                 );
             }
         }
@@ -415,9 +598,31 @@ mod tests {
                 add(
                     Point3::new(0.3 + 0.1 * i as f64, -0.2 + 0.2 * j as f64, 3.0),
                     Vector3::new(0.12, 0.0, 0.0),
+                    0.0,
                 );
             }
         }
+        // A patch of racking at 5 m whose first track settled 10 px off (a period of its
+        // grating): static, and as many points as an object needs.
+        for i in 0..3 {
+            for j in 0..2 {
+                add(
+                    Point3::new(-1.5 + 0.1 * i as f64, 0.3 + 0.2 * j as f64, 5.0),
+                    Vector3::zeros(),
+                    10.0,
+                );
+            }
+        }
+        let mut retrack = |from: &[(f32, f32)], _guess: &[(f32, f32)]| {
+            from.iter()
+                .map(|f| {
+                    truth
+                        .iter()
+                        .find(|(a, _)| a[0] == f.0 && a[1] == f.1)
+                        .map(|(_, b)| (b[0], b[1]))
+                })
+                .collect::<Vec<_>>()
+        };
         // The camera looks along the world's x with its x to the world's -y (optical frame).
         let world_from_cam = Isometry3::from_parts(
             Translation3::new(0.0, 0.0, 1.0),
@@ -434,8 +639,10 @@ mod tests {
             &world_from_cam,
             &c,
             &MotionParams::default(),
+            &mut retrack,
         );
-        assert_eq!(s.tested, 49);
+        assert_eq!(s.tested, 55);
+        assert_eq!(s.retracked, 15);
         assert_eq!(s.moving.len(), 9, "{:?}", s.moving);
         assert_eq!(s.objects.len(), 1);
         let o = &s.objects[0];

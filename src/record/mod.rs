@@ -135,6 +135,8 @@ pub struct TickRecord<'a> {
     pub reflex: crate::nav::reflex::ReflexState,
     /// The collision monitor's zone that acted on the tick's command.
     pub monitor: crate::nav::monitor::Zone,
+    /// Whether the navigator yielded to a moving object.
+    pub yielding: bool,
     /// Text events of the tick (status changes, plans, collisions) with their level.
     pub events: Vec<(TextLogLevel, String)>,
 }
@@ -313,6 +315,11 @@ impl Recorder {
             ),
             // 0 clear, 1 approach, 2 slowdown, 3 stop.
             rec.log("metrics/monitor_zone", &Scalars::single(t.monitor.level())),
+            // 1 while the navigator yields to a moving object.
+            rec.log(
+                "metrics/yielding",
+                &Scalars::single(if t.yielding { 1.0 } else { 0.0 }),
+            ),
         ];
         // Each bearing drawn from the scanner along the measured direction, as far as the target
         // it names lies from the estimated pose: what the stack believes it saw.
@@ -597,11 +604,72 @@ impl Recorder {
         if let Some(fl) = &v.flow {
             self.flow(fl);
         }
+        if let Some(s) = &v.motion {
+            self.motion(s, &v.objects);
+        }
         if let Some(d) = &v.droid {
             self.droid(d);
         }
         if let Some(t) = &v.ttc {
             self.ttc(t, v);
+        }
+    }
+
+    /// What moves: the corners found moving on the left image (red, where the flow took them),
+    /// and the moving objects followed, each as a circle of its extent with a line to where it
+    /// will be in 2 s and a label of its number and speed.
+    fn motion(
+        &mut self,
+        s: &crate::perception::motion::Segmentation,
+        objects: &[crate::perception::motion::ObjectTrack],
+    ) {
+        let rec = self.rec.clone();
+        let corners: Vec<[f32; 2]> = s
+            .moving
+            .iter()
+            .map(|c| [c.to[0] + 0.5, c.to[1] + 0.5])
+            .collect();
+        let mut strips: Vec<Vec<[f32; 3]>> = Vec::new();
+        let mut labels: Vec<String> = Vec::new();
+        for t in objects {
+            let (c, v) = ([t.x[0], t.x[1]], t.velocity());
+            let r = t.radius.max(0.2);
+            strips.push(
+                (0..=24)
+                    .map(|k| {
+                        let a = std::f64::consts::TAU * k as f64 / 24.0;
+                        [
+                            (c[0] + r * a.cos()) as f32,
+                            (c[1] + r * a.sin()) as f32,
+                            0.05,
+                        ]
+                    })
+                    .collect(),
+            );
+            labels.push(format!("#{} {:.1} m/s", t.id, v[0].hypot(v[1])));
+            strips.push(vec![
+                [c[0] as f32, c[1] as f32, 0.05],
+                [(c[0] + 2.0 * v[0]) as f32, (c[1] + 2.0 * v[1]) as f32, 0.05],
+            ]);
+            labels.push(String::new());
+        }
+        let res = [
+            rec.log(
+                "world/robot/truth/left/moving",
+                &Points2D::new(corners)
+                    .with_colors([[255u8, 40, 40, 255]])
+                    .with_radii([2.5_f32]),
+            ),
+            rec.log(
+                "world/perception/movers",
+                &LineStrips3D::new(strips)
+                    .with_colors([[230u8, 40, 200, 255]])
+                    .with_radii([0.025_f32])
+                    .with_labels(labels),
+            ),
+        ];
+        for x in res {
+            self.note(x);
         }
     }
 

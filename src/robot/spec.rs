@@ -41,6 +41,9 @@ pub struct RobotFile {
     /// Optional: how the navigator waits and recovers when blocked (defaults in
     /// `RecoveryParams::default`).
     pub recovery: Option<Spanned<crate::nav::RecoveryParams>>,
+    /// Optional: how the navigator yields to moving objects (defaults in
+    /// `MoverParams::default`).
+    pub movers: Option<Spanned<crate::nav::movers::MoverParams>>,
     /// Optional: what the global planner takes the robot to be (default: a circle).
     pub planner: Option<Spanned<PlannerSpec>>,
 }

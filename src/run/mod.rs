@@ -165,6 +165,8 @@ pub struct NavSummary {
     pub recovery_rounds: u32,
     /// Times the localiser found itself lost and re-localised.
     pub relocalisations: u32,
+    /// Control ticks on which the navigator yielded to a moving object.
+    pub yield_ticks: u64,
     /// Every event the stack logged (recovery rounds, loss and re-localisation), with its time.
     pub events: Vec<(f64, String)>,
 }
@@ -748,6 +750,9 @@ impl<'s> Loop<'s> {
             report.monitor.zone,
             report.localised,
         );
+        if report.yielding {
+            self.nav.yield_ticks += 1;
+        }
         for e in &report.events {
             if e.starts_with("recovery round") && e.contains(" of ") {
                 self.nav.recovery_rounds += 1;
@@ -871,6 +876,7 @@ impl<'s> Loop<'s> {
                 clearance,
                 reflex,
                 monitor: report.monitor.zone,
+                yielding: report.yielding,
                 events,
             };
             r.tick(&tick, [l.x, l.y, l.z]);

@@ -72,6 +72,8 @@ pub struct ScenarioResult {
     pub detail: String,
     /// The collision monitor scored on truth, for a run that ran.
     pub monitor: Option<super::safety::MonitorScore>,
+    /// The moving objects perception found, scored on the movers' truth, for a run that ran.
+    pub detection: Option<super::movers::DetectionScore>,
     /// When the goal was truly reached (sim seconds), on a run that reached it.
     pub reached_at: Option<f64>,
 }
@@ -206,6 +208,7 @@ fn one(world: &Result<World, String>, name: &str, robot: &Robot, seed: u64) -> S
         pass: false,
         detail,
         monitor: None,
+        detection: None,
         reached_at: None,
     };
     let world = match world {
@@ -224,6 +227,7 @@ fn one(world: &Result<World, String>, name: &str, robot: &Robot, seed: u64) -> S
                 seed,
                 pass: true,
                 monitor: Some(r.monitor.clone()),
+                detection: Some(r.detection.clone()),
                 reached_at: match m.outcome {
                     super::Outcome::Reached { at } => Some(at),
                     _ => None,
@@ -241,6 +245,7 @@ fn one(world: &Result<World, String>, name: &str, robot: &Robot, seed: u64) -> S
         }
         Ok(r) => ScenarioResult {
             monitor: Some(r.monitor.clone()),
+            detection: Some(r.detection.clone()),
             ..fail(r.verdict.failures.join("; "))
         },
         Err(e) => fail(e.to_string()),

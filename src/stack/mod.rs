@@ -81,6 +81,8 @@ pub struct TickReport {
     pub reflex: (ReflexState, u32),
     /// What the collision monitor did to this tick's command.
     pub monitor: crate::nav::monitor::Action,
+    /// Whether the navigator yielded to a moving object this tick.
+    pub yielding: bool,
     /// What the navigator and the localiser did this tick that a log should say (recovery
     /// rounds, re-localisation).
     pub events: Vec<String>,
@@ -200,6 +202,23 @@ impl Stack {
         for v in &vision {
             self.nav.observe_contact(obs.time, &v.sightings);
         }
+        // The moving objects of the newest frame, for yielding. Their tracks' states are of
+        // the earlier frame of its pair (the clusters' centroids are of the corners there).
+        if let Some(v) = vision.last() {
+            let then = v.step as f64 / self.step_hz - v.frame_dt;
+            self.nav.observe_movers(
+                v.objects
+                    .iter()
+                    .map(|t| crate::nav::movers::MovingObstacle {
+                        id: t.id,
+                        position: [t.x[0], t.x[1]],
+                        velocity: t.velocity(),
+                        radius: t.radius,
+                        time: then,
+                    })
+                    .collect(),
+            );
+        }
         let integrated = self.integrate(evidence);
         for v in &mut vision {
             v.integration = integrated.iter().find(|i| i.0 == v.step).map(|i| i.1);
@@ -224,6 +243,7 @@ impl Stack {
             bearings_gated: self.ekf.rejected,
             reflex: (self.nav.reflex.state, self.nav.reflex.fired),
             monitor: self.nav.monitor.last,
+            yielding: self.nav.movers.yielding,
             events: {
                 events.extend(self.nav.events.iter().cloned());
                 events
@@ -249,7 +269,22 @@ impl Stack {
             let cam = [t.x, t.y, t.z];
             let seen = self.nav.map.obstacle_points(cam, &e.points);
             self.nav.observe_obstacles(captured, seen);
-            let i = self.nav.map.integrate(captured, cam, &e.points, &in_view);
+            // What moves goes to the monitor, as above, but not into the static layer.
+            let i = if e.moving.is_empty() {
+                self.nav.map.integrate(captured, cam, &e.points, &in_view)
+            } else {
+                let still: Vec<_> = e
+                    .points
+                    .iter()
+                    .filter(|p| {
+                        !e.moving
+                            .iter()
+                            .any(|(c, r)| (p.p[0] - c[0]).hypot(p.p[1] - c[1]) <= *r)
+                    })
+                    .cloned()
+                    .collect();
+                self.nav.map.integrate(captured, cam, &still, &in_view)
+            };
             done.push((e.step, i));
         }
         done
@@ -269,6 +304,11 @@ impl Stack {
     /// that one point, and the navigator plans to it from where it is.
     pub fn set_goal(&mut self, goal: [f64; 2]) {
         self.nav.set_goal(goal);
+    }
+
+    /// The navigator (its costmap, path, follower, monitor and yielding), to look at.
+    pub fn navigator(&self) -> &Navigator {
+        &self.nav
     }
 
     /// The navigator's costmap: the factory's static layer, the perceived obstacles, the cost.

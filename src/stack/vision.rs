@@ -50,8 +50,13 @@ pub struct Evidence {
     /// The estimated world pose of the left optical frame (x right, y down, z forward) when the
     /// pair was taken.
     pub world_from_left: Isometry3<f64>,
-    /// The perceived points in the world frame, for the obstacle layer.
+    /// The perceived points in the world frame, for the obstacle layer and the collision
+    /// monitor.
     pub points: Vec<SeenPoint>,
+    /// Where the moving objects are (floor centre, radius; world metres), with `[movers]
+    /// enabled`: the points within them are kept out of the static obstacle layer, where they
+    /// would leave a trail. The collision monitor still gets them.
+    pub moving: Vec<([f64; 2], f64)>,
     /// The image's size, pixels.
     pub width: u32,
     /// The image's height, pixels.
@@ -85,6 +90,8 @@ pub struct Vision {
     pub frames: u64,
     /// What moves: the segmentation's thresholds and the objects followed over frames.
     pub motion: MotionParams,
+    /// How moving objects are acted on (here: kept out of the static evidence).
+    pub movers: crate::nav::movers::MoverParams,
     /// The moving objects followed over frames.
     pub objects: ObjectTracker,
     /// The last localised frame's stereo points by their left corner, and the left camera's
@@ -97,6 +104,10 @@ pub struct Vision {
 }
 
 /// A frame's stereo points by their left corner's position, and the left camera's pose then.
+/// The fastest a factory's movers go (people walking briskly), m/s: how far a cluster seen at
+/// the earlier frame may have moved by this one.
+const MOVER_TOP_SPEED: f64 = 1.5;
+
 type EarlierFrame = (Vec<([f32; 2], StereoPoint)>, Isometry3<f64>);
 
 /// One processed stereo frame, in the stack's own estimate of the world.
@@ -238,6 +249,7 @@ impl Vision {
             robot_from_left: robot.cameras.robot_from_left,
             frames: 0,
             motion: MotionParams::default(),
+            movers: robot.movers.clone(),
             objects: ObjectTracker::new(TrackerParams::default()),
             earlier: None,
             clock: 0.0,
@@ -314,11 +326,19 @@ impl Vision {
                 world_from_earlier,
                 &self.rect,
                 &self.motion,
+                &mut |from: &[(f32, f32)], guesses: &[(f32, f32)]| {
+                    self.flow
+                        .as_ref()
+                        .map_or_else(Vec::new, |e| e.track_from(from, guesses))
+                },
             )),
             _ => None,
         };
+        // The clusters' centroids are of the corners at the earlier frame: that is their time.
         let objects = match &segmentation {
-            Some(s) => self.objects.update(self.clock, &s.objects),
+            Some(s) => self
+                .objects
+                .update(self.clock - motion.frame_dt, &s.objects),
             None => {
                 self.objects.reset();
                 Vec::new()
@@ -445,6 +465,26 @@ impl Vision {
             observables_ms: t4.elapsed().as_secs_f64() * 1e3,
             flow_steps,
         };
+        // What moves leaves no trail in the static layer: the points within the moving objects
+        // (the confirmed tracks where they are now, this frame's clusters where they were a
+        // frame ago, widened by the frame's motion) are kept out of it.
+        let mut discs: Vec<([f64; 2], f64)> = Vec::new();
+        if self.movers.enabled
+            && let Some(s) = &segmentation
+        {
+            let m = self.movers.exclude_margin;
+            discs.extend(objects.iter().map(|t| {
+                let speed = t.velocity()[0].hypot(t.velocity()[1]);
+                let r = t.radius.max(self.movers.min_radius) + m + speed * motion.frame_dt;
+                (t.predict_at(self.clock), r)
+            }));
+            discs.extend(s.objects.iter().map(|o| {
+                (
+                    o.centroid,
+                    o.radius.max(self.movers.min_radius) + m + MOVER_TOP_SPEED * motion.frame_dt,
+                )
+            }));
+        }
         self.frames += 1;
         let placed = if localised {
             seen.iter().map(|s| s.p).collect()
@@ -455,6 +495,7 @@ impl Vision {
             step: img.step,
             world_from_left,
             points: seen,
+            moving: discs,
             width: img.width,
             height: img.height,
         });

@@ -111,30 +111,78 @@ impl PyramidLk {
     /// Every point, with AVX2 where the CPU has it: the same operations in the same order
     /// (no fused multiply-add), so both paths give the same bits.
     fn track_all(&self, points: &[(f32, f32)]) -> Vec<Option<(f32, f32)>> {
+        self.track_all_from(points, None)
+    }
+
+    /// Track `points` again on the pyramids of the last [`PyramidLk::track`], each starting
+    /// from its own guess of where it went (a position in frame 1, pixels) instead of from
+    /// where it was: OpenCV's `OPTFLOW_USE_INITIAL_FLOW`. A guess from the camera's own
+    /// motion lets a static point on repetitive structure converge where it truly went, where
+    /// the search from zero may settle on the next period. Empty before any `track`; None
+    /// where a point is lost; `guesses` must be as long as `points`.
+    pub fn track_from(
+        &self,
+        points: &[(f32, f32)],
+        guesses: &[(f32, f32)],
+    ) -> Vec<Option<(f32, f32)>> {
+        if self.pyr[0].is_empty() || self.pyr[0].len() != self.pyr[1].len() {
+            return Vec::new();
+        }
+        self.track_all_from(points, Some(guesses))
+    }
+
+    fn track_all_from(
+        &self,
+        points: &[(f32, f32)],
+        guesses: Option<&[(f32, f32)]>,
+    ) -> Vec<Option<(f32, f32)>> {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
-            return unsafe { self.track_all_avx2(points) };
+            return unsafe { self.track_all_avx2(points, guesses) };
         }
-        points.iter().map(|&p| self.track_one(p)).collect()
+        self.track_each(points, guesses)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn track_all_avx2(&self, points: &[(f32, f32)]) -> Vec<Option<(f32, f32)>> {
+    unsafe fn track_all_avx2(
+        &self,
+        points: &[(f32, f32)],
+        guesses: Option<&[(f32, f32)]>,
+    ) -> Vec<Option<(f32, f32)>> {
+        self.track_each(points, guesses)
+    }
+
+    #[inline(always)]
+    fn track_each(
+        &self,
+        points: &[(f32, f32)],
+        guesses: Option<&[(f32, f32)]>,
+    ) -> Vec<Option<(f32, f32)>> {
         let mut out = Vec::with_capacity(points.len());
-        for &p in points {
-            out.push(self.track_one(p));
+        for (k, &p) in points.iter().enumerate() {
+            // The guess as a displacement (zero: where the point was).
+            let g = guesses.map_or((0.0, 0.0), |g| (g[k].0 - p.0, g[k].1 - p.1));
+            out.push(self.track_one_from(p, g));
         }
         out
     }
 
-    #[inline(always)]
+    #[cfg(test)]
     fn track_one(&self, p: (f32, f32)) -> Option<(f32, f32)> {
+        self.track_one_from(p, (0.0, 0.0))
+    }
+
+    /// One point from a guessed displacement `g` (level-0 pixels), coarse to fine: the guess
+    /// enters at the top level, scaled to it, as OpenCV's initial flow does.
+    #[inline(always)]
+    fn track_one_from(&self, p: (f32, f32), g: (f32, f32)) -> Option<(f32, f32)> {
         let r = self.params.half_window as isize;
         let side = (2 * r + 1) as usize;
         let levels = self.pyr[0].len();
-        let (mut gx, mut gy) = (0.0f32, 0.0f32);
+        let top = (1u32 << levels.saturating_sub(1)) as f32;
+        let (mut gx, mut gy) = (g.0 / top, g.1 / top);
         let big_side = side + 2;
         let mut big = vec![0.0f32; big_side * big_side];
         let mut patch = vec![0.0f32; side * side];
@@ -530,6 +578,54 @@ mod tests {
             good * 2 < pts.len(),
             "{good} of {} without the pyramid",
             pts.len()
+        );
+    }
+
+    /// On repetitive structure (a grating of period 10 px, as racking is) a motion of 7 px
+    /// seen from zero may settle a period off; started from a guess 1.5 px off the truth
+    /// (the camera's own motion, say), it converges on the truth. A zero guess is the plain
+    /// track, bit for bit.
+    #[test]
+    fn a_guess_of_the_motion_holds_on_repetitive_structure() {
+        let scene = |u: f32| {
+            synthetic::render(160, 120, move |x, y| {
+                let x = x - u;
+                let period = 10.0f32;
+                let bar = (std::f32::consts::TAU * x / period).sin();
+                120.0 + 60.0 * bar + 20.0 * (0.05 * y).sin() + 10.0 * (0.3 * y + 0.02 * x).sin()
+            })
+        };
+        let (f0, f1) = (scene(0.0), scene(7.0));
+        let pts: Vec<(f32, f32)> = (0..5)
+            .flat_map(|i| (0..4).map(move |j| (40.0 + 20.0 * i as f32, 30.0 + 20.0 * j as f32)))
+            .collect();
+        let mut lk = PyramidLk::new(LkParams::default());
+        let plain = lk.track(&f0, &f1, &pts).expect("same size");
+        let right = |out: &[Option<(f32, f32)>]| {
+            pts.iter()
+                .zip(out)
+                .filter(|(p, q)| q.is_some_and(|q| (q.0 - p.0 - 7.0).abs() < 0.1))
+                .count()
+        };
+        let guesses: Vec<(f32, f32)> = pts.iter().map(|p| (p.0 + 8.5, p.1 + 0.5)).collect();
+        let guided = lk.track_from(&pts, &guesses);
+        let zero = lk.track_from(&pts, &pts);
+        println!(
+            "grating moved 7 px: from zero {} of {} right, from the guess {}",
+            right(&plain),
+            pts.len(),
+            right(&guided)
+        );
+        assert_eq!(right(&guided), pts.len(), "{guided:?}");
+        assert!(right(&plain) * 2 < pts.len(), "{plain:?}");
+        assert_eq!(
+            zero.iter()
+                .map(|q| q.map(|q| (q.0.to_bits(), q.1.to_bits())))
+                .collect::<Vec<_>>(),
+            plain
+                .iter()
+                .map(|q| q.map(|q| (q.0.to_bits(), q.1.to_bits())))
+                .collect::<Vec<_>>()
         );
     }
 

@@ -664,6 +664,17 @@ impl EdgeFlow {
         }
     }
 
+    /// Track points of the last computed flow's frame 0 again into its frame 1, each from a
+    /// guess of where it went ([`PyramidLk::track_from`] on the pyramids kept from that flow).
+    /// The motion segmentation starts corners at the place the camera's own motion predicts.
+    pub fn track_from(
+        &self,
+        points: &[(f32, f32)],
+        guesses: &[(f32, f32)],
+    ) -> Vec<Option<(f32, f32)>> {
+        self.lk.track_from(points, guesses)
+    }
+
     /// The corner detector's name.
     pub fn detector(&self) -> &str {
         self.detector.name()
