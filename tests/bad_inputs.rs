@@ -392,7 +392,10 @@ fn malformed_robots_give_located_errors() {
         ),
         (
             "a yield that looks no time ahead",
-            ("horizon_s = 3.0              # how far", "horizon_s = 0.0              # how far"),
+            (
+                "horizon_s = 3.0              # how far",
+                "horizon_s = 0.0              # how far",
+            ),
             unone,
             "agv.toml",
             &["movers.horizon_s", "must be in [0.1, 30]"],
