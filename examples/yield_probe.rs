@@ -20,8 +20,8 @@ fn main() {
     let from: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(0.0);
     let to: f64 = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(60.0);
     let mut robot = Robot::load(&Robot::default_path()).unwrap();
-    // `MOVERS=1`: with yielding on (`[movers] enabled`).
-    robot.model.movers.enabled |= std::env::var_os("MOVERS").is_some();
+    // `MOVERS=1`: with yielding on (`[yielding] enabled`).
+    robot.model.yielding.enabled |= std::env::var_os("MOVERS").is_some();
     let world = World::load(Path::new(&world_path)).unwrap();
     let opts = RunOptions {
         seed,
@@ -50,7 +50,7 @@ fn main() {
             Some(s) => {
                 let nav = s.navigator();
                 (
-                    nav.movers
+                    nav.yielding
                         .objects
                         .iter()
                         .map(|o| {
@@ -66,7 +66,7 @@ fn main() {
                         })
                         .collect::<Vec<_>>()
                         .join(" "),
-                    nav.movers
+                    nav.yielding
                         .conflict
                         .map(|c| format!("#{} in {:.1} s at {:.2} m", c.id, c.in_s, c.along))
                         .unwrap_or_default(),

@@ -398,7 +398,7 @@ fn malformed_robots_give_located_errors() {
             ),
             unone,
             "agv.toml",
-            &["movers.horizon_s", "must be in [0.1, 30]"],
+            &["yielding.horizon_s", "must be in [0.1, 30]"],
         ),
         (
             "impossible disparity range",

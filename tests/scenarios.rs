@@ -78,7 +78,7 @@ fn every_world_meets_its_expectations_on_three_seeds() {
     // What moves, scored on the movers' truth on the same runs: the motion segmentation may
     // see a moving object where nothing moves on at most 0.08 frames in one (it saw 0.2-0.5 a
     // frame before its corners were tracked again from their predicted places; now at most
-    // 0.05, at a person's outline against the racking behind it).
+    // 0.02 on the runs measured).
     for r in &table.results {
         let Some(d) = &r.detection else {
             continue;
@@ -347,9 +347,9 @@ fn yielding_lets_the_crossing_trolley_by_and_loses_less_time_than_reacting_to_it
         };
         (at, r.metrics.min_clearance)
     };
-    assert!(!robot.model.movers.enabled, "yielding is off by default");
+    assert!(!robot.model.yielding.enabled, "yielding is off by default");
     let (react_at, react_clear) = arrival(&run(&world, &robot, &opts).expect("run"));
-    robot.model.movers.enabled = true;
+    robot.model.yielding.enabled = true;
     let (yield_at, yield_clear) = arrival(&run(&world, &robot, &opts).expect("run"));
     println!(
         "crossing_trolley seed 0: reacting reached at {react_at:.1} s (clearance {react_clear:.2} m), yielding at {yield_at:.1} s ({yield_clear:.2} m)"

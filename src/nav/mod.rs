@@ -7,9 +7,9 @@ pub mod follow;
 pub mod grid;
 pub mod lattice;
 pub mod monitor;
-pub mod movers;
 pub mod planner;
 pub mod reflex;
+pub mod yielding;
 
 use costmap::{Costmap, Inflation};
 use follow::{Follower, FollowerParams};
@@ -188,7 +188,7 @@ pub struct Navigator {
     /// Why the last wait began (for the message when it ends).
     blocked_why: String,
     /// Yielding to the moving objects perception follows.
-    pub movers: movers::Yielding,
+    pub yielding: yielding::Yielding,
     /// The robot's circumscribed radius, metres.
     reach: f64,
 }
@@ -249,7 +249,7 @@ impl Navigator {
             straight: (0.0, 0.0),
             events: Vec::new(),
             blocked_why: String::new(),
-            movers: movers::Yielding::new(robot.movers.clone()),
+            yielding: yielding::Yielding::new(robot.yielding.clone()),
             reach: robot.circumscribed_radius(),
         }
     }
@@ -398,8 +398,8 @@ impl Navigator {
     }
 
     /// The moving objects of the newest frame (after its latency), for yielding.
-    pub fn observe_movers(&mut self, objects: Vec<movers::MovingObstacle>) {
-        self.movers.observe(objects);
+    pub fn observe_movers(&mut self, objects: Vec<yielding::MovingObstacle>) {
+        self.yielding.observe(objects);
     }
 
     /// One control tick: returns wheel speeds (left, right), rad/s.
@@ -421,15 +421,15 @@ impl Navigator {
         }
         let reflex = self.reflex.cap(time, (self.odometer, self.speed, pose.yaw));
         // Yield to a moving object whose way crosses the path ahead.
-        let was_yielding = self.movers.yielding;
-        let yielding = if matches!(self.status, NavStatus::Driving) && !self.path.is_empty() {
+        let was_yielding = self.yielding.active;
+        let yield_cap = if matches!(self.status, NavStatus::Driving) && !self.path.is_empty() {
             let limits = &self.follower.params.limits;
             let (cruise, accel) = (limits.max_speed, limits.max_accel);
             let from = self.follower.closest();
             let cap = self
-                .movers
+                .yielding
                 .cap(pose, &self.path, from, cruise, self.reach, accel, time);
-            match (was_yielding, self.movers.conflict) {
+            match (was_yielding, self.yielding.conflict) {
                 (false, Some(c)) => self.events.push(format!(
                     "yielding to moving object #{}: its way meets the path {:.1} m ahead in {:.1} s",
                     c.id, c.along, c.in_s
@@ -441,11 +441,11 @@ impl Navigator {
             }
             cap
         } else {
-            self.movers.conflict = None;
-            self.movers.yielding = false;
+            self.yielding.conflict = None;
+            self.yielding.active = false;
             None
         };
-        self.follower.speed_cap = match (reflex, yielding) {
+        self.follower.speed_cap = match (reflex, yield_cap) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
         };
@@ -629,7 +629,7 @@ impl Navigator {
                 self.progress = Some((time, [pose.x, pose.y]));
             }
         }
-        if self.reflex.holding_since().is_some() || self.movers.yielding {
+        if self.reflex.holding_since().is_some() || self.yielding.active {
             // The reflex's hold has its own patience, and a robot waiting for a moving object
             // to pass is not stuck.
             self.progress = None;

@@ -93,6 +93,8 @@ pub struct MovingCorner {
     pub residual: [f64; 2],
     /// Its 3-D position at the earlier frame, world metres.
     pub world: [f64; 3],
+    /// The 1-sigma spread of that position (its largest axis), metres.
+    pub sigma: f64,
 }
 
 /// Moving corners gathered into one object, in one frame.
@@ -195,6 +197,7 @@ pub fn segment(
                 to,
                 residual: r,
                 world: [w.x, w.y, w.z],
+                sigma: sp.cov.diagonal().max().max(0.0).sqrt(),
             });
             guesses.push((pred[0] as f32, pred[1] as f32));
         }
@@ -218,6 +221,14 @@ pub fn segment(
     }
     out.objects = cluster(&out.moving, params);
     out
+}
+
+impl Segmentation {
+    /// Keep only the moving corners `keep` accepts, and cluster them again.
+    pub fn retain_moving(&mut self, keep: impl Fn(&MovingCorner) -> bool, params: &MotionParams) {
+        self.moving.retain(|c| keep(c));
+        self.objects = cluster(&self.moving, params);
+    }
 }
 
 /// The camera motion refined on the corners, and how far it moved from the localiser's.

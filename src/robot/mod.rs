@@ -177,8 +177,8 @@ pub struct RobotModel {
     pub safety: crate::nav::monitor::MonitorParams,
     /// How the navigator waits and recovers when blocked (`[recovery]`).
     pub recovery: crate::nav::RecoveryParams,
-    /// How the navigator yields to moving objects (`[movers]`).
-    pub movers: crate::nav::movers::MoverParams,
+    /// How the navigator yields to moving objects (`[yielding]`).
+    pub yielding: crate::nav::yielding::YieldParams,
     /// What the global planner takes the robot to be (`[planner] footprint`).
     pub planner: crate::nav::planner::FootprintModel,
 }
@@ -578,7 +578,7 @@ fn build(
     perception.self_calibration = ctx.rectification(f)?;
     let safety = ctx.safety(f)?;
     let recovery = ctx.recovery(f)?;
-    let movers = ctx.movers(f)?;
+    let yielding = ctx.yielding(f)?;
     let planner = ctx.planner(f)?;
     let truth = ctx.truth(
         f,
@@ -605,7 +605,7 @@ fn build(
         reflex,
         safety,
         recovery,
-        movers,
+        yielding,
         planner,
     };
     Ok(Robot { model, truth })
@@ -1217,23 +1217,26 @@ impl Ctx<'_> {
         Ok(r.clone())
     }
 
-    /// `[movers]` (optional): how the navigator yields to moving objects, each in range.
-    fn movers(&self, f: &spec::RobotFile) -> Result<crate::nav::movers::MoverParams, FileError> {
-        let Some(span) = &f.movers else {
-            return Ok(crate::nav::movers::MoverParams::default());
+    /// `[yielding]` (optional): how the navigator yields to moving objects, each in range.
+    fn yielding(
+        &self,
+        f: &spec::RobotFile,
+    ) -> Result<crate::nav::yielding::YieldParams, FileError> {
+        let Some(span) = &f.yielding else {
+            return Ok(crate::nav::yielding::YieldParams::default());
         };
         let r = span.get_ref();
         self.in_ranges(
             span,
             &[
-                ("movers.min_speed", r.min_speed, 0.0, 5.0),
-                ("movers.horizon_s", r.horizon_s, 0.1, 30.0),
-                ("movers.margin", r.margin, 0.0, 3.0),
-                ("movers.min_radius", r.min_radius, 0.0, 3.0),
-                ("movers.decel", r.decel, 0.05, 20.0),
-                ("movers.hold_s", r.hold_s, 0.0, 60.0),
-                ("movers.max_age_s", r.max_age_s, 0.0, 10.0),
-                ("movers.exclude_margin", r.exclude_margin, 0.0, 3.0),
+                ("yielding.min_speed", r.min_speed, 0.0, 5.0),
+                ("yielding.horizon_s", r.horizon_s, 0.1, 30.0),
+                ("yielding.margin", r.margin, 0.0, 3.0),
+                ("yielding.min_radius", r.min_radius, 0.0, 3.0),
+                ("yielding.decel", r.decel, 0.05, 20.0),
+                ("yielding.hold_s", r.hold_s, 0.0, 60.0),
+                ("yielding.max_age_s", r.max_age_s, 0.0, 10.0),
+                ("yielding.exclude_margin", r.exclude_margin, 0.0, 3.0),
             ],
         )?;
         Ok(r.clone())

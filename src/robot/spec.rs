@@ -42,8 +42,8 @@ pub struct RobotFile {
     /// `RecoveryParams::default`).
     pub recovery: Option<Spanned<crate::nav::RecoveryParams>>,
     /// Optional: how the navigator yields to moving objects (defaults in
-    /// `MoverParams::default`).
-    pub movers: Option<Spanned<crate::nav::movers::MoverParams>>,
+    /// `YieldParams::default`).
+    pub yielding: Option<Spanned<crate::nav::yielding::YieldParams>>,
     /// Optional: what the global planner takes the robot to be (default: a circle).
     pub planner: Option<Spanned<PlannerSpec>>,
 }

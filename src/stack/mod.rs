@@ -122,7 +122,7 @@ impl Stack {
         guess_sigma: [f64; 2],
         step_hz: f64,
     ) -> Stack {
-        let vision = Vision::new(robot);
+        let vision = Vision::new(factory, robot);
         Stack {
             ekf: Ekf::new(robot, &factory.targets, start_guess, guess_sigma, step_hz),
             nav: Navigator::new(factory, robot, mission),
@@ -209,7 +209,7 @@ impl Stack {
             self.nav.observe_movers(
                 v.objects
                     .iter()
-                    .map(|t| crate::nav::movers::MovingObstacle {
+                    .map(|t| crate::nav::yielding::MovingObstacle {
                         id: t.id,
                         position: [t.x[0], t.x[1]],
                         velocity: t.velocity(),
@@ -243,7 +243,7 @@ impl Stack {
             bearings_gated: self.ekf.rejected,
             reflex: (self.nav.reflex.state, self.nav.reflex.fired),
             monitor: self.nav.monitor.last,
-            yielding: self.nav.movers.yielding,
+            yielding: self.nav.yielding.active,
             events: {
                 events.extend(self.nav.events.iter().cloned());
                 events

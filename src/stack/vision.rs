@@ -91,7 +91,12 @@ pub struct Vision {
     /// What moves: the segmentation's thresholds and the objects followed over frames.
     pub motion: MotionParams,
     /// How moving objects are acted on (here: kept out of the static evidence).
-    pub movers: crate::nav::movers::MoverParams,
+    pub yielding: crate::nav::yielding::YieldParams,
+    /// The factory's solids (what the robot's map holds) and how near a point must be to one
+    /// to be explained by it: a corner "moving" on a known wall or rack is where a mover's
+    /// outline crosses it (it takes the wall's depth and moves with the outline).
+    known: Vec<crate::world::Solid>,
+    explained_within: f64,
     /// The moving objects followed over frames.
     pub objects: ObjectTracker,
     /// The last localised frame's stereo points by their left corner, and the left camera's
@@ -169,7 +174,7 @@ pub struct DroidFrame {
 }
 
 impl Vision {
-    pub(super) fn new(robot: &RobotModel) -> Vision {
+    pub(super) fn new(factory: &crate::world::FactoryModel, robot: &RobotModel) -> Vision {
         let p = &robot.perception;
         let k = &robot.cameras.intrinsics;
         let rect = Rectified {
@@ -249,7 +254,9 @@ impl Vision {
             robot_from_left: robot.cameras.robot_from_left,
             frames: 0,
             motion: MotionParams::default(),
-            movers: robot.movers.clone(),
+            yielding: robot.yielding.clone(),
+            known: factory.solids.clone(),
+            explained_within: p.obstacles.explained_within,
             objects: ObjectTracker::new(TrackerParams::default()),
             earlier: None,
             clock: 0.0,
@@ -334,6 +341,20 @@ impl Vision {
             )),
             _ => None,
         };
+        // A corner on the factory's known surfaces does not move by itself: it is where a
+        // mover's outline crosses the surface behind it.
+        let mut segmentation = segmentation;
+        if let Some(s) = segmentation.as_mut() {
+            let (known, within) = (&self.known, self.explained_within);
+            s.retain_moving(
+                |c| {
+                    !known.iter().any(|k| {
+                        footprint_distance(k, [c.world[0], c.world[1]]) <= within + 2.0 * c.sigma
+                    })
+                },
+                &self.motion,
+            );
+        }
         // The clusters' centroids are of the corners at the earlier frame: that is their time.
         let objects = match &segmentation {
             Some(s) => self
@@ -469,19 +490,19 @@ impl Vision {
         // (the confirmed tracks where they are now, this frame's clusters where they were a
         // frame ago, widened by the frame's motion) are kept out of it.
         let mut discs: Vec<([f64; 2], f64)> = Vec::new();
-        if self.movers.enabled
+        if self.yielding.enabled
             && let Some(s) = &segmentation
         {
-            let m = self.movers.exclude_margin;
+            let m = self.yielding.exclude_margin;
             discs.extend(objects.iter().map(|t| {
                 let speed = t.velocity()[0].hypot(t.velocity()[1]);
-                let r = t.radius.max(self.movers.min_radius) + m + speed * motion.frame_dt;
+                let r = t.radius.max(self.yielding.min_radius) + m + speed * motion.frame_dt;
                 (t.predict_at(self.clock), r)
             }));
             discs.extend(s.objects.iter().map(|o| {
                 (
                     o.centroid,
-                    o.radius.max(self.movers.min_radius) + m + MOVER_TOP_SPEED * motion.frame_dt,
+                    o.radius.max(self.yielding.min_radius) + m + MOVER_TOP_SPEED * motion.frame_dt,
                 )
             }));
         }
@@ -520,6 +541,16 @@ impl Vision {
             evidence,
         ))
     }
+}
+
+/// Distance in the floor plane from `p` to a solid's footprint (0 inside), metres.
+fn footprint_distance(s: &crate::world::Solid, p: [f64; 2]) -> f64 {
+    let (c, sn) = (s.yaw.cos(), s.yaw.sin());
+    let (dx, dy) = (p[0] - s.center[0], p[1] - s.center[1]);
+    let (lx, ly) = (c * dx + sn * dy, -sn * dx + c * dy);
+    let ox = (lx.abs() - s.half[0]).max(0.0);
+    let oy = (ly.abs() - s.half[1]).max(0.0);
+    ox.hypot(oy)
 }
 
 /// Would the calibrated left camera of rectified geometry `g` at `e`'s pose have seen a world

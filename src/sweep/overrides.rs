@@ -75,7 +75,7 @@ pub const ROBOT_SECTIONS: &[&str] = &[
     "rectification",
     "safety",
     "recovery",
-    "movers",
+    "yielding",
     "planner",
 ];
 

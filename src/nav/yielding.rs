@@ -8,11 +8,11 @@
 
 use crate::math::Pose2;
 
-/// How the navigator yields to moving objects: the robot file's `[movers]` (every key
+/// How the navigator yields to moving objects: the robot file's `[yielding]` (every key
 /// optional, these defaults for the missing ones; `Robot::load` checks their ranges).
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct MoverParams {
+pub struct YieldParams {
     /// Act on the moving objects: yield to them, and keep their points out of the static
     /// obstacle layer (where they would leave a trail). Off (the default for now): they are
     /// followed and scored only. Why it is not on by default yet: the README, "Yielding".
@@ -36,9 +36,9 @@ pub struct MoverParams {
     pub exclude_margin: f64,
 }
 
-impl Default for MoverParams {
+impl Default for YieldParams {
     fn default() -> Self {
-        MoverParams {
+        YieldParams {
             enabled: false,
             min_speed: 0.25,
             horizon_s: 3.0,
@@ -98,7 +98,7 @@ pub struct Conflict {
 #[derive(Debug, Clone, Default)]
 pub struct Yielding {
     /// Its settings.
-    pub params: MoverParams,
+    pub params: YieldParams,
     /// The moving objects, as last observed.
     pub objects: Vec<MovingObstacle>,
     /// The time of the last conflict found.
@@ -108,12 +108,12 @@ pub struct Yielding {
     /// Ticks on which the robot yielded, over the run.
     pub ticks: u64,
     /// Whether it yielded on the last tick.
-    pub yielding: bool,
+    pub active: bool,
 }
 
 impl Yielding {
     /// A yielding state with these settings.
-    pub fn new(params: MoverParams) -> Yielding {
+    pub fn new(params: YieldParams) -> Yielding {
         Yielding {
             params,
             ..Yielding::default()
@@ -138,12 +138,12 @@ impl Yielding {
         time: f64,
     ) -> Option<Conflict> {
         let p = &self.params;
-        let movers: Vec<&MovingObstacle> = self
+        let moving: Vec<&MovingObstacle> = self
             .objects
             .iter()
             .filter(|o| time - o.time <= p.max_age_s && o.speed() >= p.min_speed)
             .collect();
-        if movers.is_empty() {
+        if moving.is_empty() {
             return None;
         }
         // The robot's path from where it is, as a polyline.
@@ -164,7 +164,7 @@ impl Yielding {
             } else {
                 *line.last().unwrap_or(&[pose.x, pose.y])
             };
-            for o in &movers {
+            for o in &moving {
                 let q = o.at(time + t);
                 let need = reach + o.radius.max(p.min_radius) + p.margin;
                 if (q[0] - at[0]).hypot(q[1] - at[1]) < need {
@@ -225,8 +225,8 @@ impl Yielding {
                 _ => None,
             },
         };
-        self.yielding = cap.is_some();
-        if self.yielding {
+        self.active = cap.is_some();
+        if self.active {
             self.ticks += 1;
         }
         cap
@@ -242,9 +242,9 @@ mod tests {
     }
 
     fn yielding() -> Yielding {
-        Yielding::new(MoverParams {
+        Yielding::new(YieldParams {
             enabled: true,
-            ..MoverParams::default()
+            ..YieldParams::default()
         })
     }
 
@@ -279,9 +279,9 @@ mod tests {
         }]);
         assert!(y.conflict(&pose, &path, 0, 1.0, 0.61, 0.3).is_none());
         assert_eq!(y.cap(&pose, &path, 0, 1.0, 0.61, 0.6, 0.3), Some(0.0));
-        assert!(y.yielding);
+        assert!(y.active);
         assert_eq!(y.cap(&pose, &path, 0, 1.0, 0.61, 0.6, 0.6), None);
-        assert!(!y.yielding);
+        assert!(!y.active);
     }
 
     #[test]
