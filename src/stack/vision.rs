@@ -53,7 +53,7 @@ pub struct Evidence {
     /// The perceived points in the world frame, for the obstacle layer and the collision
     /// monitor.
     pub points: Vec<SeenPoint>,
-    /// Where the moving objects are (floor centre, radius; world metres), with `[movers]
+    /// Where the moving objects are (floor centre, radius; world metres), with `[yielding]
     /// enabled`: the points within them are kept out of the static obstacle layer, where they
     /// would leave a trail. The collision monitor still gets them.
     pub moving: Vec<([f64; 2], f64)>,
@@ -108,11 +108,11 @@ pub struct Vision {
     rect: Rectified,
 }
 
-/// A frame's stereo points by their left corner's position, and the left camera's pose then.
 /// The fastest a factory's movers go (people walking briskly), m/s: how far a cluster seen at
 /// the earlier frame may have moved by this one.
 const MOVER_TOP_SPEED: f64 = 1.5;
 
+/// A frame's stereo points by their left corner's position, and the left camera's pose then.
 type EarlierFrame = (Vec<([f32; 2], StereoPoint)>, Isometry3<f64>);
 
 /// One processed stereo frame, in the stack's own estimate of the world.
@@ -348,9 +348,9 @@ impl Vision {
             let (known, within) = (&self.known, self.explained_within);
             s.retain_moving(
                 |c| {
-                    !known.iter().any(|k| {
-                        footprint_distance(k, [c.world[0], c.world[1]]) <= within + 2.0 * c.sigma
-                    })
+                    !known
+                        .iter()
+                        .any(|k| k.distance_xy([c.world[0], c.world[1]]) <= within + 2.0 * c.sigma)
                 },
                 &self.motion,
             );
@@ -541,16 +541,6 @@ impl Vision {
             evidence,
         ))
     }
-}
-
-/// Distance in the floor plane from `p` to a solid's footprint (0 inside), metres.
-fn footprint_distance(s: &crate::world::Solid, p: [f64; 2]) -> f64 {
-    let (c, sn) = (s.yaw.cos(), s.yaw.sin());
-    let (dx, dy) = (p[0] - s.center[0], p[1] - s.center[1]);
-    let (lx, ly) = (c * dx + sn * dy, -sn * dx + c * dy);
-    let ox = (lx.abs() - s.half[0]).max(0.0);
-    let oy = (ly.abs() - s.half[1]).max(0.0);
-    ox.hypot(oy)
 }
 
 /// Would the calibrated left camera of rectified geometry `g` at `e`'s pose have seen a world

@@ -77,6 +77,16 @@ impl Solid {
         ]
     }
 
+    /// Distance in the floor plane from `q` to the footprint (0 inside), metres.
+    pub fn distance_xy(&self, q: [f64; 2]) -> f64 {
+        let (c, s) = (self.yaw.cos(), self.yaw.sin());
+        let (dx, dy) = (q[0] - self.center[0], q[1] - self.center[1]);
+        let (lx, ly) = (c * dx + s * dy, -s * dx + c * dy);
+        let ox = (lx.abs() - self.half[0]).max(0.0);
+        let oy = (ly.abs() - self.half[1]).max(0.0);
+        ox.hypot(oy)
+    }
+
     /// Does the footprint contain the floor point `q`?
     pub fn contains_xy(&self, q: [f64; 2]) -> bool {
         let p = Pose2::new(self.center[0], self.center[1], self.yaw);
