@@ -3,6 +3,7 @@
 //! interface.
 
 use crate::perception::edges::Contour;
+use crate::perception::simd;
 
 /// What two frames measured at the edgels of one contour: the normal flow (the first-order
 /// motion constraint) and, for the second-order scheme, the tangential component where the
@@ -490,6 +491,16 @@ impl WaveDiffusion {
     /// What each edgel received, (Σ strength, Σ strength·u, Σ strength·v), and the steps the
     /// longest-lived wave took.
     fn waves(&self, contour: &Contour, fixed: &[(usize, (f32, f32))]) -> (Vec<[f64; 3]>, usize) {
+        self.waves_on(contour, fixed, simd::best_path())
+    }
+
+    /// [`Self::waves`] with each step's loops compiled for `path` (the same bits on every one).
+    fn waves_on(
+        &self,
+        contour: &Contour,
+        fixed: &[(usize, (f32, f32))],
+        path: simd::Path,
+    ) -> (Vec<[f64; 3]>, usize) {
         let n = contour.edgels.len();
         let mut received = vec![[0.0f64; 3]; n];
         let mut corners: Vec<(usize, (f32, f32))> =
@@ -499,34 +510,39 @@ impl WaveDiffusion {
         if corners.is_empty() {
             return (received, 0);
         }
-        let mut bufs = (Vec::new(), Vec::new());
+        let mut bufs = WaveBufs::default();
+        let mut idx = Vec::new();
         let mut steps = 0;
         let mut run = |idx: &[usize], emit: (f32, f32), received: &mut [[f64; 3]]| {
-            steps = steps.max(self.wave(idx, emit, received, &mut bufs));
+            steps = steps.max(self.wave(idx, emit, received, &mut bufs, path));
         };
         let m = corners.len();
         for k in 0..m {
             let (a, fa) = corners[k];
             // The stretch after corner a: up to the next corner (wrapping on a closed contour),
             // or the contour's end.
-            let (idx, far): (Vec<usize>, Option<(f32, f32)>) = if k + 1 < m {
-                ((a + 1..corners[k + 1].0).collect(), Some(corners[k + 1].1))
+            idx.clear();
+            let far = if k + 1 < m {
+                idx.extend(a + 1..corners[k + 1].0);
+                Some(corners[k + 1].1)
             } else if contour.closed {
-                let b = corners[0].0;
-                ((a + 1..n).chain(0..b).collect(), Some(corners[0].1))
+                idx.extend((a + 1..n).chain(0..corners[0].0));
+                Some(corners[0].1)
             } else {
-                ((a + 1..n).collect(), None)
+                idx.extend(a + 1..n);
+                None
             };
             run(&idx, fa, &mut received);
             if let Some(fb) = far {
-                let back: Vec<usize> = idx.iter().rev().copied().collect();
-                run(&back, fb, &mut received);
+                idx.reverse();
+                run(&idx, fb, &mut received);
             }
         }
         if !contour.closed {
             // The stretch before the first corner: its wave runs towards the start.
-            let back: Vec<usize> = (0..corners[0].0).rev().collect();
-            run(&back, corners[0].1, &mut received);
+            idx.clear();
+            idx.extend((0..corners[0].0).rev());
+            run(&idx, corners[0].1, &mut received);
         }
         (received, steps)
     }
@@ -540,91 +556,162 @@ impl WaveDiffusion {
         idx: &[usize],
         (u, v): (f32, f32),
         received: &mut [[f64; 3]],
-        (field, next): &mut (Vec<[f64; 3]>, Vec<[f64; 3]>),
+        bufs: &mut WaveBufs,
+        path: simd::Path,
     ) -> usize {
         let len = idx.len();
         if len == 0 {
             return 0;
         }
-        field.clear();
-        field.resize(len, [0.0; 3]);
-        next.clear();
-        next.resize(len, [0.0; 3]);
+        let WaveBufs { field, next, acc } = &mut *bufs;
+        for (q, ((f, nx), a)) in field.iter_mut().zip(next.iter_mut()).zip(acc).enumerate() {
+            f.clear();
+            f.resize(len, 0.0);
+            nx.clear();
+            nx.resize(len, 0.0);
+            // What the stretch's edgels hold so far, in the wave's order: each edgel's sum
+            // grows step by step in the same order as if added in place.
+            a.clear();
+            a.extend(idx.iter().map(|&i| received[i][q]));
+        }
         let (u, v) = (u as f64, v as f64);
-        let mut emit = Some([0.5, 0.5 * u, 0.5 * v]);
+        let emit = [0.5, 0.5 * u, 0.5 * v];
         let decay = self.decay as f64;
-        // The cells that may hold a value: the wave is a compact pulse (cells under 1e-9 of the
-        // strength an undiffused pulse would have now do not advect), so each step touches only
-        // its span, not the whole stretch. The threshold is relative, so a wave crosses any
-        // length however much it has decayed (0.97^5000 is 1e-66: hence f64).
-        let (mut lo, mut hi) = (0usize, 0usize);
-        let mut peak = 0.5f64;
-        let mut t = 0;
-        loop {
-            // Advect one edgel; the last falls off into the next corner or the end.
-            let mut alive = false;
-            let (mut nlo, mut nhi) = (usize::MAX, 0usize);
-            // Relative to what the undiffused pulse would carry now.
-            let floor = 1e-9 * peak;
-            peak *= decay;
-            for j in (lo + 1..(hi + 1).min(len)).rev() {
-                let f = field[j - 1];
-                if f[0] > floor {
-                    next[j] = [f[0] * decay, f[1] * decay, f[2] * decay];
-                    alive = true;
-                    nlo = nlo.min(j);
-                    nhi = nhi.max(j + 1);
-                } else {
-                    next[j] = [0.0; 3];
-                }
-            }
-            next[lo] = [0.0; 3];
-            if let Some(f) = emit.take() {
-                next[0] = [f[0] * decay, f[1] * decay, f[2] * decay];
-                alive = true;
-                nlo = 0;
-                nhi = nhi.max(1);
-            }
-            if !alive || t > 4 * len + 64 {
-                break;
-            }
-            // The cells [lo, hi) of `field` were the old span; the new values lie in
-            // [nlo, nhi) and the diffusion spreads them a cell each way.
-            for f in &mut field[lo..hi.min(len)] {
-                *f = [0.0; 3];
-            }
-            let (dlo, dhi) = (nlo.saturating_sub(1), (nhi + 1).min(len));
-            // The coupled diffusion within the stretch.
-            for j in dlo..dhi {
-                let c = next[j];
-                let mut f = [0.5 * c[0], 0.5 * c[1], 0.5 * c[2]];
-                let mut wsum = 0.5;
-                for nb in [j.checked_sub(1), (j + 1 < len).then_some(j + 1)]
-                    .into_iter()
-                    .flatten()
-                {
-                    wsum += 0.25;
-                    for q in 0..3 {
-                        f[q] += 0.25 * next[nb][q];
-                    }
-                }
-                field[j] = [f[0] / wsum, f[1] / wsum, f[2] / wsum];
-            }
-            for (j, f) in field.iter().enumerate().take(dhi).skip(dlo) {
-                let r = &mut received[idx[j]];
-                for q in 0..3 {
-                    r[q] += f[q];
-                }
-            }
-            // `next` outside [nlo, nhi) is zero already; clear the span for the next step.
-            for f in &mut next[nlo..nhi] {
-                *f = [0.0; 3];
-            }
-            (lo, hi) = (dlo, dhi);
-            t += 1;
+        let t = match path {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: a path is only chosen after the CPU was checked for it.
+            simd::Path::Avx512 => unsafe { wave_steps_avx512(bufs, emit, decay) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            simd::Path::Avx2 => unsafe { wave_steps_avx2(bufs, emit, decay) },
+            _ => wave_steps(bufs, emit, decay),
+        };
+        for (j, &i) in idx.iter().enumerate() {
+            received[i] = [bufs.acc[0][j], bufs.acc[1][j], bufs.acc[2][j]];
         }
         t
     }
+}
+
+/// One wave's travelling field and the next step's, and what its stretch received, by component
+/// (strength, strength·u, strength·v): arrays of one component each, so that each step's loops
+/// run on the SIMD lanes.
+#[derive(Debug, Default)]
+struct WaveBufs {
+    field: [Vec<f64>; 3],
+    next: [Vec<f64>; 3],
+    acc: [Vec<f64>; 3],
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn wave_steps_avx512(b: &mut WaveBufs, emit: [f64; 3], decay: f64) -> usize {
+    wave_steps(b, emit, decay)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn wave_steps_avx2(b: &mut WaveBufs, emit: [f64; 3], decay: f64) -> usize {
+    wave_steps(b, emit, decay)
+}
+
+/// The steps of one wave over its stretch (`b`'s arrays are its length, the fields zero, `acc`
+/// what each edgel held before): elementwise multiplies, adds and divides only, so the compiler
+/// may put them on any lanes and every path gives the same bits.
+#[inline(always)]
+fn wave_steps(b: &mut WaveBufs, emit: [f64; 3], decay: f64) -> usize {
+    let WaveBufs { field, next, acc } = b;
+    let len = field[0].len();
+    let mut emit = Some(emit);
+    // The cells that may hold a value: the wave is a compact pulse (cells under 1e-9 of the
+    // strength an undiffused pulse would have now do not advect), so each step touches only
+    // its span, not the whole stretch. The threshold is relative, so a wave crosses any
+    // length however much it has decayed (0.97^5000 is 1e-66: hence f64).
+    let (mut lo, mut hi) = (0usize, 0usize);
+    let mut peak = 0.5f64;
+    let mut t = 0;
+    loop {
+        // Advect one edgel; the last falls off into the next corner or the end.
+        let floor = 1e-9 * peak;
+        peak *= decay;
+        let top = (hi + 1).min(len);
+        // The cells that carry on are those whose source is above the floor.
+        let src = &field[0][lo..top.saturating_sub(1).max(lo)];
+        let (mut nlo, mut nhi) = match src.iter().position(|&f| f > floor) {
+            Some(first) => {
+                let last = src.iter().rposition(|&f| f > floor).unwrap_or(first);
+                (lo + 1 + first, lo + 2 + last)
+            }
+            None => (usize::MAX, 0),
+        };
+        if top > lo + 1 {
+            let (f0, n0) = (&field[0][lo..top - 1], &mut next[0][lo + 1..top]);
+            for (n, &f) in n0.iter_mut().zip(f0) {
+                *n = if f > floor { f * decay } else { 0.0 };
+            }
+            for q in 1..3 {
+                let (fq, nq) = (&field[q][lo..top - 1], &mut next[q][lo + 1..top]);
+                for ((n, &f), &s) in nq.iter_mut().zip(fq).zip(&field[0][lo..top - 1]) {
+                    *n = if s > floor { f * decay } else { 0.0 };
+                }
+            }
+        }
+        for nq in next.iter_mut() {
+            nq[lo] = 0.0;
+        }
+        if let Some(f) = emit.take() {
+            for q in 0..3 {
+                next[q][0] = f[q] * decay;
+            }
+            nlo = 0;
+            nhi = nhi.max(1);
+        }
+        if nhi == 0 || t > 4 * len + 64 {
+            break;
+        }
+        // The cells [lo, hi) of `field` were the old span; the new values lie in
+        // [nlo, nhi) and the diffusion spreads them a cell each way.
+        for fq in field.iter_mut() {
+            fq[lo..hi.min(len)].fill(0.0);
+        }
+        let (dlo, dhi) = (nlo.saturating_sub(1), (nhi + 1).min(len));
+        // The coupled diffusion within the stretch: [1 2 1] / 4 inside, renormalised at its
+        // two ends (the weights there sum to 3/4; inside they sum to 1, a division that changes
+        // nothing and is left out).
+        for q in 0..3 {
+            let (fq, nq) = (&mut field[q], &next[q]);
+            if len == 1 {
+                fq[0] = 0.5 * nq[0] / 0.5;
+                continue;
+            }
+            let (ilo, ihi) = (dlo.max(1), dhi.min(len - 1));
+            if ihi > ilo {
+                let out = &mut fq[ilo..ihi];
+                let (l, c, r) = (&nq[ilo - 1..ihi - 1], &nq[ilo..ihi], &nq[ilo + 1..ihi + 1]);
+                for (((o, &c), &l), &r) in out.iter_mut().zip(c).zip(l).zip(r) {
+                    *o = 0.5 * c + 0.25 * l + 0.25 * r;
+                }
+            }
+            if dlo == 0 {
+                fq[0] = (0.5 * nq[0] + 0.25 * nq[1]) / 0.75;
+            }
+            if dhi == len {
+                fq[len - 1] = (0.5 * nq[len - 1] + 0.25 * nq[len - 2]) / 0.75;
+            }
+        }
+        for q in 0..3 {
+            for (a, &f) in acc[q][dlo..dhi].iter_mut().zip(&field[q][dlo..dhi]) {
+                *a += f;
+            }
+        }
+        // `next` outside [nlo, nhi) is zero already; clear the span for the next step.
+        for nq in next.iter_mut() {
+            nq[nlo..nhi].fill(0.0);
+        }
+        (lo, hi) = (dlo, dhi);
+        t += 1;
+    }
+    t
 }
 
 #[cfg(test)]
@@ -633,6 +720,166 @@ mod tests {
     use crate::perception::corners::synthetic;
     use crate::perception::edges::{Canny, CannyParams, Edgel};
     use crate::perception::flow::{LkParams, NormalFlow, NormalFlowParams, PyramidLk};
+
+    /// The wave–diffusion as first written, one edgel's three components at a time and
+    /// straight into `received`: the definition the vectorised steps must reproduce bit for bit.
+    fn reference_waves(
+        decay: f32,
+        contour: &Contour,
+        fixed: &[(usize, (f32, f32))],
+    ) -> (Vec<[f64; 3]>, usize) {
+        fn wave(decay: f32, idx: &[usize], (u, v): (f32, f32), received: &mut [[f64; 3]]) -> usize {
+            let len = idx.len();
+            if len == 0 {
+                return 0;
+            }
+            let (mut field, mut next) = (vec![[0.0f64; 3]; len], vec![[0.0f64; 3]; len]);
+            let (u, v) = (u as f64, v as f64);
+            let mut emit = Some([0.5, 0.5 * u, 0.5 * v]);
+            let decay = decay as f64;
+            let (mut lo, mut hi) = (0usize, 0usize);
+            let mut peak = 0.5f64;
+            let mut t = 0;
+            loop {
+                let mut alive = false;
+                let (mut nlo, mut nhi) = (usize::MAX, 0usize);
+                let floor = 1e-9 * peak;
+                peak *= decay;
+                for j in (lo + 1..(hi + 1).min(len)).rev() {
+                    let f = field[j - 1];
+                    if f[0] > floor {
+                        next[j] = [f[0] * decay, f[1] * decay, f[2] * decay];
+                        alive = true;
+                        nlo = nlo.min(j);
+                        nhi = nhi.max(j + 1);
+                    } else {
+                        next[j] = [0.0; 3];
+                    }
+                }
+                next[lo] = [0.0; 3];
+                if let Some(f) = emit.take() {
+                    next[0] = [f[0] * decay, f[1] * decay, f[2] * decay];
+                    alive = true;
+                    nlo = 0;
+                    nhi = nhi.max(1);
+                }
+                if !alive || t > 4 * len + 64 {
+                    break;
+                }
+                for f in &mut field[lo..hi.min(len)] {
+                    *f = [0.0; 3];
+                }
+                let (dlo, dhi) = (nlo.saturating_sub(1), (nhi + 1).min(len));
+                for j in dlo..dhi {
+                    let c = next[j];
+                    let mut f = [0.5 * c[0], 0.5 * c[1], 0.5 * c[2]];
+                    let mut wsum = 0.5;
+                    for nb in [j.checked_sub(1), (j + 1 < len).then_some(j + 1)]
+                        .into_iter()
+                        .flatten()
+                    {
+                        wsum += 0.25;
+                        for q in 0..3 {
+                            f[q] += 0.25 * next[nb][q];
+                        }
+                    }
+                    field[j] = [f[0] / wsum, f[1] / wsum, f[2] / wsum];
+                }
+                for (j, f) in field.iter().enumerate().take(dhi).skip(dlo) {
+                    let r = &mut received[idx[j]];
+                    for q in 0..3 {
+                        r[q] += f[q];
+                    }
+                }
+                for f in &mut next[nlo..nhi] {
+                    *f = [0.0; 3];
+                }
+                (lo, hi) = (dlo, dhi);
+                t += 1;
+            }
+            t
+        }
+        let n = contour.edgels.len();
+        let mut received = vec![[0.0f64; 3]; n];
+        let mut corners: Vec<(usize, (f32, f32))> =
+            fixed.iter().copied().filter(|&(i, _)| i < n).collect();
+        corners.sort_by_key(|c| c.0);
+        corners.dedup_by_key(|c| c.0);
+        if corners.is_empty() {
+            return (received, 0);
+        }
+        let mut steps = 0;
+        let m = corners.len();
+        for k in 0..m {
+            let (a, fa) = corners[k];
+            let (idx, far): (Vec<usize>, Option<(f32, f32)>) = if k + 1 < m {
+                ((a + 1..corners[k + 1].0).collect(), Some(corners[k + 1].1))
+            } else if contour.closed {
+                let b = corners[0].0;
+                ((a + 1..n).chain(0..b).collect(), Some(corners[0].1))
+            } else {
+                ((a + 1..n).collect(), None)
+            };
+            steps = steps.max(wave(decay, &idx, fa, &mut received));
+            if let Some(fb) = far {
+                let back: Vec<usize> = idx.iter().rev().copied().collect();
+                steps = steps.max(wave(decay, &back, fb, &mut received));
+            }
+        }
+        if !contour.closed {
+            let back: Vec<usize> = (0..corners[0].0).rev().collect();
+            steps = steps.max(wave(decay, &back, corners[0].1, &mut received));
+        }
+        (received, steps)
+    }
+
+    #[test]
+    fn the_vectorised_waves_give_the_bits_of_the_plain_ones_on_every_path() {
+        // Stretches of every kind: one edgel, two, short and very long ones, open and closed
+        // contours, one corner and many, corners at the ends, flows of both signs.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |m: u64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed % m
+        };
+        let mut cases = 0;
+        for n in [1usize, 2, 3, 5, 17, 64, 300, 1500] {
+            for closed in [false, true] {
+                for corners in [1usize, 2, 3, 9] {
+                    let mut c = circle(n, 40.0);
+                    c.closed = closed;
+                    let fixed: Vec<(usize, (f32, f32))> = (0..corners)
+                        .map(|_| {
+                            let i = next(n as u64 + 1) as usize; // n itself is off the contour
+                            let f = (
+                                next(2001) as f32 / 100.0 - 10.0,
+                                next(2001) as f32 / 37.0 - 27.0,
+                            );
+                            (i, f)
+                        })
+                        .collect();
+                    let want = reference_waves(0.97, &c, &fixed);
+                    for path in simd::available_paths() {
+                        let got = WaveDiffusion { decay: 0.97 }.waves_on(&c, &fixed, path);
+                        assert_eq!(got.1, want.1, "steps, n {n} closed {closed} {path:?}");
+                        for (i, (g, w)) in got.0.iter().zip(&want.0).enumerate() {
+                            for q in 0..3 {
+                                assert_eq!(
+                                    g[q].to_bits(),
+                                    w[q].to_bits(),
+                                    "edgel {i} component {q}, n {n} closed {closed} corners {fixed:?} {path:?}"
+                                );
+                            }
+                        }
+                    }
+                    cases += 1;
+                }
+            }
+        }
+        assert_eq!(cases, 64);
+    }
 
     /// A contour made directly: `n` edgels on a circle of radius `r`, closed.
     fn circle(n: usize, r: f32) -> Contour {
