@@ -11,7 +11,8 @@
 //! three or more is a junction: every contour that reaches it ends there. Chains without ends are
 //! closed contours.
 
-use super::image::{Gaussian, ImageF32, gaussian_blur, gradients, vmax};
+use super::image::{Gaussian, ImageF32, gaussian_blur, gradients};
+use super::simd;
 use crate::perception::PerceptionError;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -132,9 +133,94 @@ pub struct Canny {
     cand: Vec<usize>,
     /// Per pixel, its place among the linked pixels (NONE elsewhere; reset after each frame).
     slot: Vec<u32>,
+    /// The lanes the suppression runs on (every path finds the same edgels).
+    path: simd::Path,
+    /// Buffers kept from frame to frame (fresh ones each frame cost a tenth of the time in
+    /// page faults): the edgels, and the linking graph's pixels and links.
+    edgels: Vec<Edgel>,
+    pixels: Vec<usize>,
+    lists: Vec<Links>,
 }
 
 const NONE: u32 = u32::MAX;
+
+/// tan(22.5°): beyond it the gradient is nearer a diagonal than an axis.
+const TAN_22_5: f32 = 0.414_213_56;
+
+/// The pixel axis nearest the gradient (gx, gy): horizontal, vertical or one of the diagonals,
+/// as a step (dx, dy) across the edge.
+#[inline(always)]
+fn axis_across(gx: f32, gy: f32) -> (isize, isize) {
+    let (ax, ay) = (gx.abs(), gy.abs());
+    if ay <= TAN_22_5 * ax {
+        (1, 0)
+    } else if ax <= TAN_22_5 * ay {
+        (0, 1)
+    } else if (gx > 0.0) == (gy > 0.0) {
+        (1, 1)
+    } else {
+        (1, -1)
+    }
+}
+
+/// One row of the magnitude for the suppression: the row, the rows above and below, each a pixel
+/// wider on both sides than the stretch judged, and the gradient over that stretch.
+struct MaskRows<'a> {
+    m: &'a [f32],
+    up: &'a [f32],
+    down: &'a [f32],
+    gx: &'a [f32],
+    gy: &'a [f32],
+}
+
+/// Marks in `out` (1) the pixels of `rows` at least `low` and a maximum across the edge:
+/// strictly greater than the neighbour behind along [`axis_across`], not less than the one
+/// ahead. Compares and selects only, so every path marks the same pixels.
+fn maxima_row(rows: &MaskRows<'_>, low: f32, out: &mut [u8], path: simd::Path) {
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a path is only chosen after the CPU was checked for it.
+        simd::Path::Avx512 => unsafe { maxima_row_avx512(rows, low, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        simd::Path::Avx2 => unsafe { maxima_row_avx2(rows, low, out) },
+        _ => maxima_row_impl(rows, low, out),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn maxima_row_avx512(rows: &MaskRows<'_>, low: f32, out: &mut [u8]) {
+    maxima_row_impl(rows, low, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn maxima_row_avx2(rows: &MaskRows<'_>, low: f32, out: &mut [u8]) {
+    maxima_row_impl(rows, low, out)
+}
+
+#[inline(always)]
+fn maxima_row_impl(rows: &MaskRows<'_>, low: f32, out: &mut [u8]) {
+    let n = out.len();
+    // The same length everywhere, so the compiler drops the bounds checks and uses the lanes.
+    let (ml, mc, mr) = (&rows.m[..n], &rows.m[1..n + 1], &rows.m[2..n + 2]);
+    let (ul, uc, ur) = (&rows.up[..n], &rows.up[1..n + 1], &rows.up[2..n + 2]);
+    let (dl, dc, dr) = (&rows.down[..n], &rows.down[1..n + 1], &rows.down[2..n + 2]);
+    let (gx, gy) = (&rows.gx[..n], &rows.gy[..n]);
+    for i in 0..n {
+        let v = mc[i];
+        let (ax, ay) = (gx[i].abs(), gy[i].abs());
+        let horiz = ay <= TAN_22_5 * ax;
+        let vert = ax <= TAN_22_5 * ay;
+        let same = (gx[i] > 0.0) == (gy[i] > 0.0);
+        // Behind is (x - dx, y - dy), ahead (x + dx, y + dy), as `axis_across` steps.
+        let (db, da) = if same { (ul[i], dr[i]) } else { (dl[i], ur[i]) };
+        let (vb, va) = if vert { (uc[i], dc[i]) } else { (db, da) };
+        let (behind, ahead) = if horiz { (ml[i], mr[i]) } else { (vb, va) };
+        out[i] = ((v >= low) & (v > behind) & (v >= ahead)) as u8;
+    }
+}
 
 impl Canny {
     /// A detector with empty buffers; they grow to the first image's size.
@@ -152,6 +238,10 @@ impl Canny {
             index: Vec::new(),
             cand: Vec::new(),
             slot: Vec::new(),
+            path: simd::best_path(),
+            edgels: Vec::new(),
+            pixels: Vec::new(),
+            lists: Vec::new(),
         }
     }
 
@@ -190,7 +280,9 @@ impl Canny {
         }
         let edgels = self.suppress(w, h);
         self.hysteresis(w, h);
-        self.link(w, h, &edgels)
+        let contours = self.link(w, h, &edgels);
+        self.edgels = edgels;
+        contours
     }
 
     /// Non-maximum suppression across the edge (Devernay 1995): the magnitude against its two
@@ -201,13 +293,23 @@ impl Canny {
     /// up to 0.13 px at 45°). Returns the edgel of every maximum above `low`, indexed by
     /// `self.index`.
     fn suppress(&mut self, w: usize, h: usize) -> Vec<Edgel> {
-        self.state.clear();
-        self.state.resize(w * h, 0);
-        self.index.clear();
-        self.index.resize(w * h, NONE);
+        // Only the pixels the last frame marked are set: clear those (a whole-image fill
+        // each frame was a tenth of the edges' time).
+        if self.state.len() != w * h {
+            self.state.clear();
+            self.state.resize(w * h, 0);
+            self.index.clear();
+            self.index.resize(w * h, NONE);
+        } else {
+            for &i in &self.cand {
+                self.state[i] = 0;
+                self.index[i] = NONE;
+            }
+        }
         self.cand.clear();
         let m = &self.mag;
-        let mut edgels = Vec::new();
+        let mut edgels = std::mem::take(&mut self.edgels);
+        edgels.clear();
         // Off the border by the smoothing's radius and the two pixels of the gradient and the
         // neighbours, so no edgel sees the smoothing's clamped border.
         let b = if self.params.sigma > 0.0 {
@@ -216,70 +318,57 @@ impl Canny {
             2
         };
         if w <= 2 * b || h <= 2 * b {
-            return Vec::new();
+            return edgels;
         }
-        // tan(22.5°): beyond it the gradient is nearer a diagonal than an axis.
-        const T: f32 = 0.414_213_56;
+        let mut mask = vec![0u8; w - 2 * b];
         for y in b..h - b {
+            // Which pixels of the row are maxima, on the SIMD lanes; then the edgel of each.
+            let rows = MaskRows {
+                m: &m.row(y)[b - 1..w - b + 1],
+                up: &m.row(y - 1)[b - 1..w - b + 1],
+                down: &m.row(y + 1)[b - 1..w - b + 1],
+                gx: &self.gx.row(y)[b..w - b],
+                gy: &self.gy.row(y)[b..w - b],
+            };
+            maxima_row(&rows, self.params.low, &mut mask, self.path);
             let mrow = m.row(y);
-            let mut skip_to = 0;
-            for x in b..w - b {
-                // Most of the image is below `low`: skip runs of 16 that are all below.
-                if x < skip_to {
+            for (c, chunk) in mask.chunks(8).enumerate() {
+                if chunk.iter().all(|&k| k == 0) {
                     continue;
                 }
-                if (x - b) % 16 == 0 {
-                    let end = (x + 16).min(w - b);
-                    if vmax(&mrow[x..end]) < self.params.low {
-                        skip_to = end;
-                        continue;
-                    }
+                for (i, _) in chunk.iter().enumerate().filter(|(_, k)| **k != 0) {
+                    let x = b + 8 * c + i;
+                    let v = mrow[x];
+                    let (gx, gy) = (self.gx.get(x, y), self.gy.get(x, y));
+                    let (dx, dy) = axis_across(gx, gy);
+                    let at = |k: isize| {
+                        m.get(
+                            (x as isize + k * dx) as usize,
+                            (y as isize + k * dy) as usize,
+                        )
+                    };
+                    let (behind, ahead) = (at(-1), at(1));
+                    // The magnitude across a Gaussian-smoothed step is a Gaussian: a parabola
+                    // through the logarithms finds its peak exactly (through the values
+                    // themselves it was 0.12 px off at 45°, where the neighbours are √2 apart).
+                    let (la, lv, lc) = (behind.max(1e-6).ln(), v.ln(), ahead.max(1e-6).ln());
+                    let d = la - 2.0 * lv + lc;
+                    let t = if d < 0.0 {
+                        (0.5 * (la - lc) / d).clamp(-0.5, 0.5)
+                    } else {
+                        0.0
+                    };
+                    self.state[y * w + x] = 1;
+                    self.index[y * w + x] = edgels.len() as u32;
+                    self.cand.push(y * w + x);
+                    edgels.push(Edgel {
+                        x: x as f32 + t * dx as f32,
+                        y: y as f32 + t * dy as f32,
+                        nx: gx / v,
+                        ny: gy / v,
+                        strength: v,
+                    });
                 }
-                let v = mrow[x];
-                if v < self.params.low {
-                    continue;
-                }
-                let (gx, gy) = (self.gx.get(x, y), self.gy.get(x, y));
-                let (ax, ay) = (gx.abs(), gy.abs());
-                let (dx, dy): (isize, isize) = if ay <= T * ax {
-                    (1, 0)
-                } else if ax <= T * ay {
-                    (0, 1)
-                } else if (gx > 0.0) == (gy > 0.0) {
-                    (1, 1)
-                } else {
-                    (1, -1)
-                };
-                let at = |k: isize| {
-                    m.get(
-                        (x as isize + k * dx) as usize,
-                        (y as isize + k * dy) as usize,
-                    )
-                };
-                let (behind, ahead) = (at(-1), at(1));
-                if !(v > behind && v >= ahead) {
-                    continue;
-                }
-                // The magnitude across a Gaussian-smoothed step is a Gaussian: a parabola through
-                // the logarithms finds its peak exactly (through the values themselves it was
-                // 0.12 px off at 45°, where the neighbours are √2 apart).
-                let (la, lv, lc) = (behind.max(1e-6).ln(), v.ln(), ahead.max(1e-6).ln());
-                let d = la - 2.0 * lv + lc;
-                let t = if d < 0.0 {
-                    (0.5 * (la - lc) / d).clamp(-0.5, 0.5)
-                } else {
-                    0.0
-                };
-                self.state[y * w + x] = 1;
-                self.index[y * w + x] = edgels.len() as u32;
-                self.cand.push(y * w + x);
-                edgels.push(Edgel {
-                    x: x as f32 + t * dx as f32,
-                    y: y as f32 + t * dy as f32,
-                    nx: gx / v,
-                    ny: gy / v,
-                    strength: v,
-                });
             }
         }
         edgels
@@ -392,15 +481,15 @@ impl Canny {
             slot.clear();
             slot.resize(n, NONE);
         }
+        let mut pixels = std::mem::take(&mut self.pixels);
+        pixels.clear();
+        pixels.extend(self.cand.iter().copied().filter(|&i| self.state[i] == 2));
+        let mut lists = std::mem::take(&mut self.lists);
+        lists.clear();
         let mut g = Graph {
-            pixels: self
-                .cand
-                .iter()
-                .copied()
-                .filter(|&i| self.state[i] == 2)
-                .collect(),
+            pixels,
             slot,
-            lists: Vec::new(),
+            lists,
         };
         let mut links = Vec::with_capacity(8);
         for (i, &p) in g.pixels.iter().enumerate() {
@@ -471,6 +560,8 @@ impl Canny {
             g.slot[p] = NONE;
         }
         self.slot = g.slot;
+        self.pixels = g.pixels;
+        self.lists = g.lists;
         out.into_iter()
             .filter(|(c, _, _)| c.len() >= self.params.min_edgels)
             .map(|(c, closed, ends)| {
@@ -582,6 +673,48 @@ mod tests {
     use super::*;
     use crate::perception::corners::synthetic;
     use std::f32::consts::PI;
+
+    #[test]
+    fn the_maxima_are_the_same_on_every_path_and_as_pixel_by_pixel() {
+        // The bench frame (racking, floor texture: every gradient direction) and its edges.
+        let bench = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/data/left.png");
+        let im = image::open(bench).expect("bench image").to_luma8();
+        let img = ImageF32::from_u8(im.width() as usize, im.height() as usize, im.as_raw())
+            .expect("image");
+        let mut reference = None;
+        for path in simd::available_paths() {
+            let mut c = Canny::new(CannyParams::default());
+            c.path = path;
+            // Twice: the second frame clears only what the first marked.
+            let first = c.contours(&img);
+            let again = c.contours(&img);
+            assert_eq!(first, again, "{path:?}: the second frame differs");
+            let (w, h) = (img.width, img.height);
+            let b = c.g.radius + 2;
+            // Pixel by pixel, as the suppression was first written.
+            let mut want = 0;
+            for y in b..h - b {
+                for x in b..w - b {
+                    let v = c.mag.get(x, y);
+                    let (dx, dy) = axis_across(c.gx.get(x, y), c.gy.get(x, y));
+                    let at = |k: isize| {
+                        c.mag.get(
+                            (x as isize + k * dx) as usize,
+                            (y as isize + k * dy) as usize,
+                        )
+                    };
+                    let is = v >= c.params.low && v > at(-1) && v >= at(1);
+                    assert_eq!(is, c.state[y * w + x] != 0, "{path:?} at ({x}, {y})");
+                    want += is as usize;
+                }
+            }
+            assert!(want > 5000, "{want} maxima on the bench frame");
+            match &reference {
+                None => reference = Some(first),
+                Some(r) => assert_eq!(r, &first, "{path:?} gives other contours"),
+            }
+        }
+    }
 
     /// Distance of (x, y) from the ray leaving `apex` at angle `a` (to the apex beyond its start).
     fn ray_distance(p: (f32, f32), apex: (f32, f32), a: f32) -> f32 {
