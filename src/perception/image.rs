@@ -290,6 +290,38 @@ pub fn gaussian_gradient(
     gx: &mut ImageF32,
     gy: &mut ImageF32,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { gaussian_gradient_avx2(src, g, buf, smooth, gx, gy) };
+    }
+    gaussian_gradient_impl(src, g, buf, smooth, gx, gy)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gaussian_gradient_avx2(
+    src: &ImageF32,
+    g: &Gaussian,
+    buf: &mut GradientBuffers,
+    smooth: &mut ImageF32,
+    gx: &mut ImageF32,
+    gy: &mut ImageF32,
+) {
+    gaussian_gradient_impl(src, g, buf, smooth, gx, gy)
+}
+
+/// The body of [`gaussian_gradient`]: elementwise multiplies and adds only (no fused
+/// multiply-add), so the AVX2 copy gives the bits of the plain one.
+#[inline(always)]
+fn gaussian_gradient_impl(
+    src: &ImageF32,
+    g: &Gaussian,
+    buf: &mut GradientBuffers,
+    smooth: &mut ImageF32,
+    gx: &mut ImageF32,
+    gy: &mut ImageF32,
+) {
     let (w, h, r) = (src.width, src.height, g.radius);
     let wts = &g.weights;
     let norm: f32 = (1..=r).map(|k| 2.0 * (k * k) as f32 * wts[r + k]).sum();

@@ -379,11 +379,19 @@ fn bilinear3(imgs: [&ImageF32; 3], x: f32, y: f32) -> Option<[f32; 3]> {
         (1.0 - fx) * fy,
         fx * fy,
     ];
-    Some(imgs.map(|m| {
+    // Written out for each image (through `array::map` the closure was not inlined: a tenth
+    // of the normal flow's time).
+    #[inline(always)]
+    fn at(m: &ImageF32, ix: usize, iy: usize, w: &[f32; 4]) -> f32 {
         let r0 = &m.data[iy * m.stride + ix..][..2];
         let r1 = &m.data[(iy + 1) * m.stride + ix..][..2];
         w[0] * r0[0] + w[1] * r0[1] + w[2] * r1[0] + w[3] * r1[1]
-    }))
+    }
+    Some([
+        at(imgs[0], ix, iy, &w),
+        at(imgs[1], ix, iy, &w),
+        at(imgs[2], ix, iy, &w),
+    ])
 }
 
 impl NormalFlow {
