@@ -363,3 +363,35 @@ fn yielding_lets_the_crossing_trolley_by_and_loses_less_time_than_reacting_to_it
         "yielding came within {yield_clear:.2} m"
     );
 }
+
+#[test]
+fn the_stack_says_reached_only_at_rest_within_the_tolerance() {
+    // goal_occupied, seed 4, yielding on: the jack leaves the goal and the robot, held back by
+    // it until then, comes in along a curve at about 0.6 m/s. Declared reached as soon as it was
+    // within the 0.25 m, it then stopped 0.28 m from the goal and the verdict failed; now the
+    // stack stops, sees that it rests outside the tolerance, and drives on to it.
+    let world = common::world("goal_occupied");
+    let mut robot = common::robot();
+    robot.model.yielding.enabled = true;
+    let opts = RunOptions {
+        seed: 4,
+        ..RunOptions::default()
+    };
+    let r = run(&world, &robot, &opts).expect("run");
+    assert!(r.verdict.pass, "{:?}", r.verdict.failures);
+    let Outcome::Reached { at } = r.metrics.outcome else {
+        panic!("not reached: {:?}", r.metrics.outcome);
+    };
+    let declared = r.metrics.declared_at.expect("the stack declared");
+    println!(
+        "goal_occupied seed 4 with yielding: truly reached at {at:.2} s, declared at {declared:.2} s, {:.3} m from the goal",
+        r.metrics.final_goal_distance
+    );
+    assert!(r.metrics.final_goal_distance <= world.mission.goal_tolerance);
+    // Declared at rest: not before the truth saw the robot stop within the tolerance (the
+    // truth's time is the start of that rest, to its 0.05 s step).
+    assert!(
+        declared + 0.051 >= at,
+        "declared at {declared:.2} s, at rest from {at:.2} s"
+    );
+}

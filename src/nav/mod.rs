@@ -615,8 +615,13 @@ impl Navigator {
         if self.waypoint == last
             && pose.distance_to(self.mission.goal()) <= self.mission.goal_tolerance
         {
-            self.status = NavStatus::Reached;
-            return self.follower.stop(dt);
+            // Reached once at rest within the tolerance: a robot that came in at speed and
+            // stops beyond it drives on from there.
+            let (v, w) = self.follower.stop(dt);
+            if v == 0.0 && w == 0.0 {
+                self.status = NavStatus::Reached;
+            }
+            return (v, w);
         }
         // Progress: 0.1 m since the last mark; a robot held in place for stuck_s recovers.
         match self.progress {
