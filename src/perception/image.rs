@@ -453,6 +453,57 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_avx2_copies_give_the_bits_of_the_plain_ones() {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let bench = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/data/left.png");
+            let im = image::open(bench).expect("bench image").to_luma8();
+            let big = ImageF32::from_u8(im.width() as usize, im.height() as usize, im.as_raw())
+                .expect("image");
+            // And an odd size, whose rows end off the vectors' boundaries.
+            let mut odd = ImageF32::new(37, 23);
+            for (i, v) in odd.data.iter_mut().enumerate() {
+                *v = ((i * 7919) % 251) as f32;
+            }
+            let bits = |a: &ImageF32, b: &ImageF32| {
+                a.width == b.width
+                    && a.height == b.height
+                    && a.data
+                        .iter()
+                        .zip(&b.data)
+                        .all(|(x, y)| x.to_bits() == y.to_bits())
+            };
+            for img in [&big, &odd] {
+                for sigma in [0.7, 1.0, 1.5] {
+                    let g = Gaussian::new(sigma);
+                    let e = || ImageF32::new(1, 1);
+                    let (mut t0, mut d0, mut t1, mut d1) = (e(), e(), e(), e());
+                    blur_impl(img, &g, &mut t0, &mut d0);
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    unsafe { blur_avx2(img, &g, &mut t1, &mut d1) };
+                    assert!(bits(&d0, &d1), "blur, sigma {sigma}");
+                    let (mut b0, mut b1) = (GradientBuffers::default(), GradientBuffers::default());
+                    let [mut s0, mut x0, mut y0, mut s1, mut x1, mut y1] =
+                        [e(), e(), e(), e(), e(), e()];
+                    gaussian_gradient_impl(img, &g, &mut b0, &mut s0, &mut x0, &mut y0);
+                    // SAFETY: as above.
+                    unsafe { gaussian_gradient_avx2(img, &g, &mut b1, &mut s1, &mut x1, &mut y1) };
+                    assert!(
+                        bits(&s0, &s1) && bits(&x0, &x1) && bits(&y0, &y1),
+                        "sigma {sigma}"
+                    );
+                }
+                let e = || ImageF32::new(1, 1);
+                let [mut x0, mut y0, mut x1, mut y1] = [e(), e(), e(), e()];
+                gradients_impl(img, &mut x0, &mut y0);
+                // SAFETY: as above.
+                unsafe { gradients_avx2(img, &mut x1, &mut y1) };
+                assert!(bits(&x0, &x1) && bits(&y0, &y1), "gradients");
+            }
+        }
+    }
+
+    #[test]
     fn blur_preserves_mean_and_smooths_a_step() {
         let mut img = ImageF32::new(40, 30);
         for y in 0..30 {
