@@ -677,10 +677,7 @@ mod tests {
     #[test]
     fn the_maxima_are_the_same_on_every_path_and_as_pixel_by_pixel() {
         // The bench frame (racking, floor texture: every gradient direction) and its edges.
-        let bench = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/data/left.png");
-        let im = image::open(bench).expect("bench image").to_luma8();
-        let img = ImageF32::from_u8(im.width() as usize, im.height() as usize, im.as_raw())
-            .expect("image");
+        let img = crate::perception::image::bench_frame();
         let mut reference = None;
         for path in simd::available_paths() {
             let mut c = Canny::new(CannyParams::default());

@@ -448,6 +448,15 @@ fn gradients_impl(src: &ImageF32, gx: &mut ImageF32, gy: &mut ImageF32) {
     }
 }
 
+/// The bench frame (`benches/data/left.png`, a rendered aisle: racking, floor texture, every
+/// gradient direction), for the tests that compare code paths on a real picture.
+#[cfg(test)]
+pub(crate) fn bench_frame() -> ImageF32 {
+    let bench = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/data/left.png");
+    let im = image::open(bench).expect("bench image").to_luma8();
+    ImageF32::from_u8(im.width() as usize, im.height() as usize, im.as_raw()).expect("image")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -456,10 +465,7 @@ mod tests {
     fn the_avx2_copies_give_the_bits_of_the_plain_ones() {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
-            let bench = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/data/left.png");
-            let im = image::open(bench).expect("bench image").to_luma8();
-            let big = ImageF32::from_u8(im.width() as usize, im.height() as usize, im.as_raw())
-                .expect("image");
+            let big = bench_frame();
             // And an odd size, whose rows end off the vectors' boundaries.
             let mut odd = ImageF32::new(37, 23);
             for (i, v) in odd.data.iter_mut().enumerate() {

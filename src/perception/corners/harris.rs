@@ -811,10 +811,7 @@ mod tests {
 
     #[test]
     fn streaming_response_equals_the_whole_image_passes_on_every_path() {
-        let bench = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/data/left.png");
-        let im = image::open(bench).expect("bench image").to_luma8();
-        let big = ImageF32::from_u8(im.width() as usize, im.height() as usize, im.as_raw())
-            .expect("image");
+        let big = crate::perception::image::bench_frame();
         let small = crate::perception::corners::synthetic::checkerboard(
             37,
             23,
