@@ -15,6 +15,7 @@
 
 use super::{Corner, CornerDetector, finish, peak_corner};
 use crate::perception::image::{ImageF32, to_u8};
+use crate::perception::simd;
 
 /// The 37-pixel mask: for each row offset −3..=3, the column half-width.
 const MASK: [(isize, isize); 7] = [(-3, 1), (-2, 2), (-1, 3), (0, 3), (1, 3), (2, 2), (3, 1)];
@@ -83,6 +84,12 @@ pub struct Susan {
     /// The six USAN moments per pixel (`N`, `SX`, ...), one plane each.
     moments: [Vec<i16>; 6],
     response: ImageF32,
+    /// The pixels the last detection marked (x, y), whose responses are not zero.
+    marked: Vec<(usize, usize)>,
+    /// One row's flags of the pixels that pass the area and centroid tests.
+    flags: Vec<u8>,
+    /// The lanes the tests run on (every path flags the same pixels).
+    pub path: simd::Path,
 }
 
 impl Susan {
@@ -104,6 +111,9 @@ impl Susan {
             gray: Vec::new(),
             moments: Default::default(),
             response: ImageF32::new(1, 1),
+            marked: Vec::new(),
+            flags: Vec::new(),
+            path: simd::best_path(),
         }
     }
 
@@ -320,26 +330,27 @@ impl Susan {
         }
     }
 
-    /// The tests against false positives at pixel index `i` = (x, y), whose USAN area `n` (· 255)
-    /// is below g: the USAN's centroid at least `min_centroid_distance` from the nucleus; its
-    /// spread across the direction to the centroid below `max_spread` of the mask's (a half disc,
-    /// the USAN beside a straight edge, has the mask's); and the USAN contiguous from the nucleus
-    /// to the mask's edge towards the centroid.
+    /// The tests against false positives at pixel (x, y), whose USAN area `n` (· 255) is
+    /// below g: [`centroid_tests`] on its moments, then [`Susan::contiguous`]. The pixel-by-pixel
+    /// reference the tests hold [`Susan::flag_row`] to.
+    #[cfg(test)]
     fn passes_tests(&self, w: usize, x: usize, y: usize) -> bool {
+        let i = y * w + x;
+        let m = |k: usize| self.moments[k][i];
+        centroid_tests(
+            [m(N), m(SX), m(SY), m(SXX), m(SYY), m(SXY)],
+            self.params.min_centroid_distance,
+            self.params.max_spread * MASK_MOMENT,
+        ) && self.contiguous(w, x, y)
+    }
+
+    /// Smith's second test at pixel (x, y): the USAN contiguous from the nucleus to the mask's
+    /// edge towards the centroid, one step of the major axis at a time.
+    fn contiguous(&self, w: usize, x: usize, y: usize) -> bool {
         let i = y * w + x;
         let m = |k: usize| self.moments[k][i] as f32;
         let n = m(N);
         let (cx, cy) = (m(SX) / n, m(SY) / n);
-        let dist = (cx * cx + cy * cy).sqrt();
-        if dist < self.params.min_centroid_distance {
-            return false;
-        }
-        let (vx, vy) = (-cy / dist, cx / dist);
-        let across = (vx * vx * m(SXX) + 2.0 * vx * vy * m(SXY) + vy * vy * m(SYY)) / n;
-        if across > self.params.max_spread * MASK_MOMENT {
-            return false;
-        }
-        // Along the line to the centroid, one step of the major axis at a time.
         let i0 = self.gray[i];
         let major = cx.abs().max(cy.abs());
         let (ux, uy) = (cx / major, cy / major);
@@ -358,6 +369,96 @@ impl Susan {
         }
         true
     }
+
+    /// Flags in `out` (1) the pixels of row `y` from column `x0` on (one a flag) whose area is
+    /// below `g` and that pass [`centroid_tests`]; on the CPU's widest lanes, the same bits.
+    fn flag_row(&self, w: usize, y: usize, x0: usize, g: i16, out: &mut [u8]) {
+        let at = y * w + x0;
+        let n = out.len();
+        let rows: [&[i16]; 6] = std::array::from_fn(|k| &self.moments[k][at..at + n]);
+        let (d, s) = (
+            self.params.min_centroid_distance,
+            self.params.max_spread * MASK_MOMENT,
+        );
+        match self.path {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: a path is only chosen after the CPU was checked for it.
+            simd::Path::Avx512 => unsafe { flag_row_avx512(&rows, g, d, s, out) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            simd::Path::Avx2 => unsafe { flag_row_avx2(&rows, g, d, s, out) },
+            _ => flag_row_impl(&rows, g, d, s, out),
+        }
+    }
+}
+
+/// Smith's first test and our spread test on a nucleus's moments `m` (`N`, `SX`, ...): the
+/// USAN's centroid at least `min_distance` from the nucleus, and its second moment across the
+/// direction to the centroid at most `max_across` (a half disc, the USAN beside a straight
+/// edge, has the whole mask's). Elementwise arithmetic only, so it vectorises with the same bits.
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // the early returns' very tests, NaN included
+fn centroid_tests(m: [i16; 6], min_distance: f32, max_across: f32) -> bool {
+    let f = |k: usize| m[k] as f32;
+    let n = f(N);
+    let (cx, cy) = (f(SX) / n, f(SY) / n);
+    let dist = (cx * cx + cy * cy).sqrt();
+    let (vx, vy) = (-cy / dist, cx / dist);
+    let across = (vx * vx * f(SXX) + 2.0 * vx * vy * f(SXY) + vy * vy * f(SYY)) / n;
+    // As two early returns `dist < min_distance` and `across > max_across` would (NaN passes
+    // neither; n >= 255 always, as the nucleus is in its own mask).
+    !(dist < min_distance) & !(across > max_across)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn flag_row_avx512(rows: &[&[i16]; 6], g: i16, d: f32, s: f32, out: &mut [u8]) {
+    flag_row_impl(rows, g, d, s, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn flag_row_avx2(rows: &[&[i16]; 6], g: i16, d: f32, s: f32, out: &mut [u8]) {
+    flag_row_impl(rows, g, d, s, out)
+}
+
+#[inline(always)]
+fn flag_row_impl(rows: &[&[i16]; 6], g: i16, d: f32, s: f32, out: &mut [u8]) {
+    const B: usize = 16;
+    let n = out.len();
+    let mut x = 0;
+    // Most pixels are far above g: a block of B whose smallest area is not below is skipped.
+    while x < n {
+        let e = (x + B).min(n);
+        // Written out: `array::from_fn`'s closure is not inlined into the AVX2 copy.
+        let r = [
+            &rows[0][x..e],
+            &rows[1][x..e],
+            &rows[2][x..e],
+            &rows[3][x..e],
+            &rows[4][x..e],
+            &rows[5][x..e],
+        ];
+        let o = &mut out[x..e];
+        if r[N].iter().fold(i16::MAX, |m, &v| m.min(v)) >= g {
+            o.fill(0);
+        } else if o.len() == B {
+            // A whole block: B lanes, unrolled onto the vectors.
+            let whole = |k: usize| -> &[i16; B] { r[k].try_into().expect("a block of B") };
+            let r = [whole(0), whole(1), whole(2), whole(3), whole(4), whole(5)];
+            let o: &mut [u8; B] = o.try_into().expect("B");
+            for i in 0..B {
+                let m = [r[0][i], r[1][i], r[2][i], r[3][i], r[4][i], r[5][i]];
+                o[i] = ((m[N] < g) & centroid_tests(m, d, s)) as u8;
+            }
+        } else {
+            for i in 0..o.len() {
+                let m = [r[0][i], r[1][i], r[2][i], r[3][i], r[4][i], r[5][i]];
+                o[i] = ((m[N] < g) & centroid_tests(m, d, s)) as u8;
+            }
+        }
+        x = e;
+    }
 }
 
 impl CornerDetector for Susan {
@@ -373,27 +474,41 @@ impl CornerDetector for Susan {
         to_u8(img, &mut self.gray);
         self.compute_moments(w, h);
         let g = (self.params.g_fraction * (MASK_PIXELS * 255) as f32) as u16;
-        self.response.reshape(w, h);
-        self.response.data.fill(0.0);
+        // Only the last detection's marks are cleared, unless the size changed.
+        let mut marked = std::mem::take(&mut self.marked);
+        if (self.response.width, self.response.height) != (w, h) {
+            self.response.reshape(w, h);
+            self.response.data.fill(0.0);
+        } else {
+            for &(x, y) in &marked {
+                self.response.data[y * w + x] = 0.0;
+            }
+        }
         // The pixels that respond, in raster order.
-        let mut marked = Vec::new();
+        marked.clear();
         let gi = g as i16;
+        let mut flags = std::mem::take(&mut self.flags);
+        flags.clear();
+        flags.resize(w - 10, 0);
         for y in 5..h - 5 {
-            let row = &self.moments[N][y * w + 5..(y + 1) * w - 5];
-            // Most pixels are far above g: skip runs of 16 whose smallest area is not below.
-            for (c, chunk) in row.chunks(16).enumerate() {
-                if chunk.iter().fold(i16::MAX, |m, &v| m.min(v)) >= gi {
-                    continue;
-                }
-                for (i, &n) in chunk.iter().enumerate() {
-                    let x = 5 + 16 * c + i;
-                    if n < gi && self.passes_tests(w, x, y) {
+            self.flag_row(w, y, 5, gi, &mut flags);
+            // Eight flags at a time: most words are all zero.
+            for (c, word) in flags.chunks(8).enumerate() {
+                let mut bytes = [0u8; 8];
+                bytes[..word.len()].copy_from_slice(word);
+                let mut bits = u64::from_le_bytes(bytes);
+                while bits != 0 {
+                    let x = 5 + 8 * c + bits.trailing_zeros() as usize / 8;
+                    bits &= !(0xff << (bits.trailing_zeros() / 8 * 8));
+                    if self.contiguous(w, x, y) {
+                        let n = self.moments[N][y * w + x];
                         self.response.data[y * w + x] = (g - n as u16) as f32 / 255.0;
                         marked.push((x, y));
                     }
                 }
             }
         }
+        self.flags = flags;
         // Maxima over 5 x 5 (strict before, non-strict after: one pixel wins a plateau).
         let r = &self.response;
         let mut cands = Vec::new();
@@ -419,6 +534,7 @@ impl CornerDetector for Susan {
                 cands.push(peak_corner(r.row(y - 1), row, r.row(y + 1), x, y));
             }
         }
+        self.marked = marked;
         finish(
             img,
             cands,
@@ -433,6 +549,57 @@ impl CornerDetector for Susan {
 mod tests {
     use super::*;
     use crate::perception::corners::synthetic;
+
+    #[test]
+    fn every_path_marks_the_pixels_the_pixel_by_pixel_tests_mark() {
+        let big = crate::perception::image::bench_frame();
+        // And an odd size, whose rows end off the vectors' boundaries, cut from the frame.
+        let (w, h) = (203, 77);
+        let mut odd = ImageF32::new(w, h);
+        for y in 0..h {
+            odd.row_mut(y)
+                .copy_from_slice(&big.row(100 + y)[150..150 + w]);
+        }
+        for img in [&big, &odd] {
+            let (w, h) = (img.width, img.height);
+            let mut want = Susan::new(SusanParams::default());
+            want.path = simd::Path::Scalar;
+            want.detect(img);
+            // The pixel-by-pixel scan: every pixel below g, tested one at a time.
+            let g = (want.params.g_fraction * (MASK_PIXELS * 255) as f32) as u16;
+            let mut marked = 0;
+            for y in 5..h - 5 {
+                for x in 5..w - 5 {
+                    let n = want.moments[N][y * w + x];
+                    let r = if n < g as i16 && want.passes_tests(w, x, y) {
+                        marked += 1;
+                        (g - n as u16) as f32 / 255.0
+                    } else {
+                        0.0
+                    };
+                    assert_eq!(
+                        want.response.data[y * w + x].to_bits(),
+                        r.to_bits(),
+                        "({x}, {y})"
+                    );
+                }
+            }
+            assert!(marked > 100, "{marked} pixels pass the tests");
+            for path in simd::available_paths() {
+                let mut got = Susan::new(SusanParams::default());
+                got.path = path;
+                // Another picture of the same size first (upside down): its marks must go.
+                let mut flipped = img.clone();
+                for y in 0..h {
+                    flipped.row_mut(y).copy_from_slice(img.row(h - 1 - y));
+                }
+                assert!(!got.detect(&flipped).is_empty());
+                let corners = got.detect(img);
+                assert!(got.response.data == want.response.data, "{path:?}, {w}x{h}");
+                assert!(!corners.is_empty());
+            }
+        }
+    }
 
     #[test]
     fn the_table_is_smiths_similarity() {

@@ -23,6 +23,7 @@
 
 use super::{Corner, CornerDetector, finish, maxima_3x3};
 use crate::perception::image::{Gaussian, ImageF32, gaussian_blur, gradients};
+use crate::perception::simd;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 /// The corner test of the [`WangBrady`] detector on the tangential second derivative D²ₜI.
@@ -100,6 +101,8 @@ pub struct WangBrady {
     gx: ImageF32,
     gy: ImageF32,
     score: ImageF32,
+    /// The lanes the score is computed on (every path gives the same bits).
+    pub path: simd::Path,
 }
 
 impl WangBrady {
@@ -114,6 +117,7 @@ impl WangBrady {
             gx: e(),
             gy: e(),
             score: e(),
+            path: simd::best_path(),
         }
     }
 
@@ -139,30 +143,158 @@ impl WangBrady {
         if w <= 2 * b || h <= 2 * b {
             return;
         }
+        let x1 = w - b;
+        // The lanes index the image by i32: only an image that fits takes them.
+        let lanes = matches!(self.path, simd::Path::Avx2 | simd::Path::Avx512)
+            && s.data.len() < i32::MAX as usize - 16;
         for y in b..h - b {
             let (gxr, gyr) = (self.gx.row(y), self.gy.row(y));
             let out = &mut self.score.data[y * w..(y + 1) * w];
-            for x in b..w - b {
-                let (ix, iy) = (gxr[x], gyr[x]);
-                let m2 = ix * ix + iy * iy;
-                if m2 <= gt2 {
-                    continue;
-                }
-                let d2 = tangential_second_derivative(s, x, y, ix, iy, m2);
-                let v = match measure {
-                    Measure::Seed { omega } => {
-                        let a = d2.abs();
-                        if a > omega * m2.sqrt() { a } else { 0.0 }
-                    }
-                    Measure::Gamma { s, threshold } => {
-                        let g = d2 * d2 - s * m2;
-                        if g > threshold { g } else { 0.0 }
-                    }
-                };
-                out[x] = v;
+            let mut x = b;
+            #[cfg(target_arch = "x86_64")]
+            if lanes {
+                // SAFETY: the path is only chosen after the CPU was checked for AVX2; the row
+                // is inside the 3-pixel border, so every sample is in the image (see the
+                // function), and the image's indices fit an i32.
+                x = unsafe { score_row_avx2(s, y, gxr, gyr, out, b, x1, gt2, measure) };
+            }
+            let _ = lanes;
+            for x in x..x1 {
+                out[x] = score_px(s, x, y, gxr[x], gyr[x], gt2, measure);
             }
         }
     }
+}
+
+/// The score of pixel (x, y): |D²ₜI| (or Γ) where both tests pass, else 0.
+#[inline(always)]
+fn score_px(s: &ImageF32, x: usize, y: usize, ix: f32, iy: f32, gt2: f32, measure: Measure) -> f32 {
+    let m2 = ix * ix + iy * iy;
+    if m2 <= gt2 {
+        return 0.0;
+    }
+    let d2 = tangential_second_derivative(s, x, y, ix, iy, m2);
+    match measure {
+        Measure::Seed { omega } => {
+            let a = d2.abs();
+            if a > omega * m2.sqrt() { a } else { 0.0 }
+        }
+        Measure::Gamma { s, threshold } => {
+            let g = d2 * d2 - s * m2;
+            if g > threshold { g } else { 0.0 }
+        }
+    }
+}
+
+/// [`score_px`] eight pixels at a time on AVX2, from `x0` while eight fit before `x1`; returns
+/// where the scalar tail starts. The same operations in the same order, the samples fetched by
+/// masked gathers (a pixel below the gradient threshold fetches nothing), so the bits are the
+/// scalar ones.
+///
+/// # Safety
+/// The CPU has AVX2; `b <= x0`, `x1 <= width - 3` and row `y` is at least 3 rows inside the
+/// image, so that every sample (at most 2 steps along the major axis and 3 along the minor)
+/// lies in it; `s.data.len()` fits an i32.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn score_row_avx2(
+    s: &ImageF32,
+    y: usize,
+    gxr: &[f32],
+    gyr: &[f32],
+    out: &mut [f32],
+    x0: usize,
+    x1: usize,
+    gt2: f32,
+    measure: Measure,
+) -> usize {
+    use std::arch::x86_64::*;
+    let stride = s.stride as i32;
+    let d = s.data.as_ptr();
+    let sign = _mm256_set1_ps(-0.0);
+    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let mut x = x0;
+    while x + 8 <= x1 {
+        // SAFETY: x + 8 <= x1 <= width, within the rows.
+        let (ix, iy) = unsafe {
+            (
+                _mm256_loadu_ps(gxr.as_ptr().add(x)),
+                _mm256_loadu_ps(gyr.as_ptr().add(x)),
+            )
+        };
+        let m2 = _mm256_add_ps(_mm256_mul_ps(ix, ix), _mm256_mul_ps(iy, iy));
+        let pass = _mm256_cmp_ps::<_CMP_GT_OQ>(m2, _mm256_set1_ps(gt2));
+        if _mm256_movemask_ps(pass) == 0 {
+            // The row was cleared before.
+            x += 8;
+            continue;
+        }
+        // Within π/4 of the columns (|ix| >= |iy|): rows are the major axis.
+        let cols =
+            _mm256_cmp_ps::<_CMP_GE_OQ>(_mm256_andnot_ps(sign, ix), _mm256_andnot_ps(sign, iy));
+        let num = _mm256_blendv_ps(ix, iy, cols);
+        let den = _mm256_blendv_ps(iy, ix, cols);
+        let slope = _mm256_div_ps(_mm256_xor_ps(num, sign), den);
+        let r2 = _mm256_div_ps(m2, _mm256_mul_ps(den, den));
+        let ci = _mm256_castps_si256(cols);
+        let major = _mm256_blendv_epi8(_mm256_set1_epi32(1), _mm256_set1_epi32(stride), ci);
+        let minor = _mm256_blendv_epi8(_mm256_set1_epi32(stride), _mm256_set1_epi32(1), ci);
+        let c = _mm256_add_epi32(_mm256_set1_epi32(y as i32 * stride + x as i32), lane);
+        let at = |k: i32| {
+            let off = _mm256_mul_ps(_mm256_set1_ps(k as f32), slope);
+            let fl = _mm256_sub_epi32(
+                _mm256_cvttps_epi32(_mm256_add_ps(off, _mm256_set1_ps(4.0))),
+                _mm256_set1_epi32(4),
+            );
+            let f = _mm256_sub_ps(off, _mm256_cvtepi32_ps(fl));
+            let i = _mm256_add_epi32(
+                _mm256_add_epi32(c, _mm256_mullo_epi32(_mm256_set1_epi32(k), major)),
+                _mm256_mullo_epi32(fl, minor),
+            );
+            // SAFETY: only the lanes that passed the threshold load, and theirs are in the
+            // image (the caller's border).
+            let (a, bb) = unsafe {
+                (
+                    _mm256_mask_i32gather_ps::<4>(_mm256_setzero_ps(), d, i, pass),
+                    _mm256_mask_i32gather_ps::<4>(
+                        _mm256_setzero_ps(),
+                        d,
+                        _mm256_add_epi32(i, minor),
+                        pass,
+                    ),
+                )
+            };
+            _mm256_add_ps(a, _mm256_mul_ps(f, _mm256_sub_ps(bb, a)))
+        };
+        let (sm2, sm1, sp1, sp2) = (at(-2), at(-1), at(1), at(2));
+        // SAFETY: x + 8 <= width in row y.
+        let centre = unsafe { _mm256_loadu_ps(d.add(y * s.stride + x)) };
+        let two = _mm256_set1_ps(2.0);
+        let sum = _mm256_sub_ps(
+            _mm256_add_ps(
+                _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(two, sm2), sm1), sp1),
+                _mm256_mul_ps(two, sp2),
+            ),
+            _mm256_mul_ps(_mm256_set1_ps(6.0), centre),
+        );
+        let d2 = _mm256_div_ps(sum, _mm256_mul_ps(_mm256_set1_ps(9.0), r2));
+        let v = match measure {
+            Measure::Seed { omega } => {
+                let a = _mm256_andnot_ps(sign, d2);
+                let t = _mm256_mul_ps(_mm256_set1_ps(omega), _mm256_sqrt_ps(m2));
+                _mm256_and_ps(a, _mm256_cmp_ps::<_CMP_GT_OQ>(a, t))
+            }
+            Measure::Gamma { s, threshold } => {
+                let g = _mm256_sub_ps(_mm256_mul_ps(d2, d2), _mm256_mul_ps(_mm256_set1_ps(s), m2));
+                _mm256_and_ps(g, _mm256_cmp_ps::<_CMP_GT_OQ>(g, _mm256_set1_ps(threshold)))
+            }
+        };
+        // SAFETY: x + 8 <= x1 <= out.len().
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr().add(x), _mm256_and_ps(v, pass)) };
+        x += 8;
+    }
+    x
 }
 
 /// D²ₜI at pixel (x, y) of the smoothed image `s` with gradient (ix, iy), |∇I|² = m2 > 0: the
@@ -226,5 +358,53 @@ impl CornerDetector for WangBrady {
             self.params.buckets,
             self.params.refine,
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::image::bench_frame;
+
+    #[test]
+    fn the_score_is_the_same_bits_on_every_path_for_both_measures() {
+        let big = bench_frame();
+        // And an odd size, whose rows end off the vectors' boundaries, cut from the frame.
+        let (w, h) = (203, 77);
+        let mut odd = ImageF32::new(w, h);
+        for y in 0..h {
+            odd.row_mut(y)
+                .copy_from_slice(&big.row(100 + y)[150..150 + w]);
+        }
+        for params in [WangBradyParams::default(), WangBradyParams::gamma()] {
+            for img in [&big, &odd] {
+                let mut want = WangBrady::new(params.clone());
+                want.path = simd::Path::Scalar;
+                want.compute_score(img);
+                let marked = want.score.data.iter().filter(|v| **v > 0.0).count();
+                // The frame's racking and boxes pass both tests in many places.
+                assert!(
+                    marked > img.width * img.height / 400,
+                    "{marked} pixels scored"
+                );
+                for path in simd::available_paths() {
+                    let mut got = WangBrady::new(params.clone());
+                    got.path = path;
+                    got.compute_score(img);
+                    let differ = got
+                        .score
+                        .data
+                        .iter()
+                        .zip(&want.score.data)
+                        .filter(|(a, b)| a.to_bits() != b.to_bits())
+                        .count();
+                    assert_eq!(
+                        differ, 0,
+                        "{path:?}, {:?}, {w}x{h}: scores differ",
+                        params.measure
+                    );
+                }
+            }
+        }
     }
 }
