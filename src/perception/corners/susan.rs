@@ -128,8 +128,16 @@ impl Susan {
         self.lut[(p.abs_diff(i0) as usize).min(self.lut_len)]
     }
 
-    /// The USAN moments of every pixel at least 3 from the border.
+    /// The geometric threshold g (· 255).
+    fn g(&self) -> u16 {
+        (self.params.g_fraction * (MASK_PIXELS * 255) as f32) as u16
+    }
+
+    /// The USAN moments of the pixels at least 3 from the border: the area `N` of every one;
+    /// the other five at least where the area is below g (the only places the tests read
+    /// them; on the AVX2 path, the blocks of 32 nuclei that hold such a pixel, zero elsewhere).
     fn compute_moments(&mut self, w: usize, h: usize) {
+        let below = self.g() as i16;
         // Every pixel off the border is written below; the border stays zero.
         for m in &mut self.moments {
             if m.len() != w * h {
@@ -143,12 +151,14 @@ impl Susan {
                 // SAFETY: the CPU has AVX2 (checked just above); rows y-3..=y+3 exist and
                 // every block of 32 nuclei with its mask lies inside the row (w >= 38).
                 unsafe {
-                    match self.lut_len.div_ceil(16) {
-                        0 | 1 => self.moments_row_avx2::<1>(w, y),
-                        2 => self.moments_row_avx2::<2>(w, y),
-                        3 => self.moments_row_avx2::<3>(w, y),
-                        4 => self.moments_row_avx2::<4>(w, y),
-                        _ => self.moments_row_avx2::<16>(w, y),
+                    // A table of exactly 32 entries takes three slices: the two-slice way
+                    // reads entry 31 for every d past it, which must be 0.
+                    match self.lut_len.div_ceil(16) + (self.lut_len == 32) as usize {
+                        0 | 1 => self.moments_row_avx2::<1>(w, y, below),
+                        2 => self.moments_row_avx2::<2>(w, y, below),
+                        3 => self.moments_row_avx2::<3>(w, y, below),
+                        4 => self.moments_row_avx2::<4>(w, y, below),
+                        _ => self.moments_row_avx2::<16>(w, y, below),
                     }
                 }
             }
@@ -194,10 +204,12 @@ impl Susan {
 
     /// One row of USAN moments, 32 nuclei at a time: |I − I₀| in bytes, capped at the table's
     /// length, looked up by `pshufb` in K 16-entry slices of the table; then widened to i16 and
-    /// summed per mask row (Σ c, Σ c dx, Σ c dx²), the row sums weighted by dy and dy².
+    /// summed per mask row (Σ c, Σ c dx, Σ c dx²), the row sums weighted by dy and dy². The
+    /// area first; the other five moments only for a block with an area below `below` (g),
+    /// zero for the others (about two blocks in three on the bench frame).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn moments_row_avx2<const K: usize>(&mut self, w: usize, y: usize) {
+    unsafe fn moments_row_avx2<const K: usize>(&mut self, w: usize, y: usize, below: i16) {
         use std::arch::x86_64::*;
         let mut tables = [_mm256_setzero_si256(); K];
         for (k, t) in tables.iter_mut().enumerate() {
@@ -212,6 +224,10 @@ impl Susan {
         let zero = _mm256_setzero_si256();
         let bias = _mm256_set1_epi8(0x70);
         let (x0, x1) = (3, w - 3);
+        // What each block's mask rows keep for the second pass (made once: a block writes
+        // every entry it reads).
+        let mut keep = [[[zero; 2]; 4]; 7];
+        let mut rs = [[zero; 2]; 7];
         let mut x = x0;
         while x < x1 {
             // The last block is moved back to end at x1 (it repeats a few nuclei, same values).
@@ -224,7 +240,9 @@ impl Susan {
             let i0 = unsafe { _mm256_loadu_si256(g.add(y * w + xs) as *const _) };
             let mut acc = [[zero; 2]; 6];
             // One mask row of similarities at a time, its half-width a constant so the loop
-            // over dx unrolls and the products by dx, dx² become constants.
+            // over dx unrolls and the products by dx, dx² become constants. It returns the
+            // row's Σ c and keeps, for the other moments, the similarities widened to i16 at
+            // dx = 0 (`keep[0]`) and interleaved in byte pairs at dx = ±d (`keep[d]`).
             #[target_feature(enable = "avx2")]
             #[inline]
             unsafe fn row<const HW: isize, const K: usize>(
@@ -232,13 +250,24 @@ impl Susan {
                 i0: __m256i,
                 bias: __m256i,
                 tables: &[__m256i; K],
-            ) -> [[__m256i; 2]; 3] {
+                keep: &mut [[__m256i; 2]; 4],
+            ) -> [__m256i; 2] {
                 let zero = _mm256_setzero_si256();
                 // The similarities c of the 32 nuclei to their pixel at dx.
                 let sim = |dx: isize| {
                     // SAFETY: the caller's block and mask lie inside the image.
                     let v = unsafe { _mm256_loadu_si256(p.offset(dx) as *const _) };
                     let d = _mm256_or_si256(_mm256_subs_epu8(v, i0), _mm256_subs_epu8(i0, v));
+                    if K == 2 {
+                        // Two slices (t = 20 has 28 entries): d capped at 31, whose entry is 0
+                        // (the dispatch sends a 32-entry table to K = 3), picks its entry from
+                        // both slices by its low nibble; bit 4, shifted to bit 7 of its byte,
+                        // chooses between them. One operation fewer than the general way.
+                        let m = _mm256_min_epu8(d, _mm256_set1_epi8(31));
+                        let lo = _mm256_shuffle_epi8(tables[0], m);
+                        let hi = _mm256_shuffle_epi8(tables[1], m);
+                        return _mm256_blendv_epi8(lo, hi, _mm256_slli_epi16::<3>(m));
+                    }
                     // Slice k serves d in 16k..16k+16: d - 16k + 0x70 (saturating) keeps the low
                     // nibble there and sets bit 7 (pshufb's zero) everywhere else, also where
                     // the subtraction wrapped; every d past the last slice has c = 0.
@@ -254,26 +283,42 @@ impl Susan {
                 };
                 // dx = 0 adds to Σ c only.
                 let c0 = sim(0);
-                let mut out = [
-                    [
-                        _mm256_unpacklo_epi8(c0, zero),
-                        _mm256_unpackhi_epi8(c0, zero),
-                    ],
-                    [zero; 2],
-                    [zero; 2],
+                keep[0] = [
+                    _mm256_unpacklo_epi8(c0, zero),
+                    _mm256_unpackhi_epi8(c0, zero),
                 ];
-                // dx = ±d together: their bytes interleaved, each moment one multiply-add of
-                // byte pairs (c₋ w₋ + c₊ w₊ in i16) with the weights (1, 1), (−d, d), (d², d²).
+                let mut r = keep[0];
+                // dx = ±d together: their bytes interleaved, so that each moment is one
+                // multiply-add of byte pairs (c₋ w₋ + c₊ w₊ in i16); Σ c has the weights (1, 1).
                 let mut d = 1;
                 while d <= HW {
                     let (cm, cp) = (sim(-d), sim(d));
                     let pairs = [_mm256_unpacklo_epi8(cm, cp), _mm256_unpackhi_epi8(cm, cp)];
+                    for (i, &pr) in pairs.iter().enumerate() {
+                        r[i] = _mm256_add_epi16(
+                            r[i],
+                            _mm256_maddubs_epi16(pr, _mm256_set1_epi16(0x0101)),
+                        );
+                    }
+                    keep[d as usize] = pairs;
+                    d += 1;
+                }
+                r
+            }
+            // Σ c dx and Σ c dx² of a mask row from what `row` kept: the weights (−d, d) and
+            // (d², d²) on the byte pairs.
+            #[target_feature(enable = "avx2")]
+            #[inline]
+            fn row_x<const HW: isize>(keep: &[[__m256i; 2]; 4]) -> [[__m256i; 2]; 2] {
+                let zero = _mm256_setzero_si256();
+                let mut out = [[zero; 2]; 2];
+                let mut d = 1;
+                while d <= HW {
                     let wts = [
-                        _mm256_set1_epi16(0x0101),
                         _mm256_set1_epi16(((d as i16) << 8) | ((-d) as i16 & 0xff)),
                         _mm256_set1_epi16((((d * d) as i16) << 8) | (d * d) as i16),
                     ];
-                    for (i, &pr) in pairs.iter().enumerate() {
+                    for (i, &pr) in keep[d as usize].iter().enumerate() {
                         for (m, &wt) in wts.iter().enumerate() {
                             out[m][i] = _mm256_add_epi16(out[m][i], _mm256_maddubs_epi16(pr, wt));
                         }
@@ -282,7 +327,7 @@ impl Susan {
                 }
                 out
             }
-            for &(dy, hw) in &MASK {
+            for (j, &(dy, hw)) in MASK.iter().enumerate() {
                 // SAFETY: the row's block and its mask lie inside the image.
                 let p = unsafe { g.add((y as isize + dy) as usize * w + xs) };
                 // SAFETY: `row` needs AVX2, which this function's caller checked
@@ -290,25 +335,46 @@ impl Susan {
                 // dy (|dy| <= 3, so inside the image), and `row` reads
                 // `p - hw .. p + 32 + hw` with hw <= 3 <= xs and xs + 32 + 3 <= w, inside
                 // that row.
-                let [r, sx, sxx] = unsafe {
+                rs[j] = unsafe {
                     match hw {
-                        1 => row::<1, K>(p, i0, bias, &tables),
-                        2 => row::<2, K>(p, i0, bias, &tables),
-                        _ => row::<3, K>(p, i0, bias, &tables),
+                        1 => row::<1, K>(p, i0, bias, &tables, &mut keep[j]),
+                        2 => row::<2, K>(p, i0, bias, &tables, &mut keep[j]),
+                        _ => row::<3, K>(p, i0, bias, &tables, &mut keep[j]),
                     }
                 };
-                let (fy, fyy) = (
-                    _mm256_set1_epi16(dy as i16),
-                    _mm256_set1_epi16((dy * dy) as i16),
-                );
                 for i in 0..2 {
-                    acc[N][i] = _mm256_add_epi16(acc[N][i], r[i]);
-                    acc[SX][i] = _mm256_add_epi16(acc[SX][i], sx[i]);
-                    acc[SXX][i] = _mm256_add_epi16(acc[SXX][i], sxx[i]);
-                    if dy != 0 {
-                        acc[SY][i] = _mm256_add_epi16(acc[SY][i], _mm256_mullo_epi16(r[i], fy));
-                        acc[SYY][i] = _mm256_add_epi16(acc[SYY][i], _mm256_mullo_epi16(r[i], fyy));
-                        acc[SXY][i] = _mm256_add_epi16(acc[SXY][i], _mm256_mullo_epi16(sx[i], fy));
+                    acc[N][i] = _mm256_add_epi16(acc[N][i], rs[j][i]);
+                }
+            }
+            // The other five moments only where a nucleus of the block is below g: the tests
+            // read them nowhere else.
+            let gv = _mm256_set1_epi16(below);
+            let lt = _mm256_or_si256(
+                _mm256_cmpgt_epi16(gv, acc[N][0]),
+                _mm256_cmpgt_epi16(gv, acc[N][1]),
+            );
+            if _mm256_testz_si256(lt, lt) == 0 {
+                for (j, &(dy, hw)) in MASK.iter().enumerate() {
+                    let [sx, sxx] = match hw {
+                        1 => row_x::<1>(&keep[j]),
+                        2 => row_x::<2>(&keep[j]),
+                        _ => row_x::<3>(&keep[j]),
+                    };
+                    let r = rs[j];
+                    let (fy, fyy) = (
+                        _mm256_set1_epi16(dy as i16),
+                        _mm256_set1_epi16((dy * dy) as i16),
+                    );
+                    for i in 0..2 {
+                        acc[SX][i] = _mm256_add_epi16(acc[SX][i], sx[i]);
+                        acc[SXX][i] = _mm256_add_epi16(acc[SXX][i], sxx[i]);
+                        if dy != 0 {
+                            acc[SY][i] = _mm256_add_epi16(acc[SY][i], _mm256_mullo_epi16(r[i], fy));
+                            acc[SYY][i] =
+                                _mm256_add_epi16(acc[SYY][i], _mm256_mullo_epi16(r[i], fyy));
+                            acc[SXY][i] =
+                                _mm256_add_epi16(acc[SXY][i], _mm256_mullo_epi16(sx[i], fy));
+                        }
                     }
                 }
             }
@@ -473,7 +539,7 @@ impl CornerDetector for Susan {
         }
         to_u8(img, &mut self.gray);
         self.compute_moments(w, h);
-        let g = (self.params.g_fraction * (MASK_PIXELS * 255) as f32) as u16;
+        let g = self.g();
         // Only the last detection's marks are cleared, unless the size changed.
         let mut marked = std::mem::take(&mut self.marked);
         if (self.response.width, self.response.height) != (w, h) {
@@ -620,19 +686,31 @@ mod tests {
                 + 60.0 * (0.37 * x).sin() * (0.23 * y + 0.1 * x).cos()
                 + 30.0 * (1.7 * x * y).sin()
         });
-        for t in [5.0, 20.0, 40.0, 60.0, 200.0] {
+        // t = 20 has 28 entries (the two-slice way), t = 23 exactly 32 (three slices).
+        for t in [5.0, 20.0, 23.0, 40.0, 60.0, 200.0] {
             let mut s = Susan::new(SusanParams {
                 t,
                 ..Default::default()
             });
+            if t == 23.0 {
+                assert_eq!(s.lut_len, 32);
+            }
             s.detect(&img);
+            let mut below = 0;
             for y in 3..41 - 3 {
                 for x in 3..97 - 3 {
                     let m = s.moments_at(97, x, y);
-                    for (plane, want) in s.moments.iter().zip(m) {
+                    // The area everywhere, the other moments where the area is below g.
+                    let planes = if m[N] < s.g() as i32 { 6 } else { 1 };
+                    below += (planes == 6) as usize;
+                    for (plane, want) in s.moments.iter().zip(m).take(planes) {
                         assert_eq!(plane[y * 97 + x] as i32, want, "t {t} at ({x}, {y})");
                     }
                 }
+            }
+            // The skipped blocks are tested only where some are not: the low thresholds.
+            if t <= 23.0 {
+                assert!(below > 20, "t {t}: {below} pixels below g");
             }
         }
     }
