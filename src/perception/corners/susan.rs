@@ -554,15 +554,14 @@ impl CornerDetector for Susan {
         marked.clear();
         let gi = g as i16;
         let mut flags = std::mem::take(&mut self.flags);
+        // Whole words of eight flags; those past the row stay 0.
         flags.clear();
-        flags.resize(w - 10, 0);
+        flags.resize((w - 10).next_multiple_of(8), 0);
         for y in 5..h - 5 {
-            self.flag_row(w, y, 5, gi, &mut flags);
+            self.flag_row(w, y, 5, gi, &mut flags[..w - 10]);
             // Eight flags at a time: most words are all zero.
-            for (c, word) in flags.chunks(8).enumerate() {
-                let mut bytes = [0u8; 8];
-                bytes[..word.len()].copy_from_slice(word);
-                let mut bits = u64::from_le_bytes(bytes);
+            for (c, word) in flags.chunks_exact(8).enumerate() {
+                let mut bits = u64::from_le_bytes(word.try_into().expect("eight flags"));
                 while bits != 0 {
                     let x = 5 + 8 * c + bits.trailing_zeros() as usize / 8;
                     bits &= !(0xff << (bits.trailing_zeros() / 8 * 8));
