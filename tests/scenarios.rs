@@ -84,11 +84,15 @@ fn every_world_meets_its_expectations_on_three_seeds() {
             continue;
         };
         println!(
-            "movers {} seed {}: {} in-view mover-frames, {:.0} % with an object on the mover, {:.3} objects on nothing a frame over {} frames, velocity error median {:?} m/s",
+            "movers {} seed {}: {} in-view mover-frames, {:.0} % with an object on the mover ({} of the {} moving, {} of the {} of those along the line of sight), {:.3} objects on nothing a frame over {} frames, velocity error median {:?} m/s",
             r.world,
             r.seed,
             d.in_view,
             100.0 * d.recall(),
+            d.moving[1],
+            d.moving[0],
+            d.along_sight[1],
+            d.along_sight[0],
             d.false_per_frame(),
             d.frames,
             d.median_speed_error()

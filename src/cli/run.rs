@@ -284,9 +284,13 @@ fn print_report(r: &RunReport, vision_off: &str) {
     let d = &r.detection;
     if d.frames > 0 {
         println!(
-            "movers     truth: on view {} mover-frames, an object on the mover in {:.0} %, {:.2} objects on nothing a frame (of {} frames), tracked velocity error {} over {} track-frames",
+            "movers     truth: on view {} mover-frames, an object on the mover in {:.0} % ({} of the {} with the mover moving, {} of the {} of those along the line of sight), {:.2} objects on nothing a frame (of {} frames), tracked velocity error {} over {} track-frames",
             d.in_view,
             100.0 * d.recall(),
+            d.moving[1],
+            d.moving[0],
+            d.along_sight[1],
+            d.along_sight[0],
             d.false_per_frame(),
             d.frames,
             d.median_speed_error()
