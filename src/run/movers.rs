@@ -20,7 +20,8 @@ pub struct DetectionScore {
     pub in_view: u64,
     /// ... of which an object was on the mover.
     pub detected: u64,
-    /// The in-view pairs with the mover truly moving (at least [`MOVING_SPEED`]): what motion
+    /// The in-view pairs with the mover truly moving (at least the yielding's default
+    /// `min_speed`, the speed it acts from): what motion
     /// can show (a standing mover is the static obstacle layer's), and of them detected.
     pub moving: [u64; 2],
     /// Of the moving ones, those moving more along the line of sight from the robot than
@@ -31,9 +32,6 @@ pub struct DetectionScore {
     /// For each confirmed track on a mover in view: the error of its velocity, m/s.
     pub speed_errors: Vec<f64>,
 }
-
-/// A mover at least this fast counts as moving, m/s (the yielding's `min_speed` default).
-pub const MOVING_SPEED: f64 = 0.25;
 
 impl DetectionScore {
     /// Share of the in-view (frame, mover) pairs with an object on the mover.
@@ -96,7 +94,7 @@ impl DetectionScore {
             let b = m.pose_at(time);
             let dt = (time - then).max(1e-6);
             let v = [(b.x - a.x) / dt, (b.y - a.y) / dt];
-            if v[0].hypot(v[1]) >= MOVING_SPEED {
+            if v[0].hypot(v[1]) >= crate::nav::yielding::YieldParams::default().min_speed {
                 self.moving[0] += 1;
                 self.moving[1] += hit as u64;
                 // The line of sight from the robot to the mover.

@@ -88,7 +88,7 @@ pub struct Susan {
     marked: Vec<(usize, usize)>,
     /// One row's flags of the pixels that pass the area and centroid tests.
     flags: Vec<u8>,
-    /// The lanes the tests run on (every path flags the same pixels).
+    /// The lanes the moments and the tests run on (every path marks the same pixels).
     pub path: simd::Path,
 }
 
@@ -146,9 +146,9 @@ impl Susan {
             }
         }
         #[cfg(target_arch = "x86_64")]
-        if w >= 38 && std::arch::is_x86_feature_detected!("avx2") {
+        if w >= 38 && matches!(self.path, simd::Path::Avx2 | simd::Path::Avx512) {
             for y in 3..h - 3 {
-                // SAFETY: the CPU has AVX2 (checked just above); rows y-3..=y+3 exist and
+                // SAFETY: the CPU has AVX2 (a path is only chosen after the CPU was checked for it); rows y-3..=y+3 exist and
                 // every block of 32 nuclei with its mask lies inside the row (w >= 38).
                 unsafe {
                     // A table of exactly 32 entries takes three slices: the two-slice way
@@ -234,7 +234,7 @@ impl Susan {
             let xs = if x + 32 > x1 { x1 - 32 } else { x };
             // SAFETY (all loads): rows y-3..=y+3 exist and columns xs-3 .. xs+32+3 <= w.
             // SAFETY: this runs inside `moments_row_avx2`, which `compute_moments` calls only after
-            // `is_x86_feature_detected!("avx2")`; the load reads the 32 nucleus bytes
+            // its path was checked for AVX2 (`simd::best_path`); the load reads the 32 nucleus bytes
             // `y * w + xs .. y * w + xs + 32` of row y, inside the image since xs + 32 <=
             // x1 = w - 3.
             let i0 = unsafe { _mm256_loadu_si256(g.add(y * w + xs) as *const _) };
@@ -331,7 +331,7 @@ impl Susan {
                 // SAFETY: the row's block and its mask lie inside the image.
                 let p = unsafe { g.add((y as isize + dy) as usize * w + xs) };
                 // SAFETY: `row` needs AVX2, which this function's caller checked
-                // (`is_x86_feature_detected!`); `p` is the block's first nucleus in row y +
+                // (its path, `simd::best_path`); `p` is the block's first nucleus in row y +
                 // dy (|dy| <= 3, so inside the image), and `row` reads
                 // `p - hw .. p + 32 + hw` with hw <= 3 <= xs and xs + 32 + 3 <= w, inside
                 // that row.
@@ -563,8 +563,9 @@ impl CornerDetector for Susan {
             for (c, word) in flags.chunks_exact(8).enumerate() {
                 let mut bits = u64::from_le_bytes(word.try_into().expect("eight flags"));
                 while bits != 0 {
-                    let x = 5 + 8 * c + bits.trailing_zeros() as usize / 8;
-                    bits &= !(0xff << (bits.trailing_zeros() / 8 * 8));
+                    let byte = bits.trailing_zeros() / 8;
+                    bits &= !(0xff << (8 * byte));
+                    let x = 5 + 8 * c + byte as usize;
                     if self.contiguous(w, x, y) {
                         let n = self.moments[N][y * w + x];
                         self.response.data[y * w + x] = (g - n as u16) as f32 / 255.0;
@@ -631,7 +632,7 @@ mod tests {
             want.path = simd::Path::Scalar;
             want.detect(img);
             // The pixel-by-pixel scan: every pixel below g, tested one at a time.
-            let g = (want.params.g_fraction * (MASK_PIXELS * 255) as f32) as u16;
+            let g = want.g();
             let mut marked = 0;
             for y in 5..h - 5 {
                 for x in 5..w - 5 {

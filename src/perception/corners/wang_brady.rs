@@ -400,8 +400,8 @@ mod tests {
                         .count();
                     assert_eq!(
                         differ, 0,
-                        "{path:?}, {:?}, {w}x{h}: scores differ",
-                        params.measure
+                        "{path:?}, {:?}, {}x{}: scores differ",
+                        params.measure, img.width, img.height
                     );
                 }
             }
