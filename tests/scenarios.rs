@@ -351,10 +351,10 @@ fn yielding_lets_the_crossing_trolley_by_and_loses_less_time_than_reacting_to_it
         };
         (at, r.metrics.min_clearance)
     };
-    assert!(!robot.model.yielding.enabled, "yielding is off by default");
-    let (react_at, react_clear) = arrival(&run(&world, &robot, &opts).expect("run"));
-    robot.model.yielding.enabled = true;
+    assert!(robot.model.yielding.enabled, "yielding is on by default");
     let (yield_at, yield_clear) = arrival(&run(&world, &robot, &opts).expect("run"));
+    robot.model.yielding.enabled = false;
+    let (react_at, react_clear) = arrival(&run(&world, &robot, &opts).expect("run"));
     println!(
         "crossing_trolley seed 0: reacting reached at {react_at:.1} s (clearance {react_clear:.2} m), yielding at {yield_at:.1} s ({yield_clear:.2} m)"
     );
@@ -370,13 +370,13 @@ fn yielding_lets_the_crossing_trolley_by_and_loses_less_time_than_reacting_to_it
 
 #[test]
 fn the_stack_says_reached_only_at_rest_within_the_tolerance() {
-    // goal_occupied, seed 4, yielding on: the jack leaves the goal and the robot, held back by
+    // goal_occupied, seed 4 (yielding on, the default): the jack leaves the goal and the robot, held back by
     // it until then, comes in along a curve at about 0.6 m/s. Declared reached as soon as it was
     // within the 0.25 m, it then stopped 0.28 m from the goal and the verdict failed; now the
     // stack stops, sees that it rests outside the tolerance, and drives on to it.
     let world = common::world("goal_occupied");
-    let mut robot = common::robot();
-    robot.model.yielding.enabled = true;
+    let robot = common::robot();
+    assert!(robot.model.yielding.enabled);
     let opts = RunOptions {
         seed: 4,
         ..RunOptions::default()

@@ -14,8 +14,8 @@ use crate::math::Pose2;
 #[serde(deny_unknown_fields, default)]
 pub struct YieldParams {
     /// Act on the moving objects: yield to them, and keep their points out of the static
-    /// obstacle layer (where they would leave a trail). Off (the default for now): they are
-    /// followed and scored only. Why it is not on by default yet: the README, "Yielding".
+    /// obstacle layer (where they would leave a trail). On by default; off, they are followed
+    /// and scored only, and the robot reacts to a mover only where it is seen.
     pub enabled: bool,
     /// Objects slower than this are left to the obstacle layer, m/s.
     pub min_speed: f64,
@@ -39,7 +39,7 @@ pub struct YieldParams {
 impl Default for YieldParams {
     fn default() -> Self {
         YieldParams {
-            enabled: false,
+            enabled: true,
             min_speed: 0.25,
             horizon_s: 3.0,
             margin: 0.3,

@@ -100,11 +100,13 @@ pub fn closed_loop(
     move |r: &RunSpec, record: Option<&Path>| {
         let start = std::time::Instant::now();
         let wall = || start.elapsed().as_secs_f64();
-        let world = match overrides::load_world(&r.world_file, &r.overrides) {
+        // The spec's `[set]`, then the run's own overrides.
+        let all: Vec<_> = plan.spec.set.iter().chain(&r.overrides).cloned().collect();
+        let world = match overrides::load_world(&r.world_file, &all) {
             Ok(w) => w,
             Err(e) => return Some(RunResult::error(r, e.to_string(), wall())),
         };
-        let robot = match overrides::load_robot(&plan.robot, &r.overrides) {
+        let robot = match overrides::load_robot(&plan.robot, &all) {
             Ok(w) => w,
             Err(e) => return Some(RunResult::error(r, e.to_string(), wall())),
         };
@@ -172,6 +174,7 @@ fn write_plan(plan: &Plan, out: &Path, shard: Shard) -> Result<(), String> {
         "robot": plan.robot.display().to_string(),
         "worlds": plan.spec.worlds.iter().map(|w| w.display().to_string()).collect::<Vec<_>>(),
         "seeds": format!("{}..{}", plan.spec.seeds.first, plan.spec.seeds.last),
+        "set": plan.spec.set.iter().map(|o| (o.key.clone(), serde_json::to_value(&o.value).unwrap_or(serde_json::Value::Null))).collect::<serde_json::Map<_, _>>(),
         "grid": grid,
         "runs": runs,
     });

@@ -26,6 +26,8 @@ pub struct Merged {
     pub unplanned: usize,
     /// The robot file of the plan.
     pub robot: Option<String>,
+    /// The plan's `[set]`: what every run took before its own overrides.
+    pub set: Vec<(String, Value)>,
     /// The swept keys, in the plan's order.
     pub grid: Vec<(String, Vec<Value>)>,
     /// Ids found twice with different results (two builds wrote into one folder?).
@@ -102,6 +104,9 @@ pub fn merge(dir: &Path) -> Result<Merged, String> {
             }
         }
         m.robot = p["robot"].as_str().map(str::to_string);
+        if let Some(s) = p["set"].as_object() {
+            m.set = s.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        }
         if let Some(g) = p["grid"].as_object() {
             m.grid = g
                 .iter()
@@ -274,15 +279,16 @@ fn group(label: &str, runs: &[&RunResult]) -> Value {
     })
 }
 
-/// The command that repeats one run alone, with a recording.
-pub fn reproduce(r: &RunResult, robot: Option<&str>) -> String {
+/// The command that repeats one run alone, with a recording: the plan's robot file and
+/// `[set]`, then the run's overrides.
+pub fn reproduce(r: &RunResult, robot: Option<&str>, set: &[(String, Value)]) -> String {
     let mut cmd = String::from("agv");
     let default = crate::robot::Robot::default_path();
     if let Some(rb) = robot.filter(|rb| Path::new(rb) != default) {
         let _ = write!(cmd, " --robot {}", shell_word(rb));
     }
     let _ = write!(cmd, " run {} --seed {}", shell_word(&r.world_file), r.seed);
-    for (k, v) in &r.overrides {
+    for (k, v) in set.iter().map(|(k, v)| (k, v)).chain(&r.overrides) {
         let value = serde_json::from_value::<toml::Value>(v.clone()).ok();
         match value.and_then(|v| super::Override::new(k, v).ok()) {
             Some(o) => {
@@ -358,7 +364,7 @@ pub fn summary(m: &Merged) -> Value {
                 "id": r.id,
                 "reasons": r.reasons,
                 "recording": r.recording,
-                "command": reproduce(r, m.robot.as_deref()),
+                "command": reproduce(r, m.robot.as_deref(), &m.set),
             })
         })
         .collect();

@@ -5,6 +5,8 @@
 //! worlds = ["worlds/pallet_in_aisle.toml", "worlds/"]   # files or folders, from the spec's folder
 //! seeds = "0..19"                                        # inclusive
 //! robot = "robot/agv.toml"                               # optional; else --robot or the default
+//! [set]                                                  # optional: every run, not in the ids
+//! "yielding.enabled" = false
 //! [grid]
 //! "camera_model.focal_error" = [0.0, 0.02, 0.05]
 //! "perception.detector" = ["harris", "susan"]
@@ -15,6 +17,11 @@
 //! already holds changes nothing: it is left out of the run's id, so the combinations that
 //! differ only by such overrides are one run (the baseline of every kind's zero level), which
 //! keeps them all for the report's groups.
+//!
+//! `[set]` holds values every run takes, before its grid's: the spec's own robot and worlds,
+//! as `robot =` names a file. Like the robot file's name, they are not part of a run's id, so a
+//! spec can pin what a later default changed and keep the runs it already has. A key may not be
+//! both set and swept.
 
 use std::collections::BTreeMap;
 use std::path::{Component, Path, PathBuf};
@@ -32,6 +39,8 @@ struct SpecFile {
     seeds: toml::Value,
     robot: Option<String>,
     #[serde(default)]
+    set: toml::Table,
+    #[serde(default)]
     grid: Option<toml::Value>,
 }
 
@@ -46,6 +55,8 @@ pub struct SweepSpec {
     pub seeds: SeedRange,
     /// The robot file the spec names, if it names one.
     pub robot: Option<PathBuf>,
+    /// `[set]`: what every run takes before its grid's overrides (not in the ids).
+    pub set: Vec<Override>,
     /// Each swept key with its values, keys in sorted order: the union over `grids`.
     pub grid: Vec<(String, Vec<toml::Value>)>,
     /// The grids whose combinations are run (one for a `[grid]` table, one per `[[grid]]`).
@@ -190,12 +201,26 @@ impl SweepSpec {
             }
             grids.push(grid);
         }
+        let mut set = Vec::new();
+        for (k, v) in &f.set {
+            let field = format!("set.\"{k}\"");
+            let quoted = format!("\"{k}\"");
+            if union.contains_key(k) {
+                return Err(err(
+                    &field,
+                    &quoted,
+                    format!("`{k}` is both set and swept: keep it in one of [set] and the grid"),
+                ));
+            }
+            set.push(Override::new(k, v.clone()).map_err(|m| err(&field, &quoted, m))?);
+        }
         let grid: Vec<(String, Vec<toml::Value>)> = union.into_iter().collect();
         Ok(SweepSpec {
             file: path.to_path_buf(),
             worlds,
             seeds,
             robot: f.robot.map(|r| normalise(&here.join(r))),
+            set,
             grid,
             grids,
         })
@@ -303,10 +328,13 @@ pub fn run_id(world: &str, seed: u64, overrides: &[Override]) -> String {
 /// robot with every combination, so a bad file or override fails here, before anything runs.
 pub fn plan(spec: SweepSpec, robot: PathBuf) -> Result<Plan, FileError> {
     let combos = spec.combinations();
+    // `[set]` comes first in every load: the files as the spec takes them.
+    let set = spec.set.clone();
+    let with = |c: &[Override]| -> Vec<Override> { set.iter().chain(c).cloned().collect() };
     let mut names: BTreeMap<String, PathBuf> = BTreeMap::new();
     let mut world_names = Vec::new();
     for w in &spec.worlds {
-        let name = load_world(w, &[])?.name;
+        let name = load_world(w, &set)?.name;
         if let Some(other) = names.insert(name.clone(), w.clone()) {
             return Err(FileError::new(
                 w,
@@ -321,27 +349,27 @@ pub fn plan(spec: SweepSpec, robot: PathBuf) -> Result<Plan, FileError> {
     }
     // Each world loaded alone above; the robot alone here; then each file again only under
     // the combinations that override it.
-    load_robot(&robot, &[])?;
+    load_robot(&robot, &set)?;
     let touches = |c: &[Override], t: Target| c.iter().any(|o| o.target() == t);
     for c in &combos {
         if touches(c, Target::Robot) {
-            load_robot(&robot, c)?;
+            load_robot(&robot, &with(c))?;
         }
         if touches(c, Target::World) {
             for w in &spec.worlds {
-                load_world(w, c)?;
+                load_world(w, &with(c))?;
             }
         }
     }
     // Which single overrides change nothing in the file they go to (the robot's, or this
     // world's): those are left out of the ids, so combinations differing only by them are one
     // run. The run keeps every such override for the report's groups (they change nothing).
-    let base_robot = load_robot(&robot, &[])?;
+    let base_robot = load_robot(&robot, &set)?;
     let mut robot_noop: BTreeMap<String, bool> = BTreeMap::new();
     let mut runs: Vec<RunSpec> = Vec::new();
     let mut at: BTreeMap<String, usize> = BTreeMap::new();
     for (w, name) in spec.worlds.iter().zip(&world_names) {
-        let base_world = load_world(w, &[])?;
+        let base_world = load_world(w, &set)?;
         let mut world_noop: BTreeMap<String, bool> = BTreeMap::new();
         for c in &combos {
             let mut effective = Vec::new();
@@ -349,10 +377,11 @@ pub fn plan(spec: SweepSpec, robot: PathBuf) -> Result<Plan, FileError> {
                 let key = format!("{}={}", o.key, o.value_text());
                 let noop = match o.target() {
                     Target::Robot => *robot_noop.entry(key).or_insert_with(|| {
-                        load_robot(&robot, std::slice::from_ref(o)).is_ok_and(|r| r == base_robot)
+                        load_robot(&robot, &with(std::slice::from_ref(o)))
+                            .is_ok_and(|r| r == base_robot)
                     }),
                     Target::World => *world_noop.entry(key).or_insert_with(|| {
-                        load_world(w, std::slice::from_ref(o)).is_ok_and(|x| x == base_world)
+                        load_world(w, &with(std::slice::from_ref(o))).is_ok_and(|x| x == base_world)
                     }),
                 };
                 if !noop {
@@ -660,7 +689,66 @@ seeds = 1
             let s = SweepSpec::load(&root.join("deploy/sweeps").join(file)).unwrap();
             let p = plan(s, crate::robot::Robot::default_path()).unwrap();
             assert_eq!(p.runs.len(), runs, "{file}");
+            if file == "calibration.toml" {
+                // The kept runs (docs/calibration/runs/) are runs of this plan, every one: a
+                // change to the spec or to how ids are made would orphan them.
+                let ids: std::collections::BTreeSet<&str> =
+                    p.runs.iter().map(|r| r.id.as_str()).collect();
+                let kept =
+                    std::fs::read_to_string(root.join("docs/calibration/runs/results-0.jsonl"))
+                        .unwrap();
+                let mut n = 0;
+                for line in kept.lines() {
+                    let v: serde_json::Value = serde_json::from_str(line).unwrap();
+                    let id = v["id"].as_str().unwrap();
+                    assert!(ids.contains(id), "the kept run {id} is not in the plan");
+                    n += 1;
+                }
+                assert!(n > 0);
+                // They were run with yielding off, and the spec pins it off.
+                let robot = load_robot(&p.robot, &p.spec.set).unwrap();
+                assert!(!robot.yielding.enabled);
+            }
         }
+    }
+
+    #[test]
+    fn a_set_applies_to_every_run_and_stays_out_of_the_ids() {
+        let grid = "[grid]\n\"perception.obstacle_sources\" = [\"stereo\", \"observables\"]\n";
+        let head = "worlds = [\"worlds/pallet_in_aisle.toml\"]\nseeds = \"0..1\"\n";
+        let bare = spec(&format!("{head}{grid}")).unwrap();
+        let set = spec(&format!(
+            "{head}[set]\n\"yielding.enabled\" = false\n\"camera_model.focal_error\" = 0.05\n{grid}"
+        ))
+        .unwrap();
+        assert_eq!(set.set.len(), 2);
+        let ids = |s: SweepSpec| -> Vec<String> {
+            plan(s, crate::robot::Robot::default_path())
+                .unwrap()
+                .runs
+                .into_iter()
+                .map(|r| r.id)
+                .collect()
+        };
+        let p = plan(set.clone(), crate::robot::Robot::default_path()).unwrap();
+        assert_eq!(ids(bare), ids(set));
+        let robot = load_robot(&p.robot, &p.spec.set).unwrap();
+        assert!(!robot.yielding.enabled);
+        assert_eq!(robot.truth.camera_model.focal_error, 0.05);
+        // A key both set and swept, or one no file has, is refused by name.
+        let e = spec(&format!(
+            "{head}[set]\n\"perception.obstacle_sources\" = \"droid\"\n{grid}"
+        ))
+        .unwrap_err();
+        assert_eq!(
+            e.field.as_deref(),
+            Some("set.\"perception.obstacle_sources\""),
+            "{e}"
+        );
+        assert!(e.to_string().contains("both set and swept"), "{e}");
+        let e = spec(&format!("{head}[set]\n\"camera.focal\" = 1\n")).unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("set.\"camera.focal\""), "{e}");
+        assert_eq!(e.line, Some((4, 1)));
     }
 
     #[test]
