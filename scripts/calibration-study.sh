@@ -37,11 +37,14 @@ if [ "$SPEC" = deploy/sweeps/calibration.toml ]; then
   mkdir -p "$RUNS"
   cat "$OUT"/results-*.jsonl > "$RUNS/results-0.jsonl"
 fi
-mkdir -p docs/calibration
+mkdir -p docs/calibration/plots
+rm -f docs/calibration/plots/series-*.svg
 tables=$(mktemp)
 status=0
-"$AGV" sweep-report "$OUT" --series perception.obstacle_sources --markdown "$tables" \
-  --plots docs/calibration/plots > "$OUT/report.txt" || status=$?
+# By pipeline, split by the reflex: closed_door's world file turns the reflex on, the detours'
+# leave it off, so only a split keeps each world's runs in the one-error tables.
+"$AGV" sweep-report "$OUT" --series perception.obstacle_sources --split perception.reflex \
+  --markdown "$tables" --plots docs/calibration/plots > "$OUT/report.txt" || status=$?
 if [ "$status" -gt 1 ]; then exit "$status"; fi
 # Only the series plots go into the document's folder; the report's own plots stay in OUT.
 find docs/calibration/plots -name '*.svg' ! -name 'series-*' -delete

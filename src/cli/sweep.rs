@@ -138,6 +138,10 @@ pub struct SweepReportArgs {
     /// rate and the placement error (into the plot folder) and tables.
     #[arg(long, value_name = "KEY")]
     series: Option<String>,
+    /// With --series: every table and plot once per value of this too (another swept key, or
+    /// `world`); runs that vary it count as varying nothing else.
+    #[arg(long, value_name = "KEY", requires = "series")]
+    split: Option<String>,
     /// Write the --series tables here as Markdown (default: print them).
     #[arg(long, value_name = "FILE", requires = "series")]
     markdown: Option<PathBuf>,
@@ -153,7 +157,7 @@ impl SweepReportArgs {
         say(report::render_text(&doc).trim_end());
         let mut plots = report::plots(&merged)?;
         if let Some(key) = &self.series {
-            let s = agv::sweep::series::series(&merged, key)?;
+            let s = agv::sweep::series::series(&merged, key, self.split.as_deref())?;
             plots.extend(s.plots);
             match &self.markdown {
                 Some(p) => {
