@@ -351,12 +351,35 @@ fn yielding_lets_the_crossing_trolley_by_and_loses_less_time_than_reacting_to_it
         };
         (at, r.metrics.min_clearance)
     };
+    // The time yielded, as a sweep's result line records it.
+    let yielded = |r: &agv::run::RunReport| {
+        let spec = agv::sweep::RunSpec {
+            id: "crossing_trolley.s0".into(),
+            world: r.world.clone(),
+            world_file: "worlds/crossing_trolley.toml".into(),
+            seed: 0,
+            overrides: Vec::new(),
+            varied: Vec::new(),
+        };
+        let line = agv::sweep::RunResult::from_report(&spec, r);
+        line.figures
+            .and_then(|f| f.yielded_s)
+            .expect("the time yielded")
+    };
     assert!(robot.model.yielding.enabled, "yielding is on by default");
-    let (yield_at, yield_clear) = arrival(&run(&world, &robot, &opts).expect("run"));
+    let rep = run(&world, &robot, &opts).expect("run");
+    let (yield_at, yield_clear) = arrival(&rep);
+    let yield_s = yielded(&rep);
     robot.model.yielding.enabled = false;
-    let (react_at, react_clear) = arrival(&run(&world, &robot, &opts).expect("run"));
+    let rep = run(&world, &robot, &opts).expect("run");
+    let (react_at, react_clear) = arrival(&rep);
+    assert_eq!(yielded(&rep), 0.0, "yielding off, nothing is yielded to");
+    assert!(
+        yield_s > 0.5,
+        "yielded {yield_s:.1} s to the crossing trolley"
+    );
     println!(
-        "crossing_trolley seed 0: reacting reached at {react_at:.1} s (clearance {react_clear:.2} m), yielding at {yield_at:.1} s ({yield_clear:.2} m)"
+        "crossing_trolley seed 0: reacting reached at {react_at:.1} s (clearance {react_clear:.2} m), yielding at {yield_at:.1} s ({yield_clear:.2} m, {yield_s:.1} s yielded)"
     );
     assert!(
         yield_at + 3.0 <= react_at,

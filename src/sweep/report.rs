@@ -185,6 +185,7 @@ pub const FIGURES: &[Figure] = &[
     ("reflex fired", |r| {
         r.figures.as_ref().map(|f| f.reflex_fired as f64)
     }),
+    ("yielded (s)", |r| r.figures.as_ref()?.yielded_s),
     ("placement p50 (m)", |r| r.figures.as_ref()?.placement_p50_m),
     ("placement p90 (m)", |r| r.figures.as_ref()?.placement_p90_m),
     ("placed far (share)", |r| {

@@ -87,6 +87,10 @@ pub struct Figures {
     pub monitor_worst_time_to_stop_s: Option<f64>,
     /// Times the time-to-contact reflex fired.
     pub reflex_fired: u32,
+    /// Seconds the robot yielded to moving objects (None in results written before it was
+    /// recorded, 2026-12-23).
+    #[serde(default)]
+    pub yielded_s: Option<f64>,
     /// Points perception sent to the obstacle layer as obstacles (scored for placement).
     #[serde(default)]
     pub placed_points: u64,
@@ -212,6 +216,7 @@ impl RunResult {
             monitor_false_stop_share: rep.monitor.false_stop_share(),
             monitor_worst_time_to_stop_s: rep.monitor.worst_time_to_stop(),
             reflex_fired: rep.vision.reflex_fired,
+            yielded_s: Some(rep.nav.yield_ticks as f64 / hz),
             placed_points: rep.placement.points,
             placement_p50_m: rep.placement.p50,
             placement_p90_m: rep.placement.p90,
