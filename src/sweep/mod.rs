@@ -154,7 +154,7 @@ fn write_plan(plan: &Plan, out: &Path, shard: Shard) -> Result<(), String> {
                 "world_file": r.world_file.display().to_string(),
                 "seed": r.seed,
                 "varied": r.varied,
-                "overrides": r.overrides.iter().map(|o| (o.key.clone(), serde_json::to_value(&o.value).unwrap_or(serde_json::Value::Null))).collect::<serde_json::Map<_, _>>(),
+                "overrides": overrides::to_json(&r.overrides),
             })
         })
         .collect();
@@ -174,7 +174,7 @@ fn write_plan(plan: &Plan, out: &Path, shard: Shard) -> Result<(), String> {
         "robot": plan.robot.display().to_string(),
         "worlds": plan.spec.worlds.iter().map(|w| w.display().to_string()).collect::<Vec<_>>(),
         "seeds": format!("{}..{}", plan.spec.seeds.first, plan.spec.seeds.last),
-        "set": plan.spec.set.iter().map(|o| (o.key.clone(), serde_json::to_value(&o.value).unwrap_or(serde_json::Value::Null))).collect::<serde_json::Map<_, _>>(),
+        "set": overrides::to_json(&plan.spec.set),
         "grid": grid,
         "runs": runs,
     });

@@ -186,6 +186,19 @@ impl fmt::Display for Override {
     }
 }
 
+/// Overrides as JSON, key to value: a result line's `overrides` and the plan's `set`.
+pub fn to_json(overrides: &[Override]) -> std::collections::BTreeMap<String, serde_json::Value> {
+    overrides
+        .iter()
+        .map(|o| {
+            (
+                o.key.clone(),
+                serde_json::to_value(&o.value).unwrap_or(serde_json::Value::Null),
+            )
+        })
+        .collect()
+}
+
 /// `s` as one word for a POSIX shell: as it is when it holds only characters a shell leaves
 /// alone, else in single quotes.
 pub fn shell_word(s: &str) -> String {

@@ -27,7 +27,7 @@ pub struct Merged {
     /// The robot file of the plan.
     pub robot: Option<String>,
     /// The plan's `[set]`: what every run took before its own overrides.
-    pub set: Vec<(String, Value)>,
+    pub set: BTreeMap<String, Value>,
     /// The swept keys, in the plan's order.
     pub grid: Vec<(String, Vec<Value>)>,
     /// Ids found twice with different results (two builds wrote into one folder?).
@@ -282,14 +282,14 @@ fn group(label: &str, runs: &[&RunResult]) -> Value {
 
 /// The command that repeats one run alone, with a recording: the plan's robot file and
 /// `[set]`, then the run's overrides.
-pub fn reproduce(r: &RunResult, robot: Option<&str>, set: &[(String, Value)]) -> String {
+pub fn reproduce(r: &RunResult, robot: Option<&str>, set: &BTreeMap<String, Value>) -> String {
     let mut cmd = String::from("agv");
     let default = crate::robot::Robot::default_path();
     if let Some(rb) = robot.filter(|rb| Path::new(rb) != default) {
         let _ = write!(cmd, " --robot {}", shell_word(rb));
     }
     let _ = write!(cmd, " run {} --seed {}", shell_word(&r.world_file), r.seed);
-    for (k, v) in set.iter().map(|(k, v)| (k, v)).chain(&r.overrides) {
+    for (k, v) in set.iter().chain(&r.overrides) {
         let value = serde_json::from_value::<toml::Value>(v.clone()).ok();
         match value.and_then(|v| super::Override::new(k, v).ok()) {
             Some(o) => {

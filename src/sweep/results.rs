@@ -146,16 +146,7 @@ impl RunResult {
             world: run.world.clone(),
             world_file: run.world_file.display().to_string(),
             seed: run.seed,
-            overrides: run
-                .overrides
-                .iter()
-                .map(|o| {
-                    (
-                        o.key.clone(),
-                        serde_json::to_value(&o.value).unwrap_or(serde_json::Value::Null),
-                    )
-                })
-                .collect(),
+            overrides: super::overrides::to_json(&run.overrides),
             verdict: "FAIL".into(),
             outcome: "error".into(),
             outcome_detail: String::new(),
