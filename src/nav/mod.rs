@@ -399,6 +399,7 @@ impl Navigator {
 
     /// The moving objects of the newest frame (after its latency), for yielding.
     pub fn observe_movers(&mut self, objects: Vec<yielding::MovingObstacle>) {
+        self.monitor.observe_objects(objects.clone());
         self.yielding.observe(objects);
     }
 

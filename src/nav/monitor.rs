@@ -15,6 +15,13 @@
 //!   than that (a turn on the spot beside a box is checked the same way: the rectangle swept, not
 //!   a circle).
 //!
+//! Points on a moving object that perception follows (`perception::motion`, handed over with
+//! [`Monitor::observe_objects`]) are checked where they were seen *and* where they will be: carried
+//! on at the object's velocity from their capture to now (the frame's latency) and on through
+//! the approach horizon. A trolley crossing towards the path is met by the approach zone before
+//! it reaches the footprint's line; a prediction only adds evidence, never takes a seen point
+//! away, so a wrong velocity cannot hide what stands there.
+//!
 //! The monitor may brake harder than the controller's comfort limit, but never harder than
 //! `stop_decel` (3 m/s²), in any zone: a slowdown or approach cut applied at once from full speed
 //! braked at 4 m/s² and more while turning, which slipped the wheels and the odometry with them
@@ -22,7 +29,31 @@
 //! a cut keeps the commanded arc while it ramps down.
 //! The monitor reports which zone acted; the recorder logs it.
 
+use super::yielding::MovingObstacle;
 use crate::math::Pose2;
+
+/// A point of evidence in the robot frame: where it was seen, and its velocity (zero unless it
+/// lies on a moving object).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Local {
+    seen: [f64; 2],
+    velocity: [f64; 2],
+}
+
+impl Local {
+    /// Where it will be `t` seconds after its capture.
+    fn at(&self, t: f64) -> [f64; 2] {
+        [
+            self.seen[0] + self.velocity[0] * t,
+            self.seen[1] + self.velocity[1] * t,
+        ]
+    }
+
+    /// Does it move?
+    fn moving(&self) -> bool {
+        self.velocity != [0.0, 0.0]
+    }
+}
 
 /// The collision monitor's settings: the robot file's `[safety]` as written (every key
 /// optional, these defaults for the missing ones; `Robot::load` checks their ranges).
@@ -51,6 +82,11 @@ pub struct MonitorParams {
     /// The hardest any zone may brake, m/s² (above the controller's comfort limit, below what
     /// slips the wheels).
     pub stop_decel: f64,
+    /// Check the points on moving objects also where they will be (false: only where seen).
+    pub predict_movers: bool,
+    /// A point within an object's extent plus this, where the object was at the point's
+    /// capture, lies on it, metres.
+    pub object_margin: f64,
 }
 
 impl Default for MonitorParams {
@@ -66,6 +102,8 @@ impl Default for MonitorParams {
             min_points: 3,
             max_age_s: 0.35,
             stop_decel: 3.0,
+            predict_movers: true,
+            object_margin: 0.2,
         }
     }
 }
@@ -129,6 +167,8 @@ pub struct Monitor {
     /// The latest frame's obstacle points (world x, y) and the time it was captured.
     points: Vec<[f64; 2]>,
     captured: f64,
+    /// The moving objects perception follows, as last handed over.
+    objects: Vec<MovingObstacle>,
     /// What it did on the last command.
     pub last: Action,
     /// Commands it stopped and scaled, so far.
@@ -147,6 +187,7 @@ impl Monitor {
             half_width: footprint.2,
             points: Vec::new(),
             captured: f64::NEG_INFINITY,
+            objects: Vec::new(),
             last: Action {
                 scale: 1.0,
                 ..Action::default()
@@ -165,6 +206,14 @@ impl Monitor {
         }
     }
 
+    /// The moving objects of the newest frame: the points seen on them are checked where they
+    /// will be, too. They replace the earlier ones.
+    pub fn observe_objects(&mut self, objects: Vec<MovingObstacle>) {
+        if self.params.predict_movers {
+            self.objects = objects;
+        }
+    }
+
     /// The evidence it holds, if still fresh at `now`.
     fn fresh(&self, now: f64) -> &[[f64; 2]] {
         if now - self.captured <= self.params.max_age_s {
@@ -176,26 +225,42 @@ impl Monitor {
 
     /// Count the points (robot frame) inside the footprint grown by `ahead` in the direction
     /// `dir` (+1 forward, -1 back, 0 neither) and `side` either side.
-    fn count_in(&self, local: &[[f64; 2]], dir: f64, ahead: f64, side: f64) -> usize {
+    /// A point counts where it was seen or, on a moving object, where it is `lead` seconds after
+    /// its capture.
+    fn count_in(&self, local: &[Local], lead: f64, dir: f64, ahead: f64, side: f64) -> usize {
         let (x0, x1) = (
             self.rear - if dir < 0.0 { ahead } else { 0.0 },
             self.front + if dir > 0.0 { ahead } else { 0.0 },
         );
         let hw = self.half_width + side;
+        let inside = |p: [f64; 2]| p[0] >= x0 && p[0] <= x1 && p[1].abs() <= hw;
         local
             .iter()
-            .filter(|p| p[0] >= x0 && p[0] <= x1 && p[1].abs() <= hw)
+            .filter(|q| inside(q.seen) || (q.moving() && inside(q.at(lead))))
             .count()
     }
 
     /// The first time (seconds) within the approach horizon at which the footprint, carried
-    /// along (v, w) from the robot origin, holds `min_points` of the points; None if never.
-    fn time_to_collision(&self, local: &[[f64; 2]], v: f64, w: f64) -> Option<(f64, usize)> {
+    /// along (v, w) from the robot origin, holds `min_points` of the points (each where it was
+    /// seen or, on a moving object, where it will be then: `lead` seconds after its capture is
+    /// now); None if never.
+    fn time_to_collision(
+        &self,
+        local: &[Local],
+        lead: f64,
+        v: f64,
+        w: f64,
+    ) -> Option<(f64, usize)> {
         let p = &self.params;
         let horizon = p.time_before_collision;
         // Steps of at most 2 cm of travel at the footprint's far corner.
         let reach = self.front.max(-self.rear).hypot(self.half_width);
-        let speed = v.abs() + w.abs() * reach;
+        // Fast enough to cover 2 cm steps, also of a moving point towards a standing robot.
+        let closing = local
+            .iter()
+            .map(|q| q.velocity[0].hypot(q.velocity[1]))
+            .fold(0.0, f64::max);
+        let speed = v.abs() + w.abs() * reach + closing;
         if speed < 1e-6 {
             return None;
         }
@@ -212,18 +277,44 @@ impl Monitor {
             };
             let at = Pose2::new(x, y, th);
             let hw = self.half_width + p.side_margin;
+            let within = |q: [f64; 2]| {
+                let l = at.inverse_transform_point(q);
+                l[0] >= self.rear && l[0] <= self.front && l[1].abs() <= hw
+            };
             let inside = local
                 .iter()
-                .filter(|q| {
-                    let l = at.inverse_transform_point(**q);
-                    l[0] >= self.rear && l[0] <= self.front && l[1].abs() <= hw
-                })
+                .filter(|q| within(q.seen) || (q.moving() && within(q.at(lead + t))))
                 .count();
             if inside >= p.min_points {
                 return Some((t, inside));
             }
         }
         None
+    }
+
+    /// The fresh evidence at `now` in the frame of the robot at `pose`: each point with the
+    /// velocity of the moving object it lies on (within the object's extent where the object
+    /// was at the point's capture), or none.
+    fn local(&self, pose: &Pose2, now: f64) -> Vec<Local> {
+        let (c, s) = (pose.yaw.cos(), pose.yaw.sin());
+        self.fresh(now)
+            .iter()
+            .map(|q| {
+                let on = self.objects.iter().find(|o| {
+                    let at = o.at(self.captured);
+                    (q[0] - at[0]).hypot(q[1] - at[1]) <= o.radius + self.params.object_margin
+                });
+                let velocity = on.map_or([0.0, 0.0], |o| {
+                    // Into the robot frame: rotated by -yaw.
+                    let [vx, vy] = o.velocity;
+                    [c * vx + s * vy, -s * vx + c * vy]
+                });
+                Local {
+                    seen: pose.inverse_transform_point(*q),
+                    velocity,
+                }
+            })
+            .collect()
     }
 
     /// Gate the command (v, w) (m/s, rad/s) of a robot at `pose` at time `now`: returns the
@@ -246,11 +337,8 @@ impl Monitor {
             self.last = act;
             return (v, w);
         }
-        let local: Vec<[f64; 2]> = self
-            .fresh(now)
-            .iter()
-            .map(|q| pose.inverse_transform_point(*q))
-            .collect();
+        let local = self.local(pose, now);
+        let lead = now - self.captured;
         let dir = if v > 1e-3 {
             1.0
         } else if v < -1e-3 {
@@ -260,7 +348,7 @@ impl Monitor {
         };
         let command = (v, w);
         let (mut v, mut w) = (v, w);
-        let stop = self.count_in(&local, dir, p.stop_ahead, p.side_margin);
+        let stop = self.count_in(&local, lead, dir, p.stop_ahead, p.side_margin);
         if dir != 0.0 && stop >= p.min_points {
             act = Action {
                 zone: Zone::Stop,
@@ -276,7 +364,7 @@ impl Monitor {
             };
             w = 0.0;
         } else {
-            let slow = self.count_in(&local, dir, p.slowdown_ahead, p.slowdown_side);
+            let slow = self.count_in(&local, lead, dir, p.slowdown_ahead, p.slowdown_side);
             if dir != 0.0 && slow >= p.min_points {
                 act = Action {
                     zone: Zone::Slowdown,
@@ -286,7 +374,7 @@ impl Monitor {
                 v *= p.slowdown_ratio;
                 w *= p.slowdown_ratio;
             }
-            if let Some((t, n)) = self.time_to_collision(&local, v, w) {
+            if let Some((t, n)) = self.time_to_collision(&local, lead, v, w) {
                 let s = t / p.time_before_collision;
                 if act.zone == Zone::Clear || s * act.scale < act.scale {
                     act = Action {
@@ -384,6 +472,78 @@ mod tests {
         let (v, _) = m.gate(&pose, 0.0, (1.0, 0.0), 1.0, 0.05);
         assert_eq!(m.last.zone, Zone::Approach);
         assert!((v - 1.02 / 1.2).abs() < 0.03, "{v}");
+    }
+
+    fn mover(position: [f64; 2], velocity: [f64; 2], time: f64) -> MovingObstacle {
+        MovingObstacle {
+            id: 1,
+            position,
+            velocity,
+            radius: 0.3,
+            time,
+        }
+    }
+
+    #[test]
+    fn points_on_a_moving_object_are_checked_where_they_will_be() {
+        // A trolley 1.5 m ahead and 1.0 m to the left, crossing towards the path at 1 m/s; the
+        // robot drives straight at 1 m/s. Where seen, its points never enter the swept footprint
+        // (0.4 m either side); carried on, they meet its front after about 0.9 s.
+        let pose = Pose2::new(2.0, 1.0, 0.0);
+        let seen = cluster(3.5, 2.0);
+        let mut still = monitor();
+        still.observe(0.0, seen.clone());
+        let (v, _) = still.gate(&pose, 0.1, (1.0, 0.0), 1.0, 0.05);
+        assert_eq!(
+            (still.last.zone, v),
+            (Zone::Clear, 1.0),
+            "a standing trolley is passed"
+        );
+        let mut m = monitor();
+        m.observe(0.0, seen.clone());
+        m.observe_objects(vec![mover([3.52, 2.0], [0.0, -1.0], 0.0)]);
+        let (v, _) = m.gate(&pose, 0.1, (1.0, 0.0), 1.0, 0.05);
+        assert_eq!(m.last.zone, Zone::Approach);
+        // Met about 0.92 s from now (its third point, 1.52 m ahead, reaches the front then),
+        // which would scale it to 0.77; no cut brakes harder than the stop deceleration, so
+        // 0.85 on this tick.
+        let floor = 1.0 - MonitorParams::default().stop_decel * 0.05;
+        assert!((v - floor).abs() < 1e-9, "{v}");
+        let (v, _) = m.gate(&pose, 0.1, (1.0, 0.0), 0.5, 0.05);
+        assert!((v - 0.92 / 1.2).abs() < 0.03, "{v}");
+        // The same trolley moving away from the path: clear.
+        m.observe_objects(vec![mover([3.52, 2.0], [0.0, 1.0], 0.0)]);
+        m.gate(&pose, 0.1, (1.0, 0.0), 1.0, 0.05);
+        assert_eq!(m.last.zone, Zone::Clear);
+        // A prediction never hides a seen point: a box in the stop zone that a wrong track says
+        // is leaving still stops the robot.
+        m.observe(0.0, cluster(2.0 + 0.8, 1.0));
+        m.observe_objects(vec![mover([2.82, 1.0], [0.0, 2.0], 0.0)]);
+        m.gate(&pose, 0.1, (1.0, 0.0), 1.0, 0.05);
+        assert_eq!(m.last.zone, Zone::Stop);
+        // Standing still, whatever comes, a stop command goes through as a stop.
+        m.observe(0.0, cluster(3.5, 1.0));
+        m.observe_objects(vec![mover([3.52, 1.0], [-1.0, 0.0], 0.0)]);
+        let (v, w) = m.gate(&pose, 0.1, (0.0, 0.0), 0.0, 0.05);
+        assert_eq!((v, w), (0.0, 0.0));
+        // The latency is made up: a trolley seen 0.2 m beyond the stop zone, coming at 1 m/s,
+        // captured 0.3 s ago, is in the stop zone now.
+        m.observe(0.0, cluster(2.0 + 0.6 + 0.3 + 0.2, 1.0));
+        m.observe_objects(vec![mover([3.12, 1.0], [-1.0, 0.0], 0.0)]);
+        m.gate(&pose, 0.3, (0.5, 0.0), 0.5, 0.05);
+        assert_eq!(m.last.zone, Zone::Stop);
+        // ... and not with the prediction off.
+        let mut off = Monitor::new(
+            MonitorParams {
+                predict_movers: false,
+                ..MonitorParams::default()
+            },
+            (-0.2, 0.6, 0.35),
+        );
+        off.observe(0.0, cluster(2.0 + 0.6 + 0.3 + 0.2, 1.0));
+        off.observe_objects(vec![mover([3.12, 1.0], [-1.0, 0.0], 0.0)]);
+        off.gate(&pose, 0.3, (0.5, 0.0), 0.5, 0.05);
+        assert_ne!(off.last.zone, Zone::Stop);
     }
 
     #[test]
