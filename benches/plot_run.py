@@ -5,7 +5,8 @@ yellow), the true and estimated paths, and the localisation error over time.
     agv run WORLD --trajectory run.csv [--obstacles cells.csv]
     python3 benches/plot_run.py WORLD run.csv out.png [cells.csv]     (needs matplotlib)
 
-With cells.csv, the obstacle layer the stack held at the end is drawn as dark red dots.
+With cells.csv, the obstacle layer the stack held at the end is drawn as dark red dots, the
+shadow behind its faces (planned round as occupied until its floor is seen) as orange ones.
 """
 import csv
 import math
@@ -55,8 +56,14 @@ def main(world_path, csv_path, out, cells_path=None):
     ax.plot([p[0] for p in wps], [p[1] for p in wps], "o", color="green", ms=8, mfc="none")
     if cells_path:
         cells = list(csv.DictReader(open(cells_path)))
-        ax.plot([float(c["x"]) for c in cells], [float(c["y"]) for c in cells], "s", color="#7a0000",
-                ms=2, label=f"obstacle layer at the end ({len(cells)} cells)")
+        seen = [c for c in cells if c.get("kind", "seen") == "seen"]
+        shadow = [c for c in cells if c.get("kind") == "shadow"]
+        ax.plot([float(c["x"]) for c in seen], [float(c["y"]) for c in seen], "s", color="#7a0000",
+                ms=2, label=f"obstacle layer at the end ({len(seen)} cells)")
+        if shadow:
+            ax.plot([float(c["x"]) for c in shadow], [float(c["y"]) for c in shadow], "s",
+                    color="#f09632", ms=1.5,
+                    label=f"its shadow: unseen depth behind the faces ({len(shadow)} cells)")
     ax.plot(xt, yt, color="k", lw=1.5, label="truth")
     ax.plot(xe, ye, color="#00a0ff", lw=1, ls="--", label="estimate (EKF)")
     ax.set_aspect("equal")

@@ -378,10 +378,24 @@ fn malformed_robots_give_located_errors() {
         ),
         (
             "unknown footprint model",
-            ("footprint = \"circle\"", "footprint = \"oval\""),
+            ("footprint = \"rectangle\"", "footprint = \"oval\""),
             unone,
             "agv.toml",
             &["planner.footprint", "oval", "\"circle\""],
+        ),
+        (
+            "negative shadow depth",
+            ("obstacle_shadow = 1.0", "obstacle_shadow = -0.5"),
+            unone,
+            "agv.toml",
+            &["perception.obstacle_shadow", "must be in [0, 5]", "-0.5"],
+        ),
+        (
+            "negative object margin",
+            ("object_margin = 0.2", "object_margin = -1.0"),
+            unone,
+            "agv.toml",
+            &["safety.object_margin", "must be in"],
         ),
         (
             "negative staleness",

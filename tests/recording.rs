@@ -80,8 +80,13 @@ fn cli_run_writes_a_verified_recording_and_trajectory() {
     }
     let cells = std::fs::read_to_string(&cells).expect("obstacle cells");
     let mut lines = cells.lines();
-    assert_eq!(lines.next(), Some("x,y"));
-    assert!(lines.all(|l| l.split(',').all(|v| v.parse::<f64>().is_ok())));
+    assert_eq!(lines.next(), Some("x,y,kind"));
+    assert!(lines.all(|l| {
+        let f: Vec<&str> = l.split(',').collect();
+        f.len() == 3
+            && f[..2].iter().all(|v| v.parse::<f64>().is_ok())
+            && ["seen", "shadow"].contains(&f[2])
+    }));
 
     // Same seed again: the same data.
     let rrd2 = dir.join("b.rrd");

@@ -33,8 +33,9 @@ pub struct RunArgs {
     /// Write one CSV row per control tick: t,x_true,y_true,yaw_true,x_est,y_est,yaw_est.
     #[arg(long, value_name = "FILE.csv")]
     trajectory: Option<PathBuf>,
-    /// Write the obstacle layer at the end of the run: one `x,y` row (metres) per occupied
-    /// cell, what the stack believed stood in its way.
+    /// Write the obstacle layer at the end of the run: one `x,y,kind` row (metres) per occupied
+    /// cell, what the stack believed stood in its way: `seen` (perceived) or `shadow` (the unseen
+    /// depth behind a perceived face).
     #[arg(long, value_name = "FILE.csv")]
     obstacles: Option<PathBuf>,
     /// Stop after this many sim seconds.
@@ -142,9 +143,12 @@ impl RunArgs {
         };
         print_report(&report, &off);
         if let Some(p) = &obstacles {
-            let mut text = String::from("x,y\n");
+            let mut text = String::from("x,y,kind\n");
             for c in &report.vision.final_cells {
-                text += &format!("{:.3},{:.3}\n", c[0], c[1]);
+                text += &format!("{:.3},{:.3},seen\n", c[0], c[1]);
+            }
+            for c in &report.vision.final_shadow {
+                text += &format!("{:.3},{:.3},shadow\n", c[0], c[1]);
             }
             std::fs::write(p, text)
                 .map_err(|e| format!("{}: cannot write the obstacle cells: {e}", p.display()))?;

@@ -87,6 +87,11 @@ pub struct ObstacleParams {
     /// camera has it in view or not: evidence decays by age, so a mover's trail or a cell
     /// behind the robot does not stay for ever.
     pub decay_s: f64,
+    /// How far behind the face seen (metres, along the sight line) a perceived obstacle is
+    /// taken to go on: the cameras see the near face of a pallet, not its depth. Cells in that
+    /// shadow whose floor has not been seen within `decay_s` count as occupied while the cell
+    /// that cast them is; seeing their floor clears them. Zero: no shadow.
+    pub shadow_depth: f64,
 }
 
 impl Default for ObstacleParams {
@@ -102,6 +107,7 @@ impl Default for ObstacleParams {
             max_evidence: 20,
             threshold: 8,
             decay_s: 10.0,
+            shadow_depth: 1.0,
         }
     }
 }
@@ -119,7 +125,18 @@ pub struct ObstacleLayer {
     active: Vec<usize>,
     /// When each cell was last hit (seconds; -inf never).
     last_hit: Vec<f64>,
+    /// When the floor of each cell was last seen, or a sight line crossed it low (seconds; -inf
+    /// never).
+    last_free: Vec<f64>,
+    /// The occupied cell whose shadow each cell lies in ([`NO_SHADOW`] none): the unseen part of
+    /// a perceived obstacle behind its face (`ObstacleParams::shadow_depth`).
+    shadow_of: Vec<u32>,
+    /// The cells in a shadow, in index order.
+    shadowed: Vec<usize>,
 }
+
+/// `ObstacleLayer::shadow_of` of a cell in no shadow.
+const NO_SHADOW: u32 = u32::MAX;
 
 impl ObstacleLayer {
     fn new(n: usize) -> Self {
@@ -130,7 +147,40 @@ impl ObstacleLayer {
             touched: Vec::new(),
             active: Vec::new(),
             last_hit: vec![f64::NEG_INFINITY; n],
+            last_free: vec![f64::NEG_INFINITY; n],
+            shadow_of: vec![NO_SHADOW; n],
+            shadowed: Vec::new(),
         }
+    }
+
+    /// Does the cell at index `idx` lie in the shadow of an occupied cell: behind the face seen
+    /// of a perceived obstacle, its floor not seen?
+    pub fn shadowed(&self, idx: usize) -> bool {
+        self.shadow_of[idx] != NO_SHADOW
+    }
+
+    /// Centres of the shadowed cells (world metres), in index order.
+    pub fn shadow_cells(&self, spec: &GridSpec) -> Vec<[f64; 2]> {
+        self.shadowed
+            .iter()
+            .map(|&i| spec.center(i % spec.width, i / spec.width))
+            .collect()
+    }
+
+    /// Drop the shadows whose casting cell is no longer occupied; true if any went.
+    fn prune_shadows(&mut self) -> bool {
+        let before = self.shadowed.len();
+        let mut kept = std::mem::take(&mut self.shadowed);
+        kept.retain(|&k| {
+            let src = self.shadow_of[k];
+            let live = src != NO_SHADOW && self.occupied(src as usize);
+            if !live {
+                self.shadow_of[k] = NO_SHADOW;
+            }
+            live
+        });
+        self.shadowed = kept;
+        self.shadowed.len() != before
     }
 
     /// Is the cell at index `idx` occupied (evidence at or above the threshold)?
@@ -245,9 +295,10 @@ impl Costmap {
         self.revision
     }
 
-    /// Is the cell occupied by the factory model or by perceived obstacles?
+    /// Is the cell occupied by the factory model or by perceived obstacles (their cells, and the
+    /// shadows behind them)?
     pub fn occupied(&self, idx: usize) -> bool {
-        self.static_layer[idx] || self.obstacles.occupied(idx)
+        self.static_layer[idx] || self.obstacles.occupied(idx) || self.obstacles.shadowed(idx)
     }
 
     /// Recompute distances and costs from both layers.
@@ -299,6 +350,9 @@ impl Costmap {
         let Some(cam_cell) = spec.cell_of([camera[0], camera[1]]) else {
             return out;
         };
+        // The obstacle points' cells, where they are and the sight line's direction on: the
+        // shadows they cast once the votes are in.
+        let mut casts: Vec<(usize, [f64; 2], [f64; 2])> = Vec::new();
         for sp in points {
             let q = sp.p;
             let range = ((q[0] - camera[0]).powi(2) + (q[1] - camera[1]).powi(2)).sqrt();
@@ -316,6 +370,10 @@ impl Costmap {
             } else if obstacle {
                 out.obstacle_points += 1;
                 self.vote(idx, 1);
+                if p.shadow_depth > 0.0 && range > 1e-6 {
+                    let dir = [(q[0] - camera[0]) / range, (q[1] - camera[1]) / range];
+                    casts.push((idx, [q[0], q[1]], dir));
+                }
             } else {
                 out.floor_points += 1;
             }
@@ -363,6 +421,13 @@ impl Costmap {
             let e = &mut self.obstacles.evidence[k];
             if v == 1 {
                 self.obstacles.last_hit[k] = time;
+            } else if v == -1 {
+                // The floor seen, or a sight line low across it: nothing stands there now.
+                self.obstacles.last_free[k] = time;
+                if self.obstacles.shadow_of[k] != NO_SHADOW {
+                    self.obstacles.shadow_of[k] = NO_SHADOW;
+                    changed = true;
+                }
             }
             *e = match v {
                 1 => *e + p.hit,
@@ -389,10 +454,53 @@ impl Costmap {
         self.obstacles.active = next;
         self.obstacles.touched = touched;
         self.obstacles.touched.clear();
+        changed |= self.obstacles.prune_shadows();
+        changed |= self.cast_shadows(time, &casts);
         if changed {
             self.rebuild();
         }
         out
+    }
+
+    /// Lay the shadow of each occupied cell that held an obstacle point this frame: the cells
+    /// up to `shadow_depth` beyond the point along its sight line, stopping at the factory model,
+    /// except those whose floor was seen within `decay_s`. True if a cell came into a shadow.
+    fn cast_shadows(&mut self, time: f64, casts: &[(usize, [f64; 2], [f64; 2])]) -> bool {
+        let p = self.obstacles.params;
+        let step = 0.5 * self.spec.resolution;
+        let steps = (p.shadow_depth / step).round() as usize;
+        let mut added = false;
+        for &(src, q, dir) in casts {
+            if !self.obstacles.occupied(src) {
+                continue;
+            }
+            for s in 1..=steps {
+                let d = s as f64 * step;
+                let Some((i, j)) = self.spec.cell_of([q[0] + d * dir[0], q[1] + d * dir[1]]) else {
+                    break;
+                };
+                let k = self.spec.index(i, j);
+                if self.static_layer[k] {
+                    break;
+                }
+                if k == src
+                    || self.obstacles.occupied(k)
+                    || time - self.obstacles.last_free[k] <= p.decay_s
+                {
+                    continue;
+                }
+                let slot = &mut self.obstacles.shadow_of[k];
+                if *slot == NO_SHADOW {
+                    self.obstacles.shadowed.push(k);
+                    added = true;
+                }
+                *slot = src as u32;
+            }
+        }
+        if added {
+            self.obstacles.shadowed.sort_unstable();
+        }
+        added
     }
 
     /// Forget the evidence of every cell not hit within `stale_s` before `now` (the recovery's
@@ -413,6 +521,7 @@ impl Costmap {
             }
         }
         self.obstacles.active = keep;
+        self.obstacles.prune_shadows();
         if cleared > 0 {
             self.rebuild();
         }
@@ -640,6 +749,84 @@ mod tests {
             cost_scale: 30.0,
         };
         Costmap::from_factory(&model, 0.05, inf)
+    }
+
+    /// The floor points of a strip at `x` between y 2.8 and 3.2.
+    fn floor_strip(x: f64) -> Vec<SeenPoint> {
+        (0..9)
+            .map(|i| SeenPoint {
+                p: [x, 2.8 + 0.05 * i as f64, 0.0],
+                sigma: 0.02,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_unseen_depth_behind_a_face_is_occupied_until_its_floor_is_seen() {
+        let face: Vec<SeenPoint> = (0..9)
+            .map(|i| SeenPoint {
+                p: [5.0, 2.8 + 0.05 * i as f64, 0.5],
+                sigma: 0.02,
+            })
+            .collect();
+        let cam = [1.0, 3.0, 0.85];
+        let occupied_at = |map: &Costmap, p: [f64; 2]| {
+            let (i, j) = map.spec.cell_of(p).unwrap();
+            map.occupied(map.spec.index(i, j))
+        };
+        let mut map = empty_map();
+        map.integrate(0.0, cam, &face, &|_| false);
+        assert!(
+            map.obstacles.shadow_cells(&map.spec).is_empty(),
+            "a face not yet taken for an obstacle casts no shadow"
+        );
+        map.integrate(0.1, cam, &face, &|_| false);
+        // Behind the face along the sight lines, to the shadow's depth (1 m) and no farther.
+        for x in [5.3, 5.6, 5.95] {
+            assert!(occupied_at(&map, [x, 3.0]), "x = {x} not in the shadow");
+        }
+        assert!(
+            !occupied_at(&map, [6.2, 3.0]),
+            "the shadow goes past its depth"
+        );
+        assert!(
+            !occupied_at(&map, [5.5, 3.6]),
+            "the shadow spreads off the sight lines"
+        );
+        assert!(
+            !occupied_at(&map, [4.7, 3.0]),
+            "a shadow in front of the face"
+        );
+        assert_eq!(map.obstacles.count(), 9, "the shadow is not evidence");
+        assert_eq!(map.cost_at([6.3, 3.0]), LETHAL, "the shadow is inflated");
+        // Seen from the side, the floor behind the face clears its cells of the shadow.
+        map.integrate(0.2, [5.6, 1.0, 0.85], &floor_strip(5.6), &|_| false);
+        assert!(!occupied_at(&map, [5.6, 3.0]));
+        assert!(occupied_at(&map, [5.3, 3.0]));
+        // ... and a floor seen within decay_s is not shadowed again.
+        map.integrate(0.3, cam, &face, &|_| false);
+        assert!(!occupied_at(&map, [5.6, 3.0]));
+        assert!(occupied_at(&map, [5.3, 3.0]));
+        // The face's own floor seen: once the face is no longer occupied, nor is its shadow.
+        for k in 0..12 {
+            map.integrate(
+                0.4 + 0.1 * k as f64,
+                [5.0, 1.0, 0.85],
+                &floor_strip(5.0),
+                &|_| false,
+            );
+        }
+        assert_eq!(map.obstacles.count(), 0);
+        assert!(map.obstacles.shadow_cells(&map.spec).is_empty());
+        assert!(!occupied_at(&map, [5.3, 3.0]));
+        // A depth of 0: no shadow.
+        let mut map = empty_map();
+        map.obstacles.params.shadow_depth = 0.0;
+        for k in 0..3 {
+            map.integrate(0.1 * k as f64, cam, &face, &|_| false);
+        }
+        assert_eq!(map.obstacles.count(), 9);
+        assert!(!occupied_at(&map, [5.3, 3.0]));
     }
 
     #[test]

@@ -1,9 +1,9 @@
 //! Global planning on the costmap, for one of two models of the robot ([`FootprintModel`], the
 //! robot file's `[planner] footprint`, a world's `[navigation] footprint` over it):
 //!
-//! - **circle** (the default): A* over the 8-connected grid (`nav::grid`), the robot a circle of
-//!   the inscribed radius plus the inflation's margin;
-//! - **rectangle**: A* on the pose lattice of `nav::lattice` (16 headings, forward steps and turns
+//! - **circle**: A* over the 8-connected grid (`nav::grid`), the robot a circle of the inscribed
+//!   radius plus the inflation's margin;
+//! - **rectangle** (the default): A* on the pose lattice of `nav::lattice` (16 headings, forward steps and turns
 //!   on the spot, each pose's outline kept the inflation's margin from every occupied cell). A
 //!   turn on the spot beside a rack is planned only where the swept rectangle clears it, and kept
 //!   as a [`Spin`] that the follower makes as planned; new evidence that brings the footprint along
@@ -108,11 +108,12 @@ pub struct Spin {
 /// What the planner takes the robot to be.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FootprintModel {
-    /// A circle of the inscribed radius: grid A*; the follower turns on the spot without looking.
-    #[default]
+    /// A circle of the inscribed radius: grid A*; the follower turns on the spot without looking
+    /// (beside an obstacle, the chassis's corners may swing into it).
     Circle,
-    /// The real rectangle: lattice A* with turns on the spot swept; the follower makes the planned
-    /// turns and turns elsewhere only where the swept rectangle clears the map.
+    /// The real rectangle (the default): lattice A* with turns on the spot swept; the follower
+    /// makes the planned turns and turns elsewhere only where the swept rectangle clears the map.
+    #[default]
     Rectangle,
 }
 

@@ -674,19 +674,28 @@ impl Recorder {
     }
 
     /// The obstacle layer's occupied cells at `time`, once a frame's evidence has reached it.
-    pub fn obstacles(&mut self, time: f64, obstacle_cells: &[[f64; 2]]) {
+    pub fn obstacles(&mut self, time: f64, obstacle_cells: &[[f64; 2]], shadow: &[[f64; 2]]) {
         let rec = self.rec.clone();
         rec.set_duration_secs("sim_time", time);
-        let cells: Vec<[f32; 3]> = obstacle_cells
-            .iter()
-            .map(|c| [c[0] as f32, c[1] as f32, 0.02])
-            .collect();
+        let at = |cells: &[[f64; 2]]| -> Vec<[f32; 3]> {
+            cells
+                .iter()
+                .map(|c| [c[0] as f32, c[1] as f32, 0.02])
+                .collect()
+        };
         let res = [
             rec.log(
                 "world/plan/obstacles",
-                &Points3D::new(cells)
+                &Points3D::new(at(obstacle_cells))
                     .with_colors([[230u8, 30, 30, 255]])
                     .with_radii([0.03_f32]),
+            ),
+            // The unseen depth behind the faces seen, planned round as occupied.
+            rec.log(
+                "world/plan/obstacle_shadow",
+                &Points3D::new(at(shadow))
+                    .with_colors([[240u8, 150, 50, 255]])
+                    .with_radii([0.02_f32]),
             ),
             rec.log(
                 "metrics/obstacle_cells",

@@ -994,6 +994,12 @@ impl Ctx<'_> {
                 format!("must be in (0.5, 50] metres, got {}", ps.obstacle_range),
             ));
         }
+        if !(ps.obstacle_shadow.is_finite() && (0.0..=5.0).contains(&ps.obstacle_shadow)) {
+            return Err(perr(
+                "perception.obstacle_shadow",
+                format!("must be in [0, 5] metres, got {}", ps.obstacle_shadow),
+            ));
+        }
         let latency_s = ps.latency_s.unwrap_or(1.0 / cameras.rate_hz);
         if !(latency_s.is_finite() && (0.0..=2.0).contains(&latency_s)) {
             return Err(perr(
@@ -1010,6 +1016,7 @@ impl Ctx<'_> {
             stereo,
             obstacles: crate::nav::costmap::ObstacleParams {
                 max_range: ps.obstacle_range,
+                shadow_depth: ps.obstacle_shadow,
                 ..Default::default()
             },
             observables: Default::default(),
@@ -1078,7 +1085,7 @@ impl Ctx<'_> {
         ))
     }
 
-    /// `[planner]` (optional): a known footprint model (default: circle).
+    /// `[planner]` (optional): a known footprint model (default: rectangle).
     fn planner(
         &self,
         f: &spec::RobotFile,
@@ -1181,6 +1188,7 @@ impl Ctx<'_> {
                 ("safety.min_points", r.min_points as f64, 1.0, 1000.0),
                 ("safety.max_age_s", r.max_age_s, 0.0, 5.0),
                 ("safety.stop_decel", r.stop_decel, 0.1, 20.0),
+                ("safety.object_margin", r.object_margin, 0.0, 2.0),
             ],
         )?;
         if r.slowdown_ahead < r.stop_ahead {

@@ -44,7 +44,7 @@ pub struct RobotFile {
     /// Optional: how the navigator yields to moving objects (defaults in
     /// `YieldParams::default`).
     pub yielding: Option<Spanned<crate::nav::yielding::YieldParams>>,
-    /// Optional: what the global planner takes the robot to be (default: a circle).
+    /// Optional: what the global planner takes the robot to be (default: the rectangle).
     pub planner: Option<Spanned<PlannerSpec>>,
 }
 
@@ -52,7 +52,7 @@ pub struct RobotFile {
 #[serde(deny_unknown_fields)]
 /// `[planner]`: the global planner's model of the robot.
 pub struct PlannerSpec {
-    /// "circle" (grid A*, the default) or "rectangle" (the footprint lattice).
+    /// "rectangle" (the footprint lattice, the default) or "circle" (grid A*).
     pub footprint: String,
 }
 
@@ -77,6 +77,9 @@ pub struct PerceptionSpec {
     pub dgl_limit: f64,
     /// Stereo points farther than this from the robot (metres, in the ground plane) are not mapped.
     pub obstacle_range: f64,
+    /// How far behind the face seen an unmapped obstacle is taken to go on, metres along the
+    /// sight line, until its floor is seen (0: not at all).
+    pub obstacle_shadow: f64,
     /// Seconds from a pair's capture until what the vision makes of it reaches the planner and
     /// the controller (default: one camera frame). Zero only when asked for.
     pub latency_s: Option<f64>,
@@ -94,6 +97,7 @@ impl Default for PerceptionSpec {
             min_ncc: s.min_ncc as f64,
             dgl_limit: s.dgl_limit as f64,
             obstacle_range: crate::nav::costmap::ObstacleParams::default().max_range,
+            obstacle_shadow: crate::nav::costmap::ObstacleParams::default().shadow_depth,
             latency_s: None,
         }
     }

@@ -188,6 +188,8 @@ pub struct VisionSummary {
     pub max_obstacle_cells: usize,
     /// Centres of the occupied cells at the end (world metres).
     pub final_cells: Vec<[f64; 2]>,
+    /// Centres of the cells in the shadow of perceived obstacles at the end (world metres).
+    pub final_shadow: Vec<[f64; 2]>,
     /// Centres of the occupied cells when the layer held the most (the first such time).
     pub peak_cells: Vec<[f64; 2]>,
     /// The optic-flow scheme ("off" without), the frames with a flow, and per frame the mean
@@ -420,6 +422,7 @@ struct Loop<'s> {
     last_status: NavStatus,
     collisions_seen: usize,
     obstacle_cells: Vec<[f64; 2]>,
+    shadow_cells: Vec<[f64; 2]>,
     last: Option<TickReport>,
     interrupted: bool,
     wall: Instant,
@@ -550,6 +553,7 @@ impl<'s> Loop<'s> {
             last_status: NavStatus::Localising,
             collisions_seen: 0,
             obstacle_cells: Vec::new(),
+            shadow_cells: Vec::new(),
             last: None,
             interrupted: false,
             wall: Instant::now(),
@@ -597,13 +601,16 @@ impl<'s> Loop<'s> {
         if let Some(c) = &report.obstacle_cells {
             self.obstacle_cells.clone_from(c);
         }
+        if let Some(c) = &report.shadow_cells {
+            self.shadow_cells.clone_from(c);
+        }
         if let Some(r) = self.recorder.as_mut() {
             for v in &report.vision {
                 // Logged at the pair's capture time, over its images; the map as it is now.
                 r.vision(v.step as f64 / self.world.step_hz, v);
             }
             if report.obstacle_cells.is_some() || !report.vision.is_empty() {
-                r.obstacles(self.obs.time, &self.obstacle_cells);
+                r.obstacles(self.obs.time, &self.obstacle_cells, &self.shadow_cells);
             }
         }
         self.score(&report);
@@ -988,7 +995,7 @@ impl<'s> Loop<'s> {
             return Err(e.into());
         }
         Ok(RunReport {
-            vision: self.tally.finish(self.obstacle_cells),
+            vision: self.tally.finish(self.obstacle_cells, self.shadow_cells),
             monitor: self.safety.score,
             placement: self.placement.finish(),
             calibration: self.calibration,
@@ -1139,7 +1146,7 @@ impl VisionTally {
         }
     }
 
-    fn finish(mut self, final_cells: Vec<[f64; 2]>) -> VisionSummary {
+    fn finish(mut self, final_cells: Vec<[f64; 2]>, final_shadow: Vec<[f64; 2]>) -> VisionSummary {
         let vision = &mut self.v;
         if vision.frames > 0 {
             vision.mean_corners /= vision.frames as f64;
@@ -1185,6 +1192,7 @@ impl VisionTally {
         }
         vision.obstacle_cells = final_cells.len();
         vision.final_cells = final_cells;
+        vision.final_shadow = final_shadow;
         self.v
     }
 }

@@ -73,6 +73,9 @@ pub struct TickReport {
     pub integrated: Vec<(u64, Integration)>,
     /// The obstacle layer's occupied cells (world metres), when it changed this tick.
     pub obstacle_cells: Option<Vec<[f64; 2]>>,
+    /// The cells in the shadow of perceived obstacles (the unseen depth behind their faces,
+    /// planned round as occupied), world metres, with `obstacle_cells`.
+    pub shadow_cells: Option<Vec<[f64; 2]>>,
     /// Bar-code bearings the localiser used and gated out, so far.
     pub bearings_used: u64,
     /// Bearings the localiser gated out, so far.
@@ -238,6 +241,8 @@ impl Stack {
             vision,
             obstacle_cells: (!integrated.is_empty())
                 .then(|| self.nav.map.obstacles.cells(&self.nav.map.spec)),
+            shadow_cells: (!integrated.is_empty())
+                .then(|| self.nav.map.obstacles.shadow_cells(&self.nav.map.spec)),
             integrated,
             bearings_used: self.ekf.accepted,
             bearings_gated: self.ekf.rejected,

@@ -705,9 +705,13 @@ seeds = 1
                     n += 1;
                 }
                 assert!(n > 0);
-                // They were run with yielding off, and the spec pins it off.
+                // They were run with yielding off, the circle planner, no shadow and a monitor
+                // blind to where movers go, and the spec pins all four so.
                 let robot = load_robot(&p.robot, &p.spec.set).unwrap();
                 assert!(!robot.yielding.enabled);
+                assert_eq!(robot.planner, crate::nav::planner::FootprintModel::Circle);
+                assert_eq!(robot.perception.obstacles.shadow_depth, 0.0);
+                assert!(!robot.safety.predict_movers);
             }
         }
     }

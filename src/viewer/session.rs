@@ -63,6 +63,9 @@ impl CostImage {
                 [70, 70, 78, 255]
             } else if map.obstacles.occupied(idx) {
                 [230, 40, 40, 255]
+            } else if map.obstacles.shadowed(idx) {
+                // Behind a perceived obstacle's face, taken as occupied until its floor is seen.
+                [230, 140, 60, 200]
             } else if map.cost[idx] == crate::nav::costmap::LETHAL {
                 [160, 90, 200, 130]
             } else {
