@@ -583,8 +583,13 @@ fn scene_pipeline(
                 attributes: &attrs,
             })],
         },
+        // Every mesh is closed solids seen from outside (a solid off the floor has its
+        // underside) and the floor from above, so the back faces are hidden: culling them
+        // saves lavapipe their rasterisation and their shading where they come first, and at
+        // a solid's edges, where a back face tied with a front face in depth, the front face
+        // is now the one seen.
         primitive: wgpu::PrimitiveState {
-            cull_mode: None,
+            cull_mode: Some(wgpu::Face::Back),
             ..Default::default()
         },
         depth_stencil: Some(wgpu::DepthStencilState {

@@ -102,7 +102,9 @@ impl Mesh {
         }
     }
 
-    /// An oriented box: four sides and the top (the underside faces the floor and is never seen).
+    /// An oriented box: four sides, the top, and the underside of one off the floor (one on the
+    /// floor has none: it is never seen). Every face is counter-clockwise seen from outside, as
+    /// the renderer's back-face culling needs.
     pub fn add_solid(&mut self, s: &Solid, pose: Pose2, material: Material, id: u32) {
         let tile = material.tile_metres();
         let layer = material.layer();
@@ -147,6 +149,16 @@ impl Mesh {
             layer,
             id,
         );
+        if z0 > 0.0 {
+            let bottom = [c[3], c[2], c[1], c[0]];
+            self.quad(
+                bottom.map(|p| [p[0], p[1], z0]),
+                [0.0, 0.0, -1.0],
+                bottom.map(|p| [p[0] / tile, p[1] / tile]),
+                layer,
+                id,
+            );
+        }
     }
 
     /// A walking person in the box `s` at `pose` (x ahead): two legs, a torso in `material`,
@@ -236,5 +248,85 @@ impl Mesh {
             m.add_target(t);
         }
         m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::SolidKind;
+
+    /// The triangles' winding normals ((b - a) x (c - a)) of `m`, each with its centroid.
+    fn faces(m: &Mesh) -> Vec<([f64; 3], [f64; 3])> {
+        m.indices
+            .chunks_exact(3)
+            .map(|t| {
+                let p = |i: u32| m.vertices[i as usize].position.map(f64::from);
+                let (a, b, c) = (p(t[0]), p(t[1]), p(t[2]));
+                let (u, v) = (
+                    [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+                    [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+                );
+                let n = [
+                    u[1] * v[2] - u[2] * v[1],
+                    u[2] * v[0] - u[0] * v[2],
+                    u[0] * v[1] - u[1] * v[0],
+                ];
+                let centroid = [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0);
+                (n, centroid)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_face_of_a_solid_winds_counter_clockwise_seen_from_outside() {
+        // One on the floor (no underside) and one off it (with one), turned, 3 m long so that
+        // its faces are subdivided.
+        for (z, faces_expected) in [(0.5, 5), (1.2, 6)] {
+            let s = Solid {
+                kind: SolidKind::Wall,
+                center: [2.0, -1.0, z],
+                half: [1.5, 0.4, 0.5],
+                yaw: 0.7,
+                material: "crate_wood".into(),
+            };
+            let mut m = Mesh::default();
+            m.add_solid(
+                &s,
+                Pose2::new(2.0, -1.0, 0.7),
+                Material::from_name(&s.material),
+                7,
+            );
+            let mut directions = std::collections::BTreeSet::new();
+            for (n, c) in faces(&m) {
+                let out = [c[0] - s.center[0], c[1] - s.center[1], c[2] - s.center[2]];
+                let dot = n[0] * out[0] + n[1] * out[1] + n[2] * out[2];
+                assert!(dot > 0.0, "a triangle at {c:?} faces into the solid");
+                let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                directions.insert(n.map(|v| (v / len * 100.0).round() as i64));
+            }
+            assert_eq!(
+                directions.len(),
+                faces_expected,
+                "faces of the solid at z = {z}"
+            );
+            let down = directions.iter().any(|d| d[2] == -100);
+            assert_eq!(down, z - 0.5 > 0.0, "an underside only off the floor");
+        }
+        // The floor faces up.
+        let mut m = Mesh::default();
+        m.quad(
+            [
+                [0.0, 0.0, 0.0],
+                [3.0, 0.0, 0.0],
+                [3.0, 2.0, 0.0],
+                [0.0, 2.0, 0.0],
+            ],
+            [0.0, 0.0, 1.0],
+            [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+            0,
+            ID_FLOOR,
+        );
+        assert!(faces(&m).iter().all(|(n, _)| n[2] > 0.0));
     }
 }
