@@ -14,6 +14,7 @@ use crate::perception::droid::{
     Droid, DroidParams, DroidStats, Pinhole, StereoSeed, Surface, SurfaceParams, Track,
 };
 use crate::perception::flow::{EdgeFlow, FlowField, FlowParams, FlowStepTimes};
+use crate::perception::image::ImageF32;
 use crate::perception::motion::{
     MotionParams, ObjectTrack, ObjectTracker, Segmentation, TrackerParams, segment,
 };
@@ -73,6 +74,8 @@ pub struct Vision {
     pub stereo: SparseStereo,
     /// The optic flow, if the robot file asks for it.
     pub flow: Option<EdgeFlow>,
+    /// The left image as the flow's thread reads it.
+    flow_left: ImageF32,
     /// DROID, if it is an obstacle source.
     pub droid: Option<Droid>,
     /// Time to contact on the flow (with the flow).
@@ -227,6 +230,7 @@ impl Vision {
                 .then(|| TimeToContact::new(TtcParams::default())),
             corridor,
             flow,
+            flow_left: ImageF32::new(1, 1),
             droid,
             observables,
             surface_params: SurfaceParams::default(),
@@ -276,11 +280,32 @@ impl Vision {
     ) -> Option<(VisionFrame, Option<Evidence>)> {
         let t0 = std::time::Instant::now();
         let (w, h) = (img.width as usize, img.height as usize);
-        let processed = if self.sources.stereo || self.sources.observables {
-            self.stereo.process_u8(w, h, &img.left, &img.right)
-        } else {
-            self.stereo.process_left_u8(w, h, &img.left)
-        };
+        let both = self.sources.stereo || self.sources.observables;
+        // The flow from the last pair's left image to this one needs only the last pair's
+        // corners: it runs on a thread of its own beside this pair's corners and matching, and
+        // is given this pair's corners afterwards. Each result is what it would be one after
+        // the other, whichever finishes first.
+        let (stereo, flow, flow_left) = (&mut self.stereo, &mut self.flow, &mut self.flow_left);
+        let (processed, stereo_time, flowed) = std::thread::scope(|s| {
+            let job = flow.as_mut().map(|f| {
+                s.spawn(move || {
+                    let t = std::time::Instant::now();
+                    let field = match flow_left.fill_from_u8(w, h, &img.left) {
+                        Ok(()) => f.push_frame(flow_left).ok(),
+                        Err(_) => None,
+                    };
+                    (field, t.elapsed())
+                })
+            });
+            let processed = if both {
+                stereo.process_u8(w, h, &img.left, &img.right)
+            } else {
+                stereo.process_left_u8(w, h, &img.left)
+            };
+            let stereo_time = t0.elapsed();
+            let flowed = job.map(|j| j.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+            (processed, stereo_time, flowed)
+        });
         let Ok(frame) = processed else {
             // A camera that delivers a malformed pair gives no evidence this frame.
             if let Some(f) = self.flow.as_mut() {
@@ -294,18 +319,19 @@ impl Vision {
             }
             return None;
         };
-        let t1 = std::time::Instant::now();
-        // The flow from the last pair's left image, with this one's corners from the stereo
-        // stage. A frame the flow cannot take (a size change) restarts its sequence.
-        let flow = self.flow.as_mut().and_then(|f| {
-            match f.push(self.stereo.left_image(), Some(frame.left_corners.clone())) {
-                Ok(field) => field,
-                Err(_) => {
-                    f.reset();
-                    None
-                }
+        // This pair's corners from the stereo stage, for the next frame's flow. A frame the
+        // flow could not take (a size change) restarts its sequence.
+        let (flow, flow_time) = match (self.flow.as_mut(), flowed) {
+            (Some(f), Some((Some(field), t))) => {
+                f.give_corners(frame.left_corners.clone());
+                (field, t)
             }
-        });
+            (Some(f), Some((None, t))) => {
+                f.reset();
+                (None, t)
+            }
+            _ => (None, std::time::Duration::ZERO),
+        };
         let t2 = std::time::Instant::now();
         let world_from_robot = Isometry3::new(
             Vector3::new(pose.x, pose.y, 0.0),
@@ -479,8 +505,8 @@ impl Vision {
             .as_ref()
             .map_or_else(FlowStepTimes::default, |f| f.stage_ms);
         let times = StageTimes {
-            stereo_ms: (t1 - t0).as_secs_f64() * 1e3,
-            flow_ms: (t2 - t1).as_secs_f64() * 1e3,
+            stereo_ms: stereo_time.as_secs_f64() * 1e3,
+            flow_ms: flow_time.as_secs_f64() * 1e3,
             ttc_ms: (t3 - t2).as_secs_f64() * 1e3,
             droid_ms: (t4 - t3).as_secs_f64() * 1e3,
             observables_ms: t4.elapsed().as_secs_f64() * 1e3,

@@ -747,6 +747,22 @@ impl EdgeFlow {
         Ok(out)
     }
 
+    /// [`EdgeFlow::push`] with the frame's corners to come later ([`EdgeFlow::give_corners`]):
+    /// the flow from the last frame to this one needs only the last frame's corners, so this
+    /// frame's may be found meanwhile, on another thread. Pushing with no corners, then giving
+    /// them before the next push, leaves the same state as pushing with them.
+    pub fn push_frame(&mut self, frame: &ImageF32) -> Result<Option<FlowField>, PerceptionError> {
+        self.push(frame, None)
+    }
+
+    /// The corners of the frame pushed last, for the next push's flow (nothing before a push,
+    /// or after a reset).
+    pub fn give_corners(&mut self, corners: Vec<Corner>) {
+        if let Some((_, c)) = self.previous.as_mut() {
+            *c = Some(corners);
+        }
+    }
+
     /// Forget the sequence: the next [`EdgeFlow::push`] starts a new one.
     pub fn reset(&mut self) {
         self.previous = None;
@@ -1081,6 +1097,29 @@ mod tests {
                     if interleave {
                         seq.compute(&frames[0], &frames[3]).expect("same size");
                     }
+                }
+            }
+            // Corners given after the push (while the flow ran on another thread) are the
+            // corners given with it: the next pair's flow tracks them. Every other detected
+            // corner, so that a flow that ignored them (and detected its own) would differ.
+            let mut detector = corners::by_name("harris", 100).expect("harris");
+            let given: Vec<Vec<Corner>> = frames
+                .iter()
+                .map(|f| detector.detect(f).into_iter().step_by(2).collect())
+                .collect();
+            let (mut with, mut after) = (make(), make());
+            for (k, f) in frames.iter().enumerate() {
+                let a = with.push(f, Some(given[k].clone())).expect("same size");
+                let b = after.push_frame(f).expect("same size");
+                after.give_corners(given[k].clone());
+                assert_eq!(a, b, "{method}, frame {k}");
+                if k > 0 {
+                    let field = a.expect("a flow");
+                    assert!(
+                        field.corners.len() <= given[k - 1].len(),
+                        "only the given tracked"
+                    );
+                    assert_ne!(field, pairs[k - 1], "{method}: the given corners are used");
                 }
             }
         }
