@@ -32,10 +32,12 @@ struct VertexOut {
     @location(3) @interpolate(flat) layer: u32,
     @location(4) @interpolate(flat) id: u32,
     @location(5) view_z: f32,
-    // The ceiling lamps' light, evaluated per vertex (the mesh is subdivided into cells of about
-    // a metre, and lamp light varies slowly at that scale): per-pixel lamps cost lavapipe 14 ms
-    // a stereo pair.
-    @location(6) lamp_light: f32,
+    // The light falling on the surface, evaluated per vertex: the ambient, the key light (the
+    // normal is the face's own, so it is the same at each of its vertices) and the ceiling lamps
+    // (the mesh is subdivided into cells of about a metre, and lamp light varies slowly at that
+    // scale). Per-pixel lamps cost lavapipe 14 ms a stereo pair; the per-pixel key light, 10 %
+    // of the simulator's CPU time (bench_hall --perception off).
+    @location(6) light: f32,
 };
 
 @vertex
@@ -56,7 +58,9 @@ fn vs_main(v: VertexIn) -> VertexOut {
         let r2 = max(dot(d, d), 0.25);
         light = light + lamp.w * max(dot(v.normal, d * inverseSqrt(r2)), 0.0) / r2;
     }
-    o.lamp_light = light;
+    // The key light too: the normal is the face's own, the same at its every vertex.
+    let key = u.key.w * max(dot(v.normal, normalize(u.key.xyz)), 0.0);
+    o.light = u.ambient.x + key + light;
     return o;
 }
 
@@ -66,10 +70,9 @@ struct FragmentOut {
     @location(2) id: u32,
 };
 
-// What the camera sees: the material's albedo under the ambient, key and lamp light.
+// What the camera sees: the material's albedo under the light.
 fn shade(i: VertexOut) -> vec4<f32> {
-    let n = normalize(i.normal);
-    let light = u.ambient.x + u.key.w * max(dot(n, normalize(u.key.xyz)), 0.0) + i.lamp_light;
+    let light = i.light;
     let albedo = textureSample(albedo_tex, albedo_sampler, i.uv, i.layer).r;
     return vec4<f32>(clamp(albedo * light, 0.0, 1.0), 0.0, 0.0, 1.0);
 }
