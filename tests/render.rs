@@ -217,6 +217,16 @@ fn true_corners_obey_the_stereo_geometry_and_renders_repeat() {
     let views = rd.render(&c, &[]).expect("render");
     let again = rd.render(&c, &[]).expect("render");
     assert_eq!(views, again, "the same frame rendered twice differs");
+    // Begun, then finished later (the render the loop overlaps with the physics): the same
+    // views; a second begin before the finish is refused, and leaves the first to finish.
+    rd.begin(&c, &[], true).expect("begin");
+    assert!(rd.begin(&c, &[], true).is_err(), "two renders in flight");
+    assert_eq!(
+        rd.finish().expect("finish"),
+        views,
+        "begun and finished apart"
+    );
+    assert!(rd.finish().expect("nothing in flight").is_empty());
     let solids: Vec<_> = world
         .factory
         .solids

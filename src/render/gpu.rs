@@ -64,6 +64,20 @@ pub fn clip_from_camera(k: &Intrinsics) -> Matrix4<f64> {
     )
 }
 
+/// How one readback buffer's mapping ended.
+type MapResult = Result<(), wgpu::BufferAsyncError>;
+
+/// A render submitted and not yet read back.
+struct InFlight {
+    idx: wgpu::SubmissionIndex,
+    /// Views drawn.
+    views: usize,
+    /// Whether depth and ids were drawn too.
+    truth: bool,
+    /// The readback buffers' mappings, one report each.
+    mapped: std::sync::mpsc::Receiver<MapResult>,
+}
+
 struct Targets {
     gray: wgpu::Texture,
     depth: wgpu::Texture,
@@ -92,6 +106,8 @@ pub struct Gpu {
     views: Vec<Targets>,
     intrinsics: Intrinsics,
     lamps: [[f32; 4]; 8],
+    /// The render begun and not yet finished.
+    in_flight: Option<InFlight>,
     /// Name of the graphics adapter in use.
     pub adapter: String,
 }
@@ -137,6 +153,7 @@ impl Gpu {
             views,
             intrinsics: *intrinsics,
             lamps,
+            in_flight: None,
             adapter: adapter_name,
         })
     }
@@ -151,6 +168,24 @@ impl Gpu {
         dynamic: &Mesh,
         truth: bool,
     ) -> Result<Vec<View>, RenderError> {
+        self.begin(poses, dynamic, truth)?;
+        self.finish()
+    }
+
+    /// Submit the render of [`Gpu::render`] and return at once: the device draws it (on
+    /// lavapipe's threads) while the caller goes on; [`Gpu::finish`] waits for it and reads it
+    /// back. One render at a time: a second `begin` before its `finish` is refused.
+    pub fn begin(
+        &mut self,
+        poses: &[Isometry3<f64>],
+        dynamic: &Mesh,
+        truth: bool,
+    ) -> Result<(), RenderError> {
+        if self.in_flight.is_some() {
+            return Err(RenderError::Device(
+                "a render was begun while the last one was not finished".into(),
+            ));
+        }
         self.check_room(poses.len(), dynamic)?;
         self.upload_dynamic(dynamic);
         let proj = clip_from_camera(&self.intrinsics);
@@ -166,12 +201,38 @@ impl Gpu {
         }
         let idx = self.queue.submit([encoder.finish()]);
         let n = poses.len();
-        let per_view = targets(truth);
-        self.map_readbacks(n, per_view, idx)?;
+        let mapped = self.map_readbacks(n, targets(truth));
+        self.in_flight = Some(InFlight {
+            idx,
+            views: n,
+            truth,
+            mapped,
+        });
+        Ok(())
+    }
+
+    /// Wait for the render begun last and read its images back (nothing begun: no images).
+    pub fn finish(&mut self) -> Result<Vec<View>, RenderError> {
+        let Some(f) = self.in_flight.take() else {
+            return Ok(Vec::new());
+        };
+        let per_view = targets(f.truth);
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(f.idx),
+                timeout: None,
+            })
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        for _ in 0..per_view * f.views {
+            f.mapped
+                .recv()
+                .map_err(|e| RenderError::Device(e.to_string()))?
+                .map_err(|e| RenderError::Device(e.to_string()))?;
+        }
         let (w, h) = (self.intrinsics.width, self.intrinsics.height);
-        self.views[..n]
+        self.views[..f.views]
             .iter()
-            .map(|view| read_view(view, w, h, truth, per_view))
+            .map(|view| read_view(view, w, h, f.truth, per_view))
             .collect()
     }
 
@@ -337,14 +398,9 @@ impl Gpu {
         }
     }
 
-    /// Map the first `per_view` readback buffers of the first `n` views and wait for submission
-    /// `idx` and every mapping.
-    fn map_readbacks(
-        &self,
-        n: usize,
-        per_view: usize,
-        idx: wgpu::SubmissionIndex,
-    ) -> Result<(), RenderError> {
+    /// Ask for the first `per_view` readback buffers of the first `n` views to be mapped once
+    /// the submission that fills them is done; each mapping reports on the channel returned.
+    fn map_readbacks(&self, n: usize, per_view: usize) -> std::sync::mpsc::Receiver<MapResult> {
         let (tx, rx) = std::sync::mpsc::channel();
         for view in &self.views[..n] {
             for b in view.readback.iter().take(per_view) {
@@ -354,18 +410,7 @@ impl Gpu {
                 });
             }
         }
-        self.device
-            .poll(wgpu::PollType::Wait {
-                submission_index: Some(idx),
-                timeout: None,
-            })
-            .map_err(|e| RenderError::Device(e.to_string()))?;
-        for _ in 0..per_view * n {
-            rx.recv()
-                .map_err(|e| RenderError::Device(e.to_string()))?
-                .map_err(|e| RenderError::Device(e.to_string()))?;
-        }
-        Ok(())
+        rx
     }
 }
 

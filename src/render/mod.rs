@@ -151,6 +151,18 @@ impl Renderer {
         movers: &[(Solid, Pose2)],
         truth: bool,
     ) -> Result<Vec<View>, RenderError> {
+        self.begin(cameras, movers, truth)?;
+        self.finish()
+    }
+
+    /// Submit the render of [`Renderer::render_with`] and return while the device draws it;
+    /// [`Renderer::finish`] waits for it. One at a time.
+    pub fn begin(
+        &mut self,
+        cameras: &[Isometry3<f64>],
+        movers: &[(Solid, Pose2)],
+        truth: bool,
+    ) -> Result<(), RenderError> {
         let mut dynamic = Mesh::default();
         for (k, (s, p)) in movers.iter().enumerate() {
             let placed = Solid {
@@ -166,6 +178,11 @@ impl Renderer {
                 dynamic.add_solid(&placed, *p, material, id);
             }
         }
-        self.gpu.render(cameras, &dynamic, truth)
+        self.gpu.begin(cameras, &dynamic, truth)
+    }
+
+    /// The views of the render begun last, waiting for it (none begun: no views).
+    pub fn finish(&mut self) -> Result<Vec<View>, RenderError> {
+        self.gpu.finish()
     }
 }

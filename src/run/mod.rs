@@ -573,6 +573,12 @@ impl<'s> Loop<'s> {
                 Err(e) => return Some(e),
             }
         }
+        // A pair still rendering (one nobody reads) is finished as every other was.
+        match self.camera.as_mut().map(StereoCamera::finish) {
+            Some(Ok(Some(_))) => self.captures += 1,
+            Some(Err(e)) => return Some(e.into()),
+            _ => {}
+        }
         None
     }
 
@@ -643,9 +649,19 @@ impl<'s> Loop<'s> {
         let Some(cam) = self.camera.as_mut() else {
             return Ok(());
         };
+        let handed = !self.opts.blind && !self.opts.perception_off;
+        if !handed && !keep && !self.keep_pair {
+            // Nobody reads this pair before the next one (`--perception off` or `--blind`, no
+            // recording): it renders while the simulation goes on, and is finished (read back
+            // and degraded, as every pair is) when the next is exposed or the run ends.
+            if cam.finish()?.is_some() {
+                self.captures += 1;
+            }
+            cam.begin(&self.sim, false)?;
+            return Ok(());
+        }
         let capture = cam.capture(&self.sim, keep)?;
         self.captures += 1;
-        let handed = !self.opts.blind && !self.opts.perception_off;
         // The truth at the capture of a pair the stack is handed, to judge its frame by when it
         // comes back (after the latency, in order; taken off then).
         if handed {

@@ -47,6 +47,17 @@ pub struct StereoCamera {
     noise_left: Noise,
     noise_right: Noise,
     vibration: Noise,
+    /// The pair begun and not yet finished: what it was exposed at.
+    exposed: Option<Exposure>,
+}
+
+/// What a pair is exposed at: the sim's time and step, the true camera poses, the movers.
+struct Exposure {
+    time: f64,
+    step: u64,
+    left_from_world: Isometry3<f64>,
+    right_from_world: Isometry3<f64>,
+    movers: Vec<(u32, Solid, Pose2)>,
 }
 
 impl StereoCamera {
@@ -72,6 +83,7 @@ impl StereoCamera {
             noise_left: Noise::new(seed, stream::CAMERA_LEFT),
             noise_right: Noise::new(seed, stream::CAMERA_RIGHT),
             vibration: Noise::new(seed, stream::VIBRATION),
+            exposed: None,
         })
     }
 
@@ -83,6 +95,15 @@ impl StereoCamera {
     /// Render and degrade one pair; `truth` asks for depth and ids as well (recording, `agv
     /// render`), which costs a readback of 8 more bytes a pixel.
     pub fn capture(&mut self, sim: &Sim, truth: bool) -> Result<StereoCapture, RenderError> {
+        self.begin(sim, truth)?;
+        self.finish()?
+            .ok_or_else(|| RenderError::Device("no pair was begun".into()))
+    }
+
+    /// Expose the pair of [`StereoCamera::capture`] at the sim's present state and return while
+    /// it renders: the simulation may go on meanwhile, [`StereoCamera::finish`] gives the pair
+    /// as it was at this moment. One at a time.
+    pub fn begin(&mut self, sim: &Sim, truth: bool) -> Result<(), RenderError> {
         let world_from_robot = sim.world_from_robot();
         // The mast shakes both cameras together, about the left one.
         let shake = Isometry3::from_parts(
@@ -113,9 +134,25 @@ impl StereoCamera {
             })
             .collect();
         let placed: Vec<(Solid, Pose2)> = movers.iter().map(|(_, s, p)| (s.clone(), *p)).collect();
-        let mut views =
-            self.renderer
-                .render_with(&[left_from_world, right_from_world], &placed, truth)?;
+        self.renderer
+            .begin(&[left_from_world, right_from_world], &placed, truth)?;
+        self.exposed = Some(Exposure {
+            time: sim.time(),
+            step: sim.step_index(),
+            left_from_world,
+            right_from_world,
+            movers,
+        });
+        Ok(())
+    }
+
+    /// The pair begun last, rendered and degraded, waiting for its render; None if none is
+    /// outstanding.
+    pub fn finish(&mut self) -> Result<Option<StereoCapture>, RenderError> {
+        let Some(e) = self.exposed.take() else {
+            return Ok(None);
+        };
+        let mut views = self.renderer.finish()?;
         let right = views
             .pop()
             .ok_or_else(|| RenderError::Device("no right view".into()))?;
@@ -127,10 +164,10 @@ impl StereoCamera {
         let mut gr = right.gray.clone();
         self.model.degrade(&mut gl, w, h, &mut self.noise_left);
         self.model.degrade(&mut gr, w, h, &mut self.noise_right);
-        Ok(StereoCapture {
-            time: sim.time(),
+        Ok(Some(StereoCapture {
+            time: e.time,
             images: StereoImages {
-                step: sim.step_index(),
+                step: e.step,
                 width: left.width,
                 height: left.height,
                 left: gl,
@@ -138,9 +175,9 @@ impl StereoCamera {
             },
             left,
             right,
-            left_from_world,
-            right_from_world,
-            movers,
-        })
+            left_from_world: e.left_from_world,
+            right_from_world: e.right_from_world,
+            movers: e.movers,
+        }))
     }
 }
