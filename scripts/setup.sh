@@ -58,8 +58,12 @@ if ! "$VENV/bin/python" -c "import sys, ray; sys.exit(ray.__version__ != '$RAY_V
 fi
 echo "setup: $("$VENV/bin/rerun" --version | sed -n 1p | cut -d" " -f1-2) at $VENV/bin/rerun"
 
-# `scripts/setup.sh --bench`: OpenCV and matplotlib for the comparison scripts under benches/.
-if [[ "${1:-}" == "--bench" ]] && ! "$VENV/bin/python" -c 'import cv2, numpy, matplotlib' 2>/dev/null; then
-    echo "setup: installing opencv-python-headless, numpy and matplotlib into $VENV"
-    "$VENV/bin/pip" install -q --disable-pip-version-check opencv-python-headless numpy matplotlib
+# `scripts/setup.sh --bench`: OpenCV, MuJoCo and matplotlib for the comparison scripts under
+# benches/ (MuJoCo renders through EGL on Mesa's llvmpipe, without a display).
+if [[ "${1:-}" == "--bench" ]]; then
+    apt_install libegl1 libegl-mesa0 libgl1-mesa-dri
+fi
+if [[ "${1:-}" == "--bench" ]] && ! "$VENV/bin/python" -c 'import cv2, numpy, matplotlib, mujoco' 2>/dev/null; then
+    echo "setup: installing opencv-python-headless, mujoco, numpy and matplotlib into $VENV"
+    "$VENV/bin/pip" install -q --disable-pip-version-check opencv-python-headless mujoco numpy matplotlib
 fi
