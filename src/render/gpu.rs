@@ -158,23 +158,13 @@ impl Gpu {
         })
     }
 
-    /// Render one image per pose (`camera_from_world`, at most the number of views made), with the
-    /// given moving boxes, in one submission.
-    /// With `truth` false only the gray images are read back (depth and ids stay on the device,
-    /// and come back empty): the closed loop needs no more unless it records or evaluates.
-    pub fn render(
-        &mut self,
-        poses: &[Isometry3<f64>],
-        dynamic: &Mesh,
-        truth: bool,
-    ) -> Result<Vec<View>, RenderError> {
-        self.begin(poses, dynamic, truth)?;
-        self.finish()
-    }
-
-    /// Submit the render of [`Gpu::render`] and return at once: the device draws it (on
-    /// lavapipe's threads) while the caller goes on; [`Gpu::finish`] waits for it and reads it
-    /// back. One render at a time: a second `begin` before its `finish` is refused.
+    /// Submit the render of one image per pose (`camera_from_world`, at most the number of
+    /// views made), with the given moving boxes, in one submission, and return at once: the
+    /// device draws it (on lavapipe's threads) while the caller goes on; [`Gpu::finish`] waits
+    /// for it and reads it back. With `truth` false only the gray images will be read back
+    /// (depth and ids stay on the device, and come back empty): the closed loop needs no more
+    /// unless it records or evaluates. One render at a time: a second `begin` before its
+    /// `finish` is refused.
     pub fn begin(
         &mut self,
         poses: &[Isometry3<f64>],
