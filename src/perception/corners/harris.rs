@@ -218,10 +218,14 @@ fn radius<const R: usize>(r: usize) -> usize {
     if R == 0 { r } else { R }
 }
 
-/// Output columns a strip: its rolling rows (about 200 bytes a column) then fit the core's
-/// 48 KiB L1 cache. With whole 640-pixel rows the ring of integrated rows alone is 84 KiB, and
-/// the integration down the columns ran at the speed of the L2 cache (2.4x slower).
-const STRIP: usize = 128;
+/// Output columns a strip: its rolling rows take about 210 bytes a column (the ring of 12
+/// integrated rows 144 of them), 45 KiB at 216 columns. Each strip also smooths and
+/// differentiates r_i + 1 columns beyond each of its edges, 9 % more work at 128 columns, 6 % at
+/// 216. On the AMD EPYC (Zen 3, 32 KiB L1, 512 KiB L2) of 2026-12-23, 640 x 480, the detector
+/// took 1.40 ms at 128 columns (5 strips), 1.38 at 160, 1.34 at 216 (3 strips) and 1.35 at 320
+/// (best medians of 12 interleaved rounds): the L2 cache keeps up with the ring. Whole 640-pixel
+/// rows (a ring of 92 KiB) ran 2.4x slower on an earlier machine.
+const STRIP: usize = 216;
 
 /// The response in one streaming pass over the image, in strips of [`STRIP`] columns. Each
 /// row of a strip goes through: the σ_d blur along the row, then down the columns of the last
@@ -268,7 +272,8 @@ fn response_strip<V: Lanes, const RD: usize, const RI: usize>(
     let (x0, x1) = (cols.start, cols.end);
     let n = x1 - x0;
     let (rd, ri) = (radius::<RD>(k.wd.len() - 1), radius::<RI>(k.wi.len() - 1));
-    let (nt, nh) = (2 * rd + 1, 2 * ri + 1);
+    // The ring of integrated rows holds the 2 r_i + 2 rows two output rows need.
+    let (nt, nh) = (2 * rd + 1, 2 * ri + 2);
     // The smoothed columns [sa, sb) give the gradients of the product columns [pa, pb).
     let (sa, sb) = (x0.saturating_sub(ri + 1), (x1 + ri + 1).min(w));
     let (pa, pb) = (x0.saturating_sub(ri), (x1 + ri).min(w));
@@ -296,7 +301,7 @@ fn response_strip<V: Lanes, const RD: usize, const RI: usize>(
         (&mut *s, 3 * ts),
         (&mut *prod, 2 * 3 * wq),
         (&mut *hr, nh * 3 * hs),
-        (&mut *acc, 3 * hs),
+        (&mut *acc, 2 * 3 * hs),
     ] {
         b.reserve_floats(len);
     }
@@ -315,8 +320,12 @@ fn response_strip<V: Lanes, const RD: usize, const RI: usize>(
     let span = lead_i - ri..lead_i + n + ri;
     let first = ri - (x0 - pa);
     let m = pb - pa;
-    for y in 0..h {
-        while next_h <= (y + ri).min(h - 1) {
+    // Two output rows at a time (one for the last of an odd count): the integration down the
+    // columns loads each of their 2 r_i + 2 rows once for both.
+    let mut y = 0;
+    while y < h {
+        let rows_out = if y + 1 < h { 2 } else { 1 };
+        while next_h <= (y + rows_out - 1 + ri).min(h - 1) {
             let j = next_h;
             // The products are made a row ahead of their integration along the row, which
             // reads them at unaligned offsets: a load that straddles stores still in flight
@@ -344,7 +353,7 @@ fn response_strip<V: Lanes, const RD: usize, const RI: usize>(
                         next_t += 1;
                     }
                     // Row next_s blurred down the columns.
-                    let win = Window::new(t, t_slots, next_s, rd, ns);
+                    let win = Window::new(t, t_slots, next_s, rd, 0, ns);
                     let slot = (next_s % 3) * ts;
                     fold_column::<V, RD>(&win, 0, &mut s[slot..slot + ns], &td);
                     next_s += 1;
@@ -404,13 +413,29 @@ fn response_strip<V: Lanes, const RD: usize, const RI: usize>(
             fold_rows::<V, RI, 3>([pxx, pyy, pxy], ri, [hxx, hyy, hxy], &ti);
             next_h += 1;
         }
-        // Row y: the integration down the columns, the response and the edge test.
-        let win = Window::new(hr, h_slots, y, ri, 3 * hs);
-        let resp = &mut out.response.data[y * w + x0..y * w + x1];
-        let flags = &mut out.flags[y * w + x0..y * w + x1];
-        let (m, sm) = response_row::<V, RI>(&win, n, hs, (k, &ti), &mut acc[..3 * hs], resp, flags);
-        vmax = vmax.max(m);
-        smax = smax.max(sm);
+        // Rows y (and y + 1): the integration down the columns, the response and the edge
+        // test.
+        let win = Window::new(hr, h_slots, y, ri, rows_out - 1, 3 * hs);
+        let (a0, a1) = acc[..6 * hs].split_at_mut(3 * hs);
+        if rows_out == 2 {
+            for c in 0..3 {
+                let (o, e) = (c * hs, c * hs + n);
+                fold_column_pair::<V, RI>(&win, o, [&mut a0[o..e], &mut a1[o..e]], &ti);
+            }
+        } else {
+            for c in 0..3 {
+                fold_column::<V, RI>(&win, c * hs, &mut a0[c * hs..c * hs + n], &ti);
+            }
+        }
+        for (i, a) in [&*a0, &*a1].into_iter().enumerate().take(rows_out) {
+            let yi = y + i;
+            let resp = &mut out.response.data[yi * w + x0..yi * w + x1];
+            let flags = &mut out.flags[yi * w + x0..yi * w + x1];
+            let (m, sm) = response_row::<V>(a, n, hs, k, resp, flags);
+            vmax = vmax.max(m);
+            smax = smax.max(sm);
+        }
+        y += rows_out;
     }
     (vmax, smax)
 }
@@ -542,27 +567,103 @@ fn fold_column<V: Lanes, const R: usize>(
     }
 }
 
-/// The 2r + 1 rows of a ring buffer round one row, clamped to the image's rows, as pointers
-/// (row c + d at `MAX_RADIUS + d`), each `len` floats long.
-struct Window {
-    ptrs: [*const f32; 2 * MAX_RADIUS + 1],
+/// `dst[0] = w0 row(0) + Σ_k w_k (row(−k) + row(k))` and `dst[1]` the same round row 1, over
+/// the rows of `win` (which must hold row r + 1), from column `off`: the same bits as two
+/// [`fold_column`]s, with each of the 2r + 2 rows loaded once.
+#[inline(always)]
+fn fold_column_pair<V: Lanes, const R: usize>(
+    win: &Window,
+    off: usize,
+    dst: [&mut [f32]; 2],
+    taps: &Taps<V>,
+) {
+    let r = radius::<R>(taps.r);
+    let [d0, d1] = dst;
+    let n = d0.len();
+    assert!(win.r == r && win.extra >= 1 && d1.len() == n && off + n <= win.len);
+    let (wv, w1) = (&taps.v, &taps.s);
+    let (o0, o1) = (d0.as_mut_ptr(), d1.as_mut_ptr());
+    // SAFETY: every row of the window, row r + 1 included (`extra`), has win.len readable
+    // floats (Window::new); off + x + N <= off + n <= win.len, then one lane at a time; the
+    // stores stay inside the two n-long outputs.
+    unsafe {
+        let mut x = 0;
+        while x + V::N <= n {
+            let (a, b) = fold_column_pair_at::<V, R>(&win.ptrs, r, off + x, wv);
+            a.store(o0.add(x));
+            b.store(o1.add(x));
+            x += V::N;
+        }
+        if x < n && n >= V::N {
+            // The last vector overlaps the one before: the same values again.
+            let x = n - V::N;
+            let (a, b) = fold_column_pair_at::<V, R>(&win.ptrs, r, off + x, wv);
+            a.store(o0.add(x));
+            b.store(o1.add(x));
+        } else {
+            while x < n {
+                let (a, b) = fold_column_pair_at::<f32, R>(&win.ptrs, r, off + x, w1);
+                a.store(o0.add(x));
+                b.store(o1.add(x));
+                x += 1;
+            }
+        }
+    }
+}
+
+/// # Safety
+/// The rows `ptrs[MAX_RADIUS − r ..= MAX_RADIUS + r + 1]` readable at `x .. x + N`.
+#[inline(always)]
+unsafe fn fold_column_pair_at<V: Lanes, const R: usize>(
+    ptrs: &[*const f32; 2 * MAX_RADIUS + 2],
     r: usize,
+    x: usize,
+    wv: &[V; MAX_RADIUS + 1],
+) -> (V, V) {
+    let r = radius::<R>(r);
+    const M: usize = MAX_RADIUS;
+    // SAFETY: the caller upholds this function's contract: rows `ptrs[M - r ..= M + r + 1]`
+    // are readable at `x .. x + N`, and these are the only rows loaded.
+    unsafe {
+        let row = |j: usize| V::load(ptrs[j].add(x));
+        let mut a = wv[0].mul(row(M));
+        let mut b = wv[0].mul(row(M + 1));
+        for k in 1..=r {
+            a = a.add(wv[k].mul(row(M - k).add(row(M + k))));
+            b = b.add(wv[k].mul(row(M + 1 - k).add(row(M + 1 + k))));
+        }
+        (a, b)
+    }
+}
+
+/// The 2r + 1 rows of a ring buffer round one row and `extra` rows after them, clamped to the
+/// image's rows, as pointers (row c + d at `MAX_RADIUS + d`), each `len` floats long.
+struct Window {
+    ptrs: [*const f32; 2 * MAX_RADIUS + 2],
+    r: usize,
+    extra: usize,
     len: usize,
 }
 
 impl Window {
-    /// The rows round `c` of `buf`, where row i starts at `slots[i]`, `len` floats long.
+    /// The rows `c − r ..= c + r + extra` of `buf` (`extra` 0 or 1), where row i starts at
+    /// `slots[i]`, `len` floats long.
     #[inline(always)]
-    fn new(buf: &[f32], slots: &[usize], c: usize, r: usize, len: usize) -> Window {
-        assert!(r <= MAX_RADIUS && !slots.is_empty());
+    fn new(buf: &[f32], slots: &[usize], c: usize, r: usize, extra: usize, len: usize) -> Window {
+        assert!(r <= MAX_RADIUS && extra <= 1 && !slots.is_empty());
         let last = slots.len() - 1;
-        let mut ptrs = [std::ptr::null::<f32>(); 2 * MAX_RADIUS + 1];
-        for d in 0..=2 * r {
+        let mut ptrs = [std::ptr::null::<f32>(); 2 * MAX_RADIUS + 2];
+        for d in 0..=2 * r + extra {
             let o = slots[(c + d).saturating_sub(r).min(last)];
             assert!(o + len <= buf.len());
             ptrs[MAX_RADIUS - r + d] = buf[o..].as_ptr();
         }
-        Window { ptrs, r, len }
+        Window {
+            ptrs,
+            r,
+            extra,
+            len,
+        }
     }
 }
 
@@ -570,7 +671,7 @@ impl Window {
 /// The rows `ptrs[MAX_RADIUS − r ..= MAX_RADIUS + r]` readable at `x .. x + N`.
 #[inline(always)]
 unsafe fn fold_column_at<V: Lanes, const R: usize>(
-    ptrs: &[*const f32; 2 * MAX_RADIUS + 1],
+    ptrs: &[*const f32; 2 * MAX_RADIUS + 2],
     r: usize,
     x: usize,
     wv: &[V; MAX_RADIUS + 1],
@@ -663,25 +764,20 @@ fn products<V: Lanes>(
     }
 }
 
-/// One response row from the integrated rows `row(d)` (each `[xx | yy | xy]`, `w` wide): the
-/// integration down the columns, one channel at a time into `acc`, then the response and the
-/// edge flags. Returns the lanes' and the tail's largest response.
+/// One response row from the fully integrated products `acc` (`[xx | yy | xy]`, each `w` wide
+/// in a slot of `ws`): the response and the edge flags. Returns the lanes' and the tail's
+/// largest response.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn response_row<V: Lanes, const R: usize>(
-    win: &Window,
+fn response_row<V: Lanes>(
+    acc: &[f32],
     w: usize,
     ws: usize,
-    (k, taps): (&Kernel, &Taps<V>),
-    acc: &mut [f32],
+    k: &Kernel,
     resp: &mut [f32],
     flags: &mut [u8],
 ) -> (V, f32) {
     assert!(resp.len() == w && flags.len() == w);
     assert!(ws >= w && acc.len() == 3 * ws);
-    for (c, dst) in acc.chunks_exact_mut(ws).enumerate() {
-        fold_column::<V, R>(win, c * ws, &mut dst[..w], taps);
-    }
     #[inline(always)]
     unsafe fn at_x<V: Lanes>(
         p: *const f32,
