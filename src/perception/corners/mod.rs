@@ -196,9 +196,10 @@ pub fn refine_forstner(
     ok[0].then_some((c[0].x, c[0].y))
 }
 
-/// [`refine_forstner`] of each corner of `cs` in place, compiled for the widest lanes `path`
-/// has (the window's sums are written lane by lane, so they vectorise; the same bits on every
-/// path). Whether each refinement succeeded.
+/// [`refine_forstner`] of each corner of `cs` in place, on the lanes of `path` (eight at most:
+/// the default window is 9 columns wide, so AVX-512 runs the AVX2 code). Each lane sums one
+/// column of the window, the same operations in the same order on every path, so the bits are
+/// the same. Whether each refinement succeeded.
 fn refine_slice(
     img: &ImageF32,
     wts: &[f32],
@@ -207,35 +208,37 @@ fn refine_slice(
     path: simd::Path,
 ) -> Vec<bool> {
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn avx512(img: &ImageF32, wts: &[f32], r: isize, cs: &mut [Corner]) -> Vec<bool> {
-        refine_all(img, wts, r, cs)
-    }
-    #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn avx2(img: &ImageF32, wts: &[f32], r: isize, cs: &mut [Corner]) -> Vec<bool> {
-        refine_all(img, wts, r, cs)
+        refine_all::<simd::Avx2>(img, wts, r, cs)
     }
     match path {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: Path::Avx512 is only handed out (best_path, available_paths) on a
-        // CPU with AVX-512F.
-        simd::Path::Avx512 => unsafe { avx512(img, wts, radius, cs) },
+        // SAFETY: Path::Avx2 is only handed out (best_path, available_paths) on a CPU with
+        // AVX2; an AVX-512 CPU is checked for it here.
+        simd::Path::Avx2 | simd::Path::Avx512 if std::arch::is_x86_feature_detected!("avx2") => unsafe {
+            avx2(img, wts, radius, cs)
+        },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: Path::Avx2 is only handed out (best_path, available_paths) on a
-        // CPU with AVX2.
-        simd::Path::Avx2 => unsafe { avx2(img, wts, radius, cs) },
-        _ => refine_all(img, wts, radius, cs),
+        simd::Path::Sse2 | simd::Path::Avx2 | simd::Path::Avx512 => {
+            refine_all::<simd::Sse2>(img, wts, radius, cs)
+        }
+        _ => refine_all::<f32>(img, wts, radius, cs),
     }
 }
 
 #[inline(always)]
-fn refine_all(img: &ImageF32, wts: &[f32], radius: isize, cs: &mut [Corner]) -> Vec<bool> {
+fn refine_all<V: Lanes>(
+    img: &ImageF32,
+    wts: &[f32],
+    radius: isize,
+    cs: &mut [Corner],
+) -> Vec<bool> {
     // Plain loops, no iterator adapters or closures: those are functions of their own that
     // are not compiled for the caller's instruction set unless inlined.
     let mut ok = vec![false; cs.len()];
     for i in 0..cs.len() {
-        if let Some((x, y)) = refine_one(img, wts, radius, cs[i].x, cs[i].y) {
+        if let Some((x, y)) = refine_one::<V>(img, wts, radius, cs[i].x, cs[i].y) {
             (cs[i].x, cs[i].y) = (x, y);
             ok[i] = true;
         }
@@ -243,12 +246,81 @@ fn refine_all(img: &ImageF32, wts: &[f32], radius: isize, cs: &mut [Corner]) -> 
     ok
 }
 
+/// The widest window [`refine_one`] takes, columns.
+const REFINE_MAX_SIDE: usize = 16;
+
+/// Each lane's column index within the window.
+static LANE_INDEX: [f32; REFINE_MAX_SIDE] = {
+    let mut t = [0.0f32; REFINE_MAX_SIDE];
+    let mut i = 0;
+    while i < REFINE_MAX_SIDE {
+        t[i] = i as f32;
+        i += 1;
+    }
+    t
+};
+
+/// One row's contribution to the window sums of the columns `i .. i + N`: Scharr's gradient
+/// of each pixel from the rows above, at and below (`up`, `row`, `down` point at the pixel
+/// left of the window's first column), weighted by `wt` (the row's weights from column 0), its
+/// products added to `acc`: Σ w gx², Σ w gy², Σ w gx gy, and the two right-hand sides with the
+/// column index `pu` and the row index `pv`.
+///
+/// # Safety
+/// `up`, `row`, `down` readable at `i .. i + N + 2`; `wt` at `i .. i + N`; `i + N` at most
+/// [`REFINE_MAX_SIDE`].
 #[inline(always)]
-fn refine_one(img: &ImageF32, wts: &[f32], radius: isize, x0: f32, y0: f32) -> Option<(f32, f32)> {
+unsafe fn refine_columns<V: Lanes>(
+    [up, row, down]: [*const f32; 3],
+    wt: *const f32,
+    pv: V,
+    acc: &mut [[f32; REFINE_MAX_SIDE]; 5],
+    i: usize,
+) {
+    // SAFETY: the caller upholds the contract above: every load is inside `up`, `row`, `down`
+    // (i .. i + N + 2) or `wt` (i .. i + N), and `i + N <= REFINE_MAX_SIDE` keeps the lane
+    // indices and the sums in bounds.
+    unsafe {
+        let ld = |p: *const f32, d: usize| V::load(p.add(i + d));
+        let (three, ten) = (V::splat(3.0), V::splat(10.0));
+        let gx = three
+            .mul(ld(up, 2).sub(ld(up, 0)))
+            .add(ten.mul(ld(row, 2).sub(ld(row, 0))))
+            .add(three.mul(ld(down, 2).sub(ld(down, 0))));
+        let gy = three
+            .mul(ld(down, 0).sub(ld(up, 0)))
+            .add(ten.mul(ld(down, 1).sub(ld(up, 1))))
+            .add(three.mul(ld(down, 2).sub(ld(up, 2))));
+        let w = V::load(wt.add(i));
+        let (xx, yy, xy) = (w.mul(gx).mul(gx), w.mul(gy).mul(gy), w.mul(gx).mul(gy));
+        let pu = V::load(LANE_INDEX.as_ptr().add(i));
+        // Positions relative to the window's corner keep the f32 sums small.
+        let terms = [
+            xx,
+            yy,
+            xy,
+            xx.mul(pu).add(xy.mul(pv)),
+            xy.mul(pu).add(yy.mul(pv)),
+        ];
+        for (a, t) in acc.iter_mut().zip(terms) {
+            let p = a.as_mut_ptr().add(i);
+            V::load(p).add(t).store(p);
+        }
+    }
+}
+
+#[inline(always)]
+fn refine_one<V: Lanes>(
+    img: &ImageF32,
+    wts: &[f32],
+    radius: isize,
+    x0: f32,
+    y0: f32,
+) -> Option<(f32, f32)> {
     let (w, h) = (img.width as isize, img.height as isize);
     let side = (2 * radius + 1) as usize;
     assert_eq!(wts.len(), side * side);
-    if side > 16 {
+    if side > REFINE_MAX_SIDE {
         return None;
     }
     let (mut x, mut y) = (x0, y0);
@@ -259,62 +331,33 @@ fn refine_one(img: &ImageF32, wts: &[f32], radius: isize, x0: f32, y0: f32) -> O
             return None;
         }
         let x_first = (cx - radius) as usize;
-        // Per-lane sums over the window's columns (16 lanes, the unused ones weighted 0), so
-        // the loop is element-wise and vectorises; the lanes are added up at the end.
-        const L: usize = 16;
-        let mut acc = [[0.0f32; L]; 5];
-        let pu: [f32; L] = std::array::from_fn(|i| i as f32);
+        // Per-column sums over the window's rows, one lane a column; the columns are added up
+        // at the end.
+        let mut acc = [[0.0f32; REFINE_MAX_SIDE]; 5];
         for j in 0..side {
             let v = (cy - radius) as usize + j;
-            // The window's row and the rows above and below, one pixel wider each side.
-            // Read in place where the image holds all L + 2 columns: the lanes past the
-            // window's own are weighted 0. Copied, zero-padded, at the right edge.
-            // (A copy would be read back at offsets that straddle its stores, which stalls
-            // each load until the stores reach the cache.)
-            #[inline(always)]
-            fn lanes<'a>(
-                row: &'a [f32],
-                x_first: usize,
-                side: usize,
-                edge: &'a mut [f32; L + 2],
-            ) -> &'a [f32; L + 2] {
-                match row.get(x_first - 1..x_first + L + 1) {
-                    Some(s) => s.try_into().expect("L + 2 columns"),
-                    None => {
-                        edge[..side + 2].copy_from_slice(&row[x_first - 1..x_first + side + 1]);
-                        edge
-                    }
+            let rows =
+                [v - 1, v, v + 1].map(|r| img.row(r)[x_first - 1..x_first + side + 1].as_ptr());
+            let wt = wts[j * side..(j + 1) * side].as_ptr();
+            // SAFETY: each row slice holds the side + 2 pixels from the one left of the
+            // window's first column (inside the image: checked above); the vectors cover
+            // columns i .. i + N <= side, reading i .. i + N + 2 <= side + 2 of each row, and
+            // side <= REFINE_MAX_SIDE; then one column at a time.
+            unsafe {
+                let mut i = 0;
+                while i + V::N <= side {
+                    refine_columns::<V>(rows, wt, V::splat(j as f32), &mut acc, i);
+                    i += V::N;
                 }
-            }
-            let mut edges = [[0.0f32; L + 2]; 3];
-            let [e0, e1, e2] = &mut edges;
-            let (up, row, down) = (
-                lanes(img.row(v - 1), x_first, side, e0),
-                lanes(img.row(v), x_first, side, e1),
-                lanes(img.row(v + 1), x_first, side, e2),
-            );
-            let mut wt = [0.0f32; L];
-            wt[..side].copy_from_slice(&wts[j * side..(j + 1) * side]);
-            let pv = j as f32;
-            for i in 0..L {
-                let gx = 3.0 * (up[i + 2] - up[i])
-                    + 10.0 * (row[i + 2] - row[i])
-                    + 3.0 * (down[i + 2] - down[i]);
-                let gy = 3.0 * (down[i] - up[i])
-                    + 10.0 * (down[i + 1] - up[i + 1])
-                    + 3.0 * (down[i + 2] - up[i + 2]);
-                let (xx, yy, xy) = (wt[i] * gx * gx, wt[i] * gy * gy, wt[i] * gx * gy);
-                // Positions relative to the window's corner keep the f32 sums small.
-                acc[0][i] += xx;
-                acc[1][i] += yy;
-                acc[2][i] += xy;
-                acc[3][i] += xx * pu[i] + xy * pv;
-                acc[4][i] += xy * pu[i] + yy * pv;
+                while i < side {
+                    refine_columns::<f32>(rows, wt, j as f32, &mut acc, i);
+                    i += 1;
+                }
             }
         }
         let mut sums = [0.0f64; 5];
         for (s, lanes) in sums.iter_mut().zip(&acc) {
-            for &v in lanes {
+            for &v in &lanes[..side] {
                 *s += v as f64;
             }
         }
@@ -325,12 +368,14 @@ fn refine_one(img: &ImageF32, wts: &[f32], radius: isize, x0: f32, y0: f32) -> O
         }
         let nx = ((b * bx - c * by) / det) as f32 + x_first as f32;
         let ny = ((a * by - c * bx) / det) as f32 + (cy - radius) as f32;
-        if (nx - x0).hypot(ny - y0) > 1.5 * radius as f32 {
+        // Squared distances: no square root (and no library call) in the loop.
+        let (reach, step) = (1.5 * radius as f32, 0.05f32);
+        if (nx - x0).powi(2) + (ny - y0).powi(2) > reach * reach {
             return None;
         }
-        let moved = (nx - x).hypot(ny - y);
+        let moved2 = (nx - x).powi(2) + (ny - y).powi(2);
         (x, y) = (nx, ny);
-        if moved < 0.05 || (nx.round() as isize, ny.round() as isize) == (cx, cy) {
+        if moved2 < step * step || (nx.round() as isize, ny.round() as isize) == (cx, cy) {
             break;
         }
     }
@@ -548,16 +593,25 @@ pub fn sort_best_first(cands: &mut [Corner]) {
 /// after refinement, two maxima of one junction's response land on the same point.
 pub fn suppress_duplicates(cands: &mut Vec<Corner>, min_distance: f32) {
     let d2 = min_distance * min_distance;
-    let mut kept: Vec<Corner> = Vec::with_capacity(cands.len());
-    for c in cands.iter() {
-        if kept
+    // The kept positions as two arrays, tested all at once (an or over every kept point, not
+    // a search that stops at the first near one): the loop vectorises.
+    let (mut xs, mut ys) = (
+        Vec::with_capacity(cands.len()),
+        Vec::with_capacity(cands.len()),
+    );
+    cands.retain(|c| {
+        let near = xs
             .iter()
-            .all(|k| (k.x - c.x).powi(2) + (k.y - c.y).powi(2) >= d2)
-        {
-            kept.push(*c);
+            .zip(&ys)
+            .fold(false, |near, (&x, &y): (&f32, &f32)| {
+                near | !((x - c.x).powi(2) + (y - c.y).powi(2) >= d2)
+            });
+        if !near {
+            xs.push(c.x);
+            ys.push(c.y);
         }
-    }
-    *cands = kept;
+        !near
+    });
 }
 
 #[cfg(test)]
@@ -586,6 +640,44 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn refinement_gives_the_same_bits_on_every_path() {
+        // Starts on a grid over the bench frame: corners, edges, flat ground, the border.
+        let img = crate::perception::image::bench_frame();
+        let wts = refine_weights(REFINE_RADIUS, REFINE_SIGMA);
+        let starts: Vec<Corner> = (0..img.height)
+            .step_by(7)
+            .flat_map(|y| {
+                (0..img.width).step_by(5).map(move |x| Corner {
+                    x: x as f32 + 0.3,
+                    y: y as f32 - 0.2,
+                    score: 0.0,
+                })
+            })
+            .collect();
+        let run = |p: simd::Path| {
+            let mut c = starts.clone();
+            let ok = refine_slice(&img, &wts, REFINE_RADIUS, &mut c, p);
+            (c, ok)
+        };
+        let (want, want_ok) = run(simd::Path::Scalar);
+        let moved = (0..want.len())
+            .filter(|&i| want_ok[i] && (want[i].x, want[i].y) != (starts[i].x, starts[i].y))
+            .count();
+        assert!(moved > 500, "only {moved} refinements moved a point");
+        for p in simd::available_paths() {
+            let (got, ok) = run(p);
+            assert_eq!(ok, want_ok, "{p:?}: which refinements succeed");
+            for i in 0..got.len() {
+                assert_eq!(
+                    (got[i].x.to_bits(), got[i].y.to_bits()),
+                    (want[i].x.to_bits(), want[i].y.to_bits()),
+                    "{p:?}: corner {i}"
+                );
+            }
+        }
     }
 
     #[test]
