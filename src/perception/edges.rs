@@ -209,16 +209,22 @@ fn maxima_row_impl(rows: &MaskRows<'_>, low: f32, out: &mut [u8]) {
     let (dl, dc, dr) = (&rows.down[..n], &rows.down[1..n + 1], &rows.down[2..n + 2]);
     let (gx, gy) = (&rows.gx[..n], &rows.gy[..n]);
     for i in 0..n {
+        // The test along each of the four axes, then the axis chosen by boolean logic: a
+        // choice between loaded neighbours compiled to a choice between the arrays to load
+        // from, a branch or a gather per lane (the loop ran at 6 ns a pixel); masks blend.
         let v = mc[i];
-        let (ax, ay) = (gx[i].abs(), gy[i].abs());
+        let along = |behind: f32, ahead: f32| (v > behind) & (v >= ahead);
+        let (on_h, on_v) = (along(ml[i], mr[i]), along(uc[i], dc[i]));
+        let (on_same, on_other) = (along(ul[i], dr[i]), along(dl[i], ur[i]));
+        let (x, y) = (gx[i], gy[i]);
+        let (ax, ay) = (x.abs(), y.abs());
         let horiz = ay <= TAN_22_5 * ax;
         let vert = ax <= TAN_22_5 * ay;
-        let same = (gx[i] > 0.0) == (gy[i] > 0.0);
+        let same = (x > 0.0) == (y > 0.0);
         // Behind is (x - dx, y - dy), ahead (x + dx, y + dy), as `axis_across` steps.
-        let (db, da) = if same { (ul[i], dr[i]) } else { (dl[i], ur[i]) };
-        let (vb, va) = if vert { (uc[i], dc[i]) } else { (db, da) };
-        let (behind, ahead) = if horiz { (ml[i], mr[i]) } else { (vb, va) };
-        out[i] = ((v >= low) & (v > behind) & (v >= ahead)) as u8;
+        let diag = (same & on_same) | (!same & on_other);
+        let max = (horiz & on_h) | (!horiz & vert & on_v) | (!horiz & !vert & diag);
+        out[i] = ((v >= low) & max) as u8;
     }
 }
 
