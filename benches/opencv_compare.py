@@ -68,8 +68,8 @@ def time_agv(exe, image, detector, repeat):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("image", nargs="?", default=os.path.join(ROOT, "benches/data/left.png"))
-    ap.add_argument("--repeat", type=int, default=100)
-    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=30)
+    ap.add_argument("--rounds", type=int, default=30)
     # scripts/env.sh builds into /var/tmp/agv-target unless CARGO_TARGET_DIR says otherwise.
     target = os.environ.get("CARGO_TARGET_DIR") or (
         "/var/tmp/agv-target" if os.path.isdir("/var/tmp/agv-target") else os.path.join(ROOT, "target")
