@@ -628,6 +628,8 @@ unsafe fn fold_column_pair_at<V: Lanes, const R: usize>(
         let row = |j: usize| V::load(ptrs[j].add(x));
         let mut a = wv[0].mul(row(M));
         let mut b = wv[0].mul(row(M + 1));
+        // An index loop, as in `fold_row_at`: the iterator adapters would not be inlined.
+        #[allow(clippy::needless_range_loop)]
         for k in 1..=r {
             a = a.add(wv[k].mul(row(M - k).add(row(M + k))));
             b = b.add(wv[k].mul(row(M + 1 - k).add(row(M + 1 + k))));

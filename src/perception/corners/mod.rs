@@ -604,7 +604,10 @@ pub fn suppress_duplicates(cands: &mut Vec<Corner>, min_distance: f32) {
             .iter()
             .zip(&ys)
             .fold(false, |near, (&x, &y): (&f32, &f32)| {
-                near | !((x - c.x).powi(2) + (y - c.y).powi(2) >= d2)
+                // Near unless at least `min_distance` away (a NaN position counts as near).
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                let near_this = !((x - c.x).powi(2) + (y - c.y).powi(2) >= d2);
+                near | near_this
             });
         if !near {
             xs.push(c.x);
