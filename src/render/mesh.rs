@@ -218,6 +218,21 @@ impl Mesh {
     /// are added per frame with [`Mesh::add_solid`]).
     pub fn static_scene(world: &World) -> Mesh {
         let mut m = Mesh::default();
+        for (i, s) in world
+            .factory
+            .solids
+            .iter()
+            .chain(&world.unexpected)
+            .enumerate()
+        {
+            let pose = Pose2::new(s.center[0], s.center[1], s.yaw);
+            m.add_solid(s, pose, Material::from_name(&s.material), thing_id(i));
+        }
+        for t in &world.factory.targets {
+            m.add_target(t);
+        }
+        // The floor last: where a solid stands in front of it, its fragments fail the depth
+        // test before they are shaded.
         let f = &world.factory.floor;
         let mat = Material::from_name(&f.material);
         let tile = mat.tile_metres();
@@ -234,19 +249,6 @@ impl Mesh {
             mat.layer(),
             ID_FLOOR,
         );
-        for (i, s) in world
-            .factory
-            .solids
-            .iter()
-            .chain(&world.unexpected)
-            .enumerate()
-        {
-            let pose = Pose2::new(s.center[0], s.center[1], s.yaw);
-            m.add_solid(s, pose, Material::from_name(&s.material), thing_id(i));
-        }
-        for t in &world.factory.targets {
-            m.add_target(t);
-        }
         m
     }
 }
