@@ -280,6 +280,27 @@ mod tests {
             .collect()
     }
 
+    /// The floor is the static scene's last triangles, after every solid and target: drawn
+    /// last, its fragments behind a solid fail the depth test before they are shaded
+    /// (bench_hall `--perception off` ran 11 % faster so, docs/BENCHMARKS.md).
+    #[test]
+    fn the_floor_is_drawn_after_everything_on_it() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/bench_hall.toml");
+        let world = crate::world::World::load(&path).expect("bench_hall loads");
+        let m = Mesh::static_scene(&world);
+        let ids: Vec<u32> = m
+            .indices
+            .chunks_exact(3)
+            .map(|t| m.vertices[t[0] as usize].id)
+            .collect();
+        let first_floor = ids.iter().position(|&id| id == ID_FLOOR).expect("a floor");
+        assert!(first_floor > 0, "something besides the floor");
+        assert!(
+            ids[first_floor..].iter().all(|&id| id == ID_FLOOR),
+            "a triangle of another solid after the floor's first"
+        );
+    }
+
     #[test]
     fn every_face_of_a_solid_winds_counter_clockwise_seen_from_outside() {
         // One on the floor (no underside) and one off it (with one), turned, 3 m long so that
