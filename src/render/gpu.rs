@@ -489,11 +489,7 @@ fn material_textures(
         address_mode_w: wgpu::AddressMode::Repeat,
         mag_filter: wgpu::FilterMode::Linear,
         min_filter: wgpu::FilterMode::Linear,
-        // Bilinear in the nearest mip level, not trilinear: blending two levels was a quarter
-        // of the simulator's CPU time on lavapipe (bench_hall `--perception off`, docs/
-        // BENCHMARKS.md). Where the level changes, the texture's fine detail changes by an
-        // octave; the mean gray is the same on both sides.
-        mipmap_filter: wgpu::MipmapFilterMode::Nearest,
+        mipmap_filter: wgpu::MipmapFilterMode::Linear,
         anisotropy_clamp: 1,
         ..Default::default()
     });

@@ -7,15 +7,8 @@ use super::materials::Material;
 use crate::math::Pose2;
 use crate::world::{Solid, Target, World};
 
-/// Largest side of a mesh cell, metres: the lamps' light, evaluated at the cells' corners, is
-/// interpolated across each cell.
+/// Largest side of a mesh cell, metres.
 pub const CELL: f64 = 1.0;
-
-/// Largest side of a cell of the floor, metres. The floor is most of a hall's triangles, and
-/// lavapipe sets each up in every tile it touches: at 2 m instead of 1 m it sets up a quarter of
-/// them (bench_hall `--perception off` ran about 10 % faster, docs/BENCHMARKS.md), and the lamps'
-/// light on the floor moves by about one gray level. The solids keep 1 m cells.
-pub const FLOOR_CELL: f64 = 2.0;
 
 /// Instance id of pixels that see nothing.
 pub const ID_NONE: u32 = 0;
@@ -69,24 +62,11 @@ impl Mesh {
     /// A planar quad (corners counter-clockwise seen from outside), subdivided into cells of at
     /// most [`CELL`] metres so per-vertex lighting stays smooth.
     fn quad(&mut self, p: [[f64; 3]; 4], n: [f64; 3], uv: [[f64; 2]; 4], layer: u32, id: u32) {
-        self.quad_in_cells(p, n, uv, layer, id, CELL)
-    }
-
-    /// [`Mesh::quad`] in cells of at most `cell` metres.
-    fn quad_in_cells(
-        &mut self,
-        p: [[f64; 3]; 4],
-        n: [f64; 3],
-        uv: [[f64; 2]; 4],
-        layer: u32,
-        id: u32,
-        cell: f64,
-    ) {
         let len = |a: [f64; 3], b: [f64; 3]| {
             ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt()
         };
-        let nu = ((len(p[0], p[1]) / cell).ceil() as usize).clamp(1, 64);
-        let nv = ((len(p[1], p[2]) / cell).ceil() as usize).clamp(1, 64);
+        let nu = ((len(p[0], p[1]) / CELL).ceil() as usize).clamp(1, 64);
+        let nv = ((len(p[1], p[2]) / CELL).ceil() as usize).clamp(1, 64);
         let base = self.vertices.len() as u32;
         for j in 0..=nv {
             let t = j as f64 / nv as f64;
@@ -262,13 +242,12 @@ impl Mesh {
             [f.max[0], f.max[1]],
             [f.min[0], f.max[1]],
         ];
-        m.quad_in_cells(
+        m.quad(
             p.map(|q| [q[0], q[1], 0.0]),
             [0.0, 0.0, 1.0],
             p.map(|q| [q[0] / tile, q[1] / tile]),
             mat.layer(),
             ID_FLOOR,
-            FLOOR_CELL,
         );
         m
     }

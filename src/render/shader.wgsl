@@ -34,8 +34,8 @@ struct VertexOut {
     @location(5) view_z: f32,
     // The light falling on the surface, evaluated per vertex: the ambient, the key light (the
     // normal is the face's own, so it is the same at each of its vertices) and the ceiling lamps
-    // (the mesh is subdivided into cells of 1 m, 2 m on the floor, and lamp light varies slowly
-    // at that scale). Per-pixel lamps cost lavapipe 14 ms a stereo pair; the per-pixel key light, 10 %
+    // (the mesh is subdivided into cells of about a metre, and lamp light varies slowly at that
+    // scale). Per-pixel lamps cost lavapipe 14 ms a stereo pair; the per-pixel key light, 10 %
     // of the simulator's CPU time (bench_hall --perception off).
     @location(6) light: f32,
 };
