@@ -5,7 +5,7 @@ use bytemuck::{Pod, Zeroable};
 
 use super::materials::Material;
 use crate::math::Pose2;
-use crate::world::{Solid, Target, World};
+use crate::world::{Solid, SolidKind, Target, World};
 
 /// Largest side of a mesh cell, metres.
 pub const CELL: f64 = 1.0;
@@ -218,13 +218,23 @@ impl Mesh {
     /// are added per frame with [`Mesh::add_solid`]).
     pub fn static_scene(world: &World) -> Mesh {
         let mut m = Mesh::default();
-        for (i, s) in world
+        // The walls after the other solids: they bound the floor, so from inside they are
+        // behind whatever stands in front of them, and their fragments there fail the depth
+        // test before they are shaded (bench_hall `--perception off` ran 4-8 % faster so,
+        // docs/BENCHMARKS.md). Each solid keeps its instance id.
+        let solids: Vec<(usize, &Solid)> = world
             .factory
             .solids
             .iter()
             .chain(&world.unexpected)
             .enumerate()
-        {
+            .collect();
+        let is_wall = |s: &Solid| s.kind == SolidKind::Wall;
+        let walls_last = solids
+            .iter()
+            .filter(|(_, s)| !is_wall(s))
+            .chain(solids.iter().filter(|(_, s)| is_wall(s)));
+        for &(i, s) in walls_last {
             let pose = Pose2::new(s.center[0], s.center[1], s.yaw);
             m.add_solid(s, pose, Material::from_name(&s.material), thing_id(i));
         }
@@ -298,6 +308,42 @@ mod tests {
         assert!(
             ids[first_floor..].iter().all(|&id| id == ID_FLOOR),
             "a triangle of another solid after the floor's first"
+        );
+    }
+
+    /// The walls come after every other solid (and before the targets and the floor): from
+    /// inside the hall they are behind the rest, so drawn after it their hidden fragments fail
+    /// the depth test before they are shaded.
+    #[test]
+    fn the_walls_are_drawn_after_the_other_solids() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/bench_hall.toml");
+        let world = crate::world::World::load(&path).expect("bench_hall loads");
+        let wall_ids: std::collections::BTreeSet<u32> = world
+            .factory
+            .solids
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.kind == SolidKind::Wall)
+            .map(|(i, _)| thing_id(i))
+            .collect();
+        let solid_ids: std::collections::BTreeSet<u32> = (0..world.factory.solids.len()
+            + world.unexpected.len())
+            .map(thing_id)
+            .collect();
+        assert!(!wall_ids.is_empty() && wall_ids.len() < solid_ids.len());
+        let m = Mesh::static_scene(&world);
+        let solids: Vec<bool> = m
+            .indices
+            .chunks_exact(3)
+            .map(|t| m.vertices[t[0] as usize].id)
+            .filter(|id| solid_ids.contains(id))
+            .map(|id| wall_ids.contains(&id))
+            .collect();
+        let first_wall = solids.iter().position(|&w| w).expect("a wall");
+        assert!(first_wall > 0, "a solid besides the walls");
+        assert!(
+            solids[first_wall..].iter().all(|&w| w),
+            "a triangle of another solid after the first wall's"
         );
     }
 
