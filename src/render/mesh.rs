@@ -290,19 +290,25 @@ mod tests {
             .collect()
     }
 
+    /// bench_hall and the instance id of each of its static scene's triangles, in draw order.
+    fn bench_hall_triangle_ids() -> (World, Vec<u32>) {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/bench_hall.toml");
+        let world = World::load(&path).expect("bench_hall loads");
+        let m = Mesh::static_scene(&world);
+        let ids = m
+            .indices
+            .chunks_exact(3)
+            .map(|t| m.vertices[t[0] as usize].id)
+            .collect();
+        (world, ids)
+    }
+
     /// The floor is the static scene's last triangles, after every solid and target: drawn
     /// last, its fragments behind a solid fail the depth test before they are shaded
     /// (bench_hall `--perception off` ran 11 % faster so, docs/BENCHMARKS.md).
     #[test]
     fn the_floor_is_drawn_after_everything_on_it() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/bench_hall.toml");
-        let world = crate::world::World::load(&path).expect("bench_hall loads");
-        let m = Mesh::static_scene(&world);
-        let ids: Vec<u32> = m
-            .indices
-            .chunks_exact(3)
-            .map(|t| m.vertices[t[0] as usize].id)
-            .collect();
+        let (_, ids) = bench_hall_triangle_ids();
         let first_floor = ids.iter().position(|&id| id == ID_FLOOR).expect("a floor");
         assert!(first_floor > 0, "something besides the floor");
         assert!(
@@ -316,8 +322,7 @@ mod tests {
     /// the depth test before they are shaded.
     #[test]
     fn the_walls_are_drawn_after_the_other_solids() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/bench_hall.toml");
-        let world = crate::world::World::load(&path).expect("bench_hall loads");
+        let (world, ids) = bench_hall_triangle_ids();
         let wall_ids: std::collections::BTreeSet<u32> = world
             .factory
             .solids
@@ -331,13 +336,10 @@ mod tests {
             .map(thing_id)
             .collect();
         assert!(!wall_ids.is_empty() && wall_ids.len() < solid_ids.len());
-        let m = Mesh::static_scene(&world);
-        let solids: Vec<bool> = m
-            .indices
-            .chunks_exact(3)
-            .map(|t| m.vertices[t[0] as usize].id)
+        let solids: Vec<bool> = ids
+            .iter()
             .filter(|id| solid_ids.contains(id))
-            .map(|id| wall_ids.contains(&id))
+            .map(|id| wall_ids.contains(id))
             .collect();
         let first_wall = solids.iter().position(|&w| w).expect("a wall");
         assert!(first_wall > 0, "a solid besides the walls");
