@@ -551,6 +551,14 @@ impl WaveDiffusion {
     /// the order it travels, the next corner or the contour's end after the last): advected an
     /// edgel a step and damped, then diffused by [1 2 1] / 4 within the stretch (renormalised at
     /// its ends); added into `received` every step. Returns the steps it lived.
+    ///
+    /// The wave is linear in what the corner emits, and its strength (the first component)
+    /// does not depend on the corner's flow at all: the other two components are that strength
+    /// times u and v, step by step, and so is what the stretch receives. What a wave leaves
+    /// along a stretch therefore depends only on the stretch's length (and the decay):
+    /// [`wave_kernel`] computes it once per length, and each wave is that times (1, u, v). The
+    /// same sums as stepping the three fields, in another order (within 1e-12 of them, as the
+    /// tests check).
     fn wave(
         &self,
         idx: &[usize],
@@ -559,70 +567,120 @@ impl WaveDiffusion {
         bufs: &mut WaveBufs,
         path: simd::Path,
     ) -> usize {
-        let len = idx.len();
-        if len == 0 {
+        if idx.is_empty() {
             return 0;
         }
-        let WaveBufs { field, next, acc } = &mut *bufs;
-        for (q, ((f, nx), a)) in field.iter_mut().zip(next.iter_mut()).zip(acc).enumerate() {
-            f.clear();
-            f.resize(len, 0.0);
-            nx.clear();
-            nx.resize(len, 0.0);
-            // What the stretch's edgels hold so far, in the wave's order: each edgel's sum
-            // grows step by step in the same order as if added in place.
-            a.clear();
-            a.extend(idx.iter().map(|&i| received[i][q]));
-        }
+        let kernel = wave_kernel(self.decay, idx.len(), bufs, path);
         let (u, v) = (u as f64, v as f64);
-        let emit = [0.5, 0.5 * u, 0.5 * v];
-        let decay = self.decay as f64;
-        let t = match path {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: a path is only chosen after the CPU was checked for it.
-            simd::Path::Avx512 => unsafe { wave_steps_avx512(bufs, emit, decay) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: as above.
-            simd::Path::Avx2 => unsafe { wave_steps_avx2(bufs, emit, decay) },
-            _ => wave_steps(bufs, emit, decay),
-        };
-        for (j, &i) in idx.iter().enumerate() {
-            received[i] = [bufs.acc[0][j], bufs.acc[1][j], bufs.acc[2][j]];
+        for (&i, &g) in idx.iter().zip(&kernel.received) {
+            let r = &mut received[i];
+            r[0] += g;
+            r[1] += g * u;
+            r[2] += g * v;
         }
-        t
+        kernel.steps
     }
 }
 
-/// One wave's travelling field and the next step's, and what its stretch received, by component
-/// (strength, strength·u, strength·v): arrays of one component each, so that each step's loops
-/// run on the SIMD lanes.
+/// What one wave leaves along a stretch of some length: at each edgel, in the wave's order, the
+/// sum over its steps of its strength there (the half the corner emits included), and the steps
+/// it lived.
+#[derive(Debug)]
+struct WaveKernel {
+    received: Vec<f64>,
+    steps: usize,
+}
+
+/// Kernels kept, by (decay's bits, length), with the values they hold in all: a pure function
+/// of its key (the same bits on every SIMD path), so what is kept changes no result.
+static WAVE_KERNELS: std::sync::Mutex<(
+    std::collections::BTreeMap<(u32, usize), std::sync::Arc<WaveKernel>>,
+    usize,
+)> = std::sync::Mutex::new((std::collections::BTreeMap::new(), 0));
+
+/// At most this many values are kept (8 bytes each: 16 MiB); longer stretches beyond it are
+/// computed each time.
+const WAVE_KERNEL_VALUES: usize = 1 << 21;
+
+/// The [`WaveKernel`] of a stretch of `len` edgels, from the cache or computed on `bufs` with
+/// `path`'s lanes.
+fn wave_kernel(
+    decay: f32,
+    len: usize,
+    bufs: &mut WaveBufs,
+    path: simd::Path,
+) -> std::sync::Arc<WaveKernel> {
+    let key = (decay.to_bits(), len);
+    let lock = || WAVE_KERNELS.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(k) = lock().0.get(&key) {
+        return k.clone();
+    }
+    let k = std::sync::Arc::new(compute_wave_kernel(decay, len, bufs, path));
+    let mut cache = lock();
+    if cache.1 + len <= WAVE_KERNEL_VALUES && !cache.0.contains_key(&key) {
+        cache.0.insert(key, k.clone());
+        cache.1 += len;
+    }
+    k
+}
+
+/// The wave's strength stepped along a stretch of `len` edgels (`len` > 0).
+fn compute_wave_kernel(
+    decay: f32,
+    len: usize,
+    bufs: &mut WaveBufs,
+    path: simd::Path,
+) -> WaveKernel {
+    let WaveBufs { field, next, acc } = &mut *bufs;
+    for b in [&mut *field, &mut *next, &mut *acc] {
+        b.clear();
+        b.resize(len, 0.0);
+    }
+    let decay = decay as f64;
+    let steps = match path {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a path is only chosen after the CPU was checked for it.
+        simd::Path::Avx512 => unsafe { wave_steps_avx512(bufs, decay) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        simd::Path::Avx2 => unsafe { wave_steps_avx2(bufs, decay) },
+        _ => wave_steps(bufs, decay),
+    };
+    WaveKernel {
+        received: bufs.acc.clone(),
+        steps,
+    }
+}
+
+/// One wave's travelling strength and the next step's, and what its stretch received: plain
+/// arrays, so that each step's loops run on the SIMD lanes.
 #[derive(Debug, Default)]
 struct WaveBufs {
-    field: [Vec<f64>; 3],
-    next: [Vec<f64>; 3],
-    acc: [Vec<f64>; 3],
+    field: Vec<f64>,
+    next: Vec<f64>,
+    acc: Vec<f64>,
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn wave_steps_avx512(b: &mut WaveBufs, emit: [f64; 3], decay: f64) -> usize {
-    wave_steps(b, emit, decay)
+unsafe fn wave_steps_avx512(b: &mut WaveBufs, decay: f64) -> usize {
+    wave_steps(b, decay)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn wave_steps_avx2(b: &mut WaveBufs, emit: [f64; 3], decay: f64) -> usize {
-    wave_steps(b, emit, decay)
+unsafe fn wave_steps_avx2(b: &mut WaveBufs, decay: f64) -> usize {
+    wave_steps(b, decay)
 }
 
-/// The steps of one wave over its stretch (`b`'s arrays are its length, the fields zero, `acc`
-/// what each edgel held before): elementwise multiplies, adds and divides only, so the compiler
-/// may put them on any lanes and every path gives the same bits.
+/// The steps of one wave's strength over its stretch (`b`'s arrays are its length and zero),
+/// the corner emitting 0.5: elementwise multiplies, adds and divides only, so the compiler may
+/// put them on any lanes and every path gives the same bits.
 #[inline(always)]
-fn wave_steps(b: &mut WaveBufs, emit: [f64; 3], decay: f64) -> usize {
+fn wave_steps(b: &mut WaveBufs, decay: f64) -> usize {
     let WaveBufs { field, next, acc } = b;
-    let len = field[0].len();
-    let mut emit = Some(emit);
+    let len = field.len();
+    let mut emit = true;
     // The cells that may hold a value: the wave is a compact pulse (cells under 1e-9 of the
     // strength an undiffused pulse would have now do not advect), so each step touches only
     // its span, not the whole stretch. The threshold is relative, so a wave crosses any
@@ -636,7 +694,7 @@ fn wave_steps(b: &mut WaveBufs, emit: [f64; 3], decay: f64) -> usize {
         peak *= decay;
         let top = (hi + 1).min(len);
         // The cells that carry on are those whose source is above the floor.
-        let src = &field[0][lo..top.saturating_sub(1).max(lo)];
+        let src = &field[lo..top.saturating_sub(1).max(lo)];
         let (mut nlo, mut nhi) = match src.iter().position(|&f| f > floor) {
             Some(first) => {
                 let last = src.iter().rposition(|&f| f > floor).unwrap_or(first);
@@ -645,24 +703,14 @@ fn wave_steps(b: &mut WaveBufs, emit: [f64; 3], decay: f64) -> usize {
             None => (usize::MAX, 0),
         };
         if top > lo + 1 {
-            let (f0, n0) = (&field[0][lo..top - 1], &mut next[0][lo + 1..top]);
+            let (f0, n0) = (&field[lo..top - 1], &mut next[lo + 1..top]);
             for (n, &f) in n0.iter_mut().zip(f0) {
                 *n = if f > floor { f * decay } else { 0.0 };
             }
-            for q in 1..3 {
-                let (fq, nq) = (&field[q][lo..top - 1], &mut next[q][lo + 1..top]);
-                for ((n, &f), &s) in nq.iter_mut().zip(fq).zip(&field[0][lo..top - 1]) {
-                    *n = if s > floor { f * decay } else { 0.0 };
-                }
-            }
         }
-        for nq in next.iter_mut() {
-            nq[lo] = 0.0;
-        }
-        if let Some(f) = emit.take() {
-            for q in 0..3 {
-                next[q][0] = f[q] * decay;
-            }
+        next[lo] = 0.0;
+        if std::mem::take(&mut emit) {
+            next[0] = 0.5 * decay;
             nlo = 0;
             nhi = nhi.max(1);
         }
@@ -671,43 +719,38 @@ fn wave_steps(b: &mut WaveBufs, emit: [f64; 3], decay: f64) -> usize {
         }
         // The cells [lo, hi) of `field` were the old span; the new values lie in
         // [nlo, nhi) and the diffusion spreads them a cell each way.
-        for fq in field.iter_mut() {
-            fq[lo..hi.min(len)].fill(0.0);
-        }
+        field[lo..hi.min(len)].fill(0.0);
         let (dlo, dhi) = (nlo.saturating_sub(1), (nhi + 1).min(len));
         // The coupled diffusion within the stretch: [1 2 1] / 4 inside, renormalised at its
         // two ends (the weights there sum to 3/4; inside they sum to 1, a division that changes
         // nothing and is left out).
-        for q in 0..3 {
-            let (fq, nq) = (&mut field[q], &next[q]);
-            if len == 1 {
-                fq[0] = 0.5 * nq[0] / 0.5;
-                continue;
-            }
+        if len == 1 {
+            field[0] = 0.5 * next[0] / 0.5;
+        } else {
             let (ilo, ihi) = (dlo.max(1), dhi.min(len - 1));
             if ihi > ilo {
-                let out = &mut fq[ilo..ihi];
-                let (l, c, r) = (&nq[ilo - 1..ihi - 1], &nq[ilo..ihi], &nq[ilo + 1..ihi + 1]);
+                let out = &mut field[ilo..ihi];
+                let (l, c, r) = (
+                    &next[ilo - 1..ihi - 1],
+                    &next[ilo..ihi],
+                    &next[ilo + 1..ihi + 1],
+                );
                 for (((o, &c), &l), &r) in out.iter_mut().zip(c).zip(l).zip(r) {
                     *o = 0.5 * c + 0.25 * l + 0.25 * r;
                 }
             }
             if dlo == 0 {
-                fq[0] = (0.5 * nq[0] + 0.25 * nq[1]) / 0.75;
+                field[0] = (0.5 * next[0] + 0.25 * next[1]) / 0.75;
             }
             if dhi == len {
-                fq[len - 1] = (0.5 * nq[len - 1] + 0.25 * nq[len - 2]) / 0.75;
+                field[len - 1] = (0.5 * next[len - 1] + 0.25 * next[len - 2]) / 0.75;
             }
         }
-        for q in 0..3 {
-            for (a, &f) in acc[q][dlo..dhi].iter_mut().zip(&field[q][dlo..dhi]) {
-                *a += f;
-            }
+        for (a, &f) in acc[dlo..dhi].iter_mut().zip(&field[dlo..dhi]) {
+            *a += f;
         }
         // `next` outside [nlo, nhi) is zero already; clear the span for the next step.
-        for nq in next.iter_mut() {
-            nq[nlo..nhi].fill(0.0);
-        }
+        next[nlo..nhi].fill(0.0);
         (lo, hi) = (dlo, dhi);
         t += 1;
     }
@@ -722,7 +765,7 @@ mod tests {
     use crate::perception::flow::{LkParams, NormalFlow, NormalFlowParams, PyramidLk};
 
     /// The wave–diffusion as first written, one edgel's three components at a time and
-    /// straight into `received`: the definition the vectorised steps must reproduce bit for bit.
+    /// straight into `received`, step by step: the definition the kernels must reproduce.
     fn reference_waves(
         decay: f32,
         contour: &Contour,
@@ -834,7 +877,7 @@ mod tests {
     }
 
     #[test]
-    fn the_vectorised_waves_give_the_bits_of_the_plain_ones_on_every_path() {
+    fn the_waves_by_kernel_are_the_stepped_waves_and_the_same_bits_on_every_path() {
         // Stretches of every kind: one edgel, two, short and very long ones, open and closed
         // contours, one corner and many, corners at the ends, flows of both signs.
         let mut seed = 0x2545_f491_4f6c_dd1du64;
@@ -845,6 +888,7 @@ mod tests {
             seed % m
         };
         let mut cases = 0;
+        let mut worst = 0.0f64;
         for n in [1usize, 2, 3, 5, 17, 64, 300, 1500] {
             for closed in [false, true] {
                 for corners in [1usize, 2, 3, 9] {
@@ -861,17 +905,47 @@ mod tests {
                         })
                         .collect();
                     let want = reference_waves(0.97, &c, &fixed);
+                    let mut first: Option<Vec<[f64; 3]>> = None;
                     for path in simd::available_paths() {
+                        // Computed on this path's lanes, not taken from the cache.
+                        let mut bufs = WaveBufs::default();
+                        for len in 1..=n {
+                            let k = compute_wave_kernel(0.97, len, &mut bufs, path);
+                            let cached = wave_kernel(0.97, len, &mut bufs, path);
+                            assert_eq!(k.steps, cached.steps);
+                            assert!(
+                                k.received
+                                    .iter()
+                                    .zip(&cached.received)
+                                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                                "kernel of length {len} on {path:?}"
+                            );
+                        }
                         let got = WaveDiffusion { decay: 0.97 }.waves_on(&c, &fixed, path);
                         assert_eq!(got.1, want.1, "steps, n {n} closed {closed} {path:?}");
                         for (i, (g, w)) in got.0.iter().zip(&want.0).enumerate() {
+                            // Components 1 and 2 sum strength x flow (|flow| < 30 here).
+                            let scale = [w[0], 30.0 * w[0], 30.0 * w[0]];
                             for q in 0..3 {
-                                assert_eq!(
-                                    g[q].to_bits(),
-                                    w[q].to_bits(),
-                                    "edgel {i} component {q}, n {n} closed {closed} corners {fixed:?} {path:?}"
+                                let err = (g[q] - w[q]).abs() / scale[q].max(1e-300);
+                                worst = worst.max(err);
+                                assert!(
+                                    err <= 1e-12,
+                                    "edgel {i} component {q}: {} against {}, n {n} closed {closed} corners {fixed:?} {path:?}",
+                                    g[q],
+                                    w[q]
                                 );
                             }
+                        }
+                        match &first {
+                            None => first = Some(got.0),
+                            Some(f) => assert!(
+                                f.iter()
+                                    .flatten()
+                                    .zip(got.0.iter().flatten())
+                                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                                "{path:?} differs from the first path"
+                            ),
                         }
                     }
                     cases += 1;
@@ -879,6 +953,11 @@ mod tests {
             }
         }
         assert_eq!(cases, 64);
+        // Not exact: the kernel's sums run in another order.
+        assert!(
+            worst > 0.0 && worst <= 1e-12,
+            "worst relative difference {worst:e}"
+        );
     }
 
     /// A contour made directly: `n` edgels on a circle of radius `r`, closed.
