@@ -269,11 +269,31 @@ impl Canny {
         }
         if self.params.sigma > 0.0 {
             gaussian_blur(img, &self.g, &mut self.tmp, &mut self.smooth);
-            gradients(&self.smooth, &mut self.gx, &mut self.gy);
         } else {
             self.smooth.clone_from(img);
-            gradients(img, &mut self.gx, &mut self.gy);
         }
+        let smooth = std::mem::replace(&mut self.smooth, ImageF32::new(1, 1));
+        let contours = self.contours_of_smoothed(&smooth);
+        self.smooth = smooth;
+        contours
+    }
+
+    /// The smoothing [`Canny::contours`] applies first: the Gaussian of the detector's sigma
+    /// ([`gaussian_blur`]), None where sigma is 0 (no smoothing).
+    pub fn gaussian(&self) -> Option<&Gaussian> {
+        (self.params.sigma > 0.0).then_some(&self.g)
+    }
+
+    /// The contours of an image already smoothed as [`Canny::contours`] would smooth it (by
+    /// [`Canny::gaussian`]; the image itself where that is None): the same contours, without
+    /// smoothing it again. For a caller that has the smoothing at hand, as the flow has the
+    /// last frame's. [`Canny::smoothed`] is left as it was.
+    pub fn contours_of_smoothed(&mut self, smooth: &ImageF32) -> Vec<Contour> {
+        let (w, h) = (smooth.width, smooth.height);
+        if w < 5 || h < 5 {
+            return Vec::new();
+        }
+        gradients(smooth, &mut self.gx, &mut self.gy);
         self.mag.reshape(w, h);
         for ((m, &a), &b) in self
             .mag
@@ -727,6 +747,43 @@ mod tests {
             return dx.hypot(dy);
         }
         (-dx * a.sin() + dy * a.cos()).abs()
+    }
+
+    #[test]
+    fn contours_of_an_image_smoothed_beforehand_are_its_contours() {
+        use crate::perception::image::{GradientBuffers, gaussian_gradient};
+        let img = synthetic::render(96, 80, |x, y| {
+            let disc = (x - 40.0).hypot(y - 35.0) < 20.0;
+            let bar = (60.0..80.0).contains(&x) && (10.0..70.0).contains(&y);
+            60.0 + 0.3 * x + if disc { 90.0 } else { 0.0 } + if bar { 50.0 } else { 0.0 }
+        });
+        let mut canny = Canny::new(CannyParams::default());
+        let want = canny.contours(&img);
+        assert!(want.len() >= 2);
+        // The flow hands over the smoothing of its Gaussian gradient: the same bits as the
+        // detector's own blur.
+        let g = canny.gaussian().expect("sigma > 0").clone();
+        let (mut s, mut gx, mut gy) = (
+            ImageF32::new(1, 1),
+            ImageF32::new(1, 1),
+            ImageF32::new(1, 1),
+        );
+        gaussian_gradient(
+            &img,
+            &g,
+            &mut GradientBuffers::default(),
+            &mut s,
+            &mut gx,
+            &mut gy,
+        );
+        assert_eq!(s.data, canny.smoothed().data);
+        let got = Canny::new(CannyParams::default()).contours_of_smoothed(&s);
+        assert_eq!(got, want);
+        // Unsmoothed, they differ: the test would see a detector that ignored its input.
+        assert_ne!(
+            Canny::new(CannyParams::default()).contours_of_smoothed(&img),
+            want
+        );
     }
 
     #[test]

@@ -169,6 +169,14 @@ impl NormalFlow {
         self.compute_coarse_to_fine(frame0, frame1, sigma, contours, None, None)
     }
 
+    /// The smoothed frame the next call will take as frame 0's without smoothing it again (the
+    /// last call's frame 1, where a caller has set `reuse_first`), if it was smoothed by `g`.
+    fn kept_first(&self, g: &Gaussian) -> Option<&ImageF32> {
+        let kept = self.g.as_ref()?;
+        (self.reuse_first && kept.sigma == g.sigma && kept.weights == g.weights)
+            .then_some(&self.frames[1][0])
+    }
+
     /// As [`NormalFlow::compute`], first estimating each edgel's normal displacement coarse to
     /// fine on `pyramids` (of frame 0 and frame 1, as [`PyramidLk::pyramids`]: image and
     /// gradients per level, level l at 1/2^l scale): at each level from the top, two steps of
@@ -521,13 +529,16 @@ impl Default for FlowParams {
         FlowParams {
             canny: CannyParams::default(),
             normal: NormalFlowParams::default(),
-            // 15 x 15 rather than OpenCV's 21 x 21, and iterated to a thousandth of a pixel on
-            // the image (to 0.05 px of a coarse level, whose estimate only starts the next): on
+            // 15 x 15 rather than OpenCV's 21 x 21, iterated to OpenCV's 0.01 px on the image
+            // and to 0.05 px of a coarse level (whose estimate only starts the next): on
             // rendered frames of the robot driving, the corners' median error is 0.129 px
             // against 0.153 px (a window that spans less of the surfaces' perspective warp).
+            // Iterating to 0.001 px on the image took 8 steps a corner there against 4-5 and
+            // moved no median error by more than 0.002 px (eight drives in five worlds, the
+            // camera model's noise on: 0.1903 px against 0.1905 px over 1874 corners).
             lk: LkParams {
                 half_window: 7,
-                epsilon: 0.001,
+                epsilon: 0.01,
                 coarse_epsilon: Some(0.05),
                 ..LkParams::default()
             },
@@ -782,7 +793,19 @@ impl EdgeFlow {
             ));
         }
         let mut clock = Clock::start();
-        let contours = self.canny.contours(frame0);
+        // In a sequence frame 0 was the last call's frame 1, which the normal flow smoothed at
+        // the edges' sigma: the same smoothing as the edge detector's, which then need not
+        // smooth it again.
+        let kept = self
+            .canny
+            .gaussian()
+            .and_then(|g| self.normal.kept_first(g));
+        let contours = match kept {
+            Some(s) if (s.width, s.height) == (frame0.width, frame0.height) => {
+                self.canny.contours_of_smoothed(s)
+            }
+            _ => self.canny.contours(frame0),
+        };
         self.stage_ms.edges_ms = clock.lap();
         let detected = match corners0 {
             Some(c) => c,
@@ -839,7 +862,6 @@ impl EdgeFlow {
             NEIGHBOUR_RADIUS,
             corners.iter().map(|c| [c.x, c.y, c.u, c.v]).collect(),
         );
-        let mut near = Vec::new();
         let neighbour: Vec<PriorFlow> = contours
             .iter()
             .zip(&prior)
@@ -849,7 +871,7 @@ impl EdgeFlow {
                     .zip(pr)
                     .map(|(e, p)| match p {
                         Some(_) => None,
-                        None => grid.flow_at(e.x, e.y, &mut near),
+                        None => grid.flow_at(e.x, e.y),
                     })
                     .collect()
             })

@@ -5,15 +5,19 @@
 //! tangential component its normal flow cannot (the aperture problem), so that every edgel with
 //! a measured normal flow also has a full flow.
 
-/// The tracked corners in a grid of square cells, for nearest-neighbour queries.
+/// The tracked corners in a grid of square cells, for nearest-neighbour queries: sorted by cell
+/// (rows of cells in turn, each cell's corners in their order), so that the cells a query looks
+/// at in one row of the grid are one run of memory.
 pub(super) struct CornerGrid {
     cell: f32,
     cols: usize,
     rows: usize,
-    /// Per cell, the indices of its corners into `pts`.
-    cells: Vec<Vec<u32>>,
-    /// (x, y, u, v) of each tracked corner.
+    /// Where each cell's corners start in `pts` (one more entry at the end).
+    starts: Vec<u32>,
+    /// (x, y, u, v) of each corner in the grid, by cell.
     pts: Vec<[f32; 4]>,
+    /// Each one's index among the corners given, which breaks ties in distance.
+    ids: Vec<u32>,
 }
 
 /// Corners used by one fit, and the radius beyond which none is used (pixels).
@@ -26,74 +30,126 @@ impl CornerGrid {
         let cell = radius.max(4.0);
         let cols = (width as f32 / cell).ceil().max(1.0) as usize;
         let rows = (height as f32 / cell).ceil().max(1.0) as usize;
-        let mut cells = vec![Vec::new(); cols * rows];
-        for (k, p) in pts.iter().enumerate() {
+        let cell_of = |p: &[f32; 4]| {
             let (cx, cy) = ((p[0] / cell) as usize, (p[1] / cell) as usize);
-            if p[0] >= 0.0 && p[1] >= 0.0 && cx < cols && cy < rows {
-                cells[cy * cols + cx].push(k as u32);
+            (p[0] >= 0.0 && p[1] >= 0.0 && cx < cols && cy < rows).then_some(cy * cols + cx)
+        };
+        let mut counts = vec![0u32; cols * rows + 1];
+        for p in &pts {
+            if let Some(c) = cell_of(p) {
+                counts[c + 1] += 1;
+            }
+        }
+        for c in 0..cols * rows {
+            counts[c + 1] += counts[c];
+        }
+        let starts = counts;
+        let mut fill = starts.clone();
+        let n = starts[cols * rows] as usize;
+        let (mut sorted, mut ids) = (vec![[0.0f32; 4]; n], vec![0u32; n]);
+        for (k, p) in pts.iter().enumerate() {
+            if let Some(c) = cell_of(p) {
+                let at = fill[c] as usize;
+                sorted[at] = *p;
+                ids[at] = k as u32;
+                fill[c] += 1;
             }
         }
         CornerGrid {
             cell,
             cols,
             rows,
-            cells,
-            pts,
+            starts,
+            pts: sorted,
+            ids,
         }
     }
 
-    /// The flow at (x, y) from the nearest corners within the radius: their affine fit weighted
-    /// by a Gaussian of the distance (σ half the radius) where at least three span an area,
-    /// their weighted mean where fewer do; None with none in reach.
-    pub(super) fn flow_at(&self, x: f32, y: f32, near: &mut Vec<(f32, u32)>) -> Option<(f32, f32)> {
-        near.clear();
+    /// The nearest corners to (x, y) within the radius, at most eight, into `near` as (squared
+    /// distance, id, place in `pts`), nearest first and of two as near the one given first;
+    /// returns how many.
+    fn nearest(&self, x: f32, y: f32, near: &mut [(f32, u32, u32); NEAREST]) -> usize {
+        let mut len = 0;
         let r2 = self.cell * self.cell;
         let (cx, cy) = ((x / self.cell) as isize, (y / self.cell) as isize);
+        let (gx0, gx1) = ((cx - 1).max(0), (cx + 1).min(self.cols as isize - 1));
+        if gx0 > gx1 {
+            return 0;
+        }
         for gy in (cy - 1).max(0)..=(cy + 1).min(self.rows as isize - 1) {
-            for gx in (cx - 1).max(0)..=(cx + 1).min(self.cols as isize - 1) {
-                for &k in &self.cells[gy as usize * self.cols + gx as usize] {
-                    let p = &self.pts[k as usize];
-                    let d2 = (p[0] - x).powi(2) + (p[1] - y).powi(2);
-                    if d2 <= r2 {
-                        near.push((d2, k));
-                    }
+            let row = gy as usize * self.cols;
+            let (a, b) = (
+                self.starts[row + gx0 as usize] as usize,
+                self.starts[row + gx1 as usize + 1] as usize,
+            );
+            for (j, p) in self.pts[a..b].iter().enumerate() {
+                let d2 = (p[0] - x).powi(2) + (p[1] - y).powi(2);
+                if !(d2 <= r2) {
+                    continue;
                 }
+                let id = self.ids[a + j];
+                let key = (d2, id);
+                let before = |e: &(f32, u32, u32)| (e.0, e.1) < key;
+                // A full list whose farthest is nearer than this one keeps it out.
+                if len == NEAREST && before(&near[NEAREST - 1]) {
+                    continue;
+                }
+                // Insert in order, the farthest falling off a full list.
+                let mut i = len.min(NEAREST - 1);
+                while i > 0 && !before(&near[i - 1]) {
+                    near[i] = near[i - 1];
+                    i -= 1;
+                }
+                near[i] = (d2, id, (a + j) as u32);
+                len = (len + 1).min(NEAREST);
             }
         }
-        if near.is_empty() {
+        len
+    }
+
+    /// The flow at (x, y) from the nearest corners within the radius (at most eight, nearest
+    /// first; of two as near, the one given first): their affine fit weighted by a Gaussian of
+    /// the distance (σ half the radius) where at least three span an area, their weighted mean
+    /// where fewer do; None with none in reach.
+    pub(super) fn flow_at(&self, x: f32, y: f32) -> Option<(f32, f32)> {
+        let mut near = [(0.0f32, 0u32, 0u32); NEAREST];
+        let len = self.nearest(x, y, &mut near);
+        if len == 0 {
             return None;
         }
-        if near.len() > NEAREST {
-            near.select_nth_unstable_by(NEAREST - 1, |a, b| {
-                a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
-            });
-            near.truncate(NEAREST);
-        }
         let s2 = 2.0 * (0.5 * self.cell).powi(2);
-        // Weighted sums for the affine fit about (x, y): [1, dx, dy] per flow component.
+        // Weighted sums for the affine fit about (x, y): [1, dx, dy] per flow component. The
+        // normal matrix is symmetric: its upper triangle is summed and mirrored. Its first
+        // entry is the total weight, and the first entries of the right-hand sides the weighted
+        // sums of the flow, which the mean needs.
         let (mut m, mut bu, mut bv) = ([[0.0f64; 3]; 3], [0.0f64; 3], [0.0f64; 3]);
-        let (mut sw, mut su, mut sv) = (0.0f64, 0.0f64, 0.0f64);
-        for &(d2, k) in near.iter() {
-            let p = &self.pts[k as usize];
+        for &(d2, _, at) in &near[..len] {
+            let p = &self.pts[at as usize];
             let w = f64::from((-d2 / s2).exp());
-            let row = [1.0, f64::from(p[0] - x), f64::from(p[1] - y)];
-            for i in 0..3 {
-                for j in 0..3 {
-                    m[i][j] += w * row[i] * row[j];
-                }
-                bu[i] += w * row[i] * f64::from(p[2]);
-                bv[i] += w * row[i] * f64::from(p[3]);
-            }
-            sw += w;
-            su += w * f64::from(p[2]);
-            sv += w * f64::from(p[3]);
+            let (dx, dy) = (f64::from(p[0] - x), f64::from(p[1] - y));
+            let (wx, wy) = (w * dx, w * dy);
+            m[0][0] += w;
+            m[0][1] += wx;
+            m[0][2] += wy;
+            m[1][1] += wx * dx;
+            m[1][2] += wx * dy;
+            m[2][2] += wy * dy;
+            let (u, v) = (f64::from(p[2]), f64::from(p[3]));
+            bu[0] += w * u;
+            bu[1] += wx * u;
+            bu[2] += wy * u;
+            bv[0] += w * v;
+            bv[1] += wx * v;
+            bv[2] += wy * v;
         }
-        if near.len() >= 3
+        (m[1][0], m[2][0], m[2][1]) = (m[0][1], m[0][2], m[1][2]);
+        if len >= 3
             && let Some((u, v)) = solve3_constant(&m, &bu, &bv)
         {
             return Some((u as f32, v as f32));
         }
-        (sw > 0.0).then(|| ((su / sw) as f32, (sv / sw) as f32))
+        let sw = m[0][0];
+        (sw > 0.0).then(|| ((bu[0] / sw) as f32, (bv[0] / sw) as f32))
     }
 }
 
@@ -126,6 +182,68 @@ fn solve3_constant(m: &[[f64; 3]; 3], bu: &[f64; 3], bv: &[f64; 3]) -> Option<(f
 mod tests {
     use super::*;
 
+    /// The grid's answer is the fit over the nearest eight within the radius, nearest first
+    /// and the first given of two as near, found by looking at every corner: the same bits, on
+    /// scattered corners with ties, at queries everywhere including off the image.
+    #[test]
+    fn the_grid_finds_the_corners_a_search_of_all_of_them_finds() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = |m: u64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed % m
+        };
+        let (w, h, radius) = (320usize, 240usize, 48.0f32);
+        let mut pts: Vec<[f32; 4]> = (0..150)
+            .map(|_| {
+                [
+                    next(3200) as f32 / 10.0,
+                    next(2400) as f32 / 10.0,
+                    next(400) as f32 / 100.0 - 2.0,
+                    next(400) as f32 / 100.0 - 2.0,
+                ]
+            })
+            .collect();
+        // Ties: the same point given twice with different flows, and corners off the image.
+        pts.push(pts[7]);
+        pts[150][2] += 1.0;
+        pts.push([-5.0, 10.0, 1.0, 1.0]);
+        pts.push([400.0, 10.0, 1.0, 1.0]);
+        let grid = CornerGrid::new(w, h, radius, pts.clone());
+        let brute = |x: f32, y: f32| {
+            let r2 = radius * radius;
+            let mut near: Vec<(f32, u32)> = pts
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| {
+                    let (cx, cy) = ((p[0] / radius) as usize, (p[1] / radius) as usize);
+                    p[0] >= 0.0 && p[1] >= 0.0 && cx < grid.cols && cy < grid.rows
+                })
+                .map(|(k, p)| ((p[0] - x).powi(2) + (p[1] - y).powi(2), k as u32))
+                .filter(|&(d2, _)| d2 <= r2)
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            near.truncate(NEAREST);
+            near
+        };
+        let mut fits = 0;
+        for _ in 0..4000 {
+            let (x, y) = (
+                next(3600) as f32 / 10.0 - 20.0,
+                next(2800) as f32 / 10.0 - 20.0,
+            );
+            let want = brute(x, y);
+            let mut near = [(0.0f32, 0u32, 0u32); NEAREST];
+            let len = grid.nearest(x, y, &mut near);
+            let got: Vec<(f32, u32)> = near[..len].iter().map(|&(d2, id, _)| (d2, id)).collect();
+            assert_eq!(got, want, "at ({x}, {y})");
+            assert_eq!(grid.flow_at(x, y).is_none(), want.is_empty());
+            fits += usize::from(want.len() >= 3);
+        }
+        assert!(fits > 1000, "{fits} queries with three corners or more");
+    }
+
     /// An affine field sampled at scattered corners is carried exactly to points between them
     /// (and a little beyond); a lone corner gives its own flow; none in reach gives None.
     #[test]
@@ -139,9 +257,8 @@ mod tests {
             })
             .collect();
         let grid = CornerGrid::new(100, 80, 48.0, pts);
-        let mut near = Vec::new();
         for (x, y) in [(30.0, 25.0), (45.0, 30.0), (20.0, 20.0)] {
-            let (u, v) = grid.flow_at(x, y, &mut near).expect("corners in reach");
+            let (u, v) = grid.flow_at(x, y).expect("corners in reach");
             let t = field(x, y);
             assert!(
                 (u - t.0).abs() < 1e-3 && (v - t.1).abs() < 1e-3,
@@ -149,7 +266,7 @@ mod tests {
             );
         }
         let lone = CornerGrid::new(100, 80, 20.0, vec![[50.0, 40.0, 1.5, -0.5]]);
-        assert_eq!(lone.flow_at(55.0, 45.0, &mut near), Some((1.5, -0.5)));
-        assert_eq!(lone.flow_at(5.0, 5.0, &mut near), None);
+        assert_eq!(lone.flow_at(55.0, 45.0), Some((1.5, -0.5)));
+        assert_eq!(lone.flow_at(5.0, 5.0), None);
     }
 }
