@@ -1,5 +1,5 @@
-//! `agv flow FRAME0 FRAME1`: optic flow between two frames the seed's way (§6), as JSON, timed
-//! and drawn on request.
+//! `agv flow FRAME0 FRAME1 [--then FRAME...]`: optic flow between two frames the seed's way
+//! (§6), or along a sequence of them as the loop runs it, as JSON, timed and drawn on request.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -11,6 +11,12 @@ use super::{DetectorArg, load_pair, median};
 pub struct FlowArgs {
     frame0: PathBuf,
     frame1: PathBuf,
+    /// More frames after FRAME1: the flow then runs along the sequence FRAME0, FRAME1, ... as
+    /// the loop runs it (each frame smoothed, its pyramid built and its corners detected once,
+    /// and kept for the next pair). --json and --draw then give the last pair's flow, and
+    /// --repeat times each frame of the sequence (from the second), run that many times.
+    #[arg(long, value_name = "FRAME", num_args = 1..)]
+    then: Vec<PathBuf>,
     /// Propagation along the contours: wave (Gong–Brady–Wang wave–diffusion), hildreth, or
     /// gong-brady (Hildreth's with the second-order constraint).
     #[arg(
@@ -64,16 +70,44 @@ impl FlowArgs {
         }
         let propagation = method.build();
         let det = detector.build(max);
-        let [f0, f1] = load_pair(paths, "the two frames must be of one size")?;
         let mut ef = EdgeFlow::new(FlowParams::default(), det, propagation);
         let mut ms = Vec::with_capacity(repeat);
         let mut stages: Vec<flow::FlowStepTimes> = Vec::with_capacity(repeat);
         let mut field = Default::default();
-        for _ in 0..repeat {
-            let t = std::time::Instant::now();
-            field = ef.compute(&f0, &f1)?;
-            ms.push(t.elapsed().as_secs_f64() * 1e3);
-            stages.push(ef.stage_ms);
+        let [mut f0, f1] = load_pair(paths, "the two frames must be of one size")?;
+        if self.then.is_empty() {
+            for _ in 0..repeat {
+                let t = std::time::Instant::now();
+                field = ef.compute(&f0, &f1)?;
+                ms.push(t.elapsed().as_secs_f64() * 1e3);
+                stages.push(ef.stage_ms);
+            }
+        } else {
+            // The whole sequence loaded first, each frame checked against the first's size.
+            let mut frames = vec![f0.clone(), f1];
+            for p in &self.then {
+                let [_, f] = load_pair(
+                    [self.frame0.as_path(), p.as_path()],
+                    "the frames of a sequence must be of one size",
+                )?;
+                frames.push(f);
+            }
+            for _ in 0..repeat {
+                ef.reset();
+                for (k, f) in frames.iter().enumerate() {
+                    let t = std::time::Instant::now();
+                    let out = ef.push(f, None)?;
+                    if k > 0 {
+                        ms.push(t.elapsed().as_secs_f64() * 1e3);
+                        stages.push(ef.stage_ms);
+                    }
+                    if let Some(out) = out {
+                        field = out;
+                    }
+                }
+            }
+            // The last pair's first frame, for --draw.
+            f0 = frames[frames.len() - 2].clone();
         }
         let field: flow::FlowField = field;
         let edges: Vec<_> = field
@@ -111,10 +145,19 @@ impl FlowArgs {
             ef.method(),
             field.max_iterations
         );
-        if repeat > 1 {
+        if ms.len() > 1 {
             let stage = |k: usize| median(stages.iter().map(|s| s.named()[k].1).collect());
+            let runs = if self.then.is_empty() {
+                format!("{repeat} runs")
+            } else {
+                format!(
+                    "{} frames of a sequence of {} ({repeat} times)",
+                    ms.len(),
+                    self.then.len() + 2
+                )
+            };
             println!(
-                "median {:.3} ms over {repeat} runs (edge flow, {}): edges {:.3}, normal flow {:.3}, corners {:.3}, tracking {} corners {:.3}, propagation {:.3}",
+                "median {:.3} ms over {runs} (edge flow, {}): edges {:.3}, normal flow {:.3}, corners {:.3}, tracking {} corners {:.3}, propagation {:.3}",
                 median(ms),
                 ef.method(),
                 stage(0),
