@@ -382,6 +382,12 @@ fn print_report(r: &RunReport, vision_off: &str) {
                 "flow steps edges {:.1} ms, normal flow {:.1}, corners {:.1}, tracking {:.1}, propagation {:.1}",
                 s.edges_ms, s.normal_ms, s.corners_ms, s.tracking_ms, s.propagation_ms
             );
+            if v.flow_cpu_frames > 0 {
+                println!(
+                    "flow cpu   {:.1} ms a frame of processor time on the flow's thread (at most {:.1}), of its {:.1} ms wall: the rest it waited for a core",
+                    v.flow_cpu_ms.mean, v.flow_cpu_ms.max, v.flow_ms.mean
+                );
+            }
         }
         if v.observables_frames > 0 {
             println!(

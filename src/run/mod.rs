@@ -210,6 +210,11 @@ pub struct VisionSummary {
     pub stereo_ms: StageFigure,
     /// Wall milliseconds per frame of the flow stage.
     pub flow_ms: StageFigure,
+    /// Processor milliseconds per frame of the flow's thread, over the frames whose time the
+    /// system told (`flow_cpu_frames`; none off Linux).
+    pub flow_cpu_ms: StageFigure,
+    /// Frames in `flow_cpu_ms`.
+    pub flow_cpu_frames: u64,
     /// Stereo pairs a second.
     pub camera_hz: f64,
     /// Stack ticks per second (for turning tick counts into seconds).
@@ -1100,6 +1105,10 @@ impl VisionTally {
         if let Some(f) = &v.flow {
             vision.flow_frames += 1;
             vision.flow_ms.add(ms.flow_ms);
+            if let Some(cpu) = ms.flow_cpu_ms {
+                vision.flow_cpu_ms.add(cpu);
+                vision.flow_cpu_frames += 1;
+            }
             vision.mean_flow_corners += f.corners.len() as f64;
             vision.flow_steps_ms = vision.flow_steps_ms.add(&ms.flow_steps);
             let h = &mut vision.flow_digest;
@@ -1175,6 +1184,7 @@ impl VisionTally {
             vision.mean_flow_edgels = self.reached.1 as f64 / n;
             vision.flow_reached = self.reached.0 as f64 / self.reached.1.max(1) as f64;
             vision.flow_ms.mean /= n;
+            vision.flow_cpu_ms.mean /= vision.flow_cpu_frames.max(1) as f64;
             vision.flow_steps_ms = vision.flow_steps_ms.scale(1.0 / n);
         }
         if vision.ttc_frames > 0 {

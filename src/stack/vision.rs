@@ -32,6 +32,10 @@ pub struct StageTimes {
     pub stereo_ms: f64,
     /// The optic flow from the last pair's left image to this one.
     pub flow_ms: f64,
+    /// The processor time of the flow's thread in that, where the system tells it (Linux): the
+    /// flow's own work, without the time it waited for a core that other threads (the render's,
+    /// the stereo's) held.
+    pub flow_cpu_ms: Option<f64>,
     /// DROID with its surface.
     pub droid_ms: f64,
     /// Time to contact on the flow.
@@ -290,11 +294,13 @@ impl Vision {
             let job = flow.as_mut().map(|f| {
                 s.spawn(move || {
                     let t = std::time::Instant::now();
+                    let cpu = thread_cpu_ns();
                     let field = match flow_left.fill_from_u8(w, h, &img.left) {
                         Ok(()) => f.push_frame(flow_left).ok(),
                         Err(_) => None,
                     };
-                    (field, t.elapsed())
+                    let cpu = cpu.zip(thread_cpu_ns()).map(|(a, b)| b.saturating_sub(a));
+                    (field, t.elapsed(), cpu)
                 })
             });
             let processed = if both {
@@ -321,16 +327,16 @@ impl Vision {
         };
         // This pair's corners from the stereo stage, for the next frame's flow. A frame the
         // flow could not take (a size change) restarts its sequence.
-        let (flow, flow_time) = match (self.flow.as_mut(), flowed) {
-            (Some(f), Some((Some(field), t))) => {
+        let (flow, flow_time, flow_cpu) = match (self.flow.as_mut(), flowed) {
+            (Some(f), Some((Some(field), t, cpu))) => {
                 f.give_corners(frame.left_corners.clone());
-                (field, t)
+                (field, t, cpu)
             }
-            (Some(f), Some((None, t))) => {
+            (Some(f), Some((None, t, cpu))) => {
                 f.reset();
-                (None, t)
+                (None, t, cpu)
             }
-            _ => (None, std::time::Duration::ZERO),
+            _ => (None, std::time::Duration::ZERO, None),
         };
         let t2 = std::time::Instant::now();
         let world_from_robot = Isometry3::new(
@@ -507,6 +513,7 @@ impl Vision {
         let times = StageTimes {
             stereo_ms: stereo_time.as_secs_f64() * 1e3,
             flow_ms: flow_time.as_secs_f64() * 1e3,
+            flow_cpu_ms: flow_cpu.map(|ns| ns as f64 * 1e-6),
             ttc_ms: (t3 - t2).as_secs_f64() * 1e3,
             droid_ms: (t4 - t3).as_secs_f64() * 1e3,
             observables_ms: t4.elapsed().as_secs_f64() * 1e3,
@@ -709,5 +716,55 @@ impl Corridor {
                 })
             })
             .collect()
+    }
+}
+
+/// The processor time this thread has run, nanoseconds (POSIX's per-thread CPU clock); None
+/// where the system does not give it.
+fn thread_cpu_ns() -> Option<u64> {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid timespec for the call to write, and the clock id is a constant
+        // every POSIX system with thread CPU clocks defines.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        (rc == 0).then(|| ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64)
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::thread_cpu_ns;
+
+    /// The flow's processor time comes from this thread's own clock: on a Unix system it is
+    /// there, it grows while the thread works, and by no more than the wall time that passed.
+    #[test]
+    fn a_threads_processor_time_grows_with_its_work_and_no_faster_than_the_clock() {
+        if !cfg!(unix) {
+            return;
+        }
+        let wall = std::time::Instant::now();
+        let a = thread_cpu_ns().expect("a Unix system tells a thread's processor time");
+        let mut x = 0u64;
+        while wall.elapsed() < std::time::Duration::from_millis(30) {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        }
+        let b = thread_cpu_ns().expect("still there");
+        let ran = wall.elapsed().as_nanos() as u64;
+        // Read after the wall clock started and before it stopped: no more than it (within a
+        // tenth of a millisecond, for the two clocks' own steps).
+        assert!(b > a, "no processor time counted for 30 ms of work");
+        assert!(
+            b - a <= ran + 100_000,
+            "{} ns of processor time in {ran} ns",
+            b - a
+        );
     }
 }
