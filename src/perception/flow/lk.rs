@@ -539,8 +539,15 @@ mod tests {
             .map(|c| (c.x, c.y))
             .collect();
         assert!(pts.len() >= 20, "{} corners to track", pts.len());
-        let mut lk = PyramidLk::new(LkParams::default());
-        for (u, v) in [(0.3f32, -0.2f32), (3.7, -2.2), (-7.4, 5.1)] {
+        // OpenCV's 21 x 21, and the flow's 15 x 15.
+        for (half_window, (u, v)) in [10, 7]
+            .into_iter()
+            .flat_map(|r| [(0.3f32, -0.2f32), (3.7, -2.2), (-7.4, 5.1)].map(|m| (r, m)))
+        {
+            let mut lk = PyramidLk::new(LkParams {
+                half_window,
+                ..LkParams::default()
+            });
             let f1 = scene(u, v);
             let out = lk.track(&f0, &f1, &pts).expect("same size");
             let mut errs: Vec<f32> = pts
@@ -551,7 +558,8 @@ mod tests {
             errs.sort_by(f32::total_cmp);
             let med = errs[errs.len() / 2];
             println!(
-                "motion ({u}, {v}): {} of {} tracked, end-point error median {med:.4} px, worst {:.4} px",
+                "window {}, motion ({u}, {v}): {} of {} tracked, end-point error median {med:.4} px, worst {:.4} px",
+                2 * half_window + 1,
                 errs.len(),
                 pts.len(),
                 errs.last().expect("errors")
@@ -647,15 +655,23 @@ mod tests {
             .map(|c| (c.x, c.y))
             .collect();
         assert!(pts.len() >= 10);
-        let mut lk = PyramidLk::new(LkParams::default());
-        let fast = lk.track(&f0, &f1, &pts).expect("same size");
-        let plain: Vec<Option<(f32, f32)>> = pts.iter().map(|&p| lk.track_one(p)).collect();
         let bits = |v: &[Option<(f32, f32)>]| -> Vec<Option<(u32, u32)>> {
             v.iter()
                 .map(|q| q.map(|q| (q.0.to_bits(), q.1.to_bits())))
                 .collect()
         };
-        assert_eq!(bits(&fast), bits(&plain));
+        // The flow's 15 x 15 window (its rows end in a part of a vector) as well.
+        for half_window in [7, 10] {
+            let mut lk = PyramidLk::new(LkParams {
+                half_window,
+                ..LkParams::default()
+            });
+            let fast = lk.track(&f0, &f1, &pts).expect("same size");
+            let plain: Vec<Option<(f32, f32)>> = pts.iter().map(|&p| lk.track_one(p)).collect();
+            assert_eq!(bits(&fast), bits(&plain), "half window {half_window}");
+        }
+        let mut lk = PyramidLk::new(LkParams::default());
+        lk.track(&f0, &f1, &pts).expect("same size");
         // The pyramid too.
         let mut a = Vec::new();
         build_pyramid_impl(&f1, 3, &mut a, true);
