@@ -529,16 +529,18 @@ impl Default for FlowParams {
         FlowParams {
             canny: CannyParams::default(),
             normal: NormalFlowParams::default(),
-            // 15 x 15 rather than OpenCV's 21 x 21, iterated to OpenCV's 0.01 px on the image
-            // and to 0.05 px of a coarse level (whose estimate only starts the next): on
+            // 15 x 15 rather than OpenCV's 21 x 21, and iterated to a thousandth of a pixel on
+            // the image (to 0.05 px of a coarse level, whose estimate only starts the next): on
             // rendered frames of the robot driving, the corners' median error is 0.129 px
             // against 0.153 px (a window that spans less of the surfaces' perspective warp).
-            // Iterating to 0.001 px on the image took 8 steps a corner there against 4-5 and
-            // moved no median error by more than 0.002 px (eight drives in five worlds, the
-            // camera model's noise on: 0.1903 px against 0.1905 px over 1874 corners).
+            // OpenCV's 0.01 px took half the steps at the image level (4-5 a corner against 8)
+            // and moved no median end-point error by more than 0.002 px on eight drives, but
+            // the time to contact's slant, a second-order property of the corners' flow, got
+            // worse: `tests/ttc.rs` groups at a true 30-60° within 10° of it, 7 of 11 against
+            // 7 of 9.
             lk: LkParams {
                 half_window: 7,
-                epsilon: 0.01,
+                epsilon: 0.001,
                 coarse_epsilon: Some(0.05),
                 ..LkParams::default()
             },
