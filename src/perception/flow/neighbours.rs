@@ -84,7 +84,8 @@ impl CornerGrid {
             );
             for (j, p) in self.pts[a..b].iter().enumerate() {
                 let d2 = (p[0] - x).powi(2) + (p[1] - y).powi(2);
-                if !(d2 <= r2) {
+                // Beyond the radius (or not a number: a query off any image) keeps it out.
+                if d2.is_nan() || d2 > r2 {
                     continue;
                 }
                 let id = self.ids[a + j];

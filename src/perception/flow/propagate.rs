@@ -593,10 +593,11 @@ struct WaveKernel {
 
 /// Kernels kept, by (decay's bits, length), with the values they hold in all: a pure function
 /// of its key (the same bits on every SIMD path), so what is kept changes no result.
-static WAVE_KERNELS: std::sync::Mutex<(
-    std::collections::BTreeMap<(u32, usize), std::sync::Arc<WaveKernel>>,
-    usize,
-)> = std::sync::Mutex::new((std::collections::BTreeMap::new(), 0));
+static WAVE_KERNELS: std::sync::Mutex<(KernelCache, usize)> =
+    std::sync::Mutex::new((std::collections::BTreeMap::new(), 0));
+
+/// The kept kernels by (decay's bits, length).
+type KernelCache = std::collections::BTreeMap<(u32, usize), std::sync::Arc<WaveKernel>>;
 
 /// At most this many values are kept (8 bytes each: 16 MiB); longer stretches beyond it are
 /// computed each time.
