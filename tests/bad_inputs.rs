@@ -711,6 +711,24 @@ fn flow_and_track_on_bad_inputs_are_clear_errors() {
             "{cmd}: {err}"
         );
     }
+    // A sequence's later frames: each must be the first one's size and readable.
+    for (then, want) in [(&big, "of one size"), (&text, "cannot read the image")] {
+        let (code, err) = run(&[
+            os("flow"),
+            small.as_os_str(),
+            small.as_os_str(),
+            os("--then"),
+            small.as_os_str(),
+            then.as_os_str(),
+        ]);
+        assert_eq!(code, Some(2), "--then: {err}");
+        let name = then
+            .file_name()
+            .expect("a name")
+            .to_string_lossy()
+            .into_owned();
+        assert!(err.contains(&name) && err.contains(want), "--then: {err}");
+    }
     let (code, err) = run(&[
         os("flow"),
         small.as_os_str(),

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use super::{DetectorArg, load_pair, median};
+use super::{DetectorArg, load_gray, load_pair, median};
 
 /// The arguments of `agv flow`.
 #[derive(clap::Args)]
@@ -86,10 +86,18 @@ impl FlowArgs {
             // The whole sequence loaded first, each frame checked against the first's size.
             let mut frames = vec![f0.clone(), f1];
             for p in &self.then {
-                let [_, f] = load_pair(
-                    [self.frame0.as_path(), p.as_path()],
-                    "the frames of a sequence must be of one size",
-                )?;
+                let f = load_gray(p)?;
+                if (f.width, f.height) != (f0.width, f0.height) {
+                    return Err(format!(
+                        "{} is {}x{} but {} is {}x{}: the frames of a sequence must be of one size",
+                        self.frame0.display(),
+                        f0.width,
+                        f0.height,
+                        p.display(),
+                        f.width,
+                        f.height
+                    ));
+                }
                 frames.push(f);
             }
             for _ in 0..repeat {
