@@ -3,7 +3,7 @@
 //! edgel's normal flow (one, n · u(p) = normal). From A: divergence, curl and deformation
 //! (Koenderink & van Doorn's differential invariants, as Cipolla & Blake use them).
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{Cholesky, SMatrix, SVector};
 
 /// One linear constraint on the flow at a point: n · u(x, y) = value (pixels a frame). A full
 /// flow measurement is two, with n = (1, 0) and (0, 1).
@@ -142,12 +142,14 @@ fn row(c: &FlowConstraint, p0: [f64; 2], scale: f64) -> V6 {
 }
 
 /// Weighted least squares over the constraints `(k, weight)` (indices into `rows` and `cs`, in
-/// ascending order); None where they do not fix all six parameters.
+/// ascending order), with the Cholesky factor of the normal matrix (its inverse, wanted only
+/// for the final fit's covariance, is left to the caller); None where they do not fix all six
+/// parameters.
 fn solve(
     rows: &[V6],
     cs: &[FlowConstraint],
     weighted: impl Iterator<Item = (usize, f64)>,
-) -> Option<(V6, M6)> {
+) -> Option<(V6, Cholesky<f64, nalgebra::Const<6>>)> {
     let mut m = M6::zeros();
     let mut b = V6::zeros();
     for (k, wi) in weighted {
@@ -165,7 +167,7 @@ fn solve(
     let (lo, hi) = d.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| {
         (lo.min(v.abs()), hi.max(v.abs()))
     });
-    (lo > 1e-6 * hi).then(|| (x, chol.inverse()))
+    (lo > 1e-6 * hi).then_some((x, chol))
 }
 
 /// The random samples of [`fit`] are scored on at most this many of the constraints.
@@ -255,7 +257,7 @@ pub fn fit(cs: &[FlowConstraint], params: &FitParams) -> Option<AffineFit> {
         return None;
     }
     let mut sigma = thr;
-    let mut cov = M6::identity();
+    let mut chol = None;
     for _ in 0..params.reweighting.max(1) {
         let mut r: Vec<f64> = (0..cs.len())
             .map(|k| residual(&x, k).abs())
@@ -280,7 +282,7 @@ pub fn fit(cs: &[FlowConstraint], params: &FitParams) -> Option<AffineFit> {
             break;
         };
         x = nx;
-        cov = nc;
+        chol = Some(nc);
     }
     let inliers = (0..cs.len())
         .filter(|&k| residual(&x, k).abs() < thr.max(2.5 * sigma))
@@ -290,6 +292,7 @@ pub fn fit(cs: &[FlowConstraint], params: &FitParams) -> Option<AffineFit> {
     }
     // Divergence a00 + a11, of the scaled unknowns 2 and 5: its variance from the covariance
     // (sigma² times the inverse of the weighted normal matrix).
+    let cov = chol.map_or_else(M6::identity, |c| c.inverse());
     let var = sigma * sigma * (cov[(2, 2)] + cov[(5, 5)] + 2.0 * cov[(2, 5)]);
     Some(AffineFit {
         affine: Affine {
