@@ -12,7 +12,7 @@ mod common;
 use agv::math::Pose2;
 use agv::perception::corners;
 use agv::perception::flow::{EdgeFlow, FlowParams};
-use agv::perception::ttc::{Focal, Region, TimeToContact, TtcFrame, TtcParams};
+use agv::perception::ttc::{Focal, OutlineParams, Region, TimeToContact, TtcFrame, TtcParams};
 use agv::render::View;
 use agv::render::truth::{self, Grid, project, unproject};
 use agv::robot::Intrinsics;
@@ -154,7 +154,11 @@ fn approach(
         corners::by_name("harris", 500).expect("harris"),
         agv::perception::flow::FlowMethod::Wave.build(),
     );
-    let mut stage = TimeToContact::new(TtcParams::default());
+    // The outlines on (off in the loop by default), so that they are scored too.
+    let mut stage = TimeToContact::new(TtcParams {
+        outlines: Some(OutlineParams::default()),
+        ..TtcParams::default()
+    });
     let mut last = None;
     for f in &fs {
         if let Some(field) = ef.push(&f.left, None).expect("same size") {
@@ -274,6 +278,8 @@ struct Scored {
     /// Share of its points on the approached surface (by the id image).
     on_target: f64,
     slant: Option<(f64, f64)>,
+    /// A contour's or outline's enclosed area, pixels².
+    area: Option<f64>,
 }
 
 impl Scored {
@@ -354,6 +360,7 @@ fn run_study() -> Study {
                     tau: r.tau_frames(),
                     planar_m: plane.map(|p| p.1),
                     slant,
+                    area: r.area.map(|a| a.area),
                 });
             };
             if let Some(d) = &frame.dominant {
@@ -363,7 +370,7 @@ fn run_study() -> Study {
                 score(g, "group");
             }
             for c in &frame.contours {
-                score(c, "contour");
+                score(c, c.kind.name());
             }
         }
     }
@@ -402,9 +409,11 @@ fn print_study(s: &Study) {
                 ("dominant", true),
                 ("group", true),
                 ("contour", true),
+                ("outline", true),
                 ("dominant", false),
                 ("group", false),
                 ("contour", false),
+                ("outline", false),
             ] {
                 let rs: Vec<&Scored> = s
                     .scored
@@ -452,7 +461,7 @@ fn print_study(s: &Study) {
             100.0 * pct(e, 0.9)
         );
     }
-    for kind in ["dominant", "group", "contour"] {
+    for kind in ["dominant", "group", "contour", "outline"] {
         let e: Vec<f64> = on
             .iter()
             .filter(|r| r.kind == kind)
@@ -461,6 +470,30 @@ fn print_study(s: &Study) {
         println!(
             "on the surface, {kind}s: {} regions, median error {:.1}%, p90 {:.1}%",
             e.len(),
+            100.0 * pct(e.clone(), 0.5),
+            100.0 * pct(e, 0.9)
+        );
+    }
+    for (lo, hi) in [
+        (0.0, 500.0),
+        (500.0, 1000.0),
+        (1000.0, 3000.0),
+        (3000.0, f64::INFINITY),
+    ] {
+        let rs: Vec<&Scored> = s
+            .scored
+            .iter()
+            .filter(|r| r.kind == "outline" && r.area.is_some_and(|a| a >= lo && a < hi))
+            .collect();
+        let e: Vec<f64> = rs.iter().filter_map(|r| r.rel_error()).collect();
+        let near = rs
+            .iter()
+            .filter(|r| r.tau.is_some_and(|t| t < 0.7 * r.tau_true))
+            .count();
+        println!(
+            "outlines of {lo}-{hi} px²: {} ({} on the surface), median error {:.1}%, p90 {:.1}%, {near} nearer than 0.7 of the truth",
+            rs.len(),
+            rs.iter().filter(|r| r.on_target >= 0.8).count(),
             100.0 * pct(e.clone(), 0.5),
             100.0 * pct(e, 0.9)
         );
@@ -709,4 +742,25 @@ fn tau_holds_under_a_focal_error_that_stereo_depth_inherits() {
     assert!(t10 <= t0 + 0.03 && t10 <= 0.08, "tau: {t0:.3} -> {t10:.3}");
     // ... and reaches stereo depth nearly in full (Z scales with the focal length assumed).
     assert!(d10 >= d0 + 0.06, "stereo depth: {d0:.3} -> {d10:.3}");
+}
+
+/// The closed outlines (faces of the contour graph, `ttc::outlines`): on the approached surface
+/// their area rate gives a median error of 4.5 % (55 regions) and over every outline of
+/// 1000 px² or more 12–14 % (229 regions) here (lavapipe, AMD EPYC). A walk that took the
+/// outer boundary, a wrong sign of the outward normal or joins across the wrong ends would put
+/// the median far out.
+#[test]
+fn closed_outlines_give_the_time_to_contact_of_what_they_enclose() {
+    let s = study();
+    let on = on_surface(s, "outline");
+    assert!(on.len() >= 30, "{} outlines on the surface", on.len());
+    assert!(pct(on.clone(), 0.5) <= 0.10, "median {:.3}", pct(on, 0.5));
+    let all: Vec<f64> = s
+        .scored
+        .iter()
+        .filter(|r| r.kind == "outline")
+        .filter_map(|r| r.rel_error())
+        .collect();
+    assert!(all.len() >= 150, "{} outlines", all.len());
+    assert!(pct(all.clone(), 0.5) <= 0.2, "median {:.3}", pct(all, 0.5));
 }

@@ -39,6 +39,11 @@ pub struct TtcArgs {
     /// time-to-contact stage on top of it.
     #[arg(long, default_value_t = 1)]
     repeat: usize,
+    /// Also the closed outlines: the faces of the contour graph, rings of contours joined at
+    /// their junctions and across short gaps, each a region with its area rate (kind
+    /// "outline")
+    #[arg(long)]
+    outlines: bool,
 }
 
 impl TtcArgs {
@@ -55,7 +60,10 @@ impl TtcArgs {
             self.detector.detector.build(self.max),
             agv::perception::flow::FlowMethod::Wave.build(),
         );
-        let stage = TimeToContact::new(TtcParams::default());
+        let stage = TimeToContact::new(TtcParams {
+            outlines: self.outlines.then(Default::default),
+            ..TtcParams::default()
+        });
         let (mut flow_ms, mut ttc_ms) = (Vec::new(), Vec::new());
         let mut out = (Default::default(), TtcFrame::default());
         for _ in 0..self.repeat {

@@ -23,14 +23,17 @@ pub mod affine;
 pub mod area;
 pub mod contact;
 pub mod coplanar;
+pub mod outlines;
 pub mod tracks;
 
 pub use affine::{Affine, AffineFit, FitParams, FlowConstraint, fit};
 pub use area::{AreaRate, area_rate};
 pub use contact::{Contact, Focal, focus_of_expansion};
 pub use coplanar::{Group, GroupParams, coplanar_groups, five_point_invariants};
+pub use outlines::{Outline, OutlineParams};
 pub use tracks::{CornerTracks, Track};
 
+use super::edges::Contour;
 use super::flow::FlowField;
 
 /// A region's time to contact is 1/s rather than its divergence's where the slant term u0 · h
@@ -53,6 +56,9 @@ pub enum RegionKind {
     Group,
     /// A closed contour.
     Contour,
+    /// A closed outline: a face of the contour graph, round several contours joined at their
+    /// junctions ([`outlines`]).
+    Outline,
 }
 
 impl RegionKind {
@@ -62,6 +68,7 @@ impl RegionKind {
             RegionKind::Dominant => "dominant",
             RegionKind::Group => "group",
             RegionKind::Contour => "contour",
+            RegionKind::Outline => "outline",
         }
     }
 }
@@ -81,7 +88,8 @@ pub struct Region {
     pub fit: AffineFit,
     /// Time to contact and orientation from it.
     pub contact: Contact,
-    /// For a closed contour, its area and the rate of change (the second estimator).
+    /// For a closed contour or outline, its area and the rate of change (the second
+    /// estimator).
     pub area: Option<AreaRate>,
     /// For a coplanar group, the median relative change of its five-point invariants.
     pub invariant_change: Option<f64>,
@@ -146,6 +154,16 @@ pub struct TtcParams {
     /// that long is grouped over this window, then those tracked a frame less, down to three
     /// frames (two frames' parallax does not tell a floor from a wall behind it).
     pub group_window: usize,
+    /// The closed outlines (faces of the contour graph); `None`, the default: closed contours
+    /// only. Off by default: in `oncoming_jack`'s loop the outlines found the jack from 10 m
+    /// but did not make the reflex fire earlier, and they added sightings near the reflex's
+    /// threshold on nothing in the corridor (outlines low over the floor, at τ 2.8 s against
+    /// the 2 s threshold), for 2.5–3 ms a frame more (BENCHMARKS, "Closed outlines").
+    pub outlines: Option<OutlineParams>,
+    /// Share of an outline's measured edgels that its affine fit must hold as inliers: an
+    /// outline round two surfaces (an object and the background behind it) moves as no one
+    /// plane does.
+    pub min_outline_inliers: f64,
 }
 
 impl Default for TtcParams {
@@ -157,6 +175,8 @@ impl Default for TtcParams {
             min_contour_area: 150.0,
             min_coverage: 0.6,
             group_window: 4,
+            outlines: None,
+            min_outline_inliers: 0.7,
         }
     }
 }
@@ -170,12 +190,12 @@ pub struct TtcFrame {
     pub foe: Option<[f64; 2]>,
     /// Coplanar groups of corners.
     pub groups: Vec<Region>,
-    /// Closed contours.
+    /// Closed contours, then closed outlines.
     pub contours: Vec<Region>,
 }
 
 impl TtcFrame {
-    /// Every region: the groups, then the contours.
+    /// Every region: the groups, then the contours and outlines.
     pub fn regions(&self) -> impl Iterator<Item = &Region> {
         self.groups.iter().chain(&self.contours)
     }
@@ -386,55 +406,99 @@ impl TimeToContact {
             .collect()
     }
 
-    /// Closed contours with enough normal flow: the affine fit of their normal flow, and their
-    /// area rate.
+    /// Closed contours and outlines with enough normal flow: the affine fit of their normal
+    /// flow, and their area rate.
     fn contours(&self, field: &FlowField, focal: Option<Focal>) -> Vec<Region> {
         let p = &self.params;
-        field
+        let mut out: Vec<Region> = field
             .contours
             .iter()
             .zip(&field.edgels)
             .filter(|(c, _)| c.closed)
-            // A contour the image border cuts is not one in the world: it changes its shape
-            // as it leaves the view.
-            .filter(|(c, _)| {
-                let (w, h) = (field.size.0 as f32, field.size.1 as f32);
-                c.edgels.iter().all(|e| {
-                    e.x >= BORDER_PX
-                        && e.y >= BORDER_PX
-                        && e.x <= w - 1.0 - BORDER_PX
-                        && e.y <= h - 1.0 - BORDER_PX
-                })
-            })
             .filter_map(|(c, fl)| {
                 let normal: Vec<f32> = fl.iter().map(|f| f.normal).collect();
-                let area = area_rate(c, &normal, p.min_contour_area, p.min_coverage)?;
-                let cs: Vec<FlowConstraint> = c
-                    .edgels
+                self.closed_region(field, c, &normal, RegionKind::Contour, focal)
+            })
+            .collect();
+        if let Some(op) = &p.outlines {
+            for o in outlines::outlines(&field.contours, field.size, op) {
+                let normal: Vec<f32> = o
+                    .source
                     .iter()
-                    .zip(&normal)
-                    .enumerate()
-                    .filter(|(_, (_, n))| n.is_finite())
-                    .map(|(k, (e, &n))| FlowConstraint {
-                        x: e.x,
-                        y: e.y,
-                        nx: e.nx,
-                        ny: e.ny,
-                        value: n,
-                        measurement: k as u32,
+                    .map(|s| {
+                        s.map_or(f32::NAN, |(c, e)| {
+                            field.edgels[c as usize][e as usize].normal
+                        })
                     })
                     .collect();
-                let f = fit(&cs, &p.fit)?;
-                Some(Region {
-                    kind: RegionKind::Contour,
-                    points: c.edgels.iter().map(|e| [e.x, e.y]).collect(),
-                    window: 1,
-                    contact: Contact::of(&f.affine, focal),
-                    fit: f,
-                    area: Some(area),
-                    invariant_change: None,
-                })
+                let Some(r) =
+                    self.closed_region(field, &o.contour, &normal, RegionKind::Outline, focal)
+                else {
+                    continue;
+                };
+                if (r.fit.inliers as f64) < p.min_outline_inliers * r.fit.offered as f64 {
+                    continue;
+                }
+                out.push(r);
+            }
+        }
+        out
+    }
+
+    /// One closed curve with its edgels' normal flow as a region, where the image border does
+    /// not cut it and it has enough normal flow.
+    fn closed_region(
+        &self,
+        field: &FlowField,
+        c: &Contour,
+        normal: &[f32],
+        kind: RegionKind,
+        focal: Option<Focal>,
+    ) -> Option<Region> {
+        let p = &self.params;
+        // A contour the image border cuts is not one in the world: it changes its shape as it
+        // leaves the view.
+        let (w, h) = (field.size.0 as f32, field.size.1 as f32);
+        let inside = c.edgels.iter().all(|e| {
+            e.x >= BORDER_PX
+                && e.y >= BORDER_PX
+                && e.x <= w - 1.0 - BORDER_PX
+                && e.y <= h - 1.0 - BORDER_PX
+        });
+        if !inside {
+            return None;
+        }
+        let area = area_rate(c, normal, p.min_contour_area, p.min_coverage)?;
+        let cs: Vec<FlowConstraint> = c
+            .edgels
+            .iter()
+            .zip(normal)
+            .enumerate()
+            .filter(|(_, (_, n))| n.is_finite())
+            // An outline's neighbouring edgels carry nearly the same measurement: every few.
+            .step_by(if kind == RegionKind::Outline {
+                p.edgel_step.max(1)
+            } else {
+                1
             })
-            .collect()
+            .map(|(k, (e, &n))| FlowConstraint {
+                x: e.x,
+                y: e.y,
+                nx: e.nx,
+                ny: e.ny,
+                value: n,
+                measurement: k as u32,
+            })
+            .collect();
+        let f = fit(&cs, &p.fit)?;
+        Some(Region {
+            kind,
+            points: c.edgels.iter().map(|e| [e.x, e.y]).collect(),
+            window: 1,
+            contact: Contact::of(&f.affine, focal),
+            fit: f,
+            area: Some(area),
+            invariant_change: None,
+        })
     }
 }
