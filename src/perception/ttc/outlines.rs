@@ -7,8 +7,11 @@
 //! are the edges of a planar graph whose nodes are their ends (the ends within `join_px` of each
 //! other are one node: a junction's contours all end on its pixel, and a short link between
 //! two junctions is below the linking's least length), and every bounded face of that graph is
-//! an image region enclosed by edges: a closed outline. Contours that bound no face (a dangling
-//! edge, a free end) are pruned first.
+//! an image region enclosed by edges: a closed outline. A contour that ends where nothing goes
+//! on from it is first continued straight on to a nearby end (low contrast leaves such gaps in
+//! an outline, as where a dark object meets a dark background); contours that then still bound
+//! no face (a dangling edge, a free end) are pruned; and what hangs into a face on a bridge (a
+//! texture blob joined to the outline by one short contour) is cut from the face's walk.
 //!
 //! An outline is one surface's only where its boundary moves as one plane does; a face between
 //! an object and the background behind it is bounded by both. That is for the caller to test
