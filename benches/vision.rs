@@ -198,7 +198,8 @@ fn warp(img: &ImageF32, f: impl Fn(f32, f32) -> (f32, f32)) -> ImageF32 {
 /// of the first two (the dominant surface, pairwise coplanar groups, closed contours), as
 /// `agv ttc` runs it. `ttc_sequence_4_frames_640x480`: a fresh stage pushed the four fields of
 /// the sequence, the groups formed over the corners' tracks as the loop runs them (divide by 4
-/// for a frame). The flow itself is not in either.
+/// for a frame). `ttc_pair_outlines_640x480`: the pair with the closed outlines on (`agv ttc
+/// --outlines`). The flow itself is not in any.
 fn ttc(c: &mut Criterion, left: &ImageF32) {
     use agv::perception::ttc::{Focal, TimeToContact, TtcParams};
     let (cx, cy) = (
@@ -236,6 +237,17 @@ fn ttc(c: &mut Criterion, left: &ImageF32) {
     );
     c.bench_function("ttc_pair_640x480", |b| {
         b.iter(|| stage.process(&fields[0], focal))
+    });
+    let outlined = TimeToContact::new(TtcParams {
+        outlines: Some(Default::default()),
+        ..TtcParams::default()
+    });
+    eprintln!(
+        "ttc with outlines: {} contours and outlines",
+        outlined.process(&fields[0], focal).contours.len()
+    );
+    c.bench_function("ttc_pair_outlines_640x480", |b| {
+        b.iter(|| outlined.process(&fields[0], focal))
     });
     c.bench_function("ttc_sequence_4_frames_640x480", |b| {
         b.iter(|| {
