@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use agv::perception::flow::{EdgeFlow, FlowParams};
-use agv::perception::ttc::{Focal, Region, TimeToContact, TtcFrame, TtcParams, tau_colour};
+use agv::perception::ttc::{
+    Focal, Region, RegionKind, TimeToContact, TtcFrame, TtcParams, tau_colour,
+};
 
 use super::{DetectorArg, load_pair, median};
 
@@ -31,8 +33,9 @@ pub struct TtcArgs {
     #[arg(long, value_name = "FILE.json")]
     json: Option<PathBuf>,
     /// Write FRAME0 with the groups' points and the closed contours coloured by τ (red near,
-    /// through yellow, to green far; grey not approaching), the dominant surface's inliers as
-    /// small dots and the focus of expansion as a white cross.
+    /// through yellow, to green far; grey not approaching), the closed outlines (--outlines) the
+    /// same in lines three pixels wide, the dominant surface's inliers as small dots and the
+    /// focus of expansion as a white cross.
     #[arg(long, value_name = "FILE.png")]
     draw: Option<PathBuf>,
     /// Compute this many times and print the median milliseconds of the flow and of the
@@ -185,8 +188,14 @@ fn draw(
     }
     for r in &frame.contours {
         let c = tau_colour(r.tau_frames(), 2.0);
+        // An outline's boundary wider than a contour's, to tell them apart.
+        let w: i32 = if r.kind == RegionKind::Outline { 1 } else { 0 };
         for p in &r.points {
-            out.put(p[0], p[1], c);
+            for dy in -w..=w {
+                for dx in -w..=w {
+                    out.put(p[0] + dx as f32, p[1] + dy as f32, c);
+                }
+            }
         }
     }
     for r in &frame.groups {
