@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use super::{DetectorArg, load_gray, load_pair, median};
+use super::{DetectorArg, load_gray, load_pair, median, same_size};
 
 /// The arguments of `agv flow`.
 #[derive(clap::Args)]
@@ -87,17 +87,11 @@ impl FlowArgs {
             let mut frames = vec![f0.clone(), f1];
             for p in &self.then {
                 let f = load_gray(p)?;
-                if (f.width, f.height) != (f0.width, f0.height) {
-                    return Err(format!(
-                        "{} is {}x{} but {} is {}x{}: the frames of a sequence must be of one size",
-                        self.frame0.display(),
-                        f0.width,
-                        f0.height,
-                        p.display(),
-                        f.width,
-                        f.height
-                    ));
-                }
+                same_size(
+                    [self.frame0.as_path(), p.as_path()],
+                    [&f0, &f],
+                    "the frames of a sequence must be of one size",
+                )?;
                 frames.push(f);
             }
             for _ in 0..repeat {

@@ -100,6 +100,17 @@ fn load_pair(
 ) -> Result<[agv::perception::image::ImageF32; 2], String> {
     let a = load_gray(paths[0])?;
     let b = load_gray(paths[1])?;
+    same_size(paths, [&a, &b], why)?;
+    Ok([a, b])
+}
+
+/// An error naming both files unless the two images are of one size (`why` says why they must).
+fn same_size(
+    paths: [&Path; 2],
+    images: [&agv::perception::image::ImageF32; 2],
+    why: &str,
+) -> Result<(), String> {
+    let [a, b] = images;
     if (a.width, a.height) != (b.width, b.height) {
         return Err(format!(
             "{} is {}x{} but {} is {}x{}: {why}",
@@ -111,7 +122,7 @@ fn load_pair(
             b.height
         ));
     }
-    Ok([a, b])
+    Ok(())
 }
 
 /// A gray image of a frames folder (`name` inside `dir`), which must be the size of the camera in

@@ -140,7 +140,8 @@ pub fn outlines(
         }
     };
     // The direction each end leaves its node along its contour, towards a point a few pixels in.
-    let leave: Vec<f32> = (0..2 * m)
+    // Half-edge h = 2j + k leaves from end k, so this is also each contour half-edge's angle.
+    let mut angle: Vec<f32> = (0..2 * m)
         .map(|p| {
             let (e, q) = (end_at(p), inward(&contours[open[p / 2]], p % 2 == 0, 4.0));
             (q.y - e.y).atan2(q.x - e.x)
@@ -173,7 +174,6 @@ pub fn outlines(
     let mut ends: Vec<[usize; 2]> = (0..m)
         .map(|j| [node_of[2 * j], node_of[2 * j + 1]])
         .collect();
-    let mut angle: Vec<f32> = leave.clone();
     // Gaps: a contour that ends where nothing goes on from it (its node has no other edge, a
     // loop on the node apart) is continued straight on to the nearest end of another node
     // within `max_gap_px` and `gap_angle_deg` of its direction.
@@ -200,7 +200,7 @@ pub fn outlines(
             }
             // Continued beyond its end, a contour runs opposite to the way it leaves its node.
             let towards = (pts[q][1] - pts[p][1]).atan2(pts[q][0] - pts[p][0]);
-            let dev = off(leave[p] + std::f32::consts::PI, towards);
+            let dev = off(angle[p] + std::f32::consts::PI, towards);
             if dev > tol {
                 continue;
             }
@@ -221,12 +221,10 @@ pub fn outlines(
     bridges.sort_unstable();
     bridges.dedup_by_key(|b| (b.0, b.1));
     for (_, _, p, q) in bridges {
-        {
-            let (ep, eq) = (end_at(p), end_at(q));
-            ends.push([node_of[p], node_of[q]]);
-            angle.push((eq.y - ep.y).atan2(eq.x - ep.x));
-            angle.push((ep.y - eq.y).atan2(ep.x - eq.x));
-        }
+        let ([px, py], [qx, qy]) = (pts[p], pts[q]);
+        ends.push([node_of[p], node_of[q]]);
+        angle.push((qy - py).atan2(qx - px));
+        angle.push((py - qy).atan2(px - qx));
     }
     let edges = ends.len();
     let origin = |h: usize| ends[h / 2][h % 2];
@@ -356,12 +354,7 @@ pub fn outlines(
         if -0.5 * twice < 0.9 * params.min_area || -0.5 * twice > 1.1 * max_area {
             continue;
         }
-        if let Some(face) = face(contours, &open, &walk, m) {
-            let a = face.area();
-            if a >= params.min_area && a <= max_area {
-                faces.push(face);
-            }
-        }
+        faces.extend(face(contours, &open, &walk, m, (params.min_area, max_area)));
     }
     faces
 }
@@ -431,9 +424,16 @@ impl Grid {
 
 /// The outline of one face's walk: the edgels of its contours in order round it, and where the
 /// walk crosses a gap (a bridged one, or between ends joined at a node) a point a pixel with no
-/// edgel behind it. None where it has fewer than three points or does not run round its face
-/// (a walk anticlockwise in x, y: an outer boundary).
-fn face(contours: &[Contour], open: &[usize], walk: &[usize], m: usize) -> Option<Outline> {
+/// edgel behind it. None where it has fewer than three points, does not run round its face (a
+/// walk anticlockwise in x, y: an outer boundary) or encloses an area outside `area` (least,
+/// most; pixels²).
+fn face(
+    contours: &[Contour],
+    open: &[usize],
+    walk: &[usize],
+    m: usize,
+    area: (f64, f64),
+) -> Option<Outline> {
     let mut edgels: Vec<Edgel> = Vec::new();
     let mut source: Vec<Option<(u32, u32)>> = Vec::new();
     let mut parts = Vec::new();
@@ -518,7 +518,8 @@ fn face(contours: &[Contour], open: &[usize], walk: &[usize], m: usize) -> Optio
     };
     // A bounded face runs round with the face on the walk's right, so its signed area is
     // negative; each component's outer boundary runs the other way.
-    (o.signed_area() < 0.0).then_some(o)
+    let enclosed = -o.signed_area();
+    (enclosed >= area.0 && enclosed <= area.1).then_some(o)
 }
 
 impl Outline {
