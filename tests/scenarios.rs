@@ -392,6 +392,41 @@ fn yielding_lets_the_crossing_trolley_by_and_loses_less_time_than_reacting_to_it
 }
 
 #[test]
+fn the_robot_pulls_aside_for_a_trolley_that_comes_head_on_and_does_not_give_way() {
+    // head_on_trolley: the trolley comes down the AGV's lane and keeps to it. Stopping for it
+    // (yielding without pulling aside) leaves the robot standing in its way, and it is hit;
+    // pulling aside, the robot lets it by with room to spare and drives on.
+    let world = common::world("head_on_trolley");
+    let mut robot = common::robot();
+    assert!(
+        robot.model.yielding.pull_aside,
+        "pulling aside is on by default"
+    );
+    let opts = RunOptions {
+        seed: 1,
+        ..RunOptions::default()
+    };
+    let rep = run(&world, &robot, &opts).expect("run");
+    assert!(rep.verdict.pass, "{:?}", rep.verdict.failures);
+    assert_eq!(rep.nav.pull_asides, 1, "{:?}", rep.nav.events);
+    let clear = rep.metrics.min_clearance;
+    assert!(clear >= 0.3, "pulled aside, it came within {clear:.2} m");
+    robot.model.yielding.pull_aside = false;
+    let stood = run(&world, &robot, &opts).expect("run");
+    assert_eq!(stood.nav.pull_asides, 0);
+    println!(
+        "head_on_trolley seed 1: pulling aside, clearance {clear:.2} m; standing: {} collision(s), clearance {:.2} m",
+        stood.metrics.collisions.len(),
+        stood.metrics.min_clearance
+    );
+    assert!(
+        !stood.metrics.collisions.is_empty(),
+        "standing in its way, the trolley should hit the robot: {:?}",
+        stood.verdict.failures
+    );
+}
+
+#[test]
 fn the_stack_says_reached_only_at_rest_within_the_tolerance() {
     // goal_occupied, seed 4 (yielding on, the default): the jack leaves the goal and the robot, held back by
     // it until then, comes in along a curve at about 0.6 m/s. Declared reached as soon as it was

@@ -304,8 +304,9 @@ fn print_report(r: &RunReport, vision_off: &str) {
     }
     if r.nav.yield_ticks > 0 {
         println!(
-            "yielding   to moving objects for {:.1} s",
-            r.nav.yield_ticks as f64 / r.vision.control_hz.max(1.0)
+            "yielding   to moving objects for {:.1} s; pulled aside {} time(s) for something coming head-on",
+            r.nav.yield_ticks as f64 / r.vision.control_hz.max(1.0),
+            r.nav.pull_asides
         );
     }
     for (t, e) in &r.nav.events {

@@ -129,6 +129,23 @@ impl Underway {
     }
 }
 
+/// Pulled aside out of the way of an object that comes head-on: where to, and until when.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Aside {
+    /// The object's number.
+    id: u32,
+    /// Where the robot waits, world metres.
+    target: [f64; 2],
+    /// When it began, seconds.
+    since: f64,
+    /// When the object, carried on as last seen, will have passed the target, plus the
+    /// yielding's hold, seconds.
+    until: f64,
+}
+
+/// The pull-aside target counts as reached within this distance, metres.
+const ASIDE_REACHED: f64 = 0.15;
+
 /// Grid resolution of the costmap, metres.
 pub const RESOLUTION: f64 = 0.05;
 
@@ -191,6 +208,10 @@ pub struct Navigator {
     pub yielding: yielding::Yielding,
     /// The robot's circumscribed radius, metres.
     reach: f64,
+    /// Pulled aside for a head-on object, if it is.
+    aside: Option<Aside>,
+    /// Pull-aside manoeuvres begun, over the run.
+    pub asides: u32,
 }
 
 /// The costmap's inflation for the robot: lethal within 0.1 m of the inscribed radius (the
@@ -251,6 +272,8 @@ impl Navigator {
             blocked_why: String::new(),
             yielding: yielding::Yielding::new(robot.yielding.clone()),
             reach: robot.circumscribed_radius(),
+            aside: None,
+            asides: 0,
         }
     }
 
@@ -267,6 +290,7 @@ impl Navigator {
         self.moves.clear();
         self.underway = None;
         self.progress = None;
+        self.aside = None;
         if self.status != NavStatus::Localising {
             self.status = NavStatus::Driving;
         }
@@ -360,13 +384,86 @@ impl Navigator {
             path.extend(seg.points);
             clear.extend(seg.clearance);
         }
+        self.adopt(path, clear, spins);
+        Ok(())
+    }
+
+    /// Follow a new path from here on.
+    fn adopt(&mut self, path: Vec<[f64; 2]>, clearance: Vec<f64>, spins: Vec<planner::Spin>) {
         self.path = path;
-        self.path_clearance = clear;
+        self.path_clearance = clearance;
         self.planned_revision = self.map.revision();
         self.follower.reset_path(spins);
         self.plans += 1;
         self.replanned = true;
-        Ok(())
+    }
+
+    /// Pull aside out of the way of `o`, which comes head-on. Sideways is across the robot's
+    /// heading (the object's direction is the tracker's least sure figure: a few degrees off
+    /// moves its way by as much as the margin at the range it is found at): the robot goes to
+    /// the side away from the object, as it is now and where it will be nearest, far enough
+    /// that both are `o.need` from its centre, and ahead of where it stands by one and a half
+    /// times the way sideways (a swerve the follower drives at speed: a place straight beside it
+    /// took a stop and a turn on the spot, too slow), else once or twice that; to its right
+    /// when the object comes straight at it, and to the other side where the first has no room.
+    /// The first such place the footprint fits at and the planner reaches by a path no longer
+    /// than twice the way there plus a metre becomes the path. Returns whether there was one.
+    fn pull_aside(&mut self, pose: &Pose2, o: &yielding::Oncoming, time: f64) -> bool {
+        let ob = &o.object;
+        let speed = ob.speed().max(1e-6);
+        let h = [pose.yaw.cos(), pose.yaw.sin()];
+        let right = [h[1], -h[0]];
+        let lateral = |q: [f64; 2]| (q[0] - pose.x) * right[0] + (q[1] - pose.y) * right[1];
+        let now = ob.at(time);
+        let nearest = ob.at(time + o.in_s);
+        let (a, b) = (lateral(now), lateral(nearest));
+        let to_right = a.max(b) + o.need;
+        let to_left = a.min(b) - o.need;
+        let sides = if a + b > 0.2 {
+            [to_left, to_right]
+        } else {
+            [to_right, to_left]
+        };
+        for l in sides {
+            for ahead in [1.5, 1.0, 2.0] {
+                let fwd = ahead * l.abs();
+                let t = [
+                    pose.x + right[0] * l + h[0] * fwd,
+                    pose.y + right[1] * l + h[1] * fwd,
+                ];
+                if self.map.cost_at(t) == costmap::LETHAL {
+                    continue;
+                }
+                let Ok(plan) = self.planner.plan(&self.map, *pose, t, ASIDE_REACHED) else {
+                    continue;
+                };
+                let direct = pose.distance_to(t);
+                if planner::length(&plan.points) > 2.0 * direct + 1.0 {
+                    continue;
+                }
+                let end = plan.points.last().copied().unwrap_or(t);
+                self.adopt(plan.points, plan.clearance, plan.spins);
+                let until = o.passed_at(end) + self.yielding.params.hold_s;
+                self.aside = Some(Aside {
+                    id: ob.id,
+                    target: end,
+                    since: time,
+                    until,
+                });
+                self.asides += 1;
+                self.events.push(format!(
+                    "pulling aside for {} coming head-on at {:.1} m/s ({:.1} s away): {:.1} m to the {}, until it has passed (about {:.1} s)",
+                    yielding::name(ob.id),
+                    speed,
+                    o.in_s,
+                    l.abs(),
+                    if l > 0.0 { "right" } else { "left" },
+                    until - time
+                ));
+                return true;
+            }
+        }
+        false
     }
 
     /// Has the map changed so that the path should be planned again: a point inside the
@@ -397,6 +494,15 @@ impl Navigator {
         self.monitor.observe(captured, points);
     }
 
+    /// The newest frame's stereo obstacle points (captured at `captured`; world x, y), to follow
+    /// what comes at the robot along its heading (yielding's [`yielding::Approach`]).
+    pub fn observe_ahead(&mut self, captured: f64, points: &[[f64; 2]]) {
+        if let Some(pose) = self.last_pose {
+            let half = self.half_width + self.yielding.params.margin;
+            self.yielding.observe_ahead(captured, &pose, points, half);
+        }
+    }
+
     /// The moving objects of the newest frame (after its latency), for yielding.
     pub fn observe_movers(&mut self, objects: Vec<yielding::MovingObstacle>) {
         self.monitor.observe_objects(objects.clone());
@@ -421,9 +527,33 @@ impl Navigator {
             self.straight.0 += self.speed * dt;
         }
         let reflex = self.reflex.cap(time, (self.odometer, self.speed, pose.yaw));
-        // Yield to a moving object whose way crosses the path ahead.
+        // Head-on, pull aside where there is room; else yield to a moving object whose way
+        // crosses the path ahead.
         let was_yielding = self.yielding.active;
-        let yield_cap = if matches!(self.status, NavStatus::Driving) && !self.path.is_empty() {
+        let driving = matches!(self.status, NavStatus::Driving) && !self.path.is_empty();
+        if driving && self.yielding.params.enabled && self.yielding.params.pull_aside {
+            let cruise = self.follower.params.limits.max_speed;
+            let oncoming = self.yielding.oncoming(pose, self.reach, cruise, time);
+            match (&mut self.aside, oncoming) {
+                (None, Some(o)) => {
+                    self.pull_aside(pose, &o, time);
+                }
+                (Some(a), Some(o)) => {
+                    // Seen again still coming: it passes when it passes.
+                    a.until = a
+                        .until
+                        .max(o.passed_at(a.target) + self.yielding.params.hold_s);
+                }
+                _ => {}
+            }
+        }
+        let yield_cap = if self.aside.is_some() {
+            // Pulling aside is the yield: the monitor still gates it.
+            self.yielding.conflict = None;
+            self.yielding.active = true;
+            self.yielding.ticks += 1;
+            None
+        } else if driving {
             let limits = &self.follower.params.limits;
             let (cruise, accel) = (limits.max_speed, limits.max_accel);
             let from = self.follower.closest();
@@ -580,6 +710,30 @@ impl Navigator {
                     let why = self.plan_failure(&e);
                     return self.recover(time, dt, &why);
                 }
+            }
+        }
+        if let Some(a) = self.aside {
+            if time >= a.until || time - a.since >= patience {
+                self.aside = None;
+                self.path.clear();
+                // Its own message says so; the yielding starts afresh.
+                self.yielding.active = false;
+                self.events.push(format!(
+                    "{} has passed{}: driving on",
+                    yielding::name(a.id),
+                    if time >= a.until {
+                        ""
+                    } else {
+                        " (or stopped: waited out the patience)"
+                    }
+                ));
+            } else {
+                self.status = NavStatus::Driving;
+                self.progress = None;
+                if pose.distance_to(a.target) < ASIDE_REACHED {
+                    return self.follower.stop(dt);
+                }
+                return self.follower.command(pose, &self.path, &self.map, dt);
             }
         }
         let blocked_since = match self.status {

@@ -1245,6 +1245,7 @@ impl Ctx<'_> {
                 ("yielding.hold_s", r.hold_s, 0.0, 60.0),
                 ("yielding.max_age_s", r.max_age_s, 0.0, 10.0),
                 ("yielding.exclude_margin", r.exclude_margin, 0.0, 3.0),
+                ("yielding.head_on_deg", r.head_on_deg, 0.0, 90.0),
             ],
         )?;
         Ok(r.clone())

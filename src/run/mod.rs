@@ -165,8 +165,11 @@ pub struct NavSummary {
     pub recovery_rounds: u32,
     /// Times the localiser found itself lost and re-localised.
     pub relocalisations: u32,
-    /// Control ticks on which the navigator yielded to a moving object.
+    /// Control ticks on which the navigator yielded to a moving object (pulled aside for one
+    /// included).
     pub yield_ticks: u64,
+    /// Times the navigator pulled aside for something that came head-on.
+    pub pull_asides: u32,
     /// Every event the stack logged (recovery rounds, loss and re-localisation), with its time.
     pub events: Vec<(f64, String)>,
 }
@@ -786,6 +789,8 @@ impl<'s> Loop<'s> {
                 self.nav.recovery_rounds += 1;
             } else if e.starts_with("re-localised") {
                 self.nav.relocalisations += 1;
+            } else if e.starts_with("pulling aside") {
+                self.nav.pull_asides += 1;
             }
         }
         self.nav

@@ -274,6 +274,9 @@ impl Stack {
             let cam = [t.x, t.y, t.z];
             let seen = self.nav.map.obstacle_points(cam, &e.points);
             self.nav.observe_obstacles(captured, seen);
+            let stereo = &e.points[..e.stereo_points.min(e.points.len())];
+            let stereo = self.nav.map.obstacle_points(cam, stereo);
+            self.nav.observe_ahead(captured, &stereo);
             // What moves goes to the monitor, as above, but not into the static layer.
             let i = if e.moving.is_empty() {
                 self.nav.map.integrate(captured, cam, &e.points, &in_view)

@@ -58,6 +58,10 @@ pub struct Evidence {
     /// The perceived points in the world frame, for the obstacle layer and the collision
     /// monitor.
     pub points: Vec<SeenPoint>,
+    /// How many of `points`, from the first, are stereo's (DROID's follow them): each frame's
+    /// stereo is measured afresh, where DROID's depths converge over frames, so only stereo's
+    /// show what comes at the robot by advancing (`nav::yielding::Approach`).
+    pub stereo_points: usize,
     /// Where the moving objects are (floor centre, radius; world metres), with `[yielding]
     /// enabled`: the points within them are kept out of the static obstacle layer, where they
     /// would leave a trail. The collision monitor still gets them.
@@ -425,6 +429,7 @@ impl Vision {
                 sigma,
             });
         }
+        let stereo_points = seen.len();
         // DROID, only on a localised pose (it places its points with it); a lost pose forgets
         // them.
         let droid = match self.droid.as_mut() {
@@ -549,6 +554,7 @@ impl Vision {
             step: img.step,
             world_from_left,
             points: seen,
+            stereo_points,
             moving: discs,
             width: img.width,
             height: img.height,

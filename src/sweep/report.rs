@@ -186,6 +186,9 @@ pub const FIGURES: &[Figure] = &[
         r.figures.as_ref().map(|f| f.reflex_fired as f64)
     }),
     ("yielded (s)", |r| r.figures.as_ref()?.yielded_s),
+    ("pulled aside", |r| {
+        r.figures.as_ref()?.pull_asides.map(f64::from)
+    }),
     ("placement p50 (m)", |r| r.figures.as_ref()?.placement_p50_m),
     ("placement p90 (m)", |r| r.figures.as_ref()?.placement_p90_m),
     ("placed far (share)", |r| {

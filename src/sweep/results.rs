@@ -91,6 +91,10 @@ pub struct Figures {
     /// recorded, 2026-12-23).
     #[serde(default)]
     pub yielded_s: Option<f64>,
+    /// Times the robot pulled aside for something coming head-on (None in results written
+    /// before it was recorded, 2026-12-24).
+    #[serde(default)]
+    pub pull_asides: Option<u32>,
     /// Points perception sent to the obstacle layer as obstacles (scored for placement).
     #[serde(default)]
     pub placed_points: u64,
@@ -208,6 +212,7 @@ impl RunResult {
             monitor_worst_time_to_stop_s: rep.monitor.worst_time_to_stop(),
             reflex_fired: rep.vision.reflex_fired,
             yielded_s: Some(rep.nav.yield_ticks as f64 / hz),
+            pull_asides: Some(rep.nav.pull_asides),
             placed_points: rep.placement.points,
             placement_p50_m: rep.placement.p50,
             placement_p90_m: rep.placement.p90,
