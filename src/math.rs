@@ -17,6 +17,16 @@ pub fn wrap_angle(a: f64) -> f64 {
     a
 }
 
+/// The median of `v` (reordered; the upper one of an even count); NaN for none.
+pub fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    *m
+}
+
 /// Length of a polyline, metres.
 pub fn polyline_length(path: &[[f64; 2]]) -> f64 {
     path.windows(2)

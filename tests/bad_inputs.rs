@@ -415,6 +415,13 @@ fn malformed_robots_give_located_errors() {
             &["yielding.horizon_s", "must be in [0.1, 30]"],
         ),
         (
+            "head-on wider than across",
+            ("head_on_deg = 45.0", "head_on_deg = 120.0"),
+            unone,
+            "agv.toml",
+            &["yielding.head_on_deg", "must be in [0, 90]", "120"],
+        ),
+        (
             "impossible disparity range",
             ("max_disparity = 160.0", "max_disparity = -3.0"),
             unone,

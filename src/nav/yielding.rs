@@ -12,7 +12,7 @@
 //! [`Approach`], from the stereo obstacle points advancing along the robot's heading, which show
 //! it from stereo's range; the motion segmentation finds it only a few metres off.
 
-use crate::math::Pose2;
+use crate::math::{Pose2, median};
 
 /// How the navigator yields to moving objects: the robot file's `[yielding]` (every key
 /// optional, these defaults for the missing ones; `Robot::load` checks their ranges).
@@ -307,15 +307,6 @@ impl Approach {
 fn axes(yaw: f64) -> ([f64; 2], [f64; 2]) {
     let h = [yaw.cos(), yaw.sin()];
     (h, [h[1], -h[0]])
-}
-
-/// The median of `v` (reordered; the upper one of an even count; 0 for none).
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let k = v.len() / 2;
-    *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// The number the approach's object goes by (the tracker's count up from 0).

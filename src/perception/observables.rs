@@ -36,6 +36,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use super::PerceptionError;
 use super::flow::CornerFlow;
 use super::stereo::StereoMatch;
+use crate::math::median;
 
 /// Settings of the observables pipeline.
 #[derive(Debug, Clone, PartialEq)]
@@ -531,16 +532,6 @@ impl ScaleEstimate {
         self.scale = None;
         self.spread = None;
     }
-}
-
-/// The median of `v` (reordered); NaN for none.
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mid = v.len() / 2;
-    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
-    *m
 }
 
 /// What a followed corner is.
