@@ -406,8 +406,9 @@ impl Navigator {
     /// times the way sideways (a swerve the follower drives at speed: a place straight beside it
     /// took a stop and a turn on the spot, too slow), else once or twice that; to its right
     /// when the object comes straight at it, and to the other side where the first has no room.
-    /// The first such place the footprint fits at and the planner reaches by a path no longer
-    /// than twice the way there plus a metre becomes the path. Returns whether there was one.
+    /// The first such place the planner reaches by a path no longer than twice the way there
+    /// plus a metre, where the robot can turn on the spot keeping `planner::COMFORT` from what
+    /// the map holds, becomes the path. Returns whether there was one.
     fn pull_aside(&mut self, pose: &Pose2, o: &yielding::Oncoming, time: f64) -> bool {
         let ob = &o.object;
         let speed = ob.speed().max(1e-6);
@@ -441,7 +442,12 @@ impl Navigator {
                 if planner::length(&plan.points) > 2.0 * direct + 1.0 {
                     continue;
                 }
+                // Where it waits it may turn on the spot to drive on, keeping the planner's
+                // comfortable clearance (the planner itself allows its 0.1 m margin).
                 let end = plan.points.last().copied().unwrap_or(t);
+                if self.map.distance_at(end) < self.reach + planner::COMFORT {
+                    continue;
+                }
                 self.adopt(plan.points, plan.clearance, plan.spins);
                 let until = o.passed_at(end) + self.yielding.params.hold_s;
                 self.aside = Some(Aside {
