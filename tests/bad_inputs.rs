@@ -554,6 +554,18 @@ fn cli_reports_bad_files_and_exits_non_zero() {
         err.contains("--obstacle-sources") && err.contains("lidar") && err.contains("both"),
         "{err}"
     );
+    // `--record none` is the sweep's "no recordings"; `agv run` would write a file "none".
+    let out = Command::new(env!("CARGO_BIN_EXE_agv"))
+        .args(["run", "--record", "none", "--blind"])
+        .current_dir(&dir)
+        .output()
+        .expect("agv runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--record none") && err.contains(".rrd") && !dir.join("none").exists(),
+        "{err}"
+    );
     let out = Command::new(env!("CARGO_BIN_EXE_agv"))
         .args(["run", "--perception", "maybe"])
         .output()

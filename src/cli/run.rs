@@ -108,6 +108,15 @@ impl RunArgs {
             obstacle_sources,
             set,
         } = self;
+        if let Some(r) = &record
+            && r.extension().is_none_or(|e| e != "rrd")
+        {
+            // `agv sweep --record none` means no recordings; here it would be a file "none".
+            return Err(format!(
+                "--record {}: the recording is written to a .rrd file (rerun opens those); name one that ends in .rrd, or leave --record out for no recording",
+                r.display()
+            ));
+        }
         let robot_path = robot.map_or_else(Robot::default_path, Path::to_path_buf);
         let robot = load_robot(&robot_path, &set).map_err(|e| e.to_string())?;
         let path = world.unwrap_or_else(|| default_worlds_dir().join("aisle_loop.toml"));
