@@ -210,8 +210,6 @@ pub struct Navigator {
     reach: f64,
     /// Pulled aside for a head-on object, if it is.
     aside: Option<Aside>,
-    /// Pull-aside manoeuvres begun, over the run.
-    pub asides: u32,
 }
 
 /// The costmap's inflation for the robot: lethal within 0.1 m of the inscribed radius (the
@@ -273,7 +271,6 @@ impl Navigator {
             yielding: yielding::Yielding::new(robot.yielding.clone()),
             reach: robot.circumscribed_radius(),
             aside: None,
-            asides: 0,
         }
     }
 
@@ -456,7 +453,6 @@ impl Navigator {
                     since: time,
                     until,
                 });
-                self.asides += 1;
                 self.events.push(format!(
                     "pulling aside for {} coming head-on at {:.1} m/s ({:.1} s away): {:.1} m to the {}, until it has passed (about {:.1} s)",
                     yielding::name(ob.id),

@@ -209,29 +209,26 @@ impl Approach {
         // Its place along: the corridor's points near the nearest. Its extent across: the
         // points joined to those by links shorter than the gap, in or beside the corridor
         // (one object's width where it reaches out of the corridor, however it is turned).
-        let mut along: Vec<f64> = ahead
-            .iter()
-            .filter(|a| a.2.abs() < half && a.0 < near + APPROACH_DEPTH)
-            .map(|a| a.0)
-            .collect();
-        if along.len() < APPROACH_POINTS {
-            return;
-        }
-        let mut joined = vec![false; ahead.len()];
         let mut stack: Vec<usize> = (0..ahead.len())
             .filter(|&i| ahead[i].2.abs() < half && ahead[i].0 < near + APPROACH_DEPTH)
             .collect();
+        if stack.len() < APPROACH_POINTS {
+            return;
+        }
+        let mut along: Vec<f64> = stack.iter().map(|&i| ahead[i].0).collect();
+        let mut joined = vec![false; ahead.len()];
         for &i in &stack {
             joined[i] = true;
         }
         while let Some(i) = stack.pop() {
             let a = ahead[i];
             // Sorted along: only the points within the gap along can join.
-            for (j, b) in ahead.iter().enumerate() {
-                if joined[j] || (b.0 - a.0).abs() >= APPROACH_GAP {
-                    continue;
+            let from = ahead.partition_point(|b| b.0 <= a.0 - APPROACH_GAP);
+            for (j, b) in ahead.iter().enumerate().skip(from) {
+                if b.0 >= a.0 + APPROACH_GAP {
+                    break;
                 }
-                if (b.0 - a.0).hypot(b.1 - a.1) < APPROACH_GAP {
+                if !joined[j] && (b.0 - a.0).hypot(b.1 - a.1) < APPROACH_GAP {
                     joined[j] = true;
                     stack.push(j);
                 }

@@ -272,11 +272,14 @@ impl Stack {
             let in_view = vision::in_view(&self.geometry, &e, range);
             let captured = e.step as f64 / self.step_hz;
             let cam = [t.x, t.y, t.z];
-            let seen = self.nav.map.obstacle_points(cam, &e.points);
-            self.nav.observe_obstacles(captured, seen);
-            let stereo = &e.points[..e.stereo_points.min(e.points.len())];
+            // Stereo's points (the first) and DROID's: all for the monitor, stereo's alone
+            // for what comes at the robot.
+            let (stereo, droid) = e.points.split_at(e.stereo_points.min(e.points.len()));
             let stereo = self.nav.map.obstacle_points(cam, stereo);
+            let mut seen = stereo.clone();
+            seen.extend(self.nav.map.obstacle_points(cam, droid));
             self.nav.observe_ahead(captured, &stereo);
+            self.nav.observe_obstacles(captured, seen);
             // What moves goes to the monitor, as above, but not into the static layer.
             let i = if e.moving.is_empty() {
                 self.nav.map.integrate(captured, cam, &e.points, &in_view)
