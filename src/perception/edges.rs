@@ -403,19 +403,18 @@ impl Canny {
     /// Keep the maxima 8-connected to one above `high`.
     fn hysteresis(&mut self, w: usize, h: usize) {
         let mut stack = Vec::new();
+        let offsets = NEIGHBOURS.map(|(dx, dy)| dy * w as isize + dx);
         for k in 0..self.cand.len() {
             let i = self.cand[k];
             if self.state[i] == 1 && self.mag.data[i] >= self.params.high {
                 self.state[i] = 2;
                 stack.push(i);
                 while let Some(p) = stack.pop() {
-                    let (x, y) = (p % w, p / w);
-                    for (dx, dy) in NEIGHBOURS {
-                        let (u, v) = (x as isize + dx, y as isize + dy);
-                        if u < 0 || v < 0 || u >= w as isize || v >= h as isize {
-                            continue;
-                        }
-                        let q = v as usize * w + u as usize;
+                    // Every maximum lies off the border (see `suppress`): its eight neighbours
+                    // are in the image.
+                    debug_assert!(p % w > 0 && p % w < w - 1 && p / w > 0 && p / w < h - 1);
+                    for o in offsets {
+                        let q = p.wrapping_add_signed(o);
                         if self.state[q] == 1 {
                             self.state[q] = 2;
                             stack.push(q);
@@ -426,27 +425,23 @@ impl Canny {
         }
     }
 
-    /// The links of pixel `p` (kept edge pixels), as pixel indices: the 4-neighbours, and the
-    /// diagonal neighbours that no kept pixel 4-adjacent to both connects already.
-    fn links(&self, w: usize, h: usize, p: usize, out: &mut Vec<usize>) {
-        out.clear();
-        let (x, y) = ((p % w) as isize, (p / w) as isize);
-        let kept = |u: isize, v: isize| {
-            u >= 0
-                && v >= 0
-                && u < w as isize
-                && v < h as isize
-                && self.state[v as usize * w + u as usize] == 2
-        };
+    /// The links of pixel `p` (a kept edge pixel, off the border as every maximum is), as
+    /// pixel indices: the 4-neighbours, and the diagonal neighbours that no kept pixel
+    /// 4-adjacent to both connects already.
+    fn links(&self, w: usize, p: usize) -> Links {
+        let kept =
+            |dx: isize, dy: isize| self.state[p.wrapping_add_signed(dy * w as isize + dx)] == 2;
+        let mut out = Links::default();
         for (dx, dy) in NEIGHBOURS {
-            if !kept(x + dx, y + dy) {
+            if !kept(dx, dy) {
                 continue;
             }
-            if dx != 0 && dy != 0 && (kept(x + dx, y) || kept(x, y + dy)) {
+            if dx != 0 && dy != 0 && (kept(dx, 0) || kept(0, dy)) {
                 continue;
             }
-            out.push(((y + dy) as usize) * w + (x + dx) as usize);
+            out.push(p.wrapping_add_signed(dy * w as isize + dx));
         }
+        out
     }
 
     /// Bridges from the free ends of edges across a gap of up to `max_gap` pixels onto another
@@ -517,15 +512,9 @@ impl Canny {
             slot,
             lists,
         };
-        let mut links = Vec::with_capacity(8);
         for (i, &p) in g.pixels.iter().enumerate() {
             g.slot[p] = i as u32;
-            self.links(w, h, p, &mut links);
-            let mut l = Links::default();
-            for &q in &links {
-                l.push(q);
-            }
-            g.lists.push(l);
+            g.lists.push(self.links(w, p));
         }
         for (p, r) in self.bridges(w, h, &g, edgels) {
             let (sp, sr) = (g.slot[p] as usize, g.slot[r] as usize);

@@ -89,8 +89,9 @@ impl CornerGrid {
                     continue;
                 }
                 let id = self.ids[a + j];
-                let key = (d2, id);
-                let before = |e: &(f32, u32, u32)| (e.0, e.1) < key;
+                // (distance, id) ordered as a pair: nearer, or as near and given first. No
+                // distance here is NaN, so this is the pair's comparison, spelt out.
+                let before = |e: &(f32, u32, u32)| e.0 < d2 || (e.0 == d2 && e.1 < id);
                 // A full list whose farthest is nearer than this one keeps it out.
                 if len == NEAREST && before(&near[NEAREST - 1]) {
                     continue;

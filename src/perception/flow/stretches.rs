@@ -7,7 +7,8 @@ use crate::perception::edges::{Contour, End};
 
 /// For each contour, the (corner index, nearest edgel index) of every corner within `radius`
 /// of one of its edgels (a corner at a junction lies on each contour that meets there).
-/// Corners are binned on a grid of `radius`-sized cells, so each edgel looks at nine cells.
+/// Corners are binned on a grid of `radius`-sized cells, so each edgel looks at nine cells
+/// (at one where no corner is near).
 pub(super) fn on_contours(
     contours: &[Contour],
     corners: &[Corner],
@@ -60,6 +61,26 @@ pub(super) fn on_contours(
         let c = j as usize * gw + i as usize;
         &order[start[c] as usize..start[c + 1] as usize]
     };
+    // Per cell, with a ring of cells round the grid: whether a corner lies in it or one of its
+    // eight neighbours. Most edgels have none near, and one look here spares them the nine
+    // cells' (the same corners are found, in the same order, where there are some).
+    let (nw, nh) = (gw + 2, gh + 2);
+    let mut near = vec![false; nw * nh];
+    for c in corners {
+        let (i, j) = cell_of(c.x, c.y);
+        let (i, j) = (i as usize + 1, j as usize + 1);
+        for row in near[(j - 1) * nw..(j + 2) * nw].chunks_exact_mut(nw) {
+            row[i - 1..i + 2].fill(true);
+        }
+    }
+    let any_near = |i: i64, j: i64| -> bool {
+        let (i, j) = (i.saturating_add(1), j.saturating_add(1));
+        i >= 0
+            && j >= 0
+            && (i as usize) < nw
+            && (j as usize) < nh
+            && near[j as usize * nw + i as usize]
+    };
     let r2 = radius * radius;
     contours
         .iter()
@@ -68,6 +89,9 @@ pub(super) fn on_contours(
             let mut best: Vec<(usize, usize, f32)> = Vec::new();
             for (i, e) in c.edgels.iter().enumerate() {
                 let (gx, gy) = cell_of(e.x, e.y);
+                if !any_near(gx, gy) {
+                    continue;
+                }
                 for dy in -1..=1 {
                     for dx in -1..=1 {
                         for &k in in_cell(gx.saturating_add(dx), gy.saturating_add(dy)) {
