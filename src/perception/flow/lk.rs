@@ -91,11 +91,13 @@ impl PyramidLk {
         Ok(self.track_all(points))
     }
 
-    /// Make the gradients of the last call's pyramids (for [`PyramidLk::pyramids`]).
+    /// Make the gradients of the last call's pyramids on the levels above the image (for
+    /// [`PyramidLk::pyramids`]: the normal flow's coarse-to-fine steps read them; at the image
+    /// itself it measures on its own smoothing, and no one reads level 0's).
     pub fn complete(&mut self) {
         for (pyr, done) in self.pyr.iter_mut().zip(self.gradients.iter_mut()) {
             if !*done {
-                gradients_of(pyr);
+                gradients_of(pyr.get_mut(1..).unwrap_or_default());
                 *done = true;
             }
         }
@@ -103,7 +105,7 @@ impl PyramidLk {
 
     /// The pyramids of the last [`PyramidLk::track`]'s two frames: per level image, x and y
     /// gradient (Scharr / 32), level l at 1/2^l of the size (x_l = x / 2^l). The gradients
-    /// are there only after [`PyramidLk::complete`].
+    /// are there only after [`PyramidLk::complete`], and only above level 0.
     pub fn pyramids(&self) -> [&[[ImageF32; 3]]; 2] {
         [&self.pyr[0], &self.pyr[1]]
     }
@@ -275,7 +277,7 @@ fn build_pyramid(img: &ImageF32, levels: usize, pyr: &mut Vec<[ImageF32; 3]>, gr
     build_pyramid_impl(img, levels, pyr, grads)
 }
 
-/// The gradients of every level of a pyramid.
+/// The gradients of every level of `pyr` (a pyramid's levels, or some of them).
 fn gradients_of(pyr: &mut [[ImageF32; 3]]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
@@ -677,7 +679,8 @@ mod tests {
         build_pyramid_impl(&f1, 3, &mut a, true);
         lk.complete();
         for (l, (x, y)) in a.iter().zip(lk.pyramids()[1]).enumerate() {
-            for k in 0..3 {
+            // Level 0's gradients are not made (no one reads them).
+            for k in 0..if l == 0 { 1 } else { 3 } {
                 assert!(
                     x[k].data
                         .iter()
