@@ -857,7 +857,8 @@ impl EdgeFlow {
                 prior[p.of][i] = f;
             }
         }
-        // Where no stretch links an edgel to a corner: the nearest corners' flow.
+        // Where no stretch links an edgel to a corner: the nearest corners' flow (at knots
+        // along the contour, interpolated between them where the field is smooth).
         let grid = CornerGrid::new(
             frame0.width,
             frame0.height,
@@ -867,16 +868,7 @@ impl EdgeFlow {
         let neighbour: Vec<PriorFlow> = contours
             .iter()
             .zip(&prior)
-            .map(|(c, pr)| {
-                c.edgels
-                    .iter()
-                    .zip(pr)
-                    .map(|(e, p)| match p {
-                        Some(_) => None,
-                        None => grid.flow_at(e.x, e.y),
-                    })
-                    .collect()
-            })
+            .map(|(c, pr)| grid.along(c, |i| pr[i].is_none()))
             .collect();
         let start: Vec<PriorFlow> = prior
             .iter()

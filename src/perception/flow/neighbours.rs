@@ -3,7 +3,10 @@
 //! measurement of an edgel that no stretch of contour links to a corner (on a textured
 //! photograph most contours are short pieces between junctions), and gives such an edgel the
 //! tangential component its normal flow cannot (the aperture problem), so that every edgel with
-//! a measured normal flow also has a full flow.
+//! a measured normal flow also has a full flow. Along a contour the fit is evaluated at knots a
+//! few pixels apart and interpolated between them where it is smooth ([`CornerGrid::along`]).
+
+use crate::perception::edges::Contour;
 
 /// The tracked corners in a grid of square cells, for nearest-neighbour queries: sorted by cell
 /// (rows of cells in turn, each cell's corners in their order), so that the cells a query looks
@@ -155,6 +158,73 @@ impl CornerGrid {
     }
 }
 
+impl CornerGrid {
+    /// [`CornerGrid::flow_at`] along `contour` at the edgels where `wanted` (None at the
+    /// others): the field is smooth on the scale of its weights (σ half the radius, 24 px), so
+    /// along each run of wanted edgels it is evaluated at knots [`KNOT`] pixels of arclength
+    /// apart (and at the run's ends) and interpolated linearly between them by arclength.
+    /// Between two knots of which one has no corner in reach, or whose flows differ by more
+    /// than [`JUMP`], every edgel is evaluated.
+    pub(super) fn along(
+        &self,
+        contour: &Contour,
+        wanted: impl Fn(usize) -> bool,
+    ) -> Vec<Option<(f32, f32)>> {
+        let (es, al) = (&contour.edgels, &contour.arclength);
+        let n = es.len();
+        let mut out = vec![None; n];
+        let at = |i: usize| self.flow_at(es[i].x, es[i].y);
+        let mut i = 0;
+        while i < n {
+            if !wanted(i) {
+                i += 1;
+                continue;
+            }
+            // The run of wanted edgels from i.
+            let mut end = i;
+            while end + 1 < n && wanted(end + 1) {
+                end += 1;
+            }
+            let (mut k, mut fk) = (i, at(i));
+            out[i] = fk;
+            while k < end {
+                // The next knot: KNOT along, or the run's end.
+                let mut j = k + 1;
+                while j < end && al[j] - al[k] < KNOT {
+                    j += 1;
+                }
+                let fj = at(j);
+                out[j] = fj;
+                match (fk, fj) {
+                    (Some(a), Some(b)) if (a.0 - b.0).abs().max((a.1 - b.1).abs()) <= JUMP => {
+                        let span = (al[j] - al[k]).max(1e-6);
+                        for m in k + 1..j {
+                            let t = (al[m] - al[k]) / span;
+                            out[m] = Some((a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1)));
+                        }
+                    }
+                    _ => {
+                        for (m, o) in out.iter_mut().enumerate().take(j).skip(k + 1) {
+                            *o = at(m);
+                        }
+                    }
+                }
+                (k, fk) = (j, fj);
+            }
+            i = end + 1;
+        }
+        out
+    }
+}
+
+/// Knots of [`CornerGrid::along`] this far apart along a contour, pixels.
+const KNOT: f32 = 6.0;
+
+/// Two knots whose flows differ by more than this (either component, pixels) are not
+/// interpolated between: the field jumps there (the nearest eight change, or a fit of nearly
+/// collinear corners extrapolates), and every edgel between is evaluated.
+const JUMP: f32 = 0.25;
+
 /// The constant terms of the two 3 × 3 systems `m` a = `bu` and `m` b = `bv` (Cramer's rule);
 /// None when the corners are (nearly) collinear and the fit would extrapolate along a line.
 fn solve3_constant(m: &[[f64; 3]; 3], bu: &[f64; 3], bv: &[f64; 3]) -> Option<(f64, f64)> {
@@ -270,5 +340,86 @@ mod tests {
         let lone = CornerGrid::new(100, 80, 20.0, vec![[50.0, 40.0, 1.5, -0.5]]);
         assert_eq!(lone.flow_at(55.0, 45.0), Some((1.5, -0.5)));
         assert_eq!(lone.flow_at(5.0, 5.0), None);
+    }
+
+    /// A contour of `n` edgels from (x0, y) one pixel apart along x.
+    fn line(x0: f32, y: f32, n: usize) -> Contour {
+        use crate::perception::edges::{Edgel, End};
+        Contour {
+            edgels: (0..n)
+                .map(|i| Edgel {
+                    x: x0 + i as f32,
+                    y,
+                    nx: 0.0,
+                    ny: 1.0,
+                    strength: 10.0,
+                })
+                .collect(),
+            arclength: (0..n).map(|i| i as f32).collect(),
+            closed: false,
+            ends: [End::Free; 2],
+        }
+    }
+
+    /// Along a contour, the knots' interpolation is the fit itself where the corners' flow is
+    /// an affine field (which the weighted affine fit reproduces, so the field is linear between
+    /// knots), the fit's own value at every edgel where the field jumps between two knots, and
+    /// None where the edgel is not wanted or no corner is in reach. (What it saves is counted by
+    /// `benches/flow_instructions.sh`.)
+    #[test]
+    fn along_a_contour_the_knots_give_the_fit() {
+        let affine = |x: f32, y: f32| (0.5 + 0.01 * x - 0.004 * y, -0.3 + 0.002 * x + 0.008 * y);
+        let mut pts = Vec::new();
+        for j in 0..6 {
+            for i in 0..8 {
+                let (x, y) = (
+                    20.0 + 37.0 * i as f32 + 3.0 * j as f32,
+                    15.0 + 41.0 * j as f32,
+                );
+                let (u, v) = affine(x, y);
+                pts.push([x, y, u, v]);
+            }
+        }
+        let grid = CornerGrid::new(320, 240, 48.0, pts.clone());
+        // Inside the corners' spread, where every fit has corners on three rows.
+        let c = line(40.0, 100.0, 240);
+        let wanted = |i: usize| !(100..110).contains(&i);
+        let got = grid.along(&c, wanted);
+        for (i, (e, g)) in c.edgels.iter().zip(&got).enumerate() {
+            if !wanted(i) {
+                assert_eq!(*g, None, "edgel {i} not wanted");
+                continue;
+            }
+            let (a, b) = (
+                g.expect("corners in reach"),
+                grid.flow_at(e.x, e.y).expect("in reach"),
+            );
+            assert!(
+                (a.0 - b.0).abs() < 1e-4 && (a.1 - b.1).abs() < 1e-4,
+                "edgel {i}: {a:?} against the fit's {b:?}"
+            );
+        }
+        // Two groups of corners with flows 2 px apart: the field jumps where the nearest eight
+        // change sides, and there every edgel is the fit's own value.
+        let split: Vec<[f32; 4]> = pts
+            .iter()
+            .map(|p| [p[0], p[1], if p[0] < 160.0 { 1.0 } else { 3.0 }, 0.0])
+            .collect();
+        let grid = CornerGrid::new(320, 240, 48.0, split);
+        let got = grid.along(&c, |_| true);
+        let worst = c
+            .edgels
+            .iter()
+            .zip(&got)
+            .filter_map(|(e, g)| {
+                let (a, b) = (g.as_ref()?, grid.flow_at(e.x, e.y)?);
+                Some((a.0 - b.0).abs().max((a.1 - b.1).abs()))
+            })
+            .fold(0.0f32, f32::max);
+        assert!(worst <= JUMP, "{worst} px from the fit across the jump");
+        // Off every corner's reach: nothing.
+        let far = line(10.0, 235.0, 5);
+        let grid = CornerGrid::new(320, 240, 48.0, vec![[10.0, 10.0, 1.0, 1.0]]);
+        assert!(grid.along(&far, |_| true).iter().all(Option::is_none));
     }
 }
