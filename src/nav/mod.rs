@@ -405,8 +405,8 @@ impl Navigator {
     /// when the object comes straight at it, and to the other side where the first has no room.
     /// The first such place the planner reaches by a path no longer than twice the way there
     /// plus a metre, where the robot can turn on the spot keeping `planner::COMFORT` from what
-    /// the map holds, becomes the path. Returns whether there was one.
-    fn pull_aside(&mut self, pose: &Pose2, o: &yielding::Oncoming, time: f64) -> bool {
+    /// the map holds, becomes the path; with none, the path stays as it was.
+    fn pull_aside(&mut self, pose: &Pose2, o: &yielding::Oncoming, time: f64) {
         let ob = &o.object;
         let speed = ob.speed().max(1e-6);
         let h = [pose.yaw.cos(), pose.yaw.sin()];
@@ -462,10 +462,9 @@ impl Navigator {
                     if l > 0.0 { "right" } else { "left" },
                     until - time
                 ));
-                return true;
+                return;
             }
         }
-        false
     }
 
     /// Has the map changed so that the path should be planned again: a point inside the
@@ -537,9 +536,7 @@ impl Navigator {
             let cruise = self.follower.params.limits.max_speed;
             let oncoming = self.yielding.oncoming(pose, self.reach, cruise, time);
             match (&mut self.aside, oncoming) {
-                (None, Some(o)) => {
-                    self.pull_aside(pose, &o, time);
-                }
+                (None, Some(o)) => self.pull_aside(pose, &o, time),
                 (Some(a), Some(o)) => {
                     // Seen again still coming: it passes when it passes.
                     a.until = a

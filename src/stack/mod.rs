@@ -275,10 +275,9 @@ impl Stack {
             // Stereo's points (the first) and DROID's: all for the monitor, stereo's alone
             // for what comes at the robot.
             let (stereo, droid) = e.points.split_at(e.stereo_points.min(e.points.len()));
-            let stereo = self.nav.map.obstacle_points(cam, stereo);
-            let mut seen = stereo.clone();
+            let mut seen = self.nav.map.obstacle_points(cam, stereo);
+            self.nav.observe_ahead(captured, &seen);
             seen.extend(self.nav.map.obstacle_points(cam, droid));
-            self.nav.observe_ahead(captured, &stereo);
             self.nav.observe_obstacles(captured, seen);
             // What moves goes to the monitor, as above, but not into the static layer.
             let i = if e.moving.is_empty() {

@@ -156,9 +156,7 @@ impl CornerGrid {
         let sw = m[0][0];
         (sw > 0.0).then(|| ((bu[0] / sw) as f32, (bv[0] / sw) as f32))
     }
-}
 
-impl CornerGrid {
     /// [`CornerGrid::flow_at`] along `contour` at the edgels where `wanted` (None at the
     /// others): the field is smooth on the scale of its weights (σ half the radius, 24 px), so
     /// along each run of wanted edgels it is evaluated at knots [`KNOT`] pixels of arclength
