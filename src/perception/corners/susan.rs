@@ -10,8 +10,9 @@
 //!
 //! The work is the USAN area of every pixel: 37 table reads each. It runs on 8-bit intensities
 //! (the image rounded) with c stored as 0..255, so a table of |I − I₀| is at most 256 entries and
-//! only the first few dozen are not zero; with AVX2 the reads are byte shuffles of 32 pixels at
-//! once. The scalar and AVX2 paths add the same integers, so they agree bit for bit.
+//! only the first few dozen are not zero; the reads are byte shuffles of 32 pixels at once with
+//! AVX2, 64 with AVX-512 (F and BW), one kernel over both widths. Every path adds the same
+//! integers, so they agree bit for bit.
 
 use super::{Corner, CornerDetector, finish, peak_corner};
 use crate::perception::image::{ImageF32, to_u8};
@@ -146,23 +147,38 @@ impl Susan {
             }
         }
         #[cfg(target_arch = "x86_64")]
-        if w >= 38 && matches!(self.path, simd::Path::Avx2 | simd::Path::Avx512) {
-            for y in 3..h - 3 {
-                // SAFETY: the CPU has AVX2 (a path is only chosen after the CPU was checked for it); rows y-3..=y+3 exist and
-                // every block of 32 nuclei with its mask lies inside the row (w >= 38).
-                unsafe {
-                    // A table of exactly 32 entries takes three slices: the two-slice way
-                    // reads entry 31 for every d past it, which must be 0.
-                    match self.lut_len.div_ceil(16) + (self.lut_len == 32) as usize {
-                        0 | 1 => self.moments_row_avx2::<1>(w, y, below),
-                        2 => self.moments_row_avx2::<2>(w, y, below),
-                        3 => self.moments_row_avx2::<3>(w, y, below),
-                        4 => self.moments_row_avx2::<4>(w, y, below),
-                        _ => self.moments_row_avx2::<16>(w, y, below),
+        {
+            // AVX-512 needs its byte instructions (BW) too, and a row of 64 nuclei and the mask.
+            let wide = self.path == simd::Path::Avx512
+                && w >= 70
+                && std::arch::is_x86_feature_detected!("avx512bw");
+            let avx2 = w >= 38 && matches!(self.path, simd::Path::Avx2 | simd::Path::Avx512);
+            if wide || avx2 {
+                // A table of exactly 32 entries takes three slices: the two-slice way reads
+                // entry 31 for every d past it, which must be 0.
+                let k = self.lut_len.div_ceil(16) + (self.lut_len == 32) as usize;
+                for y in 3..h - 3 {
+                    // SAFETY: the CPU has AVX-512 F and BW (checked just above: the path is
+                    // only chosen after the CPU was checked for F) or AVX2 (the path is only
+                    // chosen after the CPU was checked for it); rows y-3..=y+3 exist and every
+                    // block with its mask lies inside the row (w >= 70 or 38).
+                    unsafe {
+                        match (wide, k) {
+                            (true, 0 | 1) => self.moments_row_avx512::<1>(w, y, below),
+                            (true, 2) => self.moments_row_avx512::<2>(w, y, below),
+                            (true, 3) => self.moments_row_avx512::<3>(w, y, below),
+                            (true, 4) => self.moments_row_avx512::<4>(w, y, below),
+                            (true, _) => self.moments_row_avx512::<16>(w, y, below),
+                            (false, 0 | 1) => self.moments_row_avx2::<1>(w, y, below),
+                            (false, 2) => self.moments_row_avx2::<2>(w, y, below),
+                            (false, 3) => self.moments_row_avx2::<3>(w, y, below),
+                            (false, 4) => self.moments_row_avx2::<4>(w, y, below),
+                            (false, _) => self.moments_row_avx2::<16>(w, y, below),
+                        }
                     }
                 }
+                return;
             }
-            return;
         }
         for y in 3..h - 3 {
             for x in 3..w - 3 {
@@ -202,27 +218,34 @@ impl Susan {
         m
     }
 
-    /// One row of USAN moments, 32 nuclei at a time: |I − I₀| in bytes, capped at the table's
-    /// length, looked up by `pshufb` in K 16-entry slices of the table; then widened to i16 and
-    /// summed per mask row (Σ c, Σ c dx, Σ c dx²), the row sums weighted by dy and dy². The
-    /// area first; the other five moments only for a block with an area below `below` (g),
-    /// zero for the others (about two blocks in three on the bench frame).
+    /// One row of USAN moments, `V::N` nuclei at a time (32 with AVX2, 64 with AVX-512): |I −
+    /// I₀| in bytes, capped at the table's length, looked up by `pshufb` in K 16-entry slices of
+    /// the table; then widened to i16 and summed per mask row (Σ c, Σ c dx, Σ c dx²), the row
+    /// sums weighted by dy and dy². The area first; the other five moments only for a block with
+    /// an area below `below` (g), zero for the others (about two blocks in three on the bench
+    /// frame). Integer lanes only, so every width adds the same integers.
+    ///
+    /// # Safety
+    /// The CPU has the instructions `V` is made of (the caller compiled for them after checking
+    /// the CPU); rows y-3..=y+3 exist and w >= V::N + 6.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn moments_row_avx2<const K: usize>(&mut self, w: usize, y: usize, below: i16) {
-        use std::arch::x86_64::*;
-        let mut tables = [_mm256_setzero_si256(); K];
+    #[inline(always)]
+    unsafe fn moments_row<V: bytes::Bytes, const K: usize>(
+        &mut self,
+        w: usize,
+        y: usize,
+        below: i16,
+    ) {
+        let mut tables = [V::zero(); K];
         for (k, t) in tables.iter_mut().enumerate() {
             let mut b = [0u8; 16];
             for (i, v) in b.iter_mut().enumerate() {
                 *v = self.lut[(16 * k + i).min(255)];
             }
-            // SAFETY: b is 16 bytes.
-            *t = _mm256_broadcastsi128_si256(unsafe { _mm_loadu_si128(b.as_ptr() as *const _) });
+            *t = V::table(&b);
         }
         let g = self.gray.as_ptr();
-        let zero = _mm256_setzero_si256();
-        let bias = _mm256_set1_epi8(0x70);
+        let zero = V::zero();
         let (x0, x1) = (3, w - 3);
         // What each block's mask rows keep for the second pass (made once: a block writes
         // every entry it reads).
@@ -231,169 +254,80 @@ impl Susan {
         let mut x = x0;
         while x < x1 {
             // The last block is moved back to end at x1 (it repeats a few nuclei, same values).
-            let xs = if x + 32 > x1 { x1 - 32 } else { x };
-            // SAFETY (all loads): rows y-3..=y+3 exist and columns xs-3 .. xs+32+3 <= w.
-            // SAFETY: this runs inside `moments_row_avx2`, which `compute_moments` calls only after
-            // its path was checked for AVX2 (`simd::best_path`); the load reads the 32 nucleus bytes
-            // `y * w + xs .. y * w + xs + 32` of row y, inside the image since xs + 32 <=
-            // x1 = w - 3.
-            let i0 = unsafe { _mm256_loadu_si256(g.add(y * w + xs) as *const _) };
+            let xs = if x + V::N > x1 { x1 - V::N } else { x };
+            // SAFETY: the load reads the V::N nucleus bytes `y * w + xs .. y * w + xs + V::N` of
+            // row y, inside the image since xs + V::N <= x1 = w - 3.
+            let i0 = unsafe { V::load(g.add(y * w + xs)) };
             let mut acc = [[zero; 2]; 6];
-            // One mask row of similarities at a time, its half-width a constant so the loop
-            // over dx unrolls and the products by dx, dx² become constants. It returns the
-            // row's Σ c and keeps, for the other moments, the similarities widened to i16 at
-            // dx = 0 (`keep[0]`) and interleaved in byte pairs at dx = ±d (`keep[d]`).
-            #[target_feature(enable = "avx2")]
-            #[inline]
-            unsafe fn row<const HW: isize, const K: usize>(
-                p: *const u8,
-                i0: __m256i,
-                bias: __m256i,
-                tables: &[__m256i; K],
-                keep: &mut [[__m256i; 2]; 4],
-            ) -> [__m256i; 2] {
-                let zero = _mm256_setzero_si256();
-                // The similarities c of the 32 nuclei to their pixel at dx.
-                let sim = |dx: isize| {
-                    // SAFETY: the caller's block and mask lie inside the image.
-                    let v = unsafe { _mm256_loadu_si256(p.offset(dx) as *const _) };
-                    let d = _mm256_or_si256(_mm256_subs_epu8(v, i0), _mm256_subs_epu8(i0, v));
-                    if K == 2 {
-                        // Two slices (t = 20 has 28 entries): d capped at 31, whose entry is 0
-                        // (the dispatch sends a 32-entry table to K = 3), picks its entry from
-                        // both slices by its low nibble; bit 4, shifted to bit 7 of its byte,
-                        // chooses between them. One operation fewer than the general way.
-                        let m = _mm256_min_epu8(d, _mm256_set1_epi8(31));
-                        let lo = _mm256_shuffle_epi8(tables[0], m);
-                        let hi = _mm256_shuffle_epi8(tables[1], m);
-                        return _mm256_blendv_epi8(lo, hi, _mm256_slli_epi16::<3>(m));
-                    }
-                    // Slice k serves d in 16k..16k+16: d - 16k + 0x70 (saturating) keeps the low
-                    // nibble there and sets bit 7 (pshufb's zero) everywhere else, also where
-                    // the subtraction wrapped; every d past the last slice has c = 0.
-                    let mut c = _mm256_shuffle_epi8(tables[0], _mm256_adds_epu8(d, bias));
-                    // A plain index loop: iterator adapters are not inlined into this AVX2 code.
-                    #[allow(clippy::needless_range_loop)]
-                    for k in 1..K {
-                        let j = _mm256_sub_epi8(d, _mm256_set1_epi8((16 * k) as u8 as i8));
-                        let j = _mm256_adds_epu8(j, bias);
-                        c = _mm256_or_si256(c, _mm256_shuffle_epi8(tables[k], j));
-                    }
-                    c
-                };
-                // dx = 0 adds to Σ c only.
-                let c0 = sim(0);
-                keep[0] = [
-                    _mm256_unpacklo_epi8(c0, zero),
-                    _mm256_unpackhi_epi8(c0, zero),
-                ];
-                let mut r = keep[0];
-                // dx = ±d together: their bytes interleaved, so that each moment is one
-                // multiply-add of byte pairs (c₋ w₋ + c₊ w₊ in i16); Σ c has the weights (1, 1).
-                let mut d = 1;
-                while d <= HW {
-                    let (cm, cp) = (sim(-d), sim(d));
-                    let pairs = [_mm256_unpacklo_epi8(cm, cp), _mm256_unpackhi_epi8(cm, cp)];
-                    for (i, &pr) in pairs.iter().enumerate() {
-                        r[i] = _mm256_add_epi16(
-                            r[i],
-                            _mm256_maddubs_epi16(pr, _mm256_set1_epi16(0x0101)),
-                        );
-                    }
-                    keep[d as usize] = pairs;
-                    d += 1;
-                }
-                r
-            }
-            // Σ c dx and Σ c dx² of a mask row from what `row` kept: the weights (−d, d) and
-            // (d², d²) on the byte pairs.
-            #[target_feature(enable = "avx2")]
-            #[inline]
-            fn row_x<const HW: isize>(keep: &[[__m256i; 2]; 4]) -> [[__m256i; 2]; 2] {
-                let zero = _mm256_setzero_si256();
-                let mut out = [[zero; 2]; 2];
-                let mut d = 1;
-                while d <= HW {
-                    let wts = [
-                        _mm256_set1_epi16(((d as i16) << 8) | ((-d) as i16 & 0xff)),
-                        _mm256_set1_epi16((((d * d) as i16) << 8) | (d * d) as i16),
-                    ];
-                    for (i, &pr) in keep[d as usize].iter().enumerate() {
-                        for (m, &wt) in wts.iter().enumerate() {
-                            out[m][i] = _mm256_add_epi16(out[m][i], _mm256_maddubs_epi16(pr, wt));
-                        }
-                    }
-                    d += 1;
-                }
-                out
-            }
             for (j, &(dy, hw)) in MASK.iter().enumerate() {
                 // SAFETY: the row's block and its mask lie inside the image.
                 let p = unsafe { g.add((y as isize + dy) as usize * w + xs) };
-                // SAFETY: `row` needs AVX2, which this function's caller checked
-                // (its path, `simd::best_path`); `p` is the block's first nucleus in row y +
-                // dy (|dy| <= 3, so inside the image), and `row` reads
-                // `p - hw .. p + 32 + hw` with hw <= 3 <= xs and xs + 32 + 3 <= w, inside
-                // that row.
+                // SAFETY: `p` is the block's first nucleus in row y + dy (|dy| <= 3, so inside
+                // the image), and `mask_row` reads `p - hw .. p + V::N + hw` with hw <= 3 <= xs
+                // and xs + V::N + 3 <= w, inside that row.
                 rs[j] = unsafe {
                     match hw {
-                        1 => row::<1, K>(p, i0, bias, &tables, &mut keep[j]),
-                        2 => row::<2, K>(p, i0, bias, &tables, &mut keep[j]),
-                        _ => row::<3, K>(p, i0, bias, &tables, &mut keep[j]),
+                        1 => mask_row::<V, 1, K>(p, i0, &tables, &mut keep[j]),
+                        2 => mask_row::<V, 2, K>(p, i0, &tables, &mut keep[j]),
+                        _ => mask_row::<V, 3, K>(p, i0, &tables, &mut keep[j]),
                     }
                 };
                 for i in 0..2 {
-                    acc[N][i] = _mm256_add_epi16(acc[N][i], rs[j][i]);
+                    acc[N][i] = acc[N][i].add16(rs[j][i]);
                 }
             }
             // The other five moments only where a nucleus of the block is below g: the tests
             // read them nowhere else.
-            let gv = _mm256_set1_epi16(below);
-            let lt = _mm256_or_si256(
-                _mm256_cmpgt_epi16(gv, acc[N][0]),
-                _mm256_cmpgt_epi16(gv, acc[N][1]),
-            );
-            if _mm256_testz_si256(lt, lt) == 0 {
+            if V::any_below(acc[N], below) {
                 for (j, &(dy, hw)) in MASK.iter().enumerate() {
                     let [sx, sxx] = match hw {
-                        1 => row_x::<1>(&keep[j]),
-                        2 => row_x::<2>(&keep[j]),
-                        _ => row_x::<3>(&keep[j]),
+                        1 => mask_row_x::<V, 1>(&keep[j]),
+                        2 => mask_row_x::<V, 2>(&keep[j]),
+                        _ => mask_row_x::<V, 3>(&keep[j]),
                     };
                     let r = rs[j];
-                    let (fy, fyy) = (
-                        _mm256_set1_epi16(dy as i16),
-                        _mm256_set1_epi16((dy * dy) as i16),
-                    );
+                    let (fy, fyy) = (V::splat16(dy as i16), V::splat16((dy * dy) as i16));
                     for i in 0..2 {
-                        acc[SX][i] = _mm256_add_epi16(acc[SX][i], sx[i]);
-                        acc[SXX][i] = _mm256_add_epi16(acc[SXX][i], sxx[i]);
+                        acc[SX][i] = acc[SX][i].add16(sx[i]);
+                        acc[SXX][i] = acc[SXX][i].add16(sxx[i]);
                         if dy != 0 {
-                            acc[SY][i] = _mm256_add_epi16(acc[SY][i], _mm256_mullo_epi16(r[i], fy));
-                            acc[SYY][i] =
-                                _mm256_add_epi16(acc[SYY][i], _mm256_mullo_epi16(r[i], fyy));
-                            acc[SXY][i] =
-                                _mm256_add_epi16(acc[SXY][i], _mm256_mullo_epi16(sx[i], fy));
+                            acc[SY][i] = acc[SY][i].add16(r[i].mullo16(fy));
+                            acc[SYY][i] = acc[SYY][i].add16(r[i].mullo16(fyy));
+                            acc[SXY][i] = acc[SXY][i].add16(sx[i].mullo16(fy));
                         }
                     }
                 }
             }
-            // Unpacking works within 128-bit lanes: put the nuclei back in order.
-            for (plane, [lo, hi]) in self.moments.iter_mut().zip(acc) {
-                let a = _mm256_permute2x128_si256(lo, hi, 0x20);
-                let b = _mm256_permute2x128_si256(lo, hi, 0x31);
-                // SAFETY: each plane holds w * h values (resized in `compute_moments`) and y * w +
-                // xs + 32 <= y * w + w - 3, so the offset stays inside the plane.
-                let out = unsafe { plane.as_mut_ptr().add(y * w + xs) };
-                // SAFETY: the two unaligned 16-lane i16 stores write `out .. out + 32`, inside the
-                // plane as shown above; AVX2 was checked by this function's caller.
-                unsafe {
-                    _mm256_storeu_si256(out as *mut _, a);
-                    _mm256_storeu_si256(out.add(16) as *mut _, b);
-                }
+            for (plane, pair) in self.moments.iter_mut().zip(acc) {
+                // SAFETY: each plane holds w * h values (resized in `compute_moments`) and
+                // y * w + xs + V::N <= y * w + w - 3, so the V::N values written from the
+                // offset stay inside the plane.
+                unsafe { V::store_widened(pair, plane.as_mut_ptr().add(y * w + xs)) };
             }
-            x = xs + 32;
+            x = xs + V::N;
         }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    /// [`Susan::moments_row`] on AVX2.
+    ///
+    /// # Safety
+    /// The CPU has AVX2; as [`Susan::moments_row`].
+    unsafe fn moments_row_avx2<const K: usize>(&mut self, w: usize, y: usize, below: i16) {
+        // SAFETY: this function is compiled for AVX2, which its caller checked.
+        unsafe { self.moments_row::<bytes::Avx2, K>(w, y, below) }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw")]
+    /// [`Susan::moments_row`] on AVX-512 (F and BW).
+    ///
+    /// # Safety
+    /// The CPU has AVX-512 F and BW; as [`Susan::moments_row`].
+    unsafe fn moments_row_avx512<const K: usize>(&mut self, w: usize, y: usize, below: i16) {
+        // SAFETY: this function is compiled for AVX-512 F and BW, which its caller checked.
+        unsafe { self.moments_row::<bytes::Avx512, K>(w, y, below) }
     }
 
     /// The tests against false positives at pixel (x, y), whose USAN area `n` (· 255) is
@@ -454,6 +388,400 @@ impl Susan {
             // SAFETY: as above.
             simd::Path::Avx2 => unsafe { flag_row_avx2(&rows, g, d, s, out) },
             _ => flag_row_impl(&rows, g, d, s, out),
+        }
+    }
+}
+
+/// One mask row of similarities for the block at `p` (its first nucleus in that row), its
+/// half-width `HW` a constant so the loop over dx unrolls and the products by dx, dx² become
+/// constants. Returns the row's Σ c, and keeps for the other moments the similarities widened
+/// to i16 at dx = 0 (`keep[0]`) and interleaved in byte pairs at dx = ±d (`keep[d]`).
+///
+/// # Safety
+/// The CPU has `V`'s instructions; `p - HW .. p + V::N + HW` is readable.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn mask_row<V: bytes::Bytes, const HW: isize, const K: usize>(
+    p: *const u8,
+    i0: V,
+    tables: &[V; K],
+    keep: &mut [[V; 2]; 4],
+) -> [V; 2] {
+    // The similarities c of the nuclei to their pixel at dx.
+    let sim = |dx: isize| {
+        // SAFETY: |dx| <= HW, inside what the caller guarantees readable.
+        let d = unsafe { V::load(p.offset(dx)) }.absdiff(i0);
+        if K == 2 {
+            // Two slices (t = 20 has 28 entries): d capped at 31, whose entry is 0 (the
+            // dispatch sends a 32-entry table to K = 3), picks its entry from both slices by
+            // its low nibble; bit 4 chooses between them. One operation fewer than the general
+            // way.
+            let m = d.min_u8(V::splat8(31));
+            return V::select_bit4(m, tables[0].shuffle(m), tables[1].shuffle(m));
+        }
+        // Slice k serves d in 16k..16k+16: d - 16k + 0x70 (saturating) keeps the low nibble
+        // there and sets bit 7 (pshufb's zero) everywhere else, also where the subtraction
+        // wrapped; every d past the last slice has c = 0.
+        let bias = V::splat8(0x70);
+        let mut c = tables[0].shuffle(d.adds_u8(bias));
+        // A plain index loop: iterator adapters are not inlined into the SIMD copies.
+        #[allow(clippy::needless_range_loop)]
+        for k in 1..K {
+            let j = d.sub8(V::splat8((16 * k) as u8 as i8)).adds_u8(bias);
+            c = c.or(tables[k].shuffle(j));
+        }
+        c
+    };
+    // dx = 0 adds to Σ c only.
+    let c0 = sim(0);
+    keep[0] = [c0.unpack_lo8(V::zero()), c0.unpack_hi8(V::zero())];
+    let mut r = keep[0];
+    // dx = ±d together: their bytes interleaved, so that each moment is one multiply-add of
+    // byte pairs (c₋ w₋ + c₊ w₊ in i16); Σ c has the weights (1, 1).
+    let mut d = 1;
+    while d <= HW {
+        let (cm, cp) = (sim(-d), sim(d));
+        let pairs = [cm.unpack_lo8(cp), cm.unpack_hi8(cp)];
+        for (i, &pr) in pairs.iter().enumerate() {
+            r[i] = r[i].add16(pr.maddubs(V::splat16(0x0101)));
+        }
+        keep[d as usize] = pairs;
+        d += 1;
+    }
+    r
+}
+
+/// Σ c dx and Σ c dx² of a mask row from what [`mask_row`] kept: the weights (−d, d) and
+/// (d², d²) on the byte pairs.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn mask_row_x<V: bytes::Bytes, const HW: isize>(keep: &[[V; 2]; 4]) -> [[V; 2]; 2] {
+    let mut out = [[V::zero(); 2]; 2];
+    let mut d = 1;
+    while d <= HW {
+        let wts = [
+            V::splat16(((d as i16) << 8) | ((-d) as i16 & 0xff)),
+            V::splat16((((d * d) as i16) << 8) | (d * d) as i16),
+        ];
+        for (i, &pr) in keep[d as usize].iter().enumerate() {
+            for (m, &wt) in wts.iter().enumerate() {
+                out[m][i] = out[m][i].add16(pr.maddubs(wt));
+            }
+        }
+        d += 1;
+    }
+    out
+}
+
+/// The byte and i16 lanes the USAN moments are made of, at two widths. Every method is
+/// `#[inline(always)]` and only ever called inside a function compiled for its instructions
+/// (`Susan::moments_row_avx2`, `Susan::moments_row_avx512`), which its caller entered after
+/// checking the CPU.
+#[cfg(target_arch = "x86_64")]
+mod bytes {
+    use std::arch::x86_64::*;
+
+    /// `N` bytes (or `N / 2` i16) of lanes. Unpacking, `pshufb` and the multiply-adds work
+    /// within 128-bit lanes, as the instructions do.
+    pub(super) trait Bytes: Copy {
+        const N: usize;
+        /// # Safety
+        /// `p..p + N` is readable.
+        unsafe fn load(p: *const u8) -> Self;
+        fn zero() -> Self;
+        fn splat8(v: i8) -> Self;
+        fn splat16(v: i16) -> Self;
+        /// The 16-byte table in every 128-bit lane.
+        fn table(b: &[u8; 16]) -> Self;
+        /// |self − o| of bytes.
+        fn absdiff(self, o: Self) -> Self;
+        fn min_u8(self, o: Self) -> Self;
+        fn adds_u8(self, o: Self) -> Self;
+        fn sub8(self, o: Self) -> Self;
+        fn or(self, o: Self) -> Self;
+        /// `pshufb`: self's byte at each index's low nibble within its 128-bit lane, 0 where
+        /// the index has bit 7 set.
+        fn shuffle(self, idx: Self) -> Self;
+        /// `hi` where bit 4 of `m`'s byte is set, else `lo`.
+        fn select_bit4(m: Self, lo: Self, hi: Self) -> Self;
+        fn unpack_lo8(self, o: Self) -> Self;
+        fn unpack_hi8(self, o: Self) -> Self;
+        /// Unsigned bytes of self times signed bytes of w, pairs added into i16.
+        fn maddubs(self, w: Self) -> Self;
+        fn add16(self, o: Self) -> Self;
+        fn mullo16(self, o: Self) -> Self;
+        /// Is any i16 lane of the pair below `g`?
+        fn any_below(pair: [Self; 2], g: i16) -> bool;
+        /// Store the i16 pair of `unpack_lo8` / `unpack_hi8` results at `out` in nucleus order.
+        ///
+        /// # Safety
+        /// `out..out + N` (i16) is writable.
+        unsafe fn store_widened(pair: [Self; 2], out: *mut i16);
+    }
+
+    /// 32 bytes: AVX2.
+    #[derive(Clone, Copy)]
+    pub(super) struct Avx2(__m256i);
+
+    // SAFETY (every unsafe block below): an `Avx2` is only made inside
+    // `Susan::moments_row_avx2`, compiled for AVX2 and entered after the CPU was checked for it,
+    // into which these `#[inline(always)]` methods are inlined; loads and stores are unaligned
+    // and their ranges are the callers' to guarantee.
+    impl Bytes for Avx2 {
+        const N: usize = 32;
+        #[inline(always)]
+        unsafe fn load(p: *const u8) -> Avx2 {
+            // SAFETY: see the impl; the caller guarantees p..p + 32 readable.
+            unsafe { Avx2(_mm256_loadu_si256(p as *const _)) }
+        }
+        #[inline(always)]
+        fn zero() -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_setzero_si256()) }
+        }
+        #[inline(always)]
+        fn splat8(v: i8) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_set1_epi8(v)) }
+        }
+        #[inline(always)]
+        fn splat16(v: i16) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_set1_epi16(v)) }
+        }
+        #[inline(always)]
+        fn table(b: &[u8; 16]) -> Avx2 {
+            // SAFETY: see the impl; b is 16 bytes.
+            unsafe {
+                Avx2(_mm256_broadcastsi128_si256(_mm_loadu_si128(
+                    b.as_ptr() as *const _
+                )))
+            }
+        }
+        #[inline(always)]
+        fn absdiff(self, o: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe {
+                Avx2(_mm256_or_si256(
+                    _mm256_subs_epu8(self.0, o.0),
+                    _mm256_subs_epu8(o.0, self.0),
+                ))
+            }
+        }
+        #[inline(always)]
+        fn min_u8(self, o: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_min_epu8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn adds_u8(self, o: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_adds_epu8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn sub8(self, o: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_sub_epi8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn or(self, o: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_or_si256(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn shuffle(self, idx: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_shuffle_epi8(self.0, idx.0)) }
+        }
+        #[inline(always)]
+        fn select_bit4(m: Avx2, lo: Avx2, hi: Avx2) -> Avx2 {
+            // SAFETY: see the impl. Bit 4 shifted to bit 7 of its byte chooses.
+            unsafe { Avx2(_mm256_blendv_epi8(lo.0, hi.0, _mm256_slli_epi16::<3>(m.0))) }
+        }
+        #[inline(always)]
+        fn unpack_lo8(self, o: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_unpacklo_epi8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn unpack_hi8(self, o: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_unpackhi_epi8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn maddubs(self, w: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_maddubs_epi16(self.0, w.0)) }
+        }
+        #[inline(always)]
+        fn add16(self, o: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_add_epi16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn mullo16(self, o: Avx2) -> Avx2 {
+            // SAFETY: see the impl.
+            unsafe { Avx2(_mm256_mullo_epi16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn any_below(pair: [Avx2; 2], g: i16) -> bool {
+            // SAFETY: see the impl.
+            unsafe {
+                let gv = _mm256_set1_epi16(g);
+                let lt = _mm256_or_si256(
+                    _mm256_cmpgt_epi16(gv, pair[0].0),
+                    _mm256_cmpgt_epi16(gv, pair[1].0),
+                );
+                _mm256_testz_si256(lt, lt) == 0
+            }
+        }
+        #[inline(always)]
+        unsafe fn store_widened(pair: [Avx2; 2], out: *mut i16) {
+            // SAFETY: see the impl; the caller guarantees out..out + 32 writable. The unpacks
+            // worked within 128-bit lanes: lane 0 of each holds nuclei 0-7 and 8-15, lane 1
+            // 16-23 and 24-31.
+            unsafe {
+                let (lo, hi) = (pair[0].0, pair[1].0);
+                _mm256_storeu_si256(out as *mut _, _mm256_permute2x128_si256(lo, hi, 0x20));
+                _mm256_storeu_si256(
+                    out.add(16) as *mut _,
+                    _mm256_permute2x128_si256(lo, hi, 0x31),
+                );
+            }
+        }
+    }
+
+    /// 64 bytes: AVX-512 F and BW.
+    #[derive(Clone, Copy)]
+    pub(super) struct Avx512(__m512i);
+
+    // SAFETY (every unsafe block below): an `Avx512` is only made inside
+    // `Susan::moments_row_avx512`, compiled for AVX-512 F and BW and entered after the CPU was
+    // checked for both, into which these `#[inline(always)]` methods are inlined; loads and
+    // stores are unaligned and their ranges are the callers' to guarantee.
+    impl Bytes for Avx512 {
+        const N: usize = 64;
+        #[inline(always)]
+        unsafe fn load(p: *const u8) -> Avx512 {
+            // SAFETY: see the impl; the caller guarantees p..p + 64 readable.
+            unsafe { Avx512(_mm512_loadu_si512(p as *const _)) }
+        }
+        #[inline(always)]
+        fn zero() -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_setzero_si512()) }
+        }
+        #[inline(always)]
+        fn splat8(v: i8) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_set1_epi8(v)) }
+        }
+        #[inline(always)]
+        fn splat16(v: i16) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_set1_epi16(v)) }
+        }
+        #[inline(always)]
+        fn table(b: &[u8; 16]) -> Avx512 {
+            // SAFETY: see the impl; b is 16 bytes.
+            unsafe {
+                Avx512(_mm512_broadcast_i32x4(_mm_loadu_si128(
+                    b.as_ptr() as *const _
+                )))
+            }
+        }
+        #[inline(always)]
+        fn absdiff(self, o: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe {
+                Avx512(_mm512_or_si512(
+                    _mm512_subs_epu8(self.0, o.0),
+                    _mm512_subs_epu8(o.0, self.0),
+                ))
+            }
+        }
+        #[inline(always)]
+        fn min_u8(self, o: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_min_epu8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn adds_u8(self, o: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_adds_epu8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn sub8(self, o: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_sub_epi8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn or(self, o: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_or_si512(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn shuffle(self, idx: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_shuffle_epi8(self.0, idx.0)) }
+        }
+        #[inline(always)]
+        fn select_bit4(m: Avx512, lo: Avx512, hi: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe {
+                let k = _mm512_test_epi8_mask(m.0, _mm512_set1_epi8(0x10));
+                Avx512(_mm512_mask_blend_epi8(k, lo.0, hi.0))
+            }
+        }
+        #[inline(always)]
+        fn unpack_lo8(self, o: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_unpacklo_epi8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn unpack_hi8(self, o: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_unpackhi_epi8(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn maddubs(self, w: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_maddubs_epi16(self.0, w.0)) }
+        }
+        #[inline(always)]
+        fn add16(self, o: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_add_epi16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn mullo16(self, o: Avx512) -> Avx512 {
+            // SAFETY: see the impl.
+            unsafe { Avx512(_mm512_mullo_epi16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn any_below(pair: [Avx512; 2], g: i16) -> bool {
+            // SAFETY: see the impl.
+            unsafe {
+                let gv = _mm512_set1_epi16(g);
+                (_mm512_cmpgt_epi16_mask(gv, pair[0].0) | _mm512_cmpgt_epi16_mask(gv, pair[1].0))
+                    != 0
+            }
+        }
+        #[inline(always)]
+        unsafe fn store_widened(pair: [Avx512; 2], out: *mut i16) {
+            // SAFETY: see the impl; the caller guarantees out..out + 64 writable. The unpacks
+            // worked within 128-bit lanes: lane k of the low half holds nuclei 16k..16k+8, of
+            // the high half 16k+8..16k+16; the 64-bit words of both, interleaved lane by lane.
+            unsafe {
+                let (lo, hi) = (pair[0].0, pair[1].0);
+                let first = _mm512_set_epi64(11, 10, 3, 2, 9, 8, 1, 0);
+                let second = _mm512_set_epi64(15, 14, 7, 6, 13, 12, 5, 4);
+                _mm512_storeu_si512(out as *mut _, _mm512_permutex2var_epi64(lo, first, hi));
+                _mm512_storeu_si512(
+                    out.add(32) as *mut _,
+                    _mm512_permutex2var_epi64(lo, second, hi),
+                );
+            }
         }
     }
 }
@@ -686,12 +1014,18 @@ mod tests {
                 + 60.0 * (0.37 * x).sin() * (0.23 * y + 0.1 * x).cos()
                 + 30.0 * (1.7 * x * y).sin()
         });
+        // Every path this CPU has, up to its best: AVX-512 blocks of 64 nuclei (two across
+        // the 91 of a row, the second moved back over the first), AVX2 of 32.
+        let paths = [simd::Path::Scalar, simd::Path::Avx2, simd::Path::Avx512]
+            .into_iter()
+            .filter(|&p| p <= simd::best_path());
         // t = 20 has 28 entries (the two-slice way), t = 23 exactly 32 (three slices).
-        for t in [5.0, 20.0, 23.0, 40.0, 60.0, 200.0] {
+        for (path, t) in paths.flat_map(|p| [5.0, 20.0, 23.0, 40.0, 60.0, 200.0].map(|t| (p, t))) {
             let mut s = Susan::new(SusanParams {
                 t,
                 ..Default::default()
             });
+            s.path = path;
             if t == 23.0 {
                 assert_eq!(s.lut_len, 32);
             }
@@ -704,7 +1038,11 @@ mod tests {
                     let planes = if m[N] < s.g() as i32 { 6 } else { 1 };
                     below += (planes == 6) as usize;
                     for (plane, want) in s.moments.iter().zip(m).take(planes) {
-                        assert_eq!(plane[y * 97 + x] as i32, want, "t {t} at ({x}, {y})");
+                        assert_eq!(
+                            plane[y * 97 + x] as i32,
+                            want,
+                            "{path:?}, t {t} at ({x}, {y})"
+                        );
                     }
                 }
             }
