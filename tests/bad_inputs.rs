@@ -384,6 +384,13 @@ fn malformed_robots_give_located_errors() {
             &["planner.footprint", "oval", "\"circle\""],
         ),
         (
+            "a negative inflation cost",
+            ("cost_scale = 30.0", "cost_scale = -1.0"),
+            unone,
+            "agv.toml",
+            &["planner.cost_scale", "must be in [0, 250]", "-1"],
+        ),
+        (
             "negative shadow depth",
             ("obstacle_shadow = 1.0", "obstacle_shadow = -0.5"),
             unone,

@@ -212,13 +212,33 @@ pub struct Navigator {
     aside: Option<Aside>,
 }
 
+/// The inflation cost beyond the lethal radius (the robot file's `[planner] cost_scale` and
+/// `cost_margin`): a cell at distance d from the nearest occupied one weighs 1 + scale · f² a
+/// metre, f falling from 1 at the lethal radius to 0 at the circumscribed radius plus `margin`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InflationCost {
+    /// The weight added at the lethal boundary.
+    pub scale: f64,
+    /// How far beyond the circumscribed radius the cost reaches, metres.
+    pub margin: f64,
+}
+
+impl Default for InflationCost {
+    fn default() -> InflationCost {
+        InflationCost {
+            scale: 30.0,
+            margin: 0.6,
+        }
+    }
+}
+
 /// The costmap's inflation for the robot: lethal within 0.1 m of the inscribed radius (the
-/// planner's footprint margin), costly out to the circumscribed radius plus 0.6 m.
+/// planner's footprint margin), costly out to the circumscribed radius plus the cost margin.
 pub fn inflation(robot: &RobotModel) -> Inflation {
     Inflation {
         lethal_radius: robot.inscribed_radius() + 0.1,
-        cost_radius: robot.circumscribed_radius() + 0.6,
-        cost_scale: 30.0,
+        cost_radius: robot.circumscribed_radius() + robot.inflation_cost.margin,
+        cost_scale: robot.inflation_cost.scale,
     }
 }
 

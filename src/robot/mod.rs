@@ -181,6 +181,8 @@ pub struct RobotModel {
     pub yielding: crate::nav::yielding::YieldParams,
     /// What the global planner takes the robot to be (`[planner] footprint`).
     pub planner: crate::nav::planner::FootprintModel,
+    /// The costmap's inflation cost (`[planner] cost_scale`, `cost_margin`).
+    pub inflation_cost: crate::nav::InflationCost,
 }
 
 /// The vision stack's choices from `[perception]`.
@@ -579,7 +581,7 @@ fn build(
     let safety = ctx.safety(f)?;
     let recovery = ctx.recovery(f)?;
     let yielding = ctx.yielding(f)?;
-    let planner = ctx.planner(f)?;
+    let (planner, inflation_cost) = ctx.planner(f)?;
     let truth = ctx.truth(
         f,
         &left_wheel,
@@ -607,6 +609,7 @@ fn build(
         recovery,
         yielding,
         planner,
+        inflation_cost,
     };
     Ok(Robot { model, truth })
 }
@@ -1085,18 +1088,38 @@ impl Ctx<'_> {
         ))
     }
 
-    /// `[planner]` (optional): a known footprint model (default: rectangle).
+    /// `[planner]` (optional): a known footprint model (default: rectangle) and the inflation
+    /// cost, in range.
     fn planner(
         &self,
         f: &spec::RobotFile,
-    ) -> Result<crate::nav::planner::FootprintModel, FileError> {
+    ) -> Result<
+        (
+            crate::nav::planner::FootprintModel,
+            crate::nav::InflationCost,
+        ),
+        FileError,
+    > {
         let Some(span) = &f.planner else {
             return Ok(Default::default());
         };
-        span.get_ref()
+        let p = span.get_ref();
+        let model = p
             .footprint
             .parse()
-            .map_err(|e: String| self.toml_err(span, "planner.footprint", e))
+            .map_err(|e: String| self.toml_err(span, "planner.footprint", e))?;
+        self.in_ranges(
+            span,
+            &[
+                ("planner.cost_scale", p.cost_scale, 0.0, 250.0),
+                ("planner.cost_margin", p.cost_margin, 0.0, 5.0),
+            ],
+        )?;
+        let cost = crate::nav::InflationCost {
+            scale: p.cost_scale,
+            margin: p.cost_margin,
+        };
+        Ok((model, cost))
     }
 
     /// `[observables]` (optional): the observables pipeline's settings in range; its camera

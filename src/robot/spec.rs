@@ -53,7 +53,26 @@ pub struct RobotFile {
 /// `[planner]`: the global planner's model of the robot.
 pub struct PlannerSpec {
     /// "rectangle" (the footprint lattice, the default) or "circle" (grid A*).
+    #[serde(default = "default_footprint")]
     pub footprint: String,
+    /// The inflation cost's weight at the lethal boundary (a free cell weighs 1 a metre).
+    #[serde(default = "default_cost_scale")]
+    pub cost_scale: f64,
+    /// How far beyond the circumscribed radius the inflation cost reaches, metres.
+    #[serde(default = "default_cost_margin")]
+    pub cost_margin: f64,
+}
+
+fn default_footprint() -> String {
+    "rectangle".into()
+}
+
+fn default_cost_scale() -> f64 {
+    crate::nav::InflationCost::default().scale
+}
+
+fn default_cost_margin() -> f64 {
+    crate::nav::InflationCost::default().margin
 }
 
 #[derive(Debug, Deserialize)]
