@@ -64,7 +64,7 @@ pub struct PlannerSpec {
 }
 
 fn default_footprint() -> String {
-    "rectangle".into()
+    crate::nav::planner::FootprintModel::default().name().into()
 }
 
 fn default_cost_scale() -> f64 {

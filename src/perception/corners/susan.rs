@@ -157,24 +157,17 @@ impl Susan {
                 // A table of exactly 32 entries takes three slices: the two-slice way reads
                 // entry 31 for every d past it, which must be 0.
                 let k = self.lut_len.div_ceil(16) + (self.lut_len == 32) as usize;
-                for y in 3..h - 3 {
-                    // SAFETY: the CPU has AVX-512 F and BW (checked just above: the path is
-                    // only chosen after the CPU was checked for F) or AVX2 (the path is only
-                    // chosen after the CPU was checked for it); rows y-3..=y+3 exist and every
-                    // block with its mask lies inside the row (w >= 70 or 38).
-                    unsafe {
-                        match (wide, k) {
-                            (true, 0 | 1) => self.moments_row_avx512::<1>(w, y, below),
-                            (true, 2) => self.moments_row_avx512::<2>(w, y, below),
-                            (true, 3) => self.moments_row_avx512::<3>(w, y, below),
-                            (true, 4) => self.moments_row_avx512::<4>(w, y, below),
-                            (true, _) => self.moments_row_avx512::<16>(w, y, below),
-                            (false, 0 | 1) => self.moments_row_avx2::<1>(w, y, below),
-                            (false, 2) => self.moments_row_avx2::<2>(w, y, below),
-                            (false, 3) => self.moments_row_avx2::<3>(w, y, below),
-                            (false, 4) => self.moments_row_avx2::<4>(w, y, below),
-                            (false, _) => self.moments_row_avx2::<16>(w, y, below),
-                        }
+                // SAFETY: the CPU has AVX-512 F and BW where `wide` (BW checked just above; the
+                // path is only chosen after the CPU was checked for F), else AVX2 (the path is
+                // only chosen after the CPU was checked for it); every block with its mask lies
+                // inside a row (w >= 70 or 38).
+                unsafe {
+                    match k {
+                        0 | 1 => self.moments_rows::<1>(wide, w, h, below),
+                        2 => self.moments_rows::<2>(wide, w, h, below),
+                        3 => self.moments_rows::<3>(wide, w, h, below),
+                        4 => self.moments_rows::<4>(wide, w, h, below),
+                        _ => self.moments_rows::<16>(wide, w, h, below),
                     }
                 }
                 return;
@@ -305,6 +298,25 @@ impl Susan {
                 unsafe { V::store_widened(pair, plane.as_mut_ptr().add(y * w + xs)) };
             }
             x = xs + V::N;
+        }
+    }
+
+    /// Every row's moments (rows 3..h-3), on AVX-512 where `wide`, else on AVX2.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512 F and BW where `wide`, AVX2 otherwise; w >= 70 where `wide`, 38
+    /// otherwise.
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn moments_rows<const K: usize>(&mut self, wide: bool, w: usize, h: usize, below: i16) {
+        for y in 3..h - 3 {
+            // SAFETY: the caller's guarantees; rows y-3..=y+3 exist.
+            unsafe {
+                if wide {
+                    self.moments_row_avx512::<K>(w, y, below)
+                } else {
+                    self.moments_row_avx2::<K>(w, y, below)
+                }
+            }
         }
     }
 
