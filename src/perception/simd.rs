@@ -35,6 +35,26 @@ pub(crate) trait Lanes: Copy {
     fn ge_bits(self, o: Self) -> u32;
     /// The largest lane.
     fn hmax(self) -> f32;
+    /// Whether [`Lanes::window`] is one register instruction: then a filter along a row builds
+    /// its shifted vectors from one load a vector instead of loading each tap (AVX-512's
+    /// `valignd`; AVX2 has no shift across its two halves in one instruction, and there the
+    /// loads are cheaper than the shuffles that would replace them).
+    const FAST_WINDOW: bool = false;
+    /// Lanes `k .. k + N` of the `2 N` lanes `[self, hi]` (`k` at most `N`): the vector
+    /// loaded at `p + k` when `self` was loaded at `p` and `hi` at `p + N`. The same bits as
+    /// that load, whatever the path.
+    #[inline(always)]
+    fn window(self, hi: Self, k: usize) -> Self {
+        assert!(k <= Self::N && Self::N <= 16);
+        let mut l = [0.0f32; 32];
+        // SAFETY: `l` holds 32 floats; the stores write 0 .. 2N and the load reads k .. k + N,
+        // all within 2N <= 32.
+        unsafe {
+            self.store(l.as_mut_ptr());
+            hi.store(l.as_mut_ptr().add(Self::N));
+            Self::load(l.as_ptr().add(k))
+        }
+    }
 }
 
 impl Lanes for f32 {
@@ -399,6 +419,34 @@ mod x86 {
             unsafe { _mm512_storeu_ps(l.as_mut_ptr(), self.0) };
             l.iter().copied().fold(f32::MIN, Lanes::max)
         }
+        const FAST_WINDOW: bool = true;
+        #[inline(always)]
+        fn window(self, hi: Avx512, k: usize) -> Avx512 {
+            // `valignd` shifts by an immediate: one arm per shift, folded away where `k` is a
+            // constant after the tap loop is unrolled.
+            macro_rules! align {
+                ($($k:literal)*) => {
+                    match k {
+                        0 => self,
+                        $($k => {
+                            // SAFETY: an `Avx512` is only constructed inside kernels compiled
+                            // with `#[target_feature(enable = "avx512f")]` on a CPU found to
+                            // have AVX-512F (`best_path`/`available_paths`), and `valignd` is
+                            // AVX-512F; the intrinsics only work on registers.
+                            unsafe {
+                                Avx512(_mm512_castsi512_ps(_mm512_alignr_epi32::<$k>(
+                                    _mm512_castps_si512(hi.0),
+                                    _mm512_castps_si512(self.0),
+                                )))
+                            }
+                        })*
+                        16 => hi,
+                        _ => panic!("Lanes::window: shift {k} of at most 16"),
+                    }
+                };
+            }
+            align!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
+        }
     }
 }
 
@@ -535,5 +583,57 @@ impl AlignedBuf {
         // SAFETY: `Line` is 16 f32 with no padding (repr(C), size 64 = 16 * 4), so the lines
         // are n contiguous, initialised floats.
         unsafe { std::slice::from_raw_parts_mut(self.lines.as_mut_ptr() as *mut f32, n) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every shift of every path's `window` against the load it stands for.
+    fn windows_match_loads<V: Lanes>() {
+        let row: Vec<f32> = (0..32).map(|i| (i as f32).mul_add(1.25, -3.0)).collect();
+        for k in 0..=V::N {
+            // SAFETY: the loads read 0 .. 2N <= 32 of `row` and the store writes N <= 16 of
+            // `got`.
+            let (got, want) = unsafe {
+                let (lo, hi) = (V::load(row.as_ptr()), V::load(row.as_ptr().add(V::N)));
+                let mut got = [0.0f32; 16];
+                lo.window(hi, k).store(got.as_mut_ptr());
+                (got, &row[k..k + V::N])
+            };
+            assert_eq!(&got[..V::N], want, "{} lanes, shift {k}", V::N);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn windows_avx2() {
+        windows_match_loads::<Avx2>()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn windows_avx512() {
+        windows_match_loads::<Avx512>()
+    }
+
+    #[test]
+    fn every_window_is_the_shifted_load_on_every_path() {
+        for path in available_paths() {
+            match path {
+                Path::Scalar => windows_match_loads::<f32>(),
+                #[cfg(target_arch = "x86_64")]
+                Path::Sse2 => windows_match_loads::<Sse2>(),
+                // SAFETY: available_paths lists AVX2 only on a CPU that has it.
+                #[cfg(target_arch = "x86_64")]
+                Path::Avx2 => unsafe { windows_avx2() },
+                // SAFETY: available_paths lists AVX-512 only on a CPU with AVX-512F.
+                #[cfg(target_arch = "x86_64")]
+                Path::Avx512 => unsafe { windows_avx512() },
+                #[allow(unreachable_patterns)]
+                _ => {}
+            }
+        }
     }
 }

@@ -284,7 +284,9 @@ fn response_strip<V: Lanes, const RD: usize, const RI: usize>(
     let (lead_d, lead_i) = (simd::round_to_line(rd), simd::round_to_line(ri));
     let (wp, wq) = (
         simd::round_to_line(lead_d + ns + rd),
-        simd::round_to_line(lead_i + n + ri),
+        // A whole line after the row's padding: the windowed integration along the row
+        // loads the vector after each it makes.
+        simd::round_to_line(lead_i + n + ri.max(simd::LINE)),
     );
     let Rows {
         pad,
@@ -401,16 +403,13 @@ fn response_strip<V: Lanes, const RD: usize, const RI: usize>(
             }
             // Row j's products integrated along the row.
             let src = &prod[(j % 2) * 3 * wq..(j % 2 + 1) * 3 * wq];
-            let (pxx, pyy, pxy) = (
-                &src[span.clone()],
-                &src[wq + span.start..wq + span.end],
-                &src[2 * wq + span.start..2 * wq + span.end],
-            );
+            let (pxx, rest) = src.split_at(wq);
+            let (pyy, pxy) = rest.split_at(wq);
             let slot = (j % nh) * 3 * hs;
             let (hxx, rest) = hr[slot..slot + 3 * hs].split_at_mut(hs);
             let (hyy, hxy) = rest.split_at_mut(hs);
             let (hxx, hyy, hxy) = (&mut hxx[..n], &mut hyy[..n], &mut hxy[..n]);
-            fold_rows::<V, RI, 3>([pxx, pyy, pxy], ri, [hxx, hyy, hxy], &ti);
+            fold_rows_padded::<V, RI, 3>([pxx, pyy, pxy], lead_i, ri, [hxx, hyy, hxy], &ti);
             next_h += 1;
         }
         // Rows y (and y + 1): the integration down the columns, the response and the edge
@@ -481,6 +480,66 @@ fn fold_rows<V: Lanes, const R: usize, const C: usize>(
                     fold_row_at::<f32, R>(p[c].add(r + x), o[c].add(x), r, w1);
                 }
                 x += 1;
+            }
+        }
+    }
+}
+
+/// [`fold_rows`] of rows held in padded slots: pixel 0 of each row lies at `lead` in its
+/// `src`, the `r` values each side of the row are its padding, and `src` reaches a whole vector
+/// past them. On lanes with a one-instruction [`Lanes::window`] (AVX-512) and a radius fixed
+/// at compile time, each vector of the row is loaded once and the taps are shifted out of it
+/// and its two neighbours (one load a vector instead of 2 r + 1, most of which straddle two
+/// cache lines); the same adds and multiplies in the same order, so the same bits. Elsewhere,
+/// [`fold_rows`].
+#[inline(always)]
+fn fold_rows_padded<V: Lanes, const R: usize, const C: usize>(
+    src: [&[f32]; C],
+    lead: usize,
+    r: usize,
+    dst: [&mut [f32]; C],
+    taps: &Taps<V>,
+) {
+    let n = dst[0].len();
+    if !(V::FAST_WINDOW && R != 0 && R <= V::N.min(10) && lead >= V::N && n >= V::N) {
+        let src = src.map(|s| &s[lead - r..lead + n + r]);
+        return fold_rows::<V, R, C>(src, r, dst, taps);
+    }
+    assert!(taps.r == R && r == R);
+    for c in 0..C {
+        assert!(src[c].len() >= lead + n + V::N && dst[c].len() == n);
+    }
+    let wv = &taps.v;
+    for c in 0..C {
+        let (p, o) = (src[c].as_ptr(), dst[c].as_mut_ptr());
+        // SAFETY: the loads read lead − N .. lead + x + 2 N with x + N <= n, inside `src`
+        // (lead >= N, length >= lead + n + N: asserted); the stores write x .. x + N <= n of
+        // `dst`; the last, overlapping vector reads lead + n − N − R .. lead + n + R, inside
+        // `src` (R <= N), and writes n − N .. n.
+        unsafe {
+            let p = p.add(lead);
+            let (mut lo, mut mid) = (V::load(p.sub(V::N)), V::load(p));
+            let mut x = 0;
+            while x + V::N <= n {
+                let hi = V::load(p.add(x + V::N));
+                let mut acc = wv[0].mul(mid);
+                // The taps spelt out, so that each shift is a constant (a loop over them
+                // stays a loop, through a jump table).
+                macro_rules! taps {
+                    ($($k:literal)*) => {$(
+                        if R >= $k {
+                            let pair = mid.window(hi, $k).add(lo.window(mid, V::N - $k));
+                            acc = acc.add(wv[$k].mul(pair));
+                        }
+                    )*};
+                }
+                taps!(1 2 3 4 5 6 7 8 9 10);
+                acc.store(o.add(x));
+                (lo, mid) = (mid, hi);
+                x += V::N;
+            }
+            if x < n {
+                fold_row_at::<V, R>(p.add(n - V::N), o.add(n - V::N), R, wv);
             }
         }
     }
