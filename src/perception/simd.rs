@@ -37,8 +37,9 @@ pub(crate) trait Lanes: Copy {
     fn hmax(self) -> f32;
     /// Whether [`Lanes::window`] is one register instruction: then a filter along a row builds
     /// its shifted vectors from one load a vector instead of loading each tap (AVX-512's
-    /// `valignd`; AVX2 has no shift across its two halves in one instruction, and there the
-    /// loads are cheaper than the shuffles that would replace them).
+    /// `valignd`). AVX2 has no shift across its two halves in one instruction: its window
+    /// from `vperm2f128` and `vpalignr` made Harris slower (0.833 -> 0.856 ms on the Zen 5's
+    /// AVX2 path, 2026-12-24), so there the taps stay loads.
     const FAST_WINDOW: bool = false;
     /// Lanes `k .. k + N` of the `2 N` lanes `[self, hi]` (`k` at most `N`): the vector
     /// loaded at `p + k` when `self` was loaded at `p` and `hi` at `p + N`. The same bits as
