@@ -385,7 +385,7 @@ fn malformed_robots_give_located_errors() {
         ),
         (
             "a negative inflation cost",
-            ("cost_scale = 30.0", "cost_scale = -1.0"),
+            ("cost_scale = 15.0", "cost_scale = -1.0"),
             unone,
             "agv.toml",
             &["planner.cost_scale", "must be in [0, 250]", "-1"],

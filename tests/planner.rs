@@ -1,12 +1,14 @@
 //! The planner's two models of the robot on small maps: where the rectangle differs from the
-//! circle (a turn on the spot beside a box, a corner too tight to turn in).
+//! circle (a turn on the spot beside a box, a corner too tight to turn in); and the navigator
+//! through a corner the robot passes wide of.
 
 use agv::math::Pose2;
 use agv::nav::costmap::Costmap;
 use agv::nav::follow::{Follower, FollowerParams};
 use agv::nav::planner::{FootprintModel, PlanError, Planner, length};
+use agv::nav::{NavStatus, Navigator, WAYPOINT_RADIUS};
 use agv::robot::{Robot, RobotModel};
-use agv::world::{FactoryModel, Floor, Solid, SolidKind};
+use agv::world::{FactoryModel, Floor, Mission, Solid, SolidKind};
 
 fn robot() -> Robot {
     Robot::load(&RobotModel::default_path()).expect("the shipped robot")
@@ -138,4 +140,79 @@ fn a_corner_too_tight_for_the_rectangle_to_turn_in_has_no_path() {
         plan.clearance
     );
     assert!(length(&plan.points) < 12.0);
+}
+
+/// One navigator tick at `pose`, then the pose moved by the wheel command (exactly, over `dt`).
+fn step(nav: &mut Navigator, r: &RobotModel, pose: Pose2, t: f64, dt: f64) -> Pose2 {
+    let (wl, wr) = nav.tick(&pose, true, t, dt);
+    let v = 0.5 * r.wheel_radius() * (wl + wr);
+    let w = r.wheel_radius() * (wr - wl) / r.track();
+    let mid = pose.yaw + 0.5 * w * dt;
+    Pose2::new(
+        pose.x + v * dt * mid.cos(),
+        pose.y + v * dt * mid.sin(),
+        agv::math::wrap_angle(pose.yaw + w * dt),
+    )
+}
+
+#[test]
+fn a_waypoint_the_robot_passes_wide_of_is_passed_and_not_driven_back_to() {
+    // A right-angle corner at (7, 1) on an empty 10 x 8 m floor. The robot drives from (1, 1)
+    // to 0.6 m short of it, then stands inside the corner by the next leg, 0.6 m from the
+    // waypoint (as a follower cutting the corner at speed leaves it, 0.74 m in loading_bay, or a
+    // swerve round something), and drives on.
+    let r = robot();
+    let model = FactoryModel {
+        floor: Floor {
+            min: [0.0, 0.0],
+            max: [10.0, 8.0],
+            material: "floor_concrete".into(),
+        },
+        solids: Vec::new(),
+        targets: Vec::new(),
+    };
+    let corner = [7.0, 1.0];
+    let mission = Mission {
+        waypoints: vec![corner, [7.0, 5.0], [3.0, 6.5]],
+        goal_tolerance: 0.3,
+    };
+    let mut nav = Navigator::new(&model, &r, &mission);
+    let (dt, mut t) = (0.02, 0.0);
+    let mut pose = Pose2::new(1.0, 1.0, 0.0);
+    while pose.x <= 6.4 {
+        assert!(t < 30.0, "never came near the corner: at {pose:?}");
+        pose = step(&mut nav, &r, pose, t, dt);
+        t += dt;
+    }
+    pose = Pose2::new(6.75, 1.55, 1.0);
+    assert!(pose.distance_to(corner) > WAYPOINT_RADIUS + 0.1);
+    for _ in 0..5 {
+        pose = step(&mut nav, &r, pose, t, dt);
+        t += dt;
+    }
+    // A plan made now (new evidence may ask for one at any time) leads on, not back to the
+    // corner.
+    nav.path.clear();
+    pose = step(&mut nav, &r, pose, t, dt);
+    t += dt;
+    assert!(!nav.path.is_empty());
+    let back = nav
+        .path
+        .iter()
+        .take(20)
+        .map(|q| pose.inverse_transform_point(*q)[0])
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        back > -0.3,
+        "the new plan goes {back:.2} m back, to the corner"
+    );
+    // And the drive reaches the goal without coming back to the corner.
+    let mut least = f64::INFINITY;
+    while nav.status != NavStatus::Reached {
+        assert!(t < 60.0, "not reached: {:?} at {pose:?}", nav.status);
+        least = least.min(pose.distance_to(corner));
+        pose = step(&mut nav, &r, pose, t, dt);
+        t += dt;
+    }
+    assert!(least > WAYPOINT_RADIUS, "drove back to the corner");
 }

@@ -754,9 +754,11 @@ impl agv::run::FrameSink for Collect<'_> {
 /// The first `n` stereo frames of `world` run in closed loop (the robot localises at rest, then
 /// drives its mission), each with the stack's pose estimate at capture.
 /// The navigation of before 2026-12-23 (the circle planner, no shadow behind perceived faces,
-/// the monitor blind to where movers go), for the tests measured on its drives past the pallet.
+/// the monitor blind to where movers go, the inflation cost scale of 30 that was the default
+/// until 2026-12-24), for the tests measured on its drives past the pallet.
 fn pin_drive(robot: &mut agv::robot::Robot) {
     robot.planner = agv::nav::planner::FootprintModel::Circle;
+    robot.inflation_cost.scale = 30.0;
     robot.perception.obstacles.shadow_depth = 0.0;
     robot.safety.predict_movers = false;
 }
