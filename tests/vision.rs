@@ -331,16 +331,16 @@ fn every_detector_finds_the_true_corners_and_little_else() {
 /// The obstacle layer of a detour run against the truth, when it held the most (the run goes on
 /// for 3 s after the robot truly reaches the goal, and cells the camera sees empty fade): the
 /// cells the stack holds occupied lie on the unexpected pallet (within 0.3 m of its
-/// footprint), not elsewhere. On the drive past the pallet of before 2026-12-23 ([`pin_drive`]):
-/// today's defaults take the north aisle and drive up to the north rack, where stereo marks 4-5
-/// false cells 0.5-1.3 m in front of its face (8 of 15 cells off the pallet at the most with the
-/// rectangle, 9 of 16 with the circle and the shadow; docs/BENCHMARKS.md, "The rectangle as the
-/// default"; not fixed).
+/// footprint), not elsewhere. On the default drive, past the pallet (the cost scale of 15 since
+/// 2026-12-24): 15 cells at the most, all on the pallet. From 12-23 to 12-24 the defaults took
+/// the north aisle instead and drove up to the north rack, where stereo marks 4-5 false cells
+/// 0.5-1.3 m in front of its face (8 of 15 cells off the pallet; docs/BENCHMARKS.md, "The
+/// rectangle as the default"; not fixed), and this test was pinned to the drive of before
+/// ([`pin_drive`]).
 #[test]
 fn the_obstacle_layer_marks_the_unexpected_pallet_and_little_else() {
     let world = common::world("pallet_in_aisle");
-    let mut robot = common::robot();
-    pin_drive(&mut robot);
+    let robot = common::robot();
     let r = agv::run::run(&world, &robot, &Default::default()).expect("run");
     assert!(r.verdict.pass, "{}", r.verdict);
     let pallet = &world.unexpected[0];
@@ -776,7 +776,9 @@ fn drive(world: &str, n: usize) -> Drive {
     // aisle at 1.1 s (the shadowed pallet's cost), and on those drives DROID's mean NEES per
     // point is 3.67 (the rectangle) and 8.14 (the circle with the shadow), above the band
     // [2.86, 3.14]: its covariances are too small there. Recorded in docs/BENCHMARKS.md ("The
-    // rectangle as the default"); not fixed.
+    // rectangle as the default"); not fixed. On the default drive since 2026-12-24 (the cost
+    // scale of 15: straight past the pallet, the monitor on; 175 frames to the goal) it is 2.27
+    // of 873 points, below the band [2.84, 3.17]: too large there ("Waypoints passed wide").
     pin_drive(&mut robot);
     let mut frames = Vec::new();
     let mut sink = Collect(&mut frames, n, None);
