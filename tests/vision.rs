@@ -755,7 +755,7 @@ impl agv::run::FrameSink for Collect<'_> {
 /// drives its mission), each with the stack's pose estimate at capture.
 /// The navigation of before 2026-12-23 (the circle planner, no shadow behind perceived faces,
 /// the monitor blind to where movers go, the inflation cost scale of 30 that was the default
-/// until 2026-12-24), for the tests measured on its drives past the pallet.
+/// until 2026-12-24), for the DROID tests measured on its drive past the pallet.
 fn pin_drive(robot: &mut agv::robot::Robot) {
     robot.planner = agv::nav::planner::FootprintModel::Circle;
     robot.inflation_cost.scale = 30.0;

@@ -162,7 +162,8 @@ pub struct Navigator {
     /// The current path, world metres (empty when none).
     pub path: Vec<[f64; 2]>,
     /// Per intermediate waypoint the path still goes through, from the current one: the index
-    /// of its point in the path.
+    /// of its point in the path. Set with each path (`plan`, `adopt`); read only while there
+    /// is a path.
     legs: Vec<usize>,
     /// Per path point: the footprint's clearance along the path when it was planned, capped at
     /// `planner::COMFORT` (metres).
@@ -305,7 +306,6 @@ impl Navigator {
         self.mission.waypoints = vec![goal];
         self.waypoint = 0;
         self.path.clear();
-        self.legs.clear();
         self.path_clearance.clear();
         self.planned_revision = u64::MAX;
         self.round = 0;
@@ -797,7 +797,6 @@ impl Navigator {
         {
             self.waypoint += 1;
             self.path.clear();
-            self.legs.clear();
         } else if self.waypoint < last
             && !self.path.is_empty()
             && self
